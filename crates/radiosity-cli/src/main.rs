@@ -1,0 +1,373 @@
+//! The `radiosity` command-line tool: arguments -> validated `Settings`, progress bars, errors
+//! and the output files. All the work is in the `radiosity` library.
+
+mod bench;
+
+use anyhow::{bail, Context as _, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use radiosity::export;
+use radiosity::formfactor::Method;
+use radiosity::pipeline::{self, Event, Source};
+use radiosity::render::{tonemap::Curve, Display};
+use radiosity::scene::Camera;
+use radiosity::settings::{ProbeSpec, Settings};
+use radiosity::solve::Solver;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Mutex;
+
+#[derive(Parser)]
+#[command(
+    name = "radiosity",
+    version,
+    about = "Radiosity global illumination: solve a diffuse scene, render it, bake it"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Solve a scene and write NAME.png, NAME.exr, NAME.glb and NAME.json into the output folder.
+    Render(RenderArgs),
+    /// Write a built-in scene (or a loaded file) as OBJ + MTL + camera JSON.
+    Scene {
+        /// Built-in scene name or OBJ file.
+        #[arg(default_value = "cornell-box")]
+        scene: String,
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Benchmarks: BVH rays/s, form factors/s per method, solve time per solver.
+    Bench(bench::BenchArgs),
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum FormFactorArg {
+    Hemicube,
+    Raycast,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SolverArg {
+    Jacobi,
+    GaussSeidel,
+    Shooting,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum DisplayArg {
+    Smooth,
+    Flat,
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// Built-in scene name (cornell-box) or a Wavefront .obj file.
+    #[arg(default_value = "cornell-box")]
+    scene: String,
+    /// Output folder.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Approximate number of patches (default 1000 when --patch-size is not given).
+    #[arg(long)]
+    patches: Option<usize>,
+    /// Largest patch edge in scene units.
+    #[arg(long)]
+    patch_size: Option<f64>,
+    /// Form-factor method.
+    #[arg(long, value_enum, default_value = "raycast")]
+    form_factors: FormFactorArg,
+    /// Hemicube resolution (pixels across the top face).
+    #[arg(long, default_value_t = 256)]
+    hemicube_resolution: u32,
+    /// Ray-cast points per side on each receiving patch (s*s points and shadow rays per pair).
+    #[arg(long, default_value_t = 2)]
+    raycast_samples: u32,
+    /// Solver.
+    #[arg(long, value_enum, default_value = "gauss-seidel")]
+    solver: SolverArg,
+    /// Stop when the residual power is below this share of the emitted power.
+    #[arg(long, default_value_t = 1e-4)]
+    tolerance: f64,
+    /// Most sweeps (gathering) or shots (shooting); 0 = automatic.
+    #[arg(long, default_value_t = 0)]
+    max_iterations: usize,
+    /// Do not add progressive refinement's ambient term to the displayed result.
+    #[arg(long)]
+    no_ambient: bool,
+    /// Display mode of the image.
+    #[arg(long, value_enum, default_value = "smooth")]
+    display: DisplayArg,
+    /// Samples per pixel (stratified).
+    #[arg(long, default_value_t = 16)]
+    spp: u32,
+    /// Camera JSON file.
+    #[arg(long)]
+    camera: Option<PathBuf>,
+    /// Image width (overrides the camera's).
+    #[arg(long)]
+    width: Option<u32>,
+    /// Image height (overrides the camera's).
+    #[arg(long)]
+    height: Option<u32>,
+    /// Exposure adjustment in stops (on top of the automatic exposure).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    exposure: f64,
+    /// Filmic tone curve (ACES fit) instead of clipping.
+    #[arg(long)]
+    filmic: bool,
+    /// Both sides of every polygon reflect.
+    #[arg(long)]
+    two_sided: bool,
+    /// Probe points JSON: [{"name": "...", "p": [x,y,z], "n": [x,y,z]}].
+    #[arg(long)]
+    probes: Option<PathBuf>,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Memory the form-factor matrix may use, e.g. 4G or 512M.
+    #[arg(long, default_value = "4G")]
+    memory_budget: String,
+}
+
+fn parse_size(s: &str) -> Result<u64> {
+    let t = s.trim();
+    let (num, mult) = match t.chars().last().map(|c| c.to_ascii_uppercase()) {
+        Some('G') => (&t[..t.len() - 1], 1u64 << 30),
+        Some('M') => (&t[..t.len() - 1], 1u64 << 20),
+        Some('K') => (&t[..t.len() - 1], 1u64 << 10),
+        _ => (t, 1),
+    };
+    let v: f64 = num
+        .parse()
+        .with_context(|| format!("--memory-budget '{s}' is not a size like 4G or 512M"))?;
+    if !(v > 0.0 && v.is_finite()) {
+        bail!("--memory-budget '{s}' must be positive");
+    }
+    Ok((v * mult as f64) as u64)
+}
+
+fn read_text(path: &PathBuf) -> Result<String> {
+    std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
+}
+
+fn settings_from(a: &RenderArgs) -> Result<Settings> {
+    let camera = match &a.camera {
+        Some(p) => Some(Camera::from_json(&read_text(p)?, &p.display().to_string())?),
+        None => None,
+    };
+    let probes: Vec<ProbeSpec> = match &a.probes {
+        Some(p) => serde_json::from_str(&read_text(p)?).with_context(|| {
+            format!(
+                "{}: expected a JSON list [{{\"name\": \"...\", \"p\": [x,y,z], \"n\": [x,y,z]}}]",
+                p.display()
+            )
+        })?,
+        None => Vec::new(),
+    };
+    Ok(Settings {
+        patches: a.patches,
+        patch_size: a.patch_size,
+        form_factors: match a.form_factors {
+            FormFactorArg::Hemicube => Method::Hemicube {
+                resolution: a.hemicube_resolution,
+            },
+            FormFactorArg::Raycast => Method::Raycast {
+                samples: a.raycast_samples,
+            },
+        },
+        solver: match a.solver {
+            SolverArg::Jacobi => Solver::Jacobi,
+            SolverArg::GaussSeidel => Solver::GaussSeidel,
+            SolverArg::Shooting => Solver::Shooting,
+        },
+        solve: radiosity::solve::SolveSettings {
+            tolerance: a.tolerance,
+            max_iterations: a.max_iterations,
+            ambient: !a.no_ambient,
+        },
+        display: match a.display {
+            DisplayArg::Smooth => Display::Smooth,
+            DisplayArg::Flat => Display::Flat,
+        },
+        spp: a.spp,
+        width: a.width,
+        height: a.height,
+        camera,
+        exposure_ev: a.exposure,
+        exposure_scale: None,
+        curve: if a.filmic {
+            Curve::Filmic
+        } else {
+            Curve::Linear
+        },
+        seed: a.seed,
+        two_sided: a.two_sided,
+        memory_budget_bytes: parse_size(&a.memory_budget)?,
+        render: true,
+        probes,
+    })
+}
+
+/// A progress bar driven by pipeline events.
+struct Progress {
+    bar: Mutex<Option<ProgressBar>>,
+}
+
+impl Progress {
+    fn event(&self, e: Event) {
+        let mut bar = self.bar.lock().unwrap();
+        match e {
+            Event::Stage { name, total } => {
+                if let Some(b) = bar.take() {
+                    b.finish();
+                }
+                let b = if total > 0 {
+                    ProgressBar::new(total).with_style(
+                        ProgressStyle::with_template(
+                            "{prefix:>13} [{bar:40}] {pos}/{len} {msg} ({elapsed})",
+                        )
+                        .unwrap()
+                        .progress_chars("=> "),
+                    )
+                } else {
+                    ProgressBar::new_spinner().with_style(
+                        ProgressStyle::with_template("{prefix:>13} {spinner} {msg} ({elapsed})")
+                            .unwrap(),
+                    )
+                };
+                b.set_prefix(name);
+                b.enable_steady_tick(std::time::Duration::from_millis(120));
+                *bar = Some(b);
+            }
+            Event::Advance(d) => {
+                if let Some(b) = bar.as_ref() {
+                    b.set_position(d);
+                }
+            }
+            Event::Residual(it, r) => {
+                if let Some(b) = bar.as_ref() {
+                    b.set_message(format!("iteration {it}, residual {r:.2e}"));
+                }
+            }
+            Event::Warning(w) => {
+                let line = format!("warning: {w}");
+                match bar.as_ref() {
+                    Some(b) => b.println(line),
+                    None => eprintln!("{line}"),
+                }
+            }
+        }
+    }
+    fn finish(&self) {
+        if let Some(b) = self.bar.lock().unwrap().take() {
+            b.finish();
+        }
+    }
+}
+
+fn render(a: RenderArgs) -> Result<()> {
+    let settings = settings_from(&a)?;
+    let source = Source::parse(&a.scene);
+    let progress = Progress {
+        bar: Mutex::new(None),
+    };
+    let outcome = pipeline::run_source(&source, &settings, &|e| progress.event(e));
+    progress.finish();
+    let o = outcome?;
+    export::create_dir(&a.out)?;
+    let name = &o.scene.name;
+    let mut written = Vec::new();
+    if let Some(img) = &o.image {
+        let p = a.out.join(format!("{name}.exr"));
+        export::image::write_exr(&p, img)?;
+        written.push(p);
+        let p = a.out.join(format!("{name}.png"));
+        export::image::write_png(&p, img, o.exposure_scale, settings.curve)?;
+        written.push(p);
+    }
+    let node_b = o.mesh.node_values(&o.solution.radiosity);
+    let p = a.out.join(format!("{name}.glb"));
+    export::gltf::write_glb(&p, &o.mesh, &node_b, o.exposure_scale, name)?;
+    written.push(p);
+    let p = a.out.join(format!("{name}.json"));
+    export::report::write_report(&p, &o.report)?;
+    written.push(p);
+    let t = &o.report.timings_s;
+    eprintln!(
+        "{} patches, {} {} in {:.2}s (load {:.2}, mesh {:.2}, form factors {:.2}, solve {:.2}, render {:.2})",
+        o.mesh.patches.len(),
+        o.solution.iterations,
+        if matches!(settings.solver, Solver::Shooting) { "shots" } else { "sweeps" },
+        t.load + t.mesh + t.form_factors + t.solve + t.render,
+        t.load,
+        t.mesh,
+        t.form_factors,
+        t.solve,
+        t.render
+    );
+    eprintln!("wrote:");
+    for p in written {
+        println!("  {}", p.display());
+    }
+    Ok(())
+}
+
+fn scene_cmd(scene: &str, out: &PathBuf) -> Result<()> {
+    let (scene, warnings) = Source::parse(scene).load()?;
+    for w in warnings {
+        eprintln!("warning: {}", w.0);
+    }
+    let (scene, warnings) = scene.validate()?;
+    for w in warnings {
+        eprintln!("warning: {}", w.0);
+    }
+    export::create_dir(out)?;
+    let written = export::scene_obj::write_scene(out, &scene, scene.camera.as_ref())?;
+    eprintln!("wrote:");
+    for p in written {
+        println!("  {}", p.display());
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let threads = match &cli.command {
+        Command::Render(a) => a.threads,
+        Command::Bench(b) => b.threads,
+        _ => None,
+    };
+    if let Some(t) = threads {
+        if t == 0 {
+            eprintln!("error: --threads must be at least 1");
+            return ExitCode::from(2);
+        }
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global()
+        {
+            eprintln!("error: cannot start {t} threads: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    let result = match cli.command {
+        Command::Render(a) => render(a),
+        Command::Scene { scene, out } => scene_cmd(&scene, &out),
+        Command::Bench(b) => bench::run(b),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

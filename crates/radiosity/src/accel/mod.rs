@@ -1,0 +1,14 @@
+//! Ray casting: a bounding volume hierarchy over triangles, with the two queries radiosity
+//! needs: any-hit occlusion of a segment (shadow rays, early exit) and closest hit (camera rays,
+//! probes).
+//!
+//! Build: binned surface area heuristic (16 bins per axis, Wald 2007 "On fast construction of
+//! SAH-based bounding volume hierarchies"), leaves of up to 4 triangles, flat node array with
+//! the two children of a node stored next to each other. Traversal: iterative with a small
+//! stack, nearer child first for closest hit. Triangle test: Moller-Trumbore in f32.
+//! Invariants (checked by [`Bvh::validate`]): every node's box contains its children's boxes
+//! and triangles, and every triangle is reachable exactly once.
+
+mod bvh;
+
+pub use bvh::{Bvh, Hit};

@@ -1,0 +1,52 @@
+//! The library's error type. Every error names the file, line or object it is about and, where
+//! possible, what the user can do about it. The library never panics on user input.
+
+use std::path::Path;
+
+/// Errors returned by every fallible function of the library.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A scene or settings file could not be parsed or holds invalid values.
+    #[error("{location}: {message}")]
+    Input {
+        /// File (and line or object) the problem is in.
+        location: String,
+        /// What is wrong and what to do.
+        message: String,
+    },
+    /// A value given on the command line or in settings is out of range.
+    #[error("invalid setting: {0}")]
+    Setting(String),
+    /// The requested work would not fit the memory budget.
+    #[error("{0}")]
+    Budget(String),
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+}
+
+impl Error {
+    /// An input error at `location` (a file, `file:line` or object name).
+    pub fn input(location: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Input {
+            location: location.into(),
+            message: message.into(),
+        }
+    }
+
+    /// An I/O error on `path`.
+    pub fn io(path: &Path, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+}
+
+/// Result with the library's [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;

@@ -1,0 +1,70 @@
+//! PNG (tone-mapped 8-bit sRGB) and OpenEXR (linear float radiance) writers.
+
+use super::write_atomic;
+use crate::error::{Error, Result};
+use crate::render::{tonemap, Image};
+use std::path::Path;
+
+/// Writes `img` tone-mapped with `scale` and `curve` as PNG.
+pub fn write_png(path: &Path, img: &Image, scale: f64, curve: tonemap::Curve) -> Result<()> {
+    let bytes = tonemap::to_srgb8(img, scale, curve);
+    let mut out = Vec::new();
+    ::image::ImageEncoder::write_image(
+        ::image::codecs::png::PngEncoder::new(&mut out),
+        &bytes,
+        img.width,
+        img.height,
+        ::image::ExtendedColorType::Rgb8,
+    )
+    .map_err(|e| {
+        Error::input(
+            path.display().to_string(),
+            format!("PNG encoding failed: {e}"),
+        )
+    })?;
+    write_atomic(path, &out)
+}
+
+/// Writes `img` as a linear RGB float32 OpenEXR file (radiance, W/(sr m^2)).
+pub fn write_exr(path: &Path, img: &Image) -> Result<()> {
+    use exr::prelude::WritableImage;
+    let (w, h) = (img.width as usize, img.height as usize);
+    let channels = exr::prelude::SpecificChannels::rgb(|pos: exr::prelude::Vec2<usize>| {
+        let p: [f32; 3] = img.pixels[pos.y() * w + pos.x()];
+        (p[0], p[1], p[2])
+    });
+    let image = exr::prelude::Image::from_channels((w, h), channels);
+    let mut buf = std::io::Cursor::new(Vec::new());
+    image.write().to_buffered(&mut buf).map_err(|e| {
+        Error::input(
+            path.display().to_string(),
+            format!("EXR encoding failed: {e}"),
+        )
+    })?;
+    write_atomic(path, buf.get_ref())
+}
+
+/// Reads a linear RGB OpenEXR file (for comparisons and tests).
+pub fn read_exr(path: &Path) -> Result<Image> {
+    type Px = (usize, usize, Vec<[f32; 3]>);
+    let img = exr::prelude::read_first_rgba_layer_from_file(
+        path,
+        |res, _| -> Px {
+            (
+                res.width(),
+                res.height(),
+                vec![[0f32; 3]; res.width() * res.height()],
+            )
+        },
+        |px: &mut Px, pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            px.2[pos.y() * px.0 + pos.x()] = [r, g, b];
+        },
+    )
+    .map_err(|e| Error::input(path.display().to_string(), format!("cannot read EXR: {e}")))?;
+    let (w, h, pixels) = img.layer_data.channel_data.pixels;
+    Ok(Image {
+        width: w as u32,
+        height: h as u32,
+        pixels,
+    })
+}

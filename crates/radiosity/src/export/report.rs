@@ -1,0 +1,116 @@
+//! The JSON report: a public contract, documented in the README. Fields are only ever added,
+//! never renamed or removed; `format_version` changes if that promise is ever broken.
+
+use super::write_atomic;
+use crate::error::Result;
+use crate::render::Display;
+use crate::scene::Camera;
+use crate::settings::Settings;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Wall-clock time per stage, seconds.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Timings {
+    /// Reading and validating the scene.
+    pub load: f64,
+    /// Subdivision and BVH build.
+    pub mesh: f64,
+    /// Form-factor matrix (0 for shooting, which computes rows while solving).
+    pub form_factors: f64,
+    /// Solver.
+    pub solve: f64,
+    /// Image and probes.
+    pub render: f64,
+}
+
+/// Power balance, W per channel: emitted = absorbed + escaped + unshot.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Energy {
+    /// sum A pi Ke.
+    pub emitted_w: [f64; 3],
+    /// Absorbed at front sides (sum A (1 - rho) E) and by black back sides.
+    pub absorbed_w: [f64; 3],
+    /// Left the scene through openings.
+    pub escaped_w: [f64; 3],
+    /// Not yet distributed when the solver stopped (shooting).
+    pub unshot_w: [f64; 3],
+}
+
+/// Solver statistics.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SolverReport {
+    /// Sweeps or shots.
+    pub iterations: usize,
+    /// Final residual relative to the emitted power.
+    pub residual: f64,
+    /// Ambient radiosity added for display (W/m^2).
+    pub ambient: [f64; 3],
+}
+
+/// One named group.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct GroupReport {
+    /// OBJ object/group name.
+    pub name: String,
+    /// Its (main) material.
+    pub material: String,
+    /// Front area.
+    pub area_m2: f64,
+    /// Area-weighted mean radiosity B, W/m^2.
+    pub radiosity: [f64; 3],
+    /// Area-weighted mean irradiance E, W/m^2.
+    pub irradiance: [f64; 3],
+}
+
+/// One probe.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ProbeReport {
+    /// Name.
+    pub name: String,
+    /// Point.
+    pub p: [f64; 3],
+    /// Normal.
+    pub n: [f64; 3],
+    /// Irradiance, W/m^2.
+    pub irradiance: [f64; 3],
+    /// Radiosity, W/m^2.
+    pub radiosity: [f64; 3],
+}
+
+/// The report.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Report {
+    /// Version of this format.
+    pub format_version: u32,
+    /// Scene name.
+    pub scene: String,
+    /// Number of patches.
+    pub patches: usize,
+    /// The settings of the run.
+    pub settings: Settings,
+    /// Stage timings.
+    pub timings_s: Timings,
+    /// Power balance.
+    pub energy: Energy,
+    /// Solver statistics.
+    pub solver: SolverReport,
+    /// Display mode of the image.
+    pub display: Display,
+    /// Exposure scale of the PNG and the glTF COLOR_0.
+    pub exposure_scale: f64,
+    /// Camera of the image.
+    pub camera: Camera,
+    /// Per-group means.
+    pub groups: Vec<GroupReport>,
+    /// Probe values.
+    pub probes: Vec<ProbeReport>,
+    /// Warnings raised during the run.
+    pub warnings: Vec<String>,
+}
+
+/// Writes the report as pretty JSON.
+pub fn write_report(path: &Path, report: &Report) -> Result<()> {
+    let text = serde_json::to_string_pretty(report).expect("the report is plain data");
+    write_atomic(path, text.as_bytes())
+}

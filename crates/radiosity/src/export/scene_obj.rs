@@ -1,0 +1,68 @@
+//! Writes a scene as Wavefront OBJ + MTL + camera JSON, so that other renderers (for example
+//! `scripts/mitsuba_reference.py`) can render exactly the same scene: one `o` per group, one
+//! `usemtl` per material, polygons as they are (counter-clockwise from the front), `Kd` and `Ke`.
+
+use super::write_atomic;
+use crate::error::Result;
+use crate::scene::{Camera, Scene};
+use std::fmt::Write;
+use std::path::Path;
+
+/// Writes `dir/NAME.obj`, `dir/NAME.mtl` and (when there is a camera) `dir/NAME.camera.json`.
+pub fn write_scene(
+    dir: &Path,
+    scene: &Scene,
+    camera: Option<&Camera>,
+) -> Result<Vec<std::path::PathBuf>> {
+    let name = &scene.name;
+    let mut mtl = String::from("# written by radiosity: Kd = diffuse reflectance (linear RGB), Ke = emitted radiance W/(sr m^2)\n");
+    for m in &scene.materials {
+        let _ = writeln!(
+            mtl,
+            "newmtl {}\nKd {} {} {}\nKe {} {} {}\n",
+            m.name, m.rho.x, m.rho.y, m.rho.z, m.emission.x, m.emission.y, m.emission.z
+        );
+    }
+    let mut obj = format!("# written by radiosity: scene '{name}', units as in the scene (metres for built-in scenes)\nmtllib {name}.mtl\n");
+    let mut next = 1usize;
+    for g in 0..scene.groups.len() {
+        let polys: Vec<_> = scene.polygons.iter().filter(|p| p.group == g).collect();
+        if polys.is_empty() {
+            continue;
+        }
+        let _ = writeln!(obj, "o {}", scene.groups[g]);
+        let mut current = usize::MAX;
+        for p in polys {
+            if p.material != current {
+                let _ = writeln!(obj, "usemtl {}", scene.materials[p.material].name);
+                current = p.material;
+            }
+            for v in &p.vertices {
+                let _ = writeln!(obj, "v {} {} {}", v.x, v.y, v.z);
+            }
+            let idx: Vec<String> = (0..p.vertices.len())
+                .map(|k| (next + k).to_string())
+                .collect();
+            let _ = writeln!(obj, "f {}", idx.join(" "));
+            next += p.vertices.len();
+        }
+    }
+    let mut written = Vec::new();
+    let obj_path = dir.join(format!("{name}.obj"));
+    write_atomic(&obj_path, obj.as_bytes())?;
+    written.push(obj_path);
+    let mtl_path = dir.join(format!("{name}.mtl"));
+    write_atomic(&mtl_path, mtl.as_bytes())?;
+    written.push(mtl_path);
+    if let Some(c) = camera {
+        let p = dir.join(format!("{name}.camera.json"));
+        write_atomic(
+            &p,
+            serde_json::to_string_pretty(c)
+                .expect("plain data")
+                .as_bytes(),
+        )?;
+        written.push(p);
+    }
+    Ok(written)
+}

@@ -1,0 +1,32 @@
+//! # radiosity
+//!
+//! Global illumination for perfectly diffuse scenes: surfaces are split into patches, the form
+//! factors F_ij between patches are computed (hemicube or ray casting), and the radiosity
+//! system B_i = E_i + rho_i sum_j F_ij B_j is solved (Jacobi, Gauss-Seidel or progressive
+//! shooting). The solution is view-independent: it is rendered to images, baked into glTF
+//! vertex colours and summarized in a JSON report.
+//!
+//! Stages are plain functions on plain data:
+//! [`scene`] (load, validate) -> [`mesh`] (patches) -> [`accel`] (BVH) -> [`formfactor`] ->
+//! [`solve`] -> [`render`] -> [`export`]. [`pipeline`] runs them in order.
+//!
+//! ```
+//! use radiosity::{pipeline, settings::Settings, scene::builtin};
+//! let scene = builtin::cornell_box();
+//! let settings = Settings { patches: Some(60), width: Some(16), height: Some(16), ..Settings::default() };
+//! let result = pipeline::run(scene, &settings, &|_| {}).unwrap();
+//! assert!(result.solution.radiosity.iter().all(|b| b.min_element() >= 0.0));
+//! ```
+
+pub mod accel;
+pub mod error;
+pub mod export;
+pub mod formfactor;
+pub mod mesh;
+pub mod pipeline;
+pub mod render;
+pub mod scene;
+pub mod settings;
+pub mod solve;
+
+pub use error::{Error, Result};

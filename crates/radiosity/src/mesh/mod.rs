@@ -1,0 +1,420 @@
+//! Discretization: input polygons -> patches (quads and triangles) -> interpolation nodes.
+//!
+//! Inputs: a validated [`Scene`] and a [`Subdivision`] target (patch size in scene units or a
+//! patch budget). Outputs: a [`PatchMesh`]: patches with their area, normal, reflectance
+//! (texture-averaged) and emission, and the shared *nodes* at their corners.
+//!
+//! Planar convex quads become a regular grid of quads; triangles a regular grid of `m^2`
+//! triangles; other polygons are ear-clipped into triangles first. Nodes are shared by all
+//! patches that meet at a position with the same material and plane, so values can be
+//! interpolated smoothly; where a finer grid meets a coarser one (a T-junction), the T-node is
+//! *anchored* to the coarse edge (its value is interpolated along that edge), so interpolation
+//! has no cracks (Baum et al. 1991, "Improving radiosity solutions through the use of
+//! analytically determined form factors", section on T-vertices).
+
+mod nodes;
+
+use crate::error::{Error, Result};
+use crate::scene::{polygon_area_vector, Scene};
+use glam::{DVec2, DVec3};
+
+pub use nodes::Anchor;
+
+/// How finely to subdivide.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Subdivision {
+    /// Largest patch edge, in scene units.
+    PatchSize(f64),
+    /// Approximate total number of patches.
+    Budget(usize),
+}
+
+/// One patch: a planar quad or triangle on one input polygon.
+#[derive(Clone, Debug)]
+pub struct Patch {
+    /// Corner node indices (counter-clockwise from the front); only the first `n` are used.
+    pub corners: [u32; 4],
+    /// Number of corners (3 or 4).
+    pub n: u8,
+    /// Input polygon it came from.
+    pub polygon: u32,
+    /// Group of that polygon.
+    pub group: u32,
+    /// Material of that polygon.
+    pub material: u32,
+    /// Area (scene units squared).
+    pub area: f64,
+    /// Unit front normal.
+    pub normal: DVec3,
+    /// Centroid.
+    pub centroid: DVec3,
+    /// Reflectance (material `Kd`, times the texture averaged over the patch).
+    pub rho: DVec3,
+    /// Emitted radiance Ke, W/(sr m^2).
+    pub emission: DVec3,
+}
+
+impl Patch {
+    /// Corner positions.
+    pub fn vertices<'a>(&self, mesh: &'a PatchMesh) -> impl Iterator<Item = DVec3> + 'a {
+        let c = self.corners;
+        let n = self.n as usize;
+        (0..n).map(move |k| mesh.nodes[c[k] as usize].position)
+    }
+
+    /// Triangles of the patch as corner-node triples (a quad gives two).
+    pub fn triangles(&self) -> impl Iterator<Item = [u32; 3]> {
+        let c = self.corners;
+        let quad = self.n == 4;
+        std::iter::once([c[0], c[1], c[2]]).chain(quad.then_some([c[0], c[2], c[3]]))
+    }
+}
+
+/// A shared corner of patches, where interpolated values live.
+#[derive(Clone, Debug)]
+pub struct Node {
+    /// Position.
+    pub position: DVec3,
+    /// Unit normal of the plane of the patches that share it.
+    pub normal: DVec3,
+    /// Material of the patches that share it.
+    pub material: u32,
+}
+
+/// The discretized scene.
+#[derive(Clone, Debug)]
+pub struct PatchMesh {
+    /// Patches.
+    pub patches: Vec<Patch>,
+    /// Nodes (patch corners).
+    pub nodes: Vec<Node>,
+    /// T-junction nodes whose value is interpolated along a coarser edge.
+    pub anchors: Vec<Anchor>,
+    /// Patch size that was used.
+    pub patch_size: f64,
+    /// Number of front patches; in a two-sided mesh, patch `i + front_patches` is the back
+    /// side (twin) of patch `i`.
+    pub front_patches: usize,
+}
+
+/// A primitive ready to be gridded: a planar convex quad or a triangle, with texture coordinates.
+struct Prim {
+    p: Vec<DVec3>,
+    uv: Option<Vec<DVec2>>,
+}
+
+/// Splits an input polygon into quads/triangles.
+fn primitives(poly: &crate::scene::Polygon) -> Vec<Prim> {
+    let v = &poly.vertices;
+    let n = polygon_area_vector(v);
+    let normal = n.normalize();
+    let uv = poly.uvs.as_ref();
+    let sub = |idx: &[usize]| Prim {
+        p: idx.iter().map(|&i| v[i]).collect(),
+        uv: uv.map(|t| idx.iter().map(|&i| t[i]).collect()),
+    };
+    if v.len() == 3 {
+        return vec![sub(&[0, 1, 2])];
+    }
+    if v.len() == 4 {
+        let size = (v[2] - v[0]).length().max((v[3] - v[1]).length());
+        let planar = v
+            .iter()
+            .all(|p| (*p - v[0]).dot(normal).abs() <= 1e-6 * size);
+        let convex = (0..4).all(|k| {
+            let a = v[k];
+            let b = v[(k + 1) % 4];
+            let c = v[(k + 2) % 4];
+            (b - a).cross(c - b).dot(normal) > 0.0
+        });
+        if planar && convex {
+            return vec![sub(&[0, 1, 2, 3])];
+        }
+    }
+    ear_clip(v, normal).into_iter().map(|t| sub(&t)).collect()
+}
+
+/// Ear clipping in the polygon's plane; falls back to a fan where no ear is found.
+fn ear_clip(v: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    let mut tris = Vec::new();
+    let inside = |p: DVec3, a: DVec3, b: DVec3, c: DVec3| {
+        (b - a).cross(p - a).dot(normal) >= 0.0
+            && (c - b).cross(p - b).dot(normal) >= 0.0
+            && (a - c).cross(p - c).dot(normal) >= 0.0
+    };
+    while idx.len() > 3 {
+        let m = idx.len();
+        let mut clipped = false;
+        for k in 0..m {
+            let (ia, ib, ic) = (idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]);
+            let (a, b, c) = (v[ia], v[ib], v[ic]);
+            if (b - a).cross(c - b).dot(normal) <= 0.0 {
+                continue;
+            }
+            if idx
+                .iter()
+                .any(|&j| j != ia && j != ib && j != ic && inside(v[j], a, b, c))
+            {
+                continue;
+            }
+            tris.push([ia, ib, ic]);
+            idx.remove(k);
+            clipped = true;
+            break;
+        }
+        if !clipped {
+            for k in 1..idx.len() - 1 {
+                tris.push([idx[0], idx[k], idx[k + 1]]);
+            }
+            return tris;
+        }
+    }
+    tris.push([idx[0], idx[1], idx[2]]);
+    tris
+}
+
+/// Grid resolution of a primitive for patch size `h`: (nu, nv) for quads, (m, 0) for triangles.
+fn grid(prim: &Prim, h: f64) -> (usize, usize) {
+    let p = &prim.p;
+    let cells = |len: f64| ((len / h).ceil() as usize).max(1);
+    if p.len() == 4 {
+        let nu = cells((p[1] - p[0]).length().max((p[2] - p[3]).length()));
+        let nv = cells((p[3] - p[0]).length().max((p[2] - p[1]).length()));
+        (nu, nv)
+    } else {
+        let e = (p[1] - p[0])
+            .length()
+            .max((p[2] - p[1]).length())
+            .max((p[0] - p[2]).length());
+        (cells(e), 0)
+    }
+}
+
+fn count(prims: &[Prim], h: f64) -> usize {
+    prims
+        .iter()
+        .map(|p| match grid(p, h) {
+            (m, 0) => m * m,
+            (nu, nv) => nu * nv,
+        })
+        .sum()
+}
+
+/// A patch before its corners are welded into nodes.
+struct RawPatch {
+    p: Vec<DVec3>,
+    uv: Option<Vec<DVec2>>,
+    polygon: usize,
+}
+
+/// Subdivides `scene` into patches.
+pub fn discretize(scene: &Scene, target: Subdivision) -> Result<PatchMesh> {
+    let prims: Vec<(usize, Prim)> = scene
+        .polygons
+        .iter()
+        .enumerate()
+        .flat_map(|(i, poly)| primitives(poly).into_iter().map(move |p| (i, p)))
+        .collect();
+    let only: Vec<Prim> = prims
+        .iter()
+        .map(|(_, p)| Prim {
+            p: p.p.clone(),
+            uv: None,
+        })
+        .collect();
+    let (lo, hi) = scene.bounds();
+    let diag = (hi - lo).length();
+    let h = match target {
+        Subdivision::PatchSize(h) => {
+            if !(h > 0.0 && h.is_finite()) {
+                return Err(Error::Setting(format!(
+                    "patch size {h} must be a positive number"
+                )));
+            }
+            h
+        }
+        Subdivision::Budget(n) => {
+            if n == 0 {
+                return Err(Error::Setting("the patch budget must be at least 1".into()));
+            }
+            // count(h) falls as h grows: bisect in log space for the smallest count >= n... or
+            // the closest from above when n is below the number of primitives.
+            let (mut a, mut b) = (diag * 1e-5, diag * 2.0);
+            for _ in 0..60 {
+                let m = (a * b).sqrt();
+                if count(&only, m) > n {
+                    a = m;
+                } else {
+                    b = m;
+                }
+            }
+            b
+        }
+    };
+    let total = count(&only, h);
+    const MAX_PATCHES: usize = 20_000_000;
+    if total > MAX_PATCHES {
+        return Err(Error::Budget(format!(
+            "patch size {h} would make {total} patches (more than {MAX_PATCHES}); use a larger --patch-size or a --patches budget"
+        )));
+    }
+    let mut raw = Vec::with_capacity(total);
+    for (poly, prim) in &prims {
+        let (a, b) = grid(prim, h);
+        if prim.p.len() == 4 {
+            grid_quad(prim, a, b, *poly, &mut raw);
+        } else {
+            grid_triangle(prim, a, *poly, &mut raw);
+        }
+    }
+    Ok(nodes::weld(scene, raw, h, diag))
+}
+
+/// The scene's polygons as triangles (for the occluder BVH), in polygon order.
+pub fn triangulate(scene: &Scene) -> Vec<[glam::Vec3; 3]> {
+    let mut out = Vec::new();
+    for poly in &scene.polygons {
+        for prim in primitives(poly) {
+            let p: Vec<glam::Vec3> = prim.p.iter().map(|v| v.as_vec3()).collect();
+            out.push([p[0], p[1], p[2]]);
+            if p.len() == 4 {
+                out.push([p[0], p[2], p[3]]);
+            }
+        }
+    }
+    out
+}
+
+/// Bilinear interpolation of a quad's corners (s along 0->1, t along 0->3).
+fn bilerp<T>(c: &[T], s: f64, t: f64) -> T
+where
+    T: Copy + std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
+{
+    c[0] * ((1.0 - s) * (1.0 - t))
+        + c[1] * (s * (1.0 - t))
+        + c[2] * (s * t)
+        + c[3] * ((1.0 - s) * t)
+}
+
+fn grid_quad(prim: &Prim, nu: usize, nv: usize, polygon: usize, out: &mut Vec<RawPatch>) {
+    for j in 0..nv {
+        for i in 0..nu {
+            let st = [
+                (i as f64 / nu as f64, j as f64 / nv as f64),
+                ((i + 1) as f64 / nu as f64, j as f64 / nv as f64),
+                ((i + 1) as f64 / nu as f64, (j + 1) as f64 / nv as f64),
+                (i as f64 / nu as f64, (j + 1) as f64 / nv as f64),
+            ];
+            out.push(RawPatch {
+                p: st.iter().map(|&(s, t)| bilerp(&prim.p, s, t)).collect(),
+                uv: prim
+                    .uv
+                    .as_ref()
+                    .map(|uv| st.iter().map(|&(s, t)| bilerp(uv, s, t)).collect()),
+                polygon,
+            });
+        }
+    }
+}
+
+fn grid_triangle(prim: &Prim, m: usize, polygon: usize, out: &mut Vec<RawPatch>) {
+    let at = |i: usize, j: usize| {
+        let (b1, b2) = (i as f64 / m as f64, j as f64 / m as f64);
+        (1.0 - b1 - b2, b1, b2)
+    };
+    let pos = |(a, b, c): (f64, f64, f64)| prim.p[0] * a + prim.p[1] * b + prim.p[2] * c;
+    let uvp = |(a, b, c): (f64, f64, f64)| prim.uv.as_ref().map(|t| t[0] * a + t[1] * b + t[2] * c);
+    for j in 0..m {
+        for i in 0..m - j {
+            let tri = [at(i, j), at(i + 1, j), at(i, j + 1)];
+            out.push(RawPatch {
+                p: tri.iter().map(|&w| pos(w)).collect(),
+                uv: tri.iter().map(|&w| uvp(w)).collect(),
+                polygon,
+            });
+            if i + j + 1 < m {
+                let tri = [at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)];
+                out.push(RawPatch {
+                    p: tri.iter().map(|&w| pos(w)).collect(),
+                    uv: tri.iter().map(|&w| uvp(w)).collect(),
+                    polygon,
+                });
+            }
+        }
+    }
+}
+
+impl PatchMesh {
+    /// Adds a back-side twin for every patch (reversed corners, own nodes with flipped
+    /// normals), so that both sides reflect as separate patches.
+    pub fn make_two_sided(&mut self) {
+        let (np, nn) = (self.patches.len(), self.nodes.len());
+        self.front_patches = np;
+        let twins: Vec<Node> = self
+            .nodes
+            .iter()
+            .map(|n| Node {
+                normal: -n.normal,
+                ..n.clone()
+            })
+            .collect();
+        self.nodes.extend(twins);
+        let off = nn as u32;
+        let tw: Vec<Patch> = self
+            .patches
+            .iter()
+            .map(|p| {
+                let mut c = [0u32; 4];
+                let n = p.n as usize;
+                for k in 0..n {
+                    c[k] = p.corners[n - 1 - k] + off;
+                }
+                Patch {
+                    corners: c,
+                    normal: -p.normal,
+                    ..p.clone()
+                }
+            })
+            .collect();
+        self.patches.extend(tw);
+        let anchors: Vec<Anchor> = self
+            .anchors
+            .iter()
+            .map(|a| Anchor {
+                node: a.node + off,
+                a: a.a + off,
+                b: a.b + off,
+                t: a.t,
+            })
+            .collect();
+        self.anchors.extend(anchors);
+    }
+
+    /// Sum of patch areas.
+    pub fn total_area(&self) -> f64 {
+        self.patches.iter().map(|p| p.area).sum()
+    }
+
+    /// Interpolates per-patch values to the nodes: the area-weighted mean of the patches that
+    /// share each node, then T-nodes anchored to their coarse edge.
+    pub fn node_values(&self, per_patch: &[DVec3]) -> Vec<DVec3> {
+        let mut sum = vec![DVec3::ZERO; self.nodes.len()];
+        let mut w = vec![0.0f64; self.nodes.len()];
+        for (p, v) in self.patches.iter().zip(per_patch) {
+            for &c in &p.corners[..p.n as usize] {
+                sum[c as usize] += *v * p.area;
+                w[c as usize] += p.area;
+            }
+        }
+        let mut out: Vec<DVec3> = sum
+            .iter()
+            .zip(&w)
+            .map(|(s, w)| if *w > 0.0 { *s / *w } else { DVec3::ZERO })
+            .collect();
+        for a in &self.anchors {
+            out[a.node as usize] = out[a.a as usize] * (1.0 - a.t) + out[a.b as usize] * a.t;
+        }
+        out
+    }
+}

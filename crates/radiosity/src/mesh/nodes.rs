@@ -1,0 +1,203 @@
+//! Welding patch corners into shared nodes, and anchoring T-junction nodes.
+
+use super::{bilerp, Node, Patch, PatchMesh, RawPatch};
+use crate::scene::{polygon_area_vector, Scene};
+use glam::DVec3;
+use std::collections::HashMap;
+
+/// Cosine of the crease angle: patches whose planes differ by less than this share nodes
+/// (smooth shading across a tessellated curved surface), sharper edges keep separate nodes.
+const CREASE_COS: f64 = 0.94;
+
+/// A T-junction node whose value is interpolated along the coarse edge `a`-`b` at `t`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Anchor {
+    /// The T-node.
+    pub node: u32,
+    /// Edge start node.
+    pub a: u32,
+    /// Edge end node.
+    pub b: u32,
+    /// Position of the node along the edge, in (0, 1).
+    pub t: f64,
+}
+
+type Cell = (i64, i64, i64);
+
+fn cell(p: DVec3, size: f64) -> Cell {
+    let q = (p / size).floor();
+    (q.x as i64, q.y as i64, q.z as i64)
+}
+
+pub(super) fn weld(scene: &Scene, raw: Vec<RawPatch>, h: f64, diag: f64) -> PatchMesh {
+    let eps = 1e-6 * diag.max(1e-30);
+    let mut nodes: Vec<Node> = Vec::new();
+    let mut grid: HashMap<Cell, Vec<u32>> = HashMap::new();
+    let mut patches = Vec::with_capacity(raw.len());
+    for r in raw {
+        let av = polygon_area_vector(&r.p);
+        let area = av.length();
+        if !(area > 0.0) {
+            continue;
+        }
+        let normal = av / area;
+        let poly = &scene.polygons[r.polygon];
+        let mat = &scene.materials[poly.material];
+        let mut rho = mat.rho;
+        if let (Some(tex), Some(uv)) = (&mat.texture, &r.uv) {
+            // Average of the texture over the patch, 4x4 stratified samples.
+            let mut sum = DVec3::ZERO;
+            for j in 0..4 {
+                for i in 0..4 {
+                    let (s, t) = ((i as f64 + 0.5) / 4.0, (j as f64 + 0.5) / 4.0);
+                    let st = if uv.len() == 4 {
+                        bilerp(uv, s, t)
+                    } else {
+                        let (s, t) = if s + t > 1.0 {
+                            (1.0 - s, 1.0 - t)
+                        } else {
+                            (s, t)
+                        };
+                        uv[0] * (1.0 - s - t) + uv[1] * s + uv[2] * t
+                    };
+                    sum += tex.sample(st);
+                }
+            }
+            // The product stays below 1 because both factors are.
+            rho *= sum / 16.0;
+        }
+        let mut corners = [0u32; 4];
+        for (k, p) in r.p.iter().enumerate() {
+            corners[k] = find_or_add(&mut nodes, &mut grid, *p, normal, poly.material as u32, eps);
+        }
+        let centroid = r.p.iter().copied().sum::<DVec3>() / r.p.len() as f64;
+        patches.push(Patch {
+            corners,
+            n: r.p.len() as u8,
+            polygon: r.polygon as u32,
+            group: poly.group as u32,
+            material: poly.material as u32,
+            area,
+            normal,
+            centroid,
+            rho,
+            emission: mat.emission,
+        });
+    }
+    // Node normals: area-weighted mean of the sharing patches.
+    let mut nsum = vec![DVec3::ZERO; nodes.len()];
+    for p in &patches {
+        for &c in &p.corners[..p.n as usize] {
+            nsum[c as usize] += p.normal * p.area;
+        }
+    }
+    for (n, s) in nodes.iter_mut().zip(nsum) {
+        n.normal = s.try_normalize().unwrap_or(n.normal);
+    }
+    let anchors = find_anchors(&nodes, &patches, h, eps);
+    PatchMesh {
+        front_patches: patches.len(),
+        patches,
+        nodes,
+        anchors,
+        patch_size: h,
+    }
+}
+
+fn find_or_add(
+    nodes: &mut Vec<Node>,
+    grid: &mut HashMap<Cell, Vec<u32>>,
+    p: DVec3,
+    normal: DVec3,
+    material: u32,
+    eps: f64,
+) -> u32 {
+    let c = cell(p, eps * 4.0);
+    for dx in -1..=1 {
+        for dy in -1..=1 {
+            for dz in -1..=1 {
+                if let Some(list) = grid.get(&(c.0 + dx, c.1 + dy, c.2 + dz)) {
+                    for &id in list {
+                        let n = &nodes[id as usize];
+                        if n.material == material
+                            && n.normal.dot(normal) > CREASE_COS
+                            && (n.position - p).length() <= eps
+                        {
+                            return id;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let id = nodes.len() as u32;
+    nodes.push(Node {
+        position: p,
+        normal,
+        material,
+    });
+    grid.entry(c).or_default().push(id);
+    id
+}
+
+/// Finds nodes that lie inside an edge of a patch they are not a corner of.
+fn find_anchors(nodes: &[Node], patches: &[Patch], h: f64, eps: f64) -> Vec<Anchor> {
+    let size = 2.0 * h;
+    let mut grid: HashMap<Cell, Vec<u32>> = HashMap::new();
+    for (i, n) in nodes.iter().enumerate() {
+        grid.entry(cell(n.position, size))
+            .or_default()
+            .push(i as u32);
+    }
+    // node -> (edge length, anchor); the longest edge wins.
+    let mut best: HashMap<u32, (f64, Anchor)> = HashMap::new();
+    for p in patches {
+        let n = p.n as usize;
+        for k in 0..n {
+            let (a, b) = (p.corners[k], p.corners[(k + 1) % n]);
+            let (pa, pb) = (nodes[a as usize].position, nodes[b as usize].position);
+            let d = pb - pa;
+            let len2 = d.length_squared();
+            let (lo, hi) = (
+                cell(pa.min(pb) - DVec3::splat(eps), size),
+                cell(pa.max(pb) + DVec3::splat(eps), size),
+            );
+            for x in lo.0..=hi.0 {
+                for y in lo.1..=hi.1 {
+                    for z in lo.2..=hi.2 {
+                        let Some(list) = grid.get(&(x, y, z)) else {
+                            continue;
+                        };
+                        for &c in list {
+                            if c == a || c == b {
+                                continue;
+                            }
+                            let node = &nodes[c as usize];
+                            if node.material != p.material
+                                || node.normal.dot(p.normal) <= CREASE_COS
+                            {
+                                continue;
+                            }
+                            let t = (node.position - pa).dot(d) / len2;
+                            if t <= 1e-9 || t >= 1.0 - 1e-9 {
+                                continue;
+                            }
+                            if (pa + d * t - node.position).length() > eps {
+                                continue;
+                            }
+                            let e = best.entry(c).or_insert((0.0, Anchor { node: c, a, b, t }));
+                            if len2 > e.0 {
+                                *e = (len2, Anchor { node: c, a, b, t });
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut anchors: Vec<(f64, Anchor)> = best.into_values().collect();
+    // Coarsest edges first, so an anchored edge end is final before it is used; ties by node
+    // index keep the order deterministic.
+    anchors.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.node.cmp(&y.1.node)));
+    anchors.into_iter().map(|(_, a)| a).collect()
+}

@@ -1,0 +1,355 @@
+//! The whole run as one function: load -> validate -> discretize -> accelerate -> form factors
+//! -> solve -> render -> probes -> report. Progress goes through a callback; nothing is written
+//! here (the caller hands the result to `export`).
+
+use crate::accel::Bvh;
+use crate::error::{Error, Result};
+use crate::export::report::{Energy, GroupReport, ProbeReport, Report, Timings};
+use crate::formfactor::{Context, FormFactorMatrix};
+use crate::mesh::{self, PatchMesh, Subdivision};
+use crate::render::{self, Image, SceneView};
+use crate::scene::{builtin, obj, Camera, Scene, Warning};
+use crate::settings::Settings;
+use crate::solve::{self, Solution, Solver};
+use glam::DVec3;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Where the scene comes from.
+#[derive(Clone, Debug)]
+pub enum Source {
+    /// A built-in scene by name.
+    Builtin(String),
+    /// An OBJ file.
+    Obj(PathBuf),
+}
+
+impl Source {
+    /// A built-in name if it is one, else a file path.
+    pub fn parse(s: &str) -> Source {
+        if builtin::NAMES.contains(&s) {
+            Source::Builtin(s.to_string())
+        } else {
+            Source::Obj(PathBuf::from(s))
+        }
+    }
+
+    /// Loads the scene (not yet validated).
+    pub fn load(&self) -> Result<(Scene, Vec<Warning>)> {
+        match self {
+            Source::Builtin(name) => Ok((builtin::builtin(name)?, Vec::new())),
+            Source::Obj(p) => {
+                let ext = p.extension().map(|e| e.to_string_lossy().to_lowercase());
+                match ext.as_deref() {
+                    Some("obj") => obj::load_obj(p),
+                    _ if !p.exists() => Err(Error::input(
+                        p.display().to_string(),
+                        format!(
+                            "no such file, and not a built-in scene (built-in: {})",
+                            builtin::NAMES.join(", ")
+                        ),
+                    )),
+                    _ => Err(Error::input(
+                        p.display().to_string(),
+                        "unsupported scene format; use a Wavefront .obj file (with its .mtl)",
+                    )),
+                }
+            }
+        }
+    }
+}
+
+/// Progress events.
+#[derive(Clone, Debug)]
+pub enum Event {
+    /// A stage starts; `total` work units (0 when unknown).
+    Stage {
+        /// Stage name.
+        name: &'static str,
+        /// Work units.
+        total: u64,
+    },
+    /// Work units done in the current stage.
+    Advance(u64),
+    /// Solver iteration and residual.
+    Residual(usize, f64),
+    /// A warning for the user.
+    Warning(String),
+}
+
+/// Everything a run produced.
+pub struct Outcome {
+    /// The validated scene.
+    pub scene: Scene,
+    /// The patches.
+    pub mesh: PatchMesh,
+    /// The solution.
+    pub solution: Solution,
+    /// The image, if rendered.
+    pub image: Option<Image>,
+    /// Camera used for the image.
+    pub camera: Camera,
+    /// Exposure scale used for the PNG and the glTF vertex colours.
+    pub exposure_scale: f64,
+    /// The report.
+    pub report: Report,
+    /// Warnings.
+    pub warnings: Vec<String>,
+}
+
+/// Loads and runs.
+pub fn run_source(
+    source: &Source,
+    settings: &Settings,
+    progress: &(dyn Fn(Event) + Sync),
+) -> Result<Outcome> {
+    let t = Instant::now();
+    let (scene, warnings) = source.load()?;
+    for w in &warnings {
+        progress(Event::Warning(w.0.clone()));
+    }
+    let load = t.elapsed().as_secs_f64();
+    let mut out = run_timed(scene, settings, progress, load)?;
+    out.warnings.splice(0..0, warnings.into_iter().map(|w| w.0));
+    out.report.warnings = out.warnings.clone();
+    Ok(out)
+}
+
+/// Runs on an already loaded scene.
+pub fn run(
+    scene: Scene,
+    settings: &Settings,
+    progress: &(dyn Fn(Event) + Sync),
+) -> Result<Outcome> {
+    run_timed(scene, settings, progress, 0.0)
+}
+
+fn run_timed(
+    scene: Scene,
+    settings: &Settings,
+    progress: &(dyn Fn(Event) + Sync),
+    load_s: f64,
+) -> Result<Outcome> {
+    settings.validate()?;
+    let t = Instant::now();
+    let (scene, warnings) = scene.validate()?;
+    let mut warnings: Vec<String> = warnings.into_iter().map(|w| w.0).collect();
+    for w in &warnings {
+        progress(Event::Warning(w.clone()));
+    }
+    let load_s = load_s + t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    progress(Event::Stage {
+        name: "mesh",
+        total: 0,
+    });
+    let target = match (settings.patch_size, settings.patches) {
+        (Some(h), _) => Subdivision::PatchSize(h),
+        (None, Some(n)) => Subdivision::Budget(n),
+        (None, None) => Subdivision::Budget(1000),
+    };
+    let mut mesh = mesh::discretize(&scene, target)?;
+    if settings.two_sided {
+        mesh.make_two_sided();
+    }
+    let (lo, hi) = scene.bounds();
+    let scale = (hi - lo).length();
+    let occluders = Bvh::build(&mesh::triangulate(&scene));
+    let mesh_s = t.elapsed().as_secs_f64();
+    let n = mesh.patches.len();
+
+    let ctx = Context {
+        mesh: &mesh,
+        occluders: &occluders,
+        scale,
+        seed: settings.seed,
+        two_sided: settings.two_sided,
+    };
+    let t = Instant::now();
+    let matrix = if settings.solver.needs_matrix() {
+        let need = FormFactorMatrix::bytes_for(n);
+        if need > settings.memory_budget_bytes as u128 {
+            return Err(Error::Budget(format!(
+                "the form-factor matrix for {n} patches needs {:.2} GiB, more than the memory budget of {:.2} GiB; \
+                 use --solver shooting (progressive refinement stores no matrix), fewer patches (--patches), or a larger --memory-budget",
+                need as f64 / (1u64 << 30) as f64,
+                settings.memory_budget_bytes as f64 / (1u64 << 30) as f64
+            )));
+        }
+        progress(Event::Stage {
+            name: "form factors",
+            total: n as u64,
+        });
+        Some(FormFactorMatrix::compute(
+            settings.form_factors,
+            &ctx,
+            &|d| progress(Event::Advance(d as u64)),
+        ))
+    } else {
+        None
+    };
+    let ff_s = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    progress(Event::Stage {
+        name: "solve",
+        total: 0,
+    });
+    let report_residual = |it: usize, r: f64| progress(Event::Residual(it, r));
+    let solution = match (settings.solver, &matrix) {
+        (Solver::Jacobi, Some(m)) => {
+            solve::gathering::solve(&mesh, m, &settings.solve, false, &report_residual)
+        }
+        (Solver::GaussSeidel, Some(m)) => {
+            solve::gathering::solve(&mesh, m, &settings.solve, true, &report_residual)
+        }
+        _ => solve::shooting::solve(
+            &mesh,
+            settings.form_factors,
+            &ctx,
+            &settings.solve,
+            &report_residual,
+        ),
+    };
+    drop(matrix);
+    let solve_s = t.elapsed().as_secs_f64();
+    if solution.residual > settings.solve.tolerance {
+        let w = format!(
+            "the solver stopped after {} iterations at residual {:.3e}, above the tolerance {:.1e}",
+            solution.iterations, solution.residual, settings.solve.tolerance
+        );
+        progress(Event::Warning(w.clone()));
+        warnings.push(w);
+    }
+
+    let t = Instant::now();
+    let view = SceneView::new(&mesh, &solution, settings.two_sided, scale);
+    let mut camera = settings
+        .camera
+        .clone()
+        .or_else(|| scene.camera.clone())
+        .unwrap_or_else(|| Camera::framing(lo, hi, 512, 512));
+    if let Some(w) = settings.width {
+        camera.width = w;
+    }
+    if let Some(h) = settings.height {
+        camera.height = h;
+    }
+    camera.validate("camera")?;
+    let image = if settings.render {
+        progress(Event::Stage {
+            name: "render",
+            total: camera.height as u64,
+        });
+        Some(render::render_image(
+            &view,
+            &camera,
+            settings.display,
+            settings.spp,
+            settings.seed,
+            &|d| progress(Event::Advance(d as u64)),
+        ))
+    } else {
+        None
+    };
+    let exposure_scale = match (settings.exposure_scale, &image) {
+        (Some(s), _) => s,
+        (None, Some(img)) => render::tonemap::auto_exposure(img, settings.exposure_ev),
+        (None, None) => 1.0,
+    };
+    let mut probes = Vec::new();
+    for p in &settings.probes {
+        let v = view
+            .probe(DVec3::from(p.p), DVec3::from(p.n))
+            .ok_or_else(|| {
+                Error::Setting(format!(
+                "probe '{}' at {:?} with normal {:?} is not on a front-facing surface of the scene",
+                p.name, p.p, p.n
+            ))
+            })?;
+        probes.push(ProbeReport {
+            name: p.name.clone(),
+            p: p.p,
+            n: p.n,
+            irradiance: v.irradiance.to_array(),
+            radiosity: v.radiosity.to_array(),
+        });
+    }
+    let render_s = t.elapsed().as_secs_f64();
+
+    let emitted = solve::emitted_power(&mesh);
+    let absorbed = solve::absorbed_front(&mesh, &solution.irradiance) + solution.back_absorbed_w;
+    let groups = group_report(&scene, &mesh, &solution);
+    let report = Report {
+        format_version: 1,
+        scene: scene.name.clone(),
+        patches: n,
+        settings: settings.clone(),
+        timings_s: Timings {
+            load: load_s,
+            mesh: mesh_s,
+            form_factors: ff_s,
+            solve: solve_s,
+            render: render_s,
+        },
+        energy: Energy {
+            emitted_w: emitted.to_array(),
+            absorbed_w: absorbed.to_array(),
+            escaped_w: solution.escaped_w.to_array(),
+            unshot_w: solution.unshot_w.to_array(),
+        },
+        solver: crate::export::report::SolverReport {
+            iterations: solution.iterations,
+            residual: solution.residual,
+            ambient: solution.ambient.to_array(),
+        },
+        display: settings.display,
+        exposure_scale,
+        camera: camera.clone(),
+        groups,
+        probes,
+        warnings: warnings.clone(),
+    };
+    Ok(Outcome {
+        scene,
+        mesh,
+        solution,
+        image,
+        camera,
+        exposure_scale,
+        report,
+        warnings,
+    })
+}
+
+/// Area-weighted means of B and E per group over the front patches.
+pub fn group_report(scene: &Scene, mesh: &PatchMesh, solution: &Solution) -> Vec<GroupReport> {
+    let g = scene.groups.len();
+    let mut area = vec![0.0; g];
+    let mut b = vec![DVec3::ZERO; g];
+    let mut e = vec![DVec3::ZERO; g];
+    let mut mat_area: Vec<Vec<f64>> = vec![vec![0.0; scene.materials.len()]; g];
+    for (i, p) in mesh.patches.iter().enumerate().take(mesh.front_patches) {
+        let k = p.group as usize;
+        area[k] += p.area;
+        b[k] += solution.radiosity[i] * p.area;
+        e[k] += solution.irradiance[i] * p.area;
+        mat_area[k][p.material as usize] += p.area;
+    }
+    (0..g)
+        .filter(|&k| area[k] > 0.0)
+        .map(|k| {
+            let m = (0..scene.materials.len())
+                .max_by(|&x, &y| mat_area[k][x].total_cmp(&mat_area[k][y]))
+                .unwrap_or(0);
+            GroupReport {
+                name: scene.groups[k].clone(),
+                material: scene.materials[m].name.clone(),
+                area_m2: area[k],
+                radiosity: (b[k] / area[k]).to_array(),
+                irradiance: (e[k] / area[k]).to_array(),
+            }
+        })
+        .collect()
+}

@@ -1,0 +1,94 @@
+//! Images of the solved scene from a camera, and tone mapping.
+//!
+//! [`view::SceneView`] holds what rendering needs (a BVH over the patch triangles, the solution
+//! per patch and interpolated at the nodes); [`render_image`] traces `spp` stratified camera
+//! rays per pixel (box filter: the pixel value is the mean radiance over the pixel) and shades
+//! each visible point with L = B / pi, flat (per patch) or smooth (interpolated between nodes).
+//! Back sides are black unless the scene is two-sided.
+
+pub mod tonemap;
+pub mod view;
+
+use crate::scene::Camera;
+use glam::DVec3;
+use rand::Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+pub use view::SceneView;
+
+/// How the solution is displayed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Display {
+    /// Radiosity interpolated between the patch corners (Gouraud).
+    Smooth,
+    /// One value per patch.
+    Flat,
+}
+
+/// A linear RGB float image, row-major, top row first; values are radiance W/(sr m^2).
+#[derive(Clone, Debug)]
+pub struct Image {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Pixels.
+    pub pixels: Vec<[f32; 3]>,
+}
+
+impl Image {
+    /// Pixel at (x, y).
+    pub fn at(&self, x: u32, y: u32) -> DVec3 {
+        let p = self.pixels[(y * self.width + x) as usize];
+        DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+    }
+}
+
+/// Renders `camera`'s view with `spp` samples per pixel (rounded down to a square for
+/// stratification, at least 1).
+pub fn render_image(
+    view: &SceneView,
+    camera: &Camera,
+    display: Display,
+    spp: u32,
+    seed: u64,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Image {
+    let (w, h) = (camera.width, camera.height);
+    let s = ((spp.max(1) as f64).sqrt().floor() as u32).max(1);
+    let eye = DVec3::from(camera.eye);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let rows: Vec<Vec<[f32; 3]>> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut row = Vec::with_capacity(w as usize);
+            for x in 0..w {
+                let mut rng = rand_pcg::Pcg32::new(
+                    crate::formfactor::raycast::pair_seed(seed, x as usize, y as usize),
+                    0x5851_f42d_4c95_7f2d,
+                );
+                let mut acc = DVec3::ZERO;
+                for j in 0..s {
+                    for i in 0..s {
+                        let sx = x as f64 + (i as f64 + rng.gen::<f64>()) / s as f64;
+                        let sy = y as f64 + (j as f64 + rng.gen::<f64>()) / s as f64;
+                        let d = camera.ray_direction(sx, sy);
+                        acc += view.radiance(eye, d, display);
+                    }
+                }
+                let l = acc / (s * s) as f64;
+                row.push([l.x as f32, l.y as f32, l.z as f32]);
+            }
+            let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(d);
+            row
+        })
+        .collect();
+    Image {
+        width: w,
+        height: h,
+        pixels: rows.into_iter().flatten().collect(),
+    }
+}

@@ -1,0 +1,115 @@
+//! What rendering needs from a solved scene: a BVH over the patch triangles, per-triangle
+//! patch and corner nodes, and the solution per patch and per node. Also answers probe queries.
+
+use super::Display;
+use crate::accel::Bvh;
+use crate::mesh::PatchMesh;
+use crate::solve::Solution;
+use glam::DVec3;
+use std::f64::consts::PI;
+
+/// A solved scene prepared for camera rays and probes.
+pub struct SceneView<'a> {
+    /// The patches.
+    pub mesh: &'a PatchMesh,
+    bvh: Bvh,
+    /// Per BVH triangle: (patch, corner nodes).
+    tris: Vec<(u32, [u32; 3])>,
+    /// Radiosity per patch.
+    pub patch_b: Vec<DVec3>,
+    /// Radiosity per node.
+    pub node_b: Vec<DVec3>,
+    /// Irradiance per node.
+    pub node_e: Vec<DVec3>,
+    /// Irradiance per patch.
+    pub patch_e: Vec<DVec3>,
+    two_sided: bool,
+    scale: f64,
+}
+
+/// The solution at a surface point.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceValue {
+    /// Patch index.
+    pub patch: u32,
+    /// Radiosity, W/m^2.
+    pub radiosity: DVec3,
+    /// Irradiance, W/m^2.
+    pub irradiance: DVec3,
+}
+
+impl<'a> SceneView<'a> {
+    /// Prepares `solution` on `mesh`. `two_sided`: back sides are separate (twin) patches.
+    pub fn new(
+        mesh: &'a PatchMesh,
+        solution: &Solution,
+        two_sided: bool,
+        scale: f64,
+    ) -> SceneView<'a> {
+        let mut tris = Vec::new();
+        let mut geo = Vec::new();
+        for (i, p) in mesh.patches.iter().enumerate() {
+            for t in p.triangles() {
+                tris.push((i as u32, t));
+                geo.push(t.map(|c| mesh.nodes[c as usize].position.as_vec3()));
+            }
+        }
+        SceneView {
+            mesh,
+            bvh: Bvh::build(&geo),
+            tris,
+            patch_b: solution.radiosity.clone(),
+            node_b: mesh.node_values(&solution.radiosity),
+            node_e: mesh.node_values(&solution.irradiance),
+            patch_e: solution.irradiance.clone(),
+            two_sided,
+            scale,
+        }
+    }
+
+    /// Radiance seen along the ray `o + t d`.
+    pub fn radiance(&self, o: DVec3, d: DVec3, display: Display) -> DVec3 {
+        match self
+            .bvh
+            .closest(o.as_vec3(), d.as_vec3(), 0.0, f32::INFINITY, self.two_sided)
+        {
+            Some(h) if h.front => {
+                let (patch, c) = self.tris[h.triangle as usize];
+                match display {
+                    Display::Flat => self.patch_b[patch as usize] / PI,
+                    Display::Smooth => {
+                        let (u, v) = (h.u as f64, h.v as f64);
+                        (self.node_b[c[0] as usize] * (1.0 - u - v)
+                            + self.node_b[c[1] as usize] * u
+                            + self.node_b[c[2] as usize] * v)
+                            / PI
+                    }
+                }
+            }
+            _ => DVec3::ZERO,
+        }
+    }
+
+    /// The smooth solution at surface point `p` whose front normal is `n`; None when no
+    /// front-facing surface is there.
+    pub fn probe(&self, p: DVec3, n: DVec3) -> Option<SurfaceValue> {
+        let n = n.try_normalize()?;
+        let lift = 1e-4 * self.scale;
+        let h = self.bvh.closest(
+            (p + n * lift).as_vec3(),
+            (-n).as_vec3(),
+            0.0,
+            (3.0 * lift) as f32,
+            true,
+        )?;
+        let (patch, c) = self.tris[h.triangle as usize];
+        let (u, v) = (h.u as f64, h.v as f64);
+        let w = [1.0 - u - v, u, v];
+        let interp = |vals: &[DVec3]| (0..3).map(|k| vals[c[k] as usize] * w[k]).sum::<DVec3>();
+        Some(SurfaceValue {
+            patch,
+            radiosity: interp(&self.node_b),
+            irradiance: interp(&self.node_e),
+        })
+    }
+}

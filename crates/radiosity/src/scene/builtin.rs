@@ -1,0 +1,272 @@
+//! Built-in scenes. `cornell-box` is the published Cornell box (Cornell University Program of
+//! Computer Graphics, "Cornell Box Data", measured geometry, converted from mm to metres), with
+//! the light flush in the ceiling and the ceiling cut around it (eight rectangles), and the
+//! classic camera (eye (278, 273, -800) mm looking along +z, 35 mm lens on 25 mm film).
+//!
+//! Reflectances are linear sRGB, computed from the measured spectra by
+//! `scripts/cornell_spectra_to_rgb.py` (CIE 1931 2-degree observer, equal-energy illuminant,
+//! white-balanced so that a perfect reflector is (1,1,1)). The light's relative spectrum goes
+//! through the same conversion, scaled to a luminance of 12 W/(sr m^2) (the published spectrum
+//! has no absolute scale). The light's own reflectance (0.78) is the usual value of the
+//! measured-box renderings; Cornell did not publish it.
+
+use super::{Camera, Material, Polygon, Scene};
+use crate::error::{Error, Result};
+use glam::DVec3;
+
+/// Names of the built-in scenes.
+pub const NAMES: &[&str] = &["cornell-box"];
+
+/// Linear sRGB reflectance of the measured white paint.
+pub const WHITE: [f64; 3] = [0.7380, 0.7362, 0.7372];
+/// Linear sRGB reflectance of the measured green paint.
+pub const GREEN: [f64; 3] = [0.0873, 0.3986, 0.0842];
+/// Linear sRGB reflectance of the measured red paint.
+pub const RED: [f64; 3] = [0.4749, 0.0451, 0.0491];
+/// Emitted radiance of the light, W/(sr m^2).
+pub const LIGHT_KE: [f64; 3] = [20.0996, 10.5311, 2.6882];
+
+/// Returns the built-in scene `name`.
+pub fn builtin(name: &str) -> Result<Scene> {
+    match name {
+        "cornell-box" => Ok(cornell_box()),
+        _ => Err(Error::input(
+            name,
+            format!(
+                "no such built-in scene; built-in scenes are: {}",
+                NAMES.join(", ")
+            ),
+        )),
+    }
+}
+
+fn mm(p: [f64; 3]) -> DVec3 {
+    DVec3::from(p) * 1e-3
+}
+
+/// The Cornell box in metres.
+pub fn cornell_box() -> Scene {
+    let materials = vec![
+        Material::diffuse("white", WHITE),
+        Material::diffuse("green", GREEN),
+        Material::diffuse("red", RED),
+        Material {
+            name: "light".into(),
+            rho: DVec3::splat(0.78),
+            emission: DVec3::from(LIGHT_KE),
+            texture: None,
+        },
+    ];
+    let (white, green, red, light) = (0, 1, 2, 3);
+    let groups: Vec<String> = [
+        "floor",
+        "ceiling",
+        "light",
+        "back_wall",
+        "right_wall",
+        "left_wall",
+        "short_block",
+        "tall_block",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut polygons = Vec::new();
+    let box_centre = mm([278.0, 274.4, 279.6]);
+    // Walls face the inside of the box; block faces face away from their block.
+    let mut add = |quad: [[f64; 3]; 4],
+                   material: usize,
+                   group: usize,
+                   toward: Option<DVec3>,
+                   away: Option<DVec3>| {
+        let mut v: Vec<DVec3> = quad.iter().map(|p| mm(*p)).collect();
+        let n = super::polygon_area_vector(&v);
+        let c = v.iter().copied().sum::<DVec3>() / 4.0;
+        let flip = match (toward, away) {
+            (Some(t), _) => n.dot(t - c) < 0.0,
+            (_, Some(a)) => n.dot(c - a) < 0.0,
+            _ => false,
+        };
+        if flip {
+            v.reverse();
+        }
+        polygons.push(Polygon {
+            vertices: v,
+            uvs: None,
+            material,
+            group,
+            origin: format!("cornell-box {}", groups_name(group)),
+        });
+    };
+    let inside = Some(box_centre);
+    add(
+        [
+            [552.8, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [0.0, 0.0, 559.2],
+            [549.6, 0.0, 559.2],
+        ],
+        white,
+        0,
+        inside,
+        None,
+    );
+    // Ceiling, cut around the light (x 213..343, z 227..332) as a 3x3 grid without its centre.
+    let xs = [0.0, 213.0, 343.0, 556.0];
+    let zs = [0.0, 227.0, 332.0, 559.2];
+    for i in 0..3 {
+        for k in 0..3 {
+            let q = [
+                [xs[i], 548.8, zs[k]],
+                [xs[i + 1], 548.8, zs[k]],
+                [xs[i + 1], 548.8, zs[k + 1]],
+                [xs[i], 548.8, zs[k + 1]],
+            ];
+            if i == 1 && k == 1 {
+                add(q, light, 2, inside, None);
+            } else {
+                add(q, white, 1, inside, None);
+            }
+        }
+    }
+    add(
+        [
+            [549.6, 0.0, 559.2],
+            [0.0, 0.0, 559.2],
+            [0.0, 548.8, 559.2],
+            [556.0, 548.8, 559.2],
+        ],
+        white,
+        3,
+        inside,
+        None,
+    );
+    add(
+        [
+            [0.0, 0.0, 559.2],
+            [0.0, 0.0, 0.0],
+            [0.0, 548.8, 0.0],
+            [0.0, 548.8, 559.2],
+        ],
+        green,
+        4,
+        inside,
+        None,
+    );
+    add(
+        [
+            [552.8, 0.0, 0.0],
+            [549.6, 0.0, 559.2],
+            [556.0, 548.8, 559.2],
+            [556.0, 548.8, 0.0],
+        ],
+        red,
+        5,
+        inside,
+        None,
+    );
+    let short = [
+        [
+            [130.0, 165.0, 65.0],
+            [82.0, 165.0, 225.0],
+            [240.0, 165.0, 272.0],
+            [290.0, 165.0, 114.0],
+        ],
+        [
+            [290.0, 0.0, 114.0],
+            [290.0, 165.0, 114.0],
+            [240.0, 165.0, 272.0],
+            [240.0, 0.0, 272.0],
+        ],
+        [
+            [130.0, 0.0, 65.0],
+            [130.0, 165.0, 65.0],
+            [290.0, 165.0, 114.0],
+            [290.0, 0.0, 114.0],
+        ],
+        [
+            [82.0, 0.0, 225.0],
+            [82.0, 165.0, 225.0],
+            [130.0, 165.0, 65.0],
+            [130.0, 0.0, 65.0],
+        ],
+        [
+            [240.0, 0.0, 272.0],
+            [240.0, 165.0, 272.0],
+            [82.0, 165.0, 225.0],
+            [82.0, 0.0, 225.0],
+        ],
+    ];
+    let short_c = mm([186.0, 82.5, 168.5]);
+    for q in short {
+        add(q, white, 6, None, Some(short_c));
+    }
+    let tall = [
+        [
+            [423.0, 330.0, 247.0],
+            [265.0, 330.0, 296.0],
+            [314.0, 330.0, 456.0],
+            [472.0, 330.0, 406.0],
+        ],
+        [
+            [423.0, 0.0, 247.0],
+            [423.0, 330.0, 247.0],
+            [472.0, 330.0, 406.0],
+            [472.0, 0.0, 406.0],
+        ],
+        [
+            [472.0, 0.0, 406.0],
+            [472.0, 330.0, 406.0],
+            [314.0, 330.0, 456.0],
+            [314.0, 0.0, 456.0],
+        ],
+        [
+            [314.0, 0.0, 456.0],
+            [314.0, 330.0, 456.0],
+            [265.0, 330.0, 296.0],
+            [265.0, 0.0, 296.0],
+        ],
+        [
+            [265.0, 0.0, 296.0],
+            [265.0, 330.0, 296.0],
+            [423.0, 330.0, 247.0],
+            [423.0, 0.0, 247.0],
+        ],
+    ];
+    let tall_c = mm([368.5, 165.0, 351.5]);
+    for q in tall {
+        add(q, white, 7, None, Some(tall_c));
+    }
+    Scene {
+        name: "cornell-box".into(),
+        polygons,
+        materials,
+        groups,
+        camera: Some(cornell_camera(512, 512)),
+    }
+}
+
+fn groups_name(g: usize) -> &'static str {
+    [
+        "floor",
+        "ceiling",
+        "light",
+        "back_wall",
+        "right_wall",
+        "left_wall",
+        "short_block",
+        "tall_block",
+    ][g]
+}
+
+/// The classic Cornell camera: 35 mm lens on 25 mm film gives fov_y = 2 atan(12.5/35).
+pub fn cornell_camera(width: u32, height: u32) -> Camera {
+    Camera {
+        eye: [0.278, 0.273, -0.8],
+        look_at: [0.278, 0.273, 0.0],
+        up: [0.0, 1.0, 0.0],
+        fov_y_deg: 39.3077,
+        width,
+        height,
+    }
+}

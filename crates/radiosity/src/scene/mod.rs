@@ -1,0 +1,238 @@
+//! Scene description: plain data produced by the loaders (`obj`, `builtin`) and validated once
+//! by [`Scene::validate`] before anything else sees it.
+//!
+//! Conventions: positions in scene units (metres for the built-in scenes); `rho` is the linear
+//! RGB diffuse reflectance in [0, 1); `emission` is the emitted radiance Ke in W/(sr m^2), so the
+//! emitted radiosity is `pi * Ke`. A polygon emits and reflects on its front side only
+//! (counter-clockwise seen from the front) unless the scene is two-sided.
+
+pub mod builtin;
+pub mod camera;
+pub mod obj;
+
+pub use camera::Camera;
+
+use crate::error::{Error, Result};
+use glam::{DVec2, DVec3};
+
+/// A texture decoded to linear RGB.
+#[derive(Clone, Debug)]
+pub struct Texture {
+    /// File the texture came from (for messages).
+    pub path: String,
+    /// Width in texels.
+    pub width: u32,
+    /// Height in texels.
+    pub height: u32,
+    /// Linear RGB texels, row-major, top row first.
+    pub texels: Vec<[f32; 3]>,
+}
+
+impl Texture {
+    /// Bilinear-free lookup (nearest texel) with wrapping, `uv` in OBJ convention (v up).
+    pub fn sample(&self, uv: DVec2) -> DVec3 {
+        let u = uv.x - uv.x.floor();
+        let v = uv.y - uv.y.floor();
+        let x = ((u * self.width as f64) as u32).min(self.width - 1);
+        let y = (((1.0 - v) * self.height as f64) as u32).min(self.height - 1);
+        let t = self.texels[(y * self.width + x) as usize];
+        DVec3::new(t[0] as f64, t[1] as f64, t[2] as f64)
+    }
+}
+
+/// A Lambertian material.
+#[derive(Clone, Debug)]
+pub struct Material {
+    /// Name from the MTL file or the built-in scene.
+    pub name: String,
+    /// Diffuse reflectance (linear RGB), each channel in [0, 1).
+    pub rho: DVec3,
+    /// Emitted radiance Ke in W/(sr m^2) (linear RGB).
+    pub emission: DVec3,
+    /// Optional `map_Kd` texture, multiplied with `rho` and averaged over each patch.
+    pub texture: Option<Texture>,
+}
+
+impl Material {
+    /// A non-emitting material.
+    pub fn diffuse(name: &str, rho: [f64; 3]) -> Self {
+        Material {
+            name: name.to_string(),
+            rho: DVec3::from(rho),
+            emission: DVec3::ZERO,
+            texture: None,
+        }
+    }
+}
+
+/// One planar polygon of the input (any vertex count >= 3).
+#[derive(Clone, Debug)]
+pub struct Polygon {
+    /// Vertices, counter-clockwise seen from the front.
+    pub vertices: Vec<DVec3>,
+    /// Texture coordinates per vertex, if the file had them.
+    pub uvs: Option<Vec<DVec2>>,
+    /// Index into [`Scene::materials`].
+    pub material: usize,
+    /// Index into [`Scene::groups`].
+    pub group: usize,
+    /// Where it came from, for messages (`file:line` or object name).
+    pub origin: String,
+}
+
+/// A whole scene: polygons, materials, named groups and an optional camera.
+#[derive(Clone, Debug, Default)]
+pub struct Scene {
+    /// Scene name (built-in name or file stem); names the output files.
+    pub name: String,
+    /// Input polygons.
+    pub polygons: Vec<Polygon>,
+    /// Materials referenced by the polygons.
+    pub materials: Vec<Material>,
+    /// Group (OBJ `o`/`g`) names referenced by the polygons.
+    pub groups: Vec<String>,
+    /// The scene's own camera, if it has one.
+    pub camera: Option<Camera>,
+}
+
+/// Problems that do not stop the run but that the user should hear about.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Warning(pub String);
+
+impl Scene {
+    /// Checks every value once at the boundary and removes degenerate polygons.
+    ///
+    /// Errors: NaN/inf coordinates, reflectance outside [0, 1), negative or non-finite emission,
+    /// an empty scene. Warnings: zero-area or collinear polygons (dropped), no emitter.
+    pub fn validate(mut self) -> Result<(Scene, Vec<Warning>)> {
+        let mut warnings = Vec::new();
+        for m in &self.materials {
+            for (c, &v) in ["red", "green", "blue"].iter().zip(m.rho.to_array().iter()) {
+                if !v.is_finite() || v < 0.0 {
+                    return Err(Error::input(
+                        format!("material '{}'", m.name),
+                        format!("reflectance Kd {c} channel is {v}; it must be a finite value in [0, 1)"),
+                    ));
+                }
+                if v >= 1.0 {
+                    return Err(Error::input(
+                        format!("material '{}'", m.name),
+                        format!(
+                            "reflectance Kd {c} channel is {v}; a Lambertian surface reflects less than it receives, \
+                             so each channel must be below 1 (the solution would not converge). Scale Kd down."
+                        ),
+                    ));
+                }
+            }
+            for (c, &v) in ["red", "green", "blue"]
+                .iter()
+                .zip(m.emission.to_array().iter())
+            {
+                if !v.is_finite() || v < 0.0 {
+                    return Err(Error::input(
+                        format!("material '{}'", m.name),
+                        format!("emission Ke {c} channel is {v}; it must be finite and non-negative (W/(sr m^2))"),
+                    ));
+                }
+            }
+        }
+        let mut kept = Vec::with_capacity(self.polygons.len());
+        for p in self.polygons.drain(..) {
+            if p.material >= self.materials.len() || p.group >= self.groups.len() {
+                return Err(Error::input(
+                    &p.origin,
+                    "polygon refers to a missing material or group",
+                ));
+            }
+            if p.vertices.len() < 3 {
+                warnings.push(Warning(format!(
+                    "{}: polygon with {} vertices dropped",
+                    p.origin,
+                    p.vertices.len()
+                )));
+                continue;
+            }
+            if let Some(bad) = p.vertices.iter().find(|v| !v.is_finite()) {
+                return Err(Error::input(
+                    &p.origin,
+                    format!("vertex {bad} is not a finite number; fix the coordinates in the file"),
+                ));
+            }
+            if let Some(uvs) = &p.uvs {
+                if uvs.iter().any(|t| !t.is_finite()) {
+                    return Err(Error::input(
+                        &p.origin,
+                        "texture coordinate is not a finite number",
+                    ));
+                }
+            }
+            let area = polygon_area_vector(&p.vertices).length();
+            let extent = bounds_of(&p.vertices)
+                .map(|(lo, hi)| (hi - lo).length())
+                .unwrap_or(0.0);
+            if !(area > 1e-12 * extent * extent) || area == 0.0 {
+                warnings.push(Warning(format!(
+                    "{}: zero-area (degenerate) polygon dropped",
+                    p.origin
+                )));
+                continue;
+            }
+            kept.push(p);
+        }
+        self.polygons = kept;
+        if self.polygons.is_empty() {
+            return Err(Error::input(&self.name, "the scene has no usable polygons"));
+        }
+        let emits = self
+            .polygons
+            .iter()
+            .any(|p| self.materials[p.material].emission.max_element() > 0.0);
+        if !emits {
+            warnings.push(Warning(format!(
+                "scene '{}' has no emitter (no material with Ke > 0): the result is black",
+                self.name
+            )));
+        }
+        Ok((self, warnings))
+    }
+
+    /// Axis-aligned bounds of all polygons.
+    pub fn bounds(&self) -> (DVec3, DVec3) {
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for p in &self.polygons {
+            for v in &p.vertices {
+                lo = lo.min(*v);
+                hi = hi.max(*v);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// Total input area.
+    pub fn total_area(&self) -> f64 {
+        self.polygons
+            .iter()
+            .map(|p| polygon_area_vector(&p.vertices).length())
+            .sum()
+    }
+}
+
+/// Newell's area vector: direction is the front normal, length is the area.
+pub fn polygon_area_vector(v: &[DVec3]) -> DVec3 {
+    let mut n = DVec3::ZERO;
+    for i in 0..v.len() {
+        let a = v[i];
+        let b = v[(i + 1) % v.len()];
+        n += a.cross(b);
+    }
+    0.5 * n
+}
+
+fn bounds_of(v: &[DVec3]) -> Option<(DVec3, DVec3)> {
+    let first = *v.first()?;
+    Some(
+        v.iter()
+            .fold((first, first), |(lo, hi), p| (lo.min(*p), hi.max(*p))),
+    )
+}

@@ -1,0 +1,143 @@
+//! One settings struct for a whole run, validated once by [`Settings::validate`]; the CLI
+//! builds it from its arguments, the report echoes it.
+
+use crate::error::{Error, Result};
+use crate::formfactor::Method;
+use crate::render::{tonemap::Curve, Display};
+use crate::scene::Camera;
+use crate::solve::{SolveSettings, Solver};
+use serde::{Deserialize, Serialize};
+
+/// A probe request: a named surface point and its front normal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeSpec {
+    /// Name reported back.
+    pub name: String,
+    /// Point on a surface.
+    pub p: [f64; 3],
+    /// Front normal of that surface.
+    pub n: [f64; 3],
+}
+
+/// Everything that controls a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    /// Patch budget (used when `patch_size` is None; default 1000).
+    pub patches: Option<usize>,
+    /// Largest patch edge in scene units (wins over `patches`).
+    pub patch_size: Option<f64>,
+    /// Form-factor technique.
+    pub form_factors: Method,
+    /// Solver.
+    pub solver: Solver,
+    /// Solver settings.
+    pub solve: SolveSettings,
+    /// Display mode of the image.
+    pub display: Display,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Image width override.
+    pub width: Option<u32>,
+    /// Image height override.
+    pub height: Option<u32>,
+    /// Camera override (None: the scene's camera, or a framing of its bounds).
+    pub camera: Option<Camera>,
+    /// Exposure adjustment in stops on top of the automatic exposure.
+    pub exposure_ev: f64,
+    /// Fixed exposure scale (replaces the automatic one).
+    pub exposure_scale: Option<f64>,
+    /// Tone curve of the PNG.
+    pub curve: Curve,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// Both sides of every polygon reflect.
+    pub two_sided: bool,
+    /// Memory the form-factor matrix may use, bytes.
+    pub memory_budget_bytes: u64,
+    /// Render an image (false: solve and report only).
+    pub render: bool,
+    /// Probe points.
+    pub probes: Vec<ProbeSpec>,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            patches: None,
+            patch_size: None,
+            form_factors: Method::RAYCAST,
+            solver: Solver::GaussSeidel,
+            solve: SolveSettings::default(),
+            display: Display::Smooth,
+            spp: 16,
+            width: None,
+            height: None,
+            camera: None,
+            exposure_ev: 0.0,
+            exposure_scale: None,
+            curve: Curve::Linear,
+            seed: 1,
+            two_sided: false,
+            memory_budget_bytes: 4 << 30,
+            render: true,
+            probes: Vec::new(),
+        }
+    }
+}
+
+impl Settings {
+    /// Checks ranges once, before any work.
+    pub fn validate(&self) -> Result<()> {
+        self.form_factors.validate()?;
+        if let Some(h) = self.patch_size {
+            if !(h > 0.0 && h.is_finite()) {
+                return Err(Error::Setting(format!(
+                    "--patch-size {h} must be a positive number"
+                )));
+            }
+        }
+        if self.patches == Some(0) {
+            return Err(Error::Setting("--patches must be at least 1".into()));
+        }
+        if !(self.solve.tolerance > 0.0 && self.solve.tolerance < 1.0) {
+            return Err(Error::Setting(format!(
+                "tolerance {} must be in (0, 1)",
+                self.solve.tolerance
+            )));
+        }
+        if self.spp == 0 || self.spp > 65536 {
+            return Err(Error::Setting("--spp must be between 1 and 65536".into()));
+        }
+        if !self.exposure_ev.is_finite() {
+            return Err(Error::Setting(
+                "--exposure must be a finite number of stops".into(),
+            ));
+        }
+        if let Some(s) = self.exposure_scale {
+            if !(s > 0.0 && s.is_finite()) {
+                return Err(Error::Setting("exposure scale must be positive".into()));
+            }
+        }
+        for (w, name) in [(self.width, "--width"), (self.height, "--height")] {
+            if let Some(w) = w {
+                if w == 0 || w > 16384 {
+                    return Err(Error::Setting(format!(
+                        "{name} must be between 1 and 16384"
+                    )));
+                }
+            }
+        }
+        for p in &self.probes {
+            if p.p.iter().chain(&p.n).any(|v| !v.is_finite())
+                || glam::DVec3::from(p.n).length() == 0.0
+            {
+                return Err(Error::Setting(format!(
+                    "probe '{}' needs a finite point and a non-zero normal",
+                    p.name
+                )));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,112 @@
+//! Progressive refinement radiosity (Cohen, Chen, Wallace & Greenberg 1988, "A progressive
+//! refinement approach to fast radiosity image generation"): Southwell iteration that, at each
+//! step, shoots the unshot radiosity dB_i of the patch with the most unshot power A_i dB_i:
+//! for every j, B_j and dB_j grow by rho_j dB_i F_ij A_i / A_j (reciprocity turns the row of the
+//! shooter into the column the receivers need). Stores no matrix: one row per shot.
+//!
+//! Stops when the unshot power is below `tolerance` times the emitted power. The ambient term
+//! (the unshot power spread uniformly, times the mean interreflection factor 1/(1 - rho_avg))
+//! gives a plausible early display; it is reported and added only when `ambient` is set.
+//! Ties in the shooter choice go to the lower index, so the result is deterministic.
+
+use super::{emitted, emitted_power, Solution, SolveSettings};
+use crate::formfactor::{Context, Method};
+use crate::mesh::PatchMesh;
+use glam::DVec3;
+
+/// Solves by shooting; `progress(shots, residual)`.
+pub fn solve(
+    mesh: &PatchMesh,
+    method: Method,
+    ctx: &Context,
+    settings: &SolveSettings,
+    progress: &(dyn Fn(usize, f64) + Sync),
+) -> Solution {
+    let n = mesh.patches.len();
+    let e0 = emitted(mesh);
+    let power = emitted_power(mesh).element_sum();
+    let mut b = e0.clone();
+    let mut unshot = e0;
+    let mut irradiance = vec![DVec3::ZERO; n];
+    let mut escaped = DVec3::ZERO;
+    let mut back = DVec3::ZERO;
+    let mut row = vec![0f32; n];
+    let mut scratch = method.scratch();
+    let max = if settings.max_iterations == 0 {
+        50 * n.max(1)
+    } else {
+        settings.max_iterations
+    };
+    let mut shots = 0;
+    let unshot_power = |u: &[DVec3]| -> f64 {
+        u.iter()
+            .zip(&mesh.patches)
+            .map(|(d, p)| d.element_sum() * p.area)
+            .sum()
+    };
+    let mut residual = if power > 0.0 {
+        unshot_power(&unshot) / power
+    } else {
+        0.0
+    };
+    while residual > settings.tolerance && shots < max {
+        let (mut best, mut best_p) = (0usize, -1.0f64);
+        for (i, (d, p)) in unshot.iter().zip(&mesh.patches).enumerate() {
+            let w = d.element_sum() * p.area;
+            if w > best_p {
+                best = i;
+                best_p = w;
+            }
+        }
+        let i = best;
+        let db = unshot[i];
+        unshot[i] = DVec3::ZERO;
+        let ai = mesh.patches[i].area;
+        let back_share = method.row(ctx, i, &mut row, &mut scratch);
+        let mut row_sum = 0.0;
+        for (j, f) in row.iter().enumerate() {
+            if *f == 0.0 {
+                continue;
+            }
+            let f = *f as f64;
+            row_sum += f;
+            let pj = &mesh.patches[j];
+            let arriving = db * (f * ai / pj.area);
+            irradiance[j] += arriving;
+            let reflected = pj.rho * arriving;
+            b[j] += reflected;
+            unshot[j] += reflected;
+        }
+        escaped += db * ai * (1.0 - row_sum - back_share).max(0.0);
+        back += db * ai * back_share;
+        shots += 1;
+        residual = unshot_power(&unshot) / power;
+        if shots % 16 == 0 || residual <= settings.tolerance {
+            progress(shots, residual);
+        }
+    }
+    let unshot_w: DVec3 = unshot
+        .iter()
+        .zip(&mesh.patches)
+        .map(|(d, p)| *d * p.area)
+        .sum();
+    let mut ambient = DVec3::ZERO;
+    if settings.ambient {
+        let area: f64 = mesh.total_area();
+        let rho_avg: DVec3 = mesh.patches.iter().map(|p| p.rho * p.area).sum::<DVec3>() / area;
+        ambient = unshot_w / area / (DVec3::ONE - rho_avg);
+        for (bj, p) in b.iter_mut().zip(&mesh.patches) {
+            *bj += p.rho * ambient;
+        }
+    }
+    Solution {
+        radiosity: b,
+        irradiance,
+        iterations: shots,
+        residual,
+        escaped_w: escaped,
+        back_absorbed_w: back,
+        unshot_w,
+        ambient,
+    }
+}
