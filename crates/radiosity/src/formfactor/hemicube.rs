@@ -53,6 +53,13 @@ impl Buffers {
                 delta_side.push(w * da / (PI * (u * u + w * w + 1.0).powi(2)));
             }
         }
+        // The midpoint rule leaves the sum a little off 1; normalize so that a closed scene's
+        // rows sum to exactly 1 (the furnace test depends on it).
+        let total: f64 = delta_top.iter().sum::<f64>() + 4.0 * delta_side.iter().sum::<f64>();
+        delta_top
+            .iter_mut()
+            .chain(delta_side.iter_mut())
+            .for_each(|d| *d /= total);
         Buffers {
             res,
             depth: vec![0.0; res * res],
@@ -253,6 +260,6 @@ mod tests {
     fn delta_form_factors_sum_to_one() {
         let b = Buffers::new(128);
         let s: f64 = b.delta_top.iter().sum::<f64>() + 4.0 * b.delta_side.iter().sum::<f64>();
-        assert!((s - 1.0).abs() < 1e-3, "{s}");
+        assert!((s - 1.0).abs() < 1e-12, "{s}");
     }
 }

@@ -93,6 +93,41 @@ impl Method {
         }
     }
 
+    /// What one shot of patch `i` delivers: `out[j]` is the irradiance arriving at j per unit
+    /// radiosity of i, i.e. F_ji. Ray casting computes F_ji at each receiver j (Wallace et al.
+    /// 1989), exactly the values the gathering rows hold; the hemicube computes the shooter's
+    /// row and uses reciprocity, F_ji = F_ij A_i / A_j (Cohen et al. 1988). Returns the
+    /// shooter's back-side share when it is known from this computation.
+    pub fn column(
+        &self,
+        ctx: &Context,
+        i: usize,
+        out: &mut [f32],
+        scratch: &mut Scratch,
+    ) -> Option<f64> {
+        match *self {
+            Method::Hemicube { .. } => {
+                let back = self.row(ctx, i, out, scratch);
+                let ai = ctx.mesh.patches[i].area;
+                for (o, p) in out.iter_mut().zip(&ctx.mesh.patches) {
+                    *o = (*o as f64 * ai / p.area) as f32;
+                }
+                Some(back)
+            }
+            Method::Raycast { samples } => {
+                let buf = match scratch {
+                    Scratch::Raycast(b) => b,
+                    s => {
+                        *s = self.scratch();
+                        return self.column(ctx, i, out, s);
+                    }
+                };
+                raycast::column(ctx, i, samples, out, buf);
+                None
+            }
+        }
+    }
+
     /// Checks the settings.
     pub fn validate(&self) -> Result<()> {
         match *self {

@@ -13,6 +13,7 @@
 use super::analytic::{clip_to_plane, point_to_polygon};
 use super::Context;
 use crate::mesh::{Patch, PatchMesh};
+
 use glam::{DVec3, Vec3};
 use rand::Rng;
 
@@ -83,64 +84,103 @@ pub fn pair_seed(seed: u64, i: usize, j: usize) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Computes row `i` into `out`; returns the share reaching back sides.
-pub fn row(ctx: &Context, i: usize, samples: u32, out: &mut [f32], clip: &mut Vec<DVec3>) -> f64 {
+/// Per-receiver state of a row computation: its sample points.
+pub struct Receiver {
+    pts: Vec<(DVec3, f64)>,
+}
+
+impl Receiver {
+    /// Sample points of patch `i`.
+    pub fn new(mesh: &PatchMesh, i: usize, samples: u32) -> Receiver {
+        let mut pts = Vec::new();
+        sample_points(mesh, &mesh.patches[i], samples, &mut pts);
+        Receiver { pts }
+    }
+}
+
+/// F_ij (to j's front) and the share of i's power reaching j's back side, from i's points.
+/// Deterministic per (seed, i, j): the row of i and the column of j give the same value.
+pub fn entry(
+    ctx: &Context,
+    i: usize,
+    j: usize,
+    recv: &Receiver,
+    samples: u32,
+    clip: &mut Vec<DVec3>,
+) -> (f64, f64) {
     let mesh = ctx.mesh;
+    if i == j {
+        return (0.0, 0.0);
+    }
     let pi = &mesh.patches[i];
+    let pj = &mesh.patches[j];
     let ni = pi.normal;
-    let mut pts = Vec::new();
-    sample_points(mesh, pi, samples, &mut pts);
+    let origin0 = pi.centroid;
+    let eps = 1e-9 * ctx.scale;
+    let mut vj = [DVec3::ZERO; 4];
+    let m = pj.n as usize;
+    for (k, v) in pj.vertices(mesh).enumerate() {
+        vj[k] = v;
+    }
+    let vj = &vj[..m];
+    // Entirely behind (or in) the plane of i: invisible.
+    if vj.iter().all(|v| (*v - origin0).dot(ni) <= eps) {
+        return (0.0, 0.0);
+    }
+    clip_to_plane(vj, origin0, ni, clip);
+    if clip.len() < 3 {
+        return (0.0, 0.0);
+    }
     let s = samples as usize;
     let delta = 1e-5 * ctx.scale;
-    let origin0 = pi.centroid;
+    let mut rng = rand_pcg::Pcg32::new(pair_seed(ctx.seed, i, j), 0xa02b_dbf7_bb3c_0a7);
+    let (mut front_sum, mut back_sum) = (0.0, 0.0);
+    for (k, &(x, w)) in recv.pts.iter().enumerate() {
+        let side = (x - pj.centroid).dot(pj.normal);
+        if side <= 0.0 && ctx.two_sided {
+            continue;
+        }
+        let f = point_to_polygon(x, ni, clip);
+        if f <= 0.0 {
+            continue;
+        }
+        let y = stratified_point(vj, s, k % (s * s), &mut rng);
+        let o = x + ni * delta;
+        let t = y + pj.normal * (delta * side.signum());
+        let d = t - o;
+        let visible = !ctx.occluders.occluded(
+            Vec3::from(o.as_vec3()),
+            Vec3::from(d.as_vec3()),
+            1e-4,
+            1.0 - 1e-4,
+        );
+        if visible {
+            if side > 0.0 {
+                front_sum += w * f;
+            } else {
+                back_sum += w * f;
+            }
+        }
+    }
+    (front_sum, back_sum)
+}
+
+/// Computes row `i` into `out`; returns the share reaching back sides.
+pub fn row(ctx: &Context, i: usize, samples: u32, out: &mut [f32], clip: &mut Vec<DVec3>) -> f64 {
+    let recv = Receiver::new(ctx.mesh, i, samples);
     let mut back = 0.0;
-    let mut vj: Vec<DVec3> = Vec::with_capacity(4);
-    for (j, pj) in mesh.patches.iter().enumerate() {
-        if j == i {
-            continue;
-        }
-        vj.clear();
-        vj.extend(pj.vertices(mesh));
-        // Entirely behind (or in) the plane of i: invisible.
-        let eps = 1e-9 * ctx.scale;
-        if vj.iter().all(|v| (*v - origin0).dot(ni) <= eps) {
-            continue;
-        }
-        clip_to_plane(&vj, origin0, ni, clip);
-        if clip.len() < 3 {
-            continue;
-        }
-        let mut rng = rand_pcg::Pcg32::new(pair_seed(ctx.seed, i, j), 0xa02b_dbf7_bb3c_0a7);
-        let (mut front_sum, mut back_sum) = (0.0, 0.0);
-        for (k, &(x, w)) in pts.iter().enumerate() {
-            let side = (x - pj.centroid).dot(pj.normal);
-            if side <= 0.0 && ctx.two_sided {
-                continue;
-            }
-            let f = point_to_polygon(x, ni, clip);
-            if f <= 0.0 {
-                continue;
-            }
-            let y = stratified_point(&vj, s, k % (s * s), &mut rng);
-            let o = x + ni * delta;
-            let t = y + pj.normal * (delta * side.signum());
-            let d = t - o;
-            let visible = !ctx.occluders.occluded(
-                Vec3::from(o.as_vec3()),
-                Vec3::from(d.as_vec3()),
-                1e-4,
-                1.0 - 1e-4,
-            );
-            if visible {
-                if side > 0.0 {
-                    front_sum += w * f;
-                } else {
-                    back_sum += w * f;
-                }
-            }
-        }
-        out[j] = front_sum as f32;
-        back += back_sum;
+    for (j, o) in out.iter_mut().enumerate() {
+        let (f, b) = entry(ctx, i, j, &recv, samples, clip);
+        *o = f as f32;
+        back += b;
     }
     back
+}
+
+/// Computes column `i` into `out`: `out[j] = F_ji`, each entry exactly as row `j` has it.
+pub fn column(ctx: &Context, i: usize, samples: u32, out: &mut [f32], clip: &mut Vec<DVec3>) {
+    for (j, o) in out.iter_mut().enumerate() {
+        let recv = Receiver::new(ctx.mesh, j, samples);
+        *o = entry(ctx, j, i, &recv, samples, clip).0 as f32;
+    }
 }

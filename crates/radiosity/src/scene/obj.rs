@@ -198,12 +198,14 @@ fn prescan(text: &str, file: &str) -> Result<()> {
                 for w in &vals[..3] {
                     match w.parse::<f64>() {
                         Ok(x) if x.is_finite() => {}
-                        Ok(_) => return Err(Error::input(
-                            at(),
-                            format!(
+                        Ok(_) => {
+                            return Err(Error::input(
+                                at(),
+                                format!(
                                 "vertex coordinate '{w}' is not finite (NaN or inf); fix the file"
                             ),
-                        )),
+                            ))
+                        }
                         Err(_) => {
                             return Err(Error::input(
                                 at(),

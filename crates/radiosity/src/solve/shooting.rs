@@ -1,8 +1,8 @@
 //! Progressive refinement radiosity (Cohen, Chen, Wallace & Greenberg 1988, "A progressive
 //! refinement approach to fast radiosity image generation"): Southwell iteration that, at each
 //! step, shoots the unshot radiosity dB_i of the patch with the most unshot power A_i dB_i:
-//! for every j, B_j and dB_j grow by rho_j dB_i F_ij A_i / A_j (reciprocity turns the row of the
-//! shooter into the column the receivers need). Stores no matrix: one row per shot.
+//! for every j, B_j and dB_j grow by rho_j dB_i F_ji (the column of the shooter, see
+//! [`Method::column`]). Stores no matrix: one column per shot.
 //!
 //! Stops when the unshot power is below `tolerance` times the emitted power. The ambient term
 //! (the unshot power spread uniformly, times the mean interreflection factor 1/(1 - rho_avg))
@@ -31,6 +31,8 @@ pub fn solve(
     let mut escaped = DVec3::ZERO;
     let mut back = DVec3::ZERO;
     let mut row = vec![0f32; n];
+    let mut column = vec![0f32; n];
+    let mut back_cache: Vec<Option<f64>> = vec![None; n];
     let mut scratch = method.scratch();
     let max = if settings.max_iterations == 0 {
         50 * n.max(1)
@@ -62,16 +64,22 @@ pub fn solve(
         let db = unshot[i];
         unshot[i] = DVec3::ZERO;
         let ai = mesh.patches[i].area;
-        let back_share = method.row(ctx, i, &mut row, &mut scratch);
+        let known_back = method.column(ctx, i, &mut column, &mut scratch);
+        let back_share = match (known_back, back_cache[i]) {
+            (Some(b), _) | (None, Some(b)) => b,
+            (None, None) => method.row(ctx, i, &mut row, &mut scratch),
+        };
+        back_cache[i] = Some(back_share);
+        // Share of i's power that reaches fronts: sum_j A_j F_ji / A_i.
         let mut row_sum = 0.0;
-        for (j, f) in row.iter().enumerate() {
+        for (j, f) in column.iter().enumerate() {
             if *f == 0.0 {
                 continue;
             }
             let f = *f as f64;
-            row_sum += f;
             let pj = &mesh.patches[j];
-            let arriving = db * (f * ai / pj.area);
+            row_sum += f * pj.area / ai;
+            let arriving = db * f;
             irradiance[j] += arriving;
             let reflected = pj.rho * arriving;
             b[j] += reflected;
