@@ -123,7 +123,7 @@ struct RenderArgs {
     /// Both sides of every polygon reflect.
     #[arg(long)]
     two_sided: bool,
-    /// Probe points JSON: [{"name": "...", "p": [x,y,z], "n": [x,y,z]}].
+    /// Probe points JSON: `[{"name": "...", "p": [x,y,z], "n": [x,y,z]}]`.
     #[arg(long)]
     probes: Option<PathBuf>,
     /// Seed of every random choice.
@@ -154,7 +154,7 @@ fn parse_size(s: &str) -> Result<u64> {
     Ok((v * mult as f64) as u64)
 }
 
-fn read_text(path: &PathBuf) -> Result<String> {
+fn read_text(path: &std::path::Path) -> Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
 }
 
@@ -320,7 +320,7 @@ fn render(a: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-fn scene_cmd(scene: &str, out: &PathBuf) -> Result<()> {
+fn scene_cmd(scene: &str, out: &std::path::Path) -> Result<()> {
     let (scene, warnings) = Source::parse(scene).load()?;
     for w in warnings {
         eprintln!("warning: {}", w.0);

@@ -18,6 +18,10 @@
 //! assert!(result.solution.radiosity.iter().all(|b| b.min_element() >= 0.0));
 //! ```
 
+// `!(x > 0.0)` is deliberate: it is also true for NaN. Index loops over parallel arrays read
+// better than zipped iterators in the numeric kernels.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 pub mod accel;
 pub mod error;
 pub mod export;

@@ -30,10 +30,14 @@ struct Reference {
 
 fn load_reference() -> Reference {
     let dir = reference_dir();
-    let spec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("probes.json")).unwrap()).unwrap();
+    let spec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("probes.json")).unwrap()).unwrap();
     let camera: Camera = serde_json::from_value(spec["camera"].clone()).unwrap();
     let probes: Vec<ProbeSpec> = serde_json::from_value(spec["probes"].clone()).unwrap();
-    let refp: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("cornell-box-mitsuba-probes.json")).unwrap()).unwrap();
+    let refp: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("cornell-box-mitsuba-probes.json")).unwrap(),
+    )
+    .unwrap();
     let irradiance = refp["probes"]
         .as_array()
         .unwrap()
@@ -43,7 +47,11 @@ fn load_reference() -> Reference {
             DVec3::new(v[0], v[1], v[2])
         })
         .collect();
-    Reference { camera, probes, irradiance }
+    Reference {
+        camera,
+        probes,
+        irradiance,
+    }
 }
 
 fn run(patches: usize, r: &Reference) -> pipeline::Outcome {
@@ -78,10 +86,17 @@ fn cornell_box_matches_mitsuba() {
     assert_eq!((img.width, img.height), (reference.width, reference.height));
 
     // Mean radiance per channel.
-    let mean = |im: &radiosity::render::Image| im.pixels.iter().fold(DVec3::ZERO, |a, p| a + DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)) / im.pixels.len() as f64;
+    let mean = |im: &radiosity::render::Image| {
+        im.pixels.iter().fold(DVec3::ZERO, |a, p| {
+            a + DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+        }) / im.pixels.len() as f64
+    };
     let (m_ours, m_ref) = (mean(img), mean(&reference));
     let mean_err = ((m_ours - m_ref).abs() / m_ref).max_element();
-    eprintln!("image mean: ours {m_ours:.5}, Mitsuba {m_ref:.5}, error {:.3} %", 100.0 * mean_err);
+    eprintln!(
+        "image mean: ours {m_ours:.5}, Mitsuba {m_ref:.5}, error {:.3} %",
+        100.0 * mean_err
+    );
     assert!(mean_err < 0.01, "mean radiance differs by {mean_err}");
 
     // Block luminance errors.
@@ -104,7 +119,11 @@ fn cornell_box_matches_mitsuba() {
     }
     errs.sort_by(f64::total_cmp);
     let (median, p90) = (errs[errs.len() / 2], errs[errs.len() * 9 / 10]);
-    eprintln!("block luminance error: median {:.2} %, 90th percentile {:.2} %", 100.0 * median, 100.0 * p90);
+    eprintln!(
+        "block luminance error: median {:.2} %, 90th percentile {:.2} %",
+        100.0 * median,
+        100.0 * p90
+    );
     assert!(median < 0.03 && p90 < 0.12, "median {median}, p90 {p90}");
 
     let e = probe_errors(&o, &r);
@@ -119,8 +138,17 @@ fn cornell_box_matches_mitsuba() {
     let finer = probe_errors(&run(4000, &r), &r);
     for ((p, a), b) in r.probes.iter().zip(&e).zip(&finer) {
         if p.name.contains("penumbra") || p.name.contains("front") {
-            eprintln!("probe {}: {:.2} % at 2000 patches, {:.2} % at 4000", p.name, 100.0 * a, 100.0 * b);
-            assert!(b < a && *b < 0.2, "probe {} does not converge: {a} -> {b}", p.name);
+            eprintln!(
+                "probe {}: {:.2} % at 2000 patches, {:.2} % at 4000",
+                p.name,
+                100.0 * a,
+                100.0 * b
+            );
+            assert!(
+                b < a && *b < 0.2,
+                "probe {} does not converge: {a} -> {b}",
+                p.name
+            );
         }
     }
 }

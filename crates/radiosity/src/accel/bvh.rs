@@ -479,7 +479,7 @@ mod tests {
                 e2: Vec3A::from(t[2]) - v0,
             };
             if let Some((th, _, _, _)) = intersect(&tri, Vec3A::from(o), Vec3A::from(d)) {
-                if th > 0.0 && th < t_max && best.map_or(true, |(b, _)| th < b) {
+                if th > 0.0 && th < t_max && best.is_none_or(|(b, _)| th < b) {
                     best = Some((th, i as u32));
                 }
             }

@@ -1,8 +1,9 @@
 //! Baked mesh as glTF 2.0 binary (`.glb`): the patch mesh with one vertex per node, and the
 //! solved radiosity as vertex colours.
 //!
-//! - `COLOR_0` (float RGB): the displayed linear radiance, `exposure_scale * B / pi` (the same
-//!   exposure as the PNG, before tone mapping), so that an unlit viewer shows the solution.
+//! - `COLOR_0` (float RGB, linear): the displayed radiance `exposure_scale * B / pi` (the same
+//!   exposure as the PNG), clipped to [0, 1] as glTF requires, so that an unlit viewer shows
+//!   the solution as the PNG does.
 //! - `_RADIOSITY` (float RGB, an application-specific attribute): B in W/m^2, unscaled.
 //! - The material uses `KHR_materials_unlit`: what a viewer shows is the baked light.
 //! - `extras.radiosity`: units and the exposure scale, for tools that want the raw numbers.
@@ -53,7 +54,7 @@ pub fn glb_bytes(
     }
     let colors_at = bin.len();
     for b in node_b {
-        let c = (*b * (exposure_scale / std::f64::consts::PI)).max(DVec3::ZERO);
+        let c = (*b * (exposure_scale / std::f64::consts::PI)).clamp(DVec3::ZERO, DVec3::ONE);
         push3(&mut bin, c.as_vec3().to_array());
     }
     let raw_at = bin.len();
@@ -96,17 +97,17 @@ pub fn glb_bytes(
             {"bufferView": 4, "componentType": 5125, "count": indices.len(), "type": "SCALAR"}
         ],
         "extras": {"radiosity": {
-            "COLOR_0": "exposure_scale * B / pi: linear radiance W/(sr m^2) times the PNG's exposure",
+            "COLOR_0": "min(1, exposure_scale * B / pi): linear radiance W/(sr m^2) times the PNG's exposure, clipped",
             "_RADIOSITY": "radiosity B in W/m^2",
             "exposure_scale": exposure_scale,
             "patches": mesh.patches.len()
         }}
     });
     let mut json_bytes = serde_json::to_vec(&doc).expect("plain data");
-    while json_bytes.len() % 4 != 0 {
+    while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + json_bytes.len() + 8 + bin.len();

@@ -1,7 +1,7 @@
 //! Writers: images (PNG, OpenEXR), the baked glTF binary, the JSON report, and the scene as OBJ
-//! + MTL + camera JSON. Every writer goes through [`write_atomic`]: the bytes go to a temporary
-//! file in the target folder, which is renamed over the target only when complete, so a failed
-//! run never leaves half-written output.
+//! with MTL and camera JSON. Every writer goes through [`write_atomic`]: the bytes go to a
+//! temporary file in the target folder, which is renamed over the target only when complete, so
+//! a failed run never leaves half-written output.
 
 pub mod gltf;
 pub mod image;

@@ -24,28 +24,28 @@ pub fn write_scene(
         );
     }
     let mut obj = format!("# written by radiosity: scene '{name}', units as in the scene (metres for built-in scenes)\nmtllib {name}.mtl\n");
+    // Polygons in their original order (so a reload numbers patches the same way); a new `o`
+    // line whenever the group changes, a new `usemtl` whenever the material does.
     let mut next = 1usize;
-    for g in 0..scene.groups.len() {
-        let polys: Vec<_> = scene.polygons.iter().filter(|p| p.group == g).collect();
-        if polys.is_empty() {
-            continue;
+    let (mut group, mut material) = (usize::MAX, usize::MAX);
+    for p in &scene.polygons {
+        if p.group != group {
+            let _ = writeln!(obj, "o {}", scene.groups[p.group]);
+            group = p.group;
+            material = usize::MAX;
         }
-        let _ = writeln!(obj, "o {}", scene.groups[g]);
-        let mut current = usize::MAX;
-        for p in polys {
-            if p.material != current {
-                let _ = writeln!(obj, "usemtl {}", scene.materials[p.material].name);
-                current = p.material;
-            }
-            for v in &p.vertices {
-                let _ = writeln!(obj, "v {} {} {}", v.x, v.y, v.z);
-            }
-            let idx: Vec<String> = (0..p.vertices.len())
-                .map(|k| (next + k).to_string())
-                .collect();
-            let _ = writeln!(obj, "f {}", idx.join(" "));
-            next += p.vertices.len();
+        if p.material != material {
+            let _ = writeln!(obj, "usemtl {}", scene.materials[p.material].name);
+            material = p.material;
         }
+        for v in &p.vertices {
+            let _ = writeln!(obj, "v {} {} {}", v.x, v.y, v.z);
+        }
+        let idx: Vec<String> = (0..p.vertices.len())
+            .map(|k| (next + k).to_string())
+            .collect();
+        let _ = writeln!(obj, "f {}", idx.join(" "));
+        next += p.vertices.len();
     }
     let mut written = Vec::new();
     let obj_path = dir.join(format!("{name}.obj"));

@@ -177,7 +177,7 @@ impl FormFactorMatrix {
                 |scratch, (i, row)| {
                     let b = method.row(ctx, i, row, scratch);
                     let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                    if d % 64 == 0 || d == n {
+                    if d.is_multiple_of(64) || d == n {
                         progress(d);
                     }
                     b

@@ -14,7 +14,7 @@ use super::analytic::{clip_to_plane, point_to_polygon};
 use super::Context;
 use crate::mesh::{Patch, PatchMesh};
 
-use glam::{DVec3, Vec3};
+use glam::DVec3;
 use rand::Rng;
 
 /// Sample points with weights (summing to 1) on a patch: cell centres of an s x s grid.
@@ -133,7 +133,7 @@ pub fn entry(
     }
     let s = samples as usize;
     let delta = 1e-5 * ctx.scale;
-    let mut rng = rand_pcg::Pcg32::new(pair_seed(ctx.seed, i, j), 0xa02b_dbf7_bb3c_0a7);
+    let mut rng = rand_pcg::Pcg32::new(pair_seed(ctx.seed, i, j), 0x0a02_bdbf_7bb3_c0a7);
     let (mut front_sum, mut back_sum) = (0.0, 0.0);
     for (k, &(x, w)) in recv.pts.iter().enumerate() {
         let side = (x - pj.centroid).dot(pj.normal);
@@ -148,12 +148,9 @@ pub fn entry(
         let o = x + ni * delta;
         let t = y + pj.normal * (delta * side.signum());
         let d = t - o;
-        let visible = !ctx.occluders.occluded(
-            Vec3::from(o.as_vec3()),
-            Vec3::from(d.as_vec3()),
-            1e-4,
-            1.0 - 1e-4,
-        );
+        let visible = !ctx
+            .occluders
+            .occluded(o.as_vec3(), d.as_vec3(), 1e-4, 1.0 - 1e-4);
         if visible {
             if side > 0.0 {
                 front_sum += w * f;

@@ -23,7 +23,6 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let (models, materials) = tobj::load_obj(path, &options).map_err(|e| {
         Error::input(

@@ -1,0 +1,473 @@
+//! End-to-end tests of the `radiosity` binary: outputs, the glTF validator, the scene export
+//! round trip, and one test per class of bad input (message, non-zero exit, no output).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_radiosity"))
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("the binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const QUICK: &[&str] = &[
+    "--patches",
+    "120",
+    "--width",
+    "24",
+    "--height",
+    "24",
+    "--spp",
+    "1",
+];
+
+/// A small closed-ish scene: a floor, a light quad above it facing down.
+fn good_obj(dir: &Path, kd: &str, ke: &str) -> PathBuf {
+    write(
+        dir,
+        "s.mtl",
+        &format!("newmtl white\nKd {kd}\nnewmtl light\nKd 0.5 0.5 0.5\nKe {ke}\n"),
+    );
+    write(
+        dir,
+        "s.obj",
+        "mtllib s.mtl\no floor\nusemtl white\nv 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nf 1 4 3 2\n\
+         o lamp\nusemtl light\nv 0.3 1 0.3\nv 0.7 1 0.3\nv 0.7 1 0.7\nv 0.3 1 0.7\nf 5 6 7 8\n",
+    )
+}
+
+fn assert_fails(o: &Output, needle: &str, out: &Path) {
+    let e = stderr(o);
+    assert!(
+        !o.status.success(),
+        "expected failure, got success; stderr: {e}"
+    );
+    assert!(e.contains(needle), "stderr should mention '{needle}': {e}");
+    assert!(
+        !out.exists() || std::fs::read_dir(out).unwrap().next().is_none(),
+        "no output may be written on error"
+    );
+}
+
+#[test]
+fn renders_the_builtin_scene_with_all_outputs() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    let o = run(&[&["render", "--out", out.to_str().unwrap()], QUICK].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    for ext in ["png", "exr", "glb", "json"] {
+        let p = out.join(format!("cornell-box.{ext}"));
+        assert!(
+            p.metadata().map(|m| m.len() > 0).unwrap_or(false),
+            "missing {}",
+            p.display()
+        );
+    }
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("cornell-box.png"),
+        "the run ends with where the outputs are: {stdout}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("cornell-box.json")).unwrap())
+            .unwrap();
+    for key in [
+        "scene",
+        "patches",
+        "settings",
+        "timings_s",
+        "energy",
+        "groups",
+        "probes",
+    ] {
+        assert!(report.get(key).is_some(), "report lacks {key}");
+    }
+    let groups: Vec<&str> = report["groups"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| g["name"].as_str().unwrap())
+        .collect();
+    assert!(groups.contains(&"left_wall") && groups.contains(&"light"));
+    // Colour bleeding: the red wall is red, the floor near it is lit.
+    let red = report["groups"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["name"] == "left_wall")
+        .unwrap();
+    let b: Vec<f64> = serde_json::from_value(red["radiosity"].clone()).unwrap();
+    assert!(b[0] > 5.0 * b[1], "red wall radiosity {b:?}");
+}
+
+#[test]
+fn glb_passes_the_khronos_validator() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    let o = run(&[
+        &["render", "--out", out.to_str().unwrap(), "--two-sided"],
+        QUICK,
+    ]
+    .concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let tools = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tools");
+    assert!(
+        tools.join("node_modules/gltf-validator").exists(),
+        "the glTF validator is not installed: run `npm ci --prefix tools` (scripts/test does this)"
+    );
+    let v = Command::new("node")
+        .arg(tools.join("validate-gltf.mjs"))
+        .arg(out.join("cornell-box.glb"))
+        .output()
+        .expect("node runs");
+    let report = String::from_utf8_lossy(&v.stdout);
+    assert!(v.status.success(), "validator found errors: {report}");
+    let parsed: serde_json::Value = serde_json::from_str(&report).unwrap();
+    assert_eq!(parsed["issues"]["numErrors"], 0);
+    assert_eq!(parsed["issues"]["numWarnings"], 0, "{report}");
+}
+
+#[test]
+fn scene_export_round_trips() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("scene");
+    let o = run(&["scene", "cornell-box", "--out", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cam = dir.join("cornell-box.camera.json");
+    assert!(cam.exists());
+    let a = t.path().join("a");
+    let b = t.path().join("b");
+    let oa = run(&[
+        "render",
+        "cornell-box",
+        "--out",
+        a.to_str().unwrap(),
+        "--patch-size",
+        "0.08",
+        "--width",
+        "16",
+        "--height",
+        "16",
+    ]);
+    let ob = run(&[
+        "render",
+        dir.join("cornell-box.obj").to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+        "--patch-size",
+        "0.08",
+        "--width",
+        "16",
+        "--height",
+        "16",
+    ]);
+    assert!(
+        oa.status.success() && ob.status.success(),
+        "{} {}",
+        stderr(&oa),
+        stderr(&ob)
+    );
+    let ra: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("cornell-box.json")).unwrap())
+            .unwrap();
+    let rb: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("cornell-box.json")).unwrap())
+            .unwrap();
+    assert_eq!(ra["patches"], rb["patches"]);
+    for (ga, gb) in ra["groups"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(rb["groups"].as_array().unwrap())
+    {
+        assert_eq!(ga["name"], gb["name"]);
+        for c in 0..3 {
+            let (x, y) = (
+                ga["radiosity"][c].as_f64().unwrap(),
+                gb["radiosity"][c].as_f64().unwrap(),
+            );
+            assert!(
+                (x - y).abs() <= 1e-4 * x.abs().max(1e-9),
+                "{}: {x} vs {y}",
+                ga["name"]
+            );
+        }
+    }
+}
+
+#[test]
+fn missing_file() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    let o = run(&["render", "nope.obj", "--out", out.to_str().unwrap()]);
+    assert_fails(&o, "nope.obj", &out);
+}
+
+#[test]
+fn unsupported_format() {
+    let t = tempfile::tempdir().unwrap();
+    let p = write(t.path(), "scene.fbx", "binary junk");
+    let out = t.path().join("out");
+    assert_fails(
+        &run(&[
+            "render",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "unsupported scene format",
+        &out,
+    );
+}
+
+#[test]
+fn nan_vertex_names_the_line() {
+    let t = tempfile::tempdir().unwrap();
+    let p = write(
+        t.path(),
+        "bad.obj",
+        "v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n",
+    );
+    let out = t.path().join("out");
+    assert_fails(
+        &run(&[
+            "render",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "bad.obj:3",
+        &out,
+    );
+}
+
+#[test]
+fn face_with_missing_vertex_names_the_line() {
+    let t = tempfile::tempdir().unwrap();
+    let p = write(t.path(), "bad.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n");
+    let out = t.path().join("out");
+    assert_fails(
+        &run(&[
+            "render",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "bad.obj:4",
+        &out,
+    );
+}
+
+#[test]
+fn truncated_or_empty_file() {
+    let t = tempfile::tempdir().unwrap();
+    let p = write(t.path(), "empty.obj", "# nothing\nv 0 0");
+    let out = t.path().join("out");
+    assert_fails(
+        &run(&[
+            "render",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "empty.obj:2",
+        &out,
+    );
+}
+
+#[test]
+fn reflectance_of_one_is_refused() {
+    let t = tempfile::tempdir().unwrap();
+    let p = good_obj(t.path(), "1.0 0.5 0.5", "10 10 10");
+    let out = t.path().join("out");
+    assert_fails(
+        &run(&[
+            "render",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "must be below 1",
+        &out,
+    );
+}
+
+#[test]
+fn negative_emission_is_refused() {
+    let t = tempfile::tempdir().unwrap();
+    let p = good_obj(t.path(), "0.5 0.5 0.5", "-1 2 2");
+    let out = t.path().join("out");
+    assert_fails(
+        &run(&[
+            "render",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "non-negative",
+        &out,
+    );
+}
+
+#[test]
+fn no_emitter_warns_and_gives_black() {
+    let t = tempfile::tempdir().unwrap();
+    let p = good_obj(t.path(), "0.5 0.5 0.5", "0 0 0");
+    let out = t.path().join("out");
+    let o = run(&[
+        &[
+            "render",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        QUICK,
+    ]
+    .concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no emitter"), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("s.json")).unwrap()).unwrap();
+    for g in r["groups"].as_array().unwrap() {
+        assert_eq!(g["radiosity"][0].as_f64().unwrap(), 0.0);
+    }
+}
+
+#[test]
+fn degenerate_faces_and_missing_mtl_warn() {
+    let t = tempfile::tempdir().unwrap();
+    let p = write(
+        t.path(),
+        "d.obj",
+        "mtllib missing.mtl\nv 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nv 2 0 0\nf 1 4 3 2\nf 1 2 5\n",
+    );
+    let out = t.path().join("out");
+    let o = run(&[
+        &[
+            "render",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        QUICK,
+    ]
+    .concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("zero-area"), "{e}");
+    assert!(e.contains("MTL") || e.contains("no material"), "{e}");
+}
+
+#[test]
+fn bad_camera_json_names_the_file() {
+    let t = tempfile::tempdir().unwrap();
+    let cam = write(t.path(), "cam.json", "{\"eye\": [0, 0, 0],\n \"look_at\": [0, 0, 1], \"up\": [0, 1, 0], \"fov_y_deg\": 400, \"width\": 8, \"height\": 8}");
+    let out = t.path().join("out");
+    assert_fails(
+        &run(&[
+            "render",
+            "--camera",
+            cam.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "fov_y_deg",
+        &out,
+    );
+    let cam = write(
+        t.path(),
+        "cam2.json",
+        "{\"eye\": [0, 0, 0],\n \"look_at\": [0, 0",
+    );
+    assert_fails(
+        &run(&[
+            "render",
+            "--camera",
+            cam.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "cam2.json:2",
+        &out,
+    );
+}
+
+#[test]
+fn probe_off_the_surfaces_is_refused() {
+    let t = tempfile::tempdir().unwrap();
+    let probes = write(
+        t.path(),
+        "p.json",
+        "[{\"name\": \"air\", \"p\": [0.2, 0.2, 0.2], \"n\": [0, 1, 0]}]",
+    );
+    let out = t.path().join("out");
+    assert_fails(
+        &run(&[
+            &[
+                "render",
+                "--probes",
+                probes.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            QUICK,
+        ]
+        .concat()),
+        "not on a front-facing surface",
+        &out,
+    );
+}
+
+#[test]
+fn matrix_over_budget_names_the_solver_to_use() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    assert_fails(
+        &run(&[
+            "render",
+            "--patches",
+            "2000",
+            "--memory-budget",
+            "1M",
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "--solver shooting",
+        &out,
+    );
+}
+
+#[test]
+fn bad_settings_are_refused() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    assert_fails(
+        &run(&["render", "--patch-size=-1", "--out", out.to_str().unwrap()]),
+        "--patch-size -1",
+        &out,
+    );
+    assert_fails(
+        &run(&["render", "--tolerance", "2", "--out", out.to_str().unwrap()]),
+        "tolerance",
+        &out,
+    );
+    assert_fails(
+        &run(&["render", "--threads", "0", "--out", out.to_str().unwrap()]),
+        "--threads",
+        &out,
+    );
+}
