@@ -1,7 +1,17 @@
 //! `radiosity bench`: prints a table of BVH rays/s, form factors/s per method and solve time per
-//! solver on the Cornell box at several patch counts. Speed is reported, never asserted.
+//! solver on the Cornell box at several patch counts. Speed is reported, never asserted; compare
+//! rows of the same run only (shared machines are noisy).
 
 use anyhow::Result;
+use glam::Vec3;
+use radiosity::accel::Bvh;
+use radiosity::formfactor::{Context, FormFactorMatrix, Method};
+use radiosity::mesh::{self, Subdivision};
+use radiosity::scene::builtin;
+use radiosity::solve::{self, SolveSettings};
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use std::time::Instant;
 
 /// Arguments of `radiosity bench`.
 #[derive(clap::Args)]
@@ -12,9 +22,161 @@ pub struct BenchArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Hemicube matrices and shooting are timed only up to this many patches.
+    #[arg(long, default_value_t = 5000)]
+    pub full_below: usize,
+    /// Solver tolerance for the solve timings.
+    #[arg(long, default_value_t = 1e-3)]
+    pub tolerance: f64,
 }
 
-/// Runs the benchmarks.
-pub fn run(_args: BenchArgs) -> Result<()> {
-    anyhow::bail!("not yet")
+/// Random patch-to-patch occlusion segments: random triangles i and j facing each other,
+/// random points on each, end points lifted by 1e-4 of the scene diagonal.
+fn segments(tris: &[[Vec3; 3]], n: usize, seed: u64) -> Vec<(Vec3, Vec3)> {
+    let mut rng = rand_pcg::Pcg32::seed_from_u64(seed);
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for t in tris {
+        for p in t {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+    }
+    let lift = 1e-4 * (hi - lo).length();
+    let point = |t: &[Vec3; 3], rng: &mut rand_pcg::Pcg32| {
+        let (mut a, mut b): (f32, f32) = (rng.gen(), rng.gen());
+        if a + b > 1.0 {
+            a = 1.0 - a;
+            b = 1.0 - b;
+        }
+        t[0] + (t[1] - t[0]) * a + (t[2] - t[0]) * b
+    };
+    let normal = |t: &[Vec3; 3]| (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        let (i, j) = (rng.gen_range(0..tris.len()), rng.gen_range(0..tris.len()));
+        let (pi, pj) = (point(&tris[i], &mut rng), point(&tris[j], &mut rng));
+        let (ni, nj) = (normal(&tris[i]), normal(&tris[j]));
+        let d = pj - pi;
+        if i == j || d.dot(ni) <= 0.0 || d.dot(nj) >= 0.0 {
+            continue;
+        }
+        let (o, e) = (pi + ni * lift, pj + nj * lift);
+        out.push((o, e - o));
+    }
+    out
+}
+
+fn rays_per_s(bvh: &Bvh, rays: &[(Vec3, Vec3)], parallel: bool) -> (f64, usize) {
+    let t = Instant::now();
+    let hits = if parallel {
+        rays.par_iter()
+            .filter(|(o, d)| bvh.occluded(*o, *d, 0.0, 1.0))
+            .count()
+    } else {
+        rays.iter()
+            .filter(|(o, d)| bvh.occluded(*o, *d, 0.0, 1.0))
+            .count()
+    };
+    (rays.len() as f64 / t.elapsed().as_secs_f64(), hits)
+}
+
+/// Runs the benchmarks and prints the tables.
+pub fn run(args: BenchArgs) -> Result<()> {
+    let scene = builtin::cornell_box();
+    let (scene, _) = scene.validate()?;
+    let (lo, hi) = scene.bounds();
+    let scale = (hi - lo).length();
+    let threads = rayon::current_num_threads();
+    println!(
+        "radiosity bench: Cornell box, {threads} threads, solver tolerance {:.0e}\n",
+        args.tolerance
+    );
+
+    println!(
+        "| BVH | triangles | build ms | rays/s 1 thread | rays/s {threads} threads | occluded |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|");
+    let input = mesh::triangulate(&scene);
+    let fine = mesh::discretize(&scene, Subdivision::Budget(16000))?;
+    let fine_tris: Vec<[Vec3; 3]> = fine
+        .patches
+        .iter()
+        .flat_map(|p| {
+            p.triangles()
+                .map(|t| t.map(|c| fine.nodes[c as usize].position.as_vec3()))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    for (name, tris) in [("input polygons", &input), ("16k-patch mesh", &fine_tris)] {
+        let t = Instant::now();
+        let bvh = Bvh::build(tris);
+        let build = t.elapsed().as_secs_f64() * 1e3;
+        let rays = segments(tris, 1_000_000, 7);
+        let (r1, hits) = rays_per_s(&bvh, &rays, false);
+        let (rn, _) = rays_per_s(&bvh, &rays, true);
+        println!(
+            "| {name} | {} | {build:.1} | {:.2}M | {:.2}M | {:.1} % |",
+            tris.len(),
+            r1 / 1e6,
+            rn / 1e6,
+            100.0 * hits as f64 / rays.len() as f64
+        );
+    }
+
+    println!("\n| patches | method | form factors/s | matrix s | Jacobi s (sweeps) | Gauss-Seidel s (sweeps) | shooting s (shots) |");
+    println!("|---:|---|---:|---:|---:|---:|---:|");
+    let occluders = Bvh::build(&input);
+    let settings = SolveSettings {
+        tolerance: args.tolerance,
+        max_iterations: 0,
+        ambient: false,
+    };
+    for &n in &args.sizes {
+        let mesh = mesh::discretize(&scene, Subdivision::Budget(n))?;
+        let np = mesh.patches.len();
+        let ctx = Context {
+            mesh: &mesh,
+            occluders: &occluders,
+            scale,
+            seed: 1,
+            two_sided: false,
+        };
+        for method in [Method::RAYCAST, Method::HEMICUBE] {
+            // Both grow as n^2: above `--full-below` patches only the ray-cast matrix and the
+            // gathering solvers are timed.
+            let full = np <= args.full_below;
+            if !full && matches!(method, Method::Hemicube { .. }) {
+                continue;
+            }
+            let t = Instant::now();
+            let m = FormFactorMatrix::compute(method, &ctx, &|_| {});
+            let ff_s = t.elapsed().as_secs_f64();
+            let pairs = (np * np) as f64 / ff_s;
+            let t = Instant::now();
+            let j = solve::gathering::solve(&mesh, &m, &settings, false, &|_, _| {});
+            let j_s = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let g = solve::gathering::solve(&mesh, &m, &settings, true, &|_, _| {});
+            let g_s = t.elapsed().as_secs_f64();
+            drop(m);
+            let shooting = if full {
+                let t = Instant::now();
+                let s = solve::shooting::solve(&mesh, method, &ctx, &settings, &|_, _| {});
+                format!("{:.2} ({})", t.elapsed().as_secs_f64(), s.iterations)
+            } else {
+                "skipped".to_string()
+            };
+            let name = match method {
+                Method::Raycast { samples } => format!("raycast {samples}x{samples}"),
+                Method::Hemicube { resolution } => format!("hemicube {resolution}"),
+            };
+            println!(
+                "| {np} | {name} | {:.2}M | {ff_s:.2} | {j_s:.3} ({}) | {g_s:.3} ({}) | {shooting} |",
+                pairs / 1e6,
+                j.iterations,
+                g.iterations,
+            );
+        }
+    }
+    Ok(())
 }

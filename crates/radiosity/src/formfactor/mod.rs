@@ -62,8 +62,8 @@ pub struct Context<'a> {
 pub enum Scratch {
     /// Hemicube buffers.
     Hemicube(hemicube::Buffers),
-    /// Ray-casting buffers.
-    Raycast(Vec<glam::DVec3>),
+    /// Ray-casting buffers: polygon clipping, and the receivers' sample points for columns.
+    Raycast(Vec<glam::DVec3>, Vec<raycast::Receiver>),
 }
 
 impl Method {
@@ -73,7 +73,7 @@ impl Method {
             Method::Hemicube { resolution } => {
                 Scratch::Hemicube(hemicube::Buffers::new(resolution))
             }
-            Method::Raycast { .. } => Scratch::Raycast(Vec::new()),
+            Method::Raycast { .. } => Scratch::Raycast(Vec::new(), Vec::new()),
         }
     }
 
@@ -83,7 +83,7 @@ impl Method {
         out.iter_mut().for_each(|f| *f = 0.0);
         match (*self, scratch) {
             (Method::Hemicube { .. }, Scratch::Hemicube(buf)) => hemicube::row(ctx, i, out, buf),
-            (Method::Raycast { samples }, Scratch::Raycast(buf)) => {
+            (Method::Raycast { samples }, Scratch::Raycast(buf, _)) => {
                 raycast::row(ctx, i, samples, out, buf)
             }
             (m, s) => {
@@ -115,14 +115,14 @@ impl Method {
                 Some(back)
             }
             Method::Raycast { samples } => {
-                let buf = match scratch {
-                    Scratch::Raycast(b) => b,
+                let receivers = match scratch {
+                    Scratch::Raycast(_, r) => r,
                     s => {
                         *s = self.scratch();
                         return self.column(ctx, i, out, s);
                     }
                 };
-                raycast::column(ctx, i, samples, out, buf);
+                raycast::column(ctx, i, samples, out, receivers);
                 None
             }
         }

@@ -175,9 +175,28 @@ pub fn row(ctx: &Context, i: usize, samples: u32, out: &mut [f32], clip: &mut Ve
 }
 
 /// Computes column `i` into `out`: `out[j] = F_ji`, each entry exactly as row `j` has it.
-pub fn column(ctx: &Context, i: usize, samples: u32, out: &mut [f32], clip: &mut Vec<DVec3>) {
-    for (j, o) in out.iter_mut().enumerate() {
-        let recv = Receiver::new(ctx.mesh, j, samples);
-        *o = entry(ctx, j, i, &recv, samples, clip).0 as f32;
+/// `receivers` caches every patch's sample points (filled on first use). Entries are
+/// independent, so they are computed in parallel without changing the result.
+pub fn column(
+    ctx: &Context,
+    i: usize,
+    samples: u32,
+    out: &mut [f32],
+    receivers: &mut Vec<Receiver>,
+) {
+    use rayon::prelude::*;
+    if receivers.len() != ctx.mesh.patches.len() {
+        *receivers = (0..ctx.mesh.patches.len())
+            .map(|j| Receiver::new(ctx.mesh, j, samples))
+            .collect();
     }
+    let receivers = &*receivers;
+    out.par_chunks_mut(256)
+        .enumerate()
+        .for_each_init(Vec::new, |clip, (c, chunk)| {
+            for (k, o) in chunk.iter_mut().enumerate() {
+                let j = c * 256 + k;
+                *o = entry(ctx, j, i, &receivers[j], samples, clip).0 as f32;
+            }
+        });
 }
