@@ -397,7 +397,7 @@ impl PatchMesh {
     }
 
     /// Interpolates per-patch values to the nodes: the area-weighted mean of the patches that
-    /// share each node, then T-nodes anchored to their coarse edge.
+    /// share each node, then T-nodes anchored to the edges they lie on.
     pub fn node_values(&self, per_patch: &[DVec3]) -> Vec<DVec3> {
         let mut sum = vec![DVec3::ZERO; self.nodes.len()];
         let mut w = vec![0.0f64; self.nodes.len()];
@@ -412,8 +412,24 @@ impl PatchMesh {
             .zip(&w)
             .map(|(s, w)| if *w > 0.0 { *s / *w } else { DVec3::ZERO })
             .collect();
-        for a in &self.anchors {
-            out[a.node as usize] = out[a.a as usize] * (1.0 - a.t) + out[a.b as usize] * a.t;
+        // Where two grids meet, each side's nodes may lie inside the other side's edges, so
+        // the anchor constraints depend on one another; sweep them in place until they hold
+        // (the shared edge then interpolates linearly between its free nodes on both sides).
+        let scale = out
+            .iter()
+            .map(|v| v.max_element())
+            .fold(0.0, f64::max)
+            .max(1e-300);
+        for _ in 0..10_000 {
+            let mut change: f64 = 0.0;
+            for a in &self.anchors {
+                let v = out[a.a as usize] * (1.0 - a.t) + out[a.b as usize] * a.t;
+                change = change.max((v - out[a.node as usize]).abs().max_element());
+                out[a.node as usize] = v;
+            }
+            if change <= 1e-12 * scale {
+                break;
+            }
         }
         out
     }
