@@ -259,8 +259,9 @@ impl Progress {
             }
             Event::Warning(w) => {
                 let line = format!("warning: {w}");
+                // suspend() also prints when the bar is hidden (stderr not a terminal).
                 match bar.as_ref() {
-                    Some(b) => b.println(line),
+                    Some(b) => b.suspend(|| eprintln!("{line}")),
                     None => eprintln!("{line}"),
                 }
             }

@@ -471,3 +471,87 @@ fn bad_settings_are_refused() {
         &out,
     );
 }
+
+#[test]
+fn warnings_during_a_stage_reach_stderr_without_a_terminal() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    let o = run(&[
+        "render",
+        "--patches",
+        "5",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("patch budget 5 is below"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn texture_is_averaged_over_each_patch() {
+    // A 2 x 1 texture (white | black) on a unit quad split into two patches: the left patch
+    // reflects Kd, the right one nothing; a missing texture only warns.
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path();
+    std::fs::write(
+        dir.join("tex.ppm"),
+        [b"P6\n2 1\n255\n".as_slice(), &[255, 255, 255, 0, 0, 0]].concat(),
+    )
+    .unwrap();
+    write(dir, "t.mtl", "newmtl tex\nKd 0.8 0.8 0.8\nmap_Kd tex.ppm\nnewmtl lamp\nKd 0 0 0\nKe 5 5 5\nnewmtl gone\nKd 0.5 0.5 0.5\nmap_Kd nowhere.png\n");
+    write(
+        dir,
+        "t.obj",
+        "mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n\
+         o left_right\nusemtl tex\nf 1/1 4/4 3/3 2/2\n\
+         o lamp\nusemtl lamp\nv 0 1 0\nv 1 1 0\nv 1 1 1\nv 0 1 1\nf 5 6 7 8\n\
+         o other\nusemtl gone\nv 0 0 2\nv 1 0 2\nv 1 0 3\nf 9 11 10\n",
+    );
+    let out = dir.join("out");
+    let probes = write(dir, "p.json", "[{\"name\": \"white half\", \"p\": [0.25, 0, 0.5], \"n\": [0, 1, 0]}, {\"name\": \"black half\", \"p\": [0.75, 0, 0.5], \"n\": [0, 1, 0]}]");
+    let o = run(&[
+        "render",
+        dir.join("t.obj").to_str().unwrap(),
+        "--patch-size",
+        "0.5",
+        "--display",
+        "flat",
+        "--probes",
+        probes.to_str().unwrap(),
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("nowhere.png"),
+        "missing texture warns: {}",
+        stderr(&o)
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("t.json")).unwrap()).unwrap();
+    let g = r["groups"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["name"] == "left_right")
+        .unwrap();
+    let (b, e) = (
+        g["radiosity"][0].as_f64().unwrap(),
+        g["irradiance"][0].as_f64().unwrap(),
+    );
+    // Mean reflectance over the group is 0.8 * (1 + 0) / 2 = 0.4 (the two halves get the same
+    // irradiance by symmetry).
+    assert!((b / e - 0.4).abs() < 0.01, "B/E = {}", b / e);
+}

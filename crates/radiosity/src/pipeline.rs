@@ -150,6 +150,16 @@ fn run_timed(
         (None, None) => Subdivision::Budget(1000),
     };
     let mut mesh = mesh::discretize(&scene, target)?;
+    if let Subdivision::Budget(b) = target {
+        if mesh.patches.len() > b + b / 2 {
+            let w = format!(
+                "the patch budget {b} is below what the input needs (at least one patch per polygon): {} patches",
+                mesh.patches.len()
+            );
+            progress(Event::Warning(w.clone()));
+            warnings.push(w);
+        }
+    }
     if settings.two_sided {
         mesh.make_two_sided();
     }

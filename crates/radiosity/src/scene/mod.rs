@@ -137,6 +137,7 @@ impl Scene {
             }
         }
         let mut kept = Vec::with_capacity(self.polygons.len());
+        let mut degenerate = 0usize;
         for p in self.polygons.drain(..) {
             if p.material >= self.materials.len() || p.group >= self.groups.len() {
                 return Err(Error::input(
@@ -171,13 +172,22 @@ impl Scene {
                 .map(|(lo, hi)| (hi - lo).length())
                 .unwrap_or(0.0);
             if !(area > 1e-12 * extent * extent) || area == 0.0 {
-                warnings.push(Warning(format!(
-                    "{}: zero-area (degenerate) polygon dropped",
-                    p.origin
-                )));
+                degenerate += 1;
+                if degenerate <= 5 {
+                    warnings.push(Warning(format!(
+                        "{}: zero-area (degenerate) polygon dropped",
+                        p.origin
+                    )));
+                }
                 continue;
             }
             kept.push(p);
+        }
+        if degenerate > 5 {
+            warnings.push(Warning(format!(
+                "{} more zero-area polygons dropped ({degenerate} in all)",
+                degenerate - 5
+            )));
         }
         self.polygons = kept;
         if self.polygons.is_empty() {
