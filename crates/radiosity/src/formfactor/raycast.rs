@@ -12,7 +12,7 @@
 
 use super::analytic::{clip_to_plane, point_to_polygon};
 use super::Context;
-use crate::mesh::{Patch, PatchMesh};
+use crate::mesh::{bilerp, Patch, PatchMesh};
 
 use glam::DVec3;
 use rand::Rng;
@@ -23,12 +23,7 @@ pub fn sample_points(mesh: &PatchMesh, p: &Patch, s: u32, out: &mut Vec<(DVec3, 
     let v: Vec<DVec3> = p.vertices(mesh).collect();
     let s = s as usize;
     if p.n == 4 {
-        let at = |a: f64, b: f64| {
-            v[0] * ((1.0 - a) * (1.0 - b))
-                + v[1] * (a * (1.0 - b))
-                + v[2] * (a * b)
-                + v[3] * ((1.0 - a) * b)
-        };
+        let at = |a: f64, b: f64| bilerp(&v, a, b);
         let mut total = 0.0;
         for j in 0..s {
             for i in 0..s {
@@ -63,10 +58,7 @@ fn stratified_point(v: &[DVec3], s: usize, k: usize, rng: &mut impl Rng) -> DVec
     let a = (i as f64 + rng.gen::<f64>()) / s as f64;
     let b = (j as f64 + rng.gen::<f64>()) / s as f64;
     if v.len() == 4 {
-        v[0] * ((1.0 - a) * (1.0 - b))
-            + v[1] * (a * (1.0 - b))
-            + v[2] * (a * b)
-            + v[3] * ((1.0 - a) * b)
+        bilerp(v, a, b)
     } else {
         // Square -> triangle (Shirley's mapping), which keeps strata compact.
         let r = a.sqrt();

@@ -287,7 +287,7 @@ pub fn triangulate(scene: &Scene) -> Vec<[glam::Vec3; 3]> {
 }
 
 /// Bilinear interpolation of a quad's corners (s along 0->1, t along 0->3).
-fn bilerp<T>(c: &[T], s: f64, t: f64) -> T
+pub(crate) fn bilerp<T>(c: &[T], s: f64, t: f64) -> T
 where
     T: Copy + std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
 {
