@@ -168,7 +168,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
             };
             let name = match method {
                 Method::Raycast { samples } => format!("raycast {samples}x{samples}"),
-                Method::Hemicube { resolution } => format!("hemicube {resolution}"),
+                Method::Hemicube { resolution, points } => {
+                    format!("hemicube {resolution} ({points}x{points})")
+                }
             };
             println!(
                 "| {np} | {name} | {:.2}M | {ff_s:.2} | {j_s:.3} ({}) | {g_s:.3} ({}) | {shooting} |",

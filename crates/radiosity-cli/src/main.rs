@@ -84,6 +84,9 @@ struct RenderArgs {
     /// Hemicube resolution (pixels across the top face).
     #[arg(long, default_value_t = 256)]
     hemicube_resolution: u32,
+    /// Hemicubes per side on each patch (points^2 hemicubes averaged; 1 = one at the centroid).
+    #[arg(long, default_value_t = 1)]
+    hemicube_points: u32,
     /// Ray-cast points per side on each receiving patch (s*s points and shadow rays per pair).
     #[arg(long, default_value_t = 2)]
     raycast_samples: u32,
@@ -178,6 +181,7 @@ fn settings_from(a: &RenderArgs) -> Result<Settings> {
         form_factors: match a.form_factors {
             FormFactorArg::Hemicube => Method::Hemicube {
                 resolution: a.hemicube_resolution,
+                points: a.hemicube_points,
             },
             FormFactorArg::Raycast => Method::Raycast {
                 samples: a.raycast_samples,

@@ -183,7 +183,10 @@ fn hemicube_error_shrinks_with_resolution() {
         .iter()
         .map(|&r| {
             (p.surface_ff(
-                radiosity::formfactor::Method::Hemicube { resolution: r },
+                radiosity::formfactor::Method::Hemicube {
+                    resolution: r,
+                    points: 1,
+                },
                 0,
                 1,
             ) - want)

@@ -32,7 +32,11 @@ fn closed_box_rows_sum_to_one() {
         Subdivision::PatchSize(0.2),
     );
     let ctx = p.ctx();
-    for method in [Method::RAYCAST, Method::HEMICUBE] {
+    let hemi2 = Method::Hemicube {
+        resolution: 256,
+        points: 2,
+    };
+    for method in [Method::RAYCAST, Method::HEMICUBE, hemi2] {
         let m = FormFactorMatrix::compute(method, &ctx, &|_| {});
         let mut worst: f64 = 0.0;
         for i in 0..m.n {
@@ -131,6 +135,16 @@ fn furnace_rho_point_nine() {
 #[test]
 fn furnace_hemicube_shooting() {
     furnace_within(0.5, Method::HEMICUBE, Solver::Shooting, 0.04);
+    // Hemicubes at 2 x 2 points per patch integrate over the shooter: measured 0.70 %.
+    furnace_within(
+        0.5,
+        Method::Hemicube {
+            resolution: 256,
+            points: 2,
+        },
+        Solver::Shooting,
+        0.01,
+    );
 }
 
 fn cornell(solver: Solver, method: Method, patches: usize) -> pipeline::Outcome {

@@ -84,7 +84,24 @@ const FACES: [fn(DVec3) -> DVec3; 5] = [
 ];
 
 /// Computes row `i` into `out`; returns the share reaching back sides.
-pub fn row(ctx: &Context, i: usize, out: &mut [f32], buf: &mut Buffers) -> f64 {
+///
+/// With `points > 1`, one hemicube is placed at each of `points x points` stratified points of
+/// the patch (cell centres, weighted by cell area) and the rows are averaged: this integrates
+/// over patch i instead of treating it as a point, which matters for close neighbours.
+pub fn row(ctx: &Context, i: usize, points: u32, out: &mut [f32], buf: &mut Buffers) -> f64 {
+    if points <= 1 {
+        return row_at(ctx, i, ctx.mesh.patches[i].centroid, 1.0, out, buf);
+    }
+    let mut pts = Vec::new();
+    super::raycast::sample_points(ctx.mesh, &ctx.mesh.patches[i], points, &mut pts);
+    pts.iter()
+        .map(|&(x, w)| row_at(ctx, i, x, w, out, buf))
+        .sum()
+}
+
+/// Adds `w` times the hemicube row at point `x` of patch `i` to `out`; returns `w` times the
+/// back-side share.
+fn row_at(ctx: &Context, i: usize, x: DVec3, w: f64, out: &mut [f32], buf: &mut Buffers) -> f64 {
     let mesh = ctx.mesh;
     let pi = &mesh.patches[i];
     let n = pi.normal;
@@ -93,7 +110,6 @@ pub fn row(ctx: &Context, i: usize, out: &mut [f32], buf: &mut Buffers) -> f64 {
         mesh.nodes[pi.corners[1] as usize].position - mesh.nodes[pi.corners[0] as usize].position;
     let t1 = (first_edge - n * first_edge.dot(n)).normalize_or(n.any_orthonormal_vector());
     let t2 = n.cross(t1);
-    let x = pi.centroid;
     buf.local.clear();
     for p in &mesh.patches {
         let mut q = [DVec3::ZERO; 4];
@@ -163,9 +179,9 @@ pub fn row(ctx: &Context, i: usize, out: &mut [f32], buf: &mut Buffers) -> f64 {
             if id != NONE {
                 let pj = &mesh.patches[id as usize];
                 if (x - pj.centroid).dot(pj.normal) > 0.0 {
-                    out[id as usize] += delta[k] as f32;
+                    out[id as usize] += (w * delta[k]) as f32;
                 } else {
-                    back += delta[k];
+                    back += w * delta[k];
                 }
             }
         }

@@ -29,6 +29,8 @@ pub enum Method {
     Hemicube {
         /// Pixels across the top face (the side faces are half as tall).
         resolution: u32,
+        /// Hemicubes per side on each patch (points^2 hemicubes, averaged; 1 = at the centroid).
+        points: u32,
     },
     /// Analytic point-to-polygon with ray-cast visibility.
     Raycast {
@@ -39,7 +41,10 @@ pub enum Method {
 
 impl Method {
     /// Default hemicube.
-    pub const HEMICUBE: Method = Method::Hemicube { resolution: 256 };
+    pub const HEMICUBE: Method = Method::Hemicube {
+        resolution: 256,
+        points: 1,
+    };
     /// Default ray casting.
     pub const RAYCAST: Method = Method::Raycast { samples: 2 };
 }
@@ -70,7 +75,7 @@ impl Method {
     /// Allocates the scratch a row computation needs.
     pub fn scratch(&self) -> Scratch {
         match *self {
-            Method::Hemicube { resolution } => {
+            Method::Hemicube { resolution, .. } => {
                 Scratch::Hemicube(hemicube::Buffers::new(resolution))
             }
             Method::Raycast { .. } => Scratch::Raycast(Vec::new(), Vec::new()),
@@ -82,7 +87,9 @@ impl Method {
     pub fn row(&self, ctx: &Context, i: usize, out: &mut [f32], scratch: &mut Scratch) -> f64 {
         out.iter_mut().for_each(|f| *f = 0.0);
         match (*self, scratch) {
-            (Method::Hemicube { .. }, Scratch::Hemicube(buf)) => hemicube::row(ctx, i, out, buf),
+            (Method::Hemicube { points, .. }, Scratch::Hemicube(buf)) => {
+                hemicube::row(ctx, i, points, out, buf)
+            }
             (Method::Raycast { samples }, Scratch::Raycast(buf, _)) => {
                 raycast::row(ctx, i, samples, out, buf)
             }
@@ -131,7 +138,10 @@ impl Method {
     /// Checks the settings.
     pub fn validate(&self) -> Result<()> {
         match *self {
-            Method::Hemicube { resolution } if !(8..=4096).contains(&resolution) => {
+            Method::Hemicube { points, .. } if !(1..=8).contains(&points) => Err(Error::Setting(
+                format!("hemicube points {points} must be between 1 and 8"),
+            )),
+            Method::Hemicube { resolution, .. } if !(8..=4096).contains(&resolution) => {
                 Err(Error::Setting(format!(
                     "hemicube resolution {resolution} must be between 8 and 4096"
                 )))
