@@ -197,3 +197,63 @@ fn hemicube_error_shrinks_with_resolution() {
     eprintln!("hemicube errors at 16, 64, 256: {errs:?}");
     assert!(errs[2] < errs[0], "{errs:?}");
 }
+
+#[test]
+fn two_sided_back_faces_receive_light() {
+    // An emitter (1 x 1, facing +z) at z = 0 and a panel at z = 1 facing +z, so that its back
+    // side faces the emitter. One-sided: the back is black and no probe finds a front there.
+    // Two-sided: the back is a patch of its own and its irradiance at the centre is
+    // pi Ke F, with F = 4 x B-3(0.5, 0.5, 1) for the centred parallel square.
+    use radiosity::scene::{Material, Polygon, Scene};
+    use radiosity::settings::{ProbeSpec, Settings};
+    let mk = |vertices: Vec<DVec3>, material: usize, group: usize| Polygon {
+        vertices,
+        uvs: None,
+        material,
+        group,
+        origin: format!("g{group}"),
+    };
+    let scene = Scene {
+        name: "panel".into(),
+        polygons: vec![
+            mk(rect(DVec3::new(-0.5, -0.5, 0.0), DVec3::X, DVec3::Y), 0, 0),
+            mk(rect(DVec3::new(-0.5, -0.5, 1.0), DVec3::X, DVec3::Y), 1, 1),
+        ],
+        materials: vec![
+            Material {
+                name: "lamp".into(),
+                rho: DVec3::ZERO,
+                emission: DVec3::ONE,
+                texture: None,
+            },
+            Material {
+                name: "panel".into(),
+                rho: DVec3::splat(0.5),
+                emission: DVec3::ZERO,
+                texture: None,
+            },
+        ],
+        groups: vec!["lamp".into(), "panel".into()],
+        camera: None,
+    };
+    let probe = ProbeSpec {
+        name: "panel back".into(),
+        p: [0.0, 0.0, 1.0],
+        n: [0.0, 0.0, -1.0],
+    };
+    let settings = |two_sided| Settings {
+        patch_size: Some(0.1),
+        two_sided,
+        render: false,
+        probes: vec![probe.clone()],
+        ..Settings::default()
+    };
+    assert!(
+        radiosity::pipeline::run(scene.clone(), &settings(false), &|_| {}).is_err(),
+        "one-sided: no front face there"
+    );
+    let o = radiosity::pipeline::run(scene, &settings(true), &|_| {}).unwrap();
+    let e = o.report.probes[0].irradiance[0];
+    let want = PI * 4.0 * element_to_rectangle(0.5, 0.5, 1.0);
+    check("two-sided back irradiance", e, want, 0.01);
+}
