@@ -15,7 +15,11 @@ use std::time::Instant;
 
 /// Arguments of `radiosity bench`.
 #[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct BenchArgs {
+    /// A specific benchmark (default: the form-factor and solver tables).
+    #[command(subcommand)]
+    pub what: Option<What>,
     /// Patch counts to measure.
     #[arg(long, value_delimiter = ',', default_value = "1000,4000,16000")]
     pub sizes: Vec<usize>,
@@ -28,6 +32,118 @@ pub struct BenchArgs {
     /// Solver tolerance for the solve timings.
     #[arg(long, default_value_t = 1e-3)]
     pub tolerance: f64,
+}
+
+/// Specific benchmarks.
+#[derive(clap::Subcommand)]
+pub enum What {
+    /// Cast the rays of a ray file against a scene's triangles; rays/s per thread count.
+    Rays(RaysArgs),
+}
+
+/// Arguments of `radiosity bench rays`.
+#[derive(clap::Args)]
+pub struct RaysArgs {
+    /// Built-in scene name or OBJ file.
+    pub scene: String,
+    /// Ray file: little-endian f32 records of 7 values (origin xyz, unit direction xyz, t_max).
+    #[arg(long)]
+    pub rays: std::path::PathBuf,
+    /// Write N random patch-to-patch segments of the scene to --rays instead of casting.
+    #[arg(long)]
+    pub generate: Option<usize>,
+    /// Seed of --generate.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Most threads to measure (1, 2, 4, ... up to this; default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Closest-hit queries instead of any-hit occlusion.
+    #[arg(long)]
+    pub closest: bool,
+}
+
+fn run_rays(a: &RaysArgs) -> Result<()> {
+    use radiosity::accel::rays;
+    let (scene, _) = radiosity::pipeline::Source::parse(&a.scene).load()?;
+    let (scene, _) = scene.validate()?;
+    let tris = mesh::triangulate(&scene);
+    if let Some(n) = a.generate {
+        let r = rays::patch_to_patch(&tris, n, a.seed);
+        radiosity::export::write_atomic(&a.rays, &rays::to_bytes(&r))?;
+        println!(
+            "wrote {} rays of scene {} ({} triangles) to {}",
+            r.len(),
+            scene.name,
+            tris.len(),
+            a.rays.display()
+        );
+        return Ok(());
+    }
+    let bytes = std::fs::read(&a.rays).map_err(|e| anyhow::anyhow!("{}: {e}", a.rays.display()))?;
+    let r = rays::from_bytes(&bytes).ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: not a ray file (length is not a multiple of 28 bytes)",
+            a.rays.display()
+        )
+    })?;
+    let t = Instant::now();
+    let bvh = Bvh::build(&tris);
+    let build_ms = t.elapsed().as_secs_f64() * 1e3;
+    let max_threads = a.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let mut counts = vec![1usize];
+    while counts.last().unwrap() * 2 <= max_threads {
+        counts.push(counts.last().unwrap() * 2);
+    }
+    if *counts.last().unwrap() != max_threads {
+        counts.push(max_threads);
+    }
+    println!(
+        "scene {}: {} triangles, BVH build {build_ms:.1} ms",
+        scene.name,
+        tris.len()
+    );
+    println!(
+        "| threads | rays/s | {} |",
+        if a.closest { "hits" } else { "occluded" }
+    );
+    println!("|---:|---:|---:|");
+    for &n in &counts {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build()?;
+        let (secs, hits) = pool.install(|| {
+            let t = Instant::now();
+            let hits = if a.closest {
+                r.par_chunks(4096)
+                    .map(|c| {
+                        c.iter()
+                            .filter(|ray| {
+                                bvh.closest(ray.o, ray.d, 0.0, ray.t_max, false).is_some()
+                            })
+                            .count()
+                    })
+                    .sum::<usize>()
+            } else {
+                r.par_chunks(4096)
+                    .map(|c| {
+                        c.iter()
+                            .filter(|ray| bvh.occluded(ray.o, ray.d, 0.0, ray.t_max))
+                            .count()
+                    })
+                    .sum::<usize>()
+            };
+            (t.elapsed().as_secs_f64(), hits)
+        });
+        println!(
+            "| {n} | {:.3}M | {hits} of {} |",
+            r.len() as f64 / secs / 1e6,
+            r.len()
+        );
+    }
+    Ok(())
 }
 
 /// Random patch-to-patch occlusion segments: random triangles i and j facing each other,
@@ -82,6 +198,9 @@ fn rays_per_s(bvh: &Bvh, rays: &[(Vec3, Vec3)], parallel: bool) -> (f64, usize) 
 
 /// Runs the benchmarks and prints the tables.
 pub fn run(args: BenchArgs) -> Result<()> {
+    if let Some(What::Rays(r)) = &args.what {
+        return run_rays(r);
+    }
     let scene = builtin::cornell_box();
     let (scene, _) = scene.validate()?;
     let (lo, hi) = scene.bounds();

@@ -3,9 +3,9 @@
 use glam::Vec3A;
 
 #[derive(Clone, Copy, Debug)]
-struct Aabb {
-    lo: Vec3A,
-    hi: Vec3A,
+pub(super) struct Aabb {
+    pub(super) lo: Vec3A,
+    pub(super) hi: Vec3A,
 }
 
 impl Aabb {
@@ -31,20 +31,20 @@ impl Aabb {
 }
 
 #[derive(Clone, Copy, Debug)]
-struct Node {
-    bounds: Aabb,
+pub(super) struct Node {
+    pub(super) bounds: Aabb,
     /// First child (inner node) or first triangle (leaf).
-    first: u32,
+    pub(super) first: u32,
     /// Number of triangles; 0 for an inner node.
-    count: u32,
+    pub(super) count: u32,
 }
 
 /// Precomputed triangle for the Moller-Trumbore test.
 #[derive(Clone, Copy, Debug)]
-struct Tri {
-    v0: Vec3A,
-    e1: Vec3A,
-    e2: Vec3A,
+pub(super) struct Tri {
+    pub(super) v0: Vec3A,
+    pub(super) e1: Vec3A,
+    pub(super) e2: Vec3A,
 }
 
 /// Result of a closest-hit query.
@@ -62,21 +62,22 @@ pub struct Hit {
     pub front: bool,
 }
 
-/// A bounding volume hierarchy over triangles.
+/// A binary bounding volume hierarchy over triangles (the build stage of the 4-wide [`super::Bvh`],
+/// kept as a simple reference traversal for tests).
 #[derive(Clone, Debug)]
-pub struct Bvh {
-    nodes: Vec<Node>,
-    tris: Vec<Tri>,
+pub struct BinaryBvh {
+    pub(super) nodes: Vec<Node>,
+    pub(super) tris: Vec<Tri>,
     /// Original index of each triangle in `tris` order.
-    ids: Vec<u32>,
+    pub(super) ids: Vec<u32>,
 }
 
 const BINS: usize = 16;
 const MAX_LEAF: usize = 4;
 
-impl Bvh {
+impl BinaryBvh {
     /// Builds the hierarchy over `triangles` (any number, including zero).
-    pub fn build(triangles: &[[glam::Vec3; 3]]) -> Bvh {
+    pub fn build(triangles: &[[glam::Vec3; 3]]) -> BinaryBvh {
         let n = triangles.len();
         let mut boxes = Vec::with_capacity(n);
         let mut centroids = Vec::with_capacity(n);
@@ -150,7 +151,7 @@ impl Bvh {
                 }
             })
             .collect();
-        Bvh {
+        BinaryBvh {
             nodes,
             tris,
             ids: order,
@@ -441,7 +442,7 @@ fn slab(b: &Aabb, o: Vec3A, inv: Vec3A, t_min: f32, t_max: f32) -> Option<f32> {
 
 /// Moller-Trumbore; returns (t, u, v, front).
 #[inline(always)]
-fn intersect(tri: &Tri, o: Vec3A, d: Vec3A) -> Option<(f32, f32, f32, bool)> {
+pub(super) fn intersect(tri: &Tri, o: Vec3A, d: Vec3A) -> Option<(f32, f32, f32, bool)> {
     let p = d.cross(tri.e2);
     let det = tri.e1.dot(p);
     if det == 0.0 || !det.is_finite() {
@@ -502,7 +503,7 @@ mod tests {
             });
             tris.push(t);
         }
-        let bvh = Bvh::build(&tris);
+        let bvh = BinaryBvh::build(&tris);
         bvh.validate().unwrap();
         let mut hits = 0;
         for _ in 0..3000 {
@@ -528,11 +529,11 @@ mod tests {
 
     #[test]
     fn degenerate_inputs() {
-        let bvh = Bvh::build(&[]);
+        let bvh = BinaryBvh::build(&[]);
         assert!(!bvh.occluded(Vec3::ZERO, Vec3::X, 0.0, 1.0));
         // Many identical triangles: centroids coincide, the build must still terminate.
         let t = [Vec3::ZERO, Vec3::X, Vec3::Y];
-        let bvh = Bvh::build(&vec![t; 100]);
+        let bvh = BinaryBvh::build(&vec![t; 100]);
         bvh.validate().unwrap();
         assert!(bvh.occluded(Vec3::new(0.2, 0.2, 1.0), -Vec3::Z, 0.0, 2.0));
         let h = bvh

@@ -3,12 +3,16 @@
 //! probes).
 //!
 //! Build: binned surface area heuristic (16 bins per axis, Wald 2007 "On fast construction of
-//! SAH-based bounding volume hierarchies"), leaves of up to 4 triangles, flat node array with
-//! the two children of a node stored next to each other. Traversal: iterative with a small
-//! stack, nearer child first for closest hit. Triangle test: Moller-Trumbore in f32.
+//! SAH-based bounding volume hierarchies"), leaves of up to 4 triangles, then collapsed into a
+//! 4-wide hierarchy (`wide.rs`) whose nodes test four child boxes at once with SIMD.
+//! Traversal: iterative with a small stack, early exit for occlusion, nearest child first for
+//! closest hit. Triangle test: Moller-Trumbore in f32.
 //! Invariants (checked by [`Bvh::validate`]): every node's box contains its children's boxes
 //! and triangles, and every triangle is reachable exactly once.
 
 mod bvh;
+pub mod rays;
+mod wide;
 
-pub use bvh::{Bvh, Hit};
+pub use bvh::{BinaryBvh, Hit};
+pub use wide::Bvh;

@@ -15,7 +15,13 @@ use crate::error::{Error, Result};
 use glam::DVec3;
 
 /// Names of the built-in scenes.
-pub const NAMES: &[&str] = &["cornell-box"];
+pub const NAMES: &[&str] = &[
+    "cornell-box",
+    "cornell-quads",
+    "cornell-quads-split",
+    "boxes-540",
+    "terrain-1080",
+];
 
 /// Linear sRGB reflectance of the measured white paint.
 pub const WHITE: [f64; 3] = [0.7380, 0.7362, 0.7372];
@@ -30,6 +36,10 @@ pub const LIGHT_KE: [f64; 3] = [20.0996, 10.5311, 2.6882];
 pub fn builtin(name: &str) -> Result<Scene> {
     match name {
         "cornell-box" => Ok(cornell_box()),
+        "cornell-quads" => Ok(split_quads(cornell_quads(), 1, "cornell-quads")),
+        "cornell-quads-split" => Ok(split_quads(cornell_quads(), 31, "cornell-quads-split")),
+        "boxes-540" => Ok(super::procedural::boxes_room(540, 7)),
+        "terrain-1080" => Ok(super::procedural::terrain(1080, 708, 11)),
         _ => Err(Error::input(
             name,
             format!(
@@ -244,6 +254,68 @@ pub fn cornell_box() -> Scene {
         groups,
         camera: Some(cornell_camera(512, 512)),
     }
+}
+
+/// The 16 published quads as they are (light coplanar with the uncut ceiling): the ray-casting
+/// benchmark's "Cornell-like room".
+pub fn cornell_quads() -> Scene {
+    let mut s = cornell_box();
+    // Merge the eight ceiling pieces and the light back into the published ceiling + light.
+    let ceiling: Vec<DVec3> = [
+        [556.0, 548.8, 0.0],
+        [556.0, 548.8, 559.2],
+        [0.0, 548.8, 559.2],
+        [0.0, 548.8, 0.0],
+    ]
+    .iter()
+    .map(|p| mm(*p))
+    .collect();
+    s.polygons.retain(|p| p.group != 1);
+    s.polygons.insert(
+        1,
+        Polygon {
+            vertices: ceiling,
+            uvs: None,
+            material: 0,
+            group: 1,
+            origin: "cornell-quads ceiling".into(),
+        },
+    );
+    s.name = "cornell-quads".into();
+    s
+}
+
+/// Splits every quad of `scene` into `k x k` quads (bilinearly), keeping groups and materials.
+pub fn split_quads(mut scene: Scene, k: usize, name: &str) -> Scene {
+    if k > 1 {
+        let mut out = Vec::new();
+        for p in &scene.polygons {
+            let v = &p.vertices;
+            if v.len() != 4 {
+                out.push(p.clone());
+                continue;
+            }
+            let at = |s: f64, t: f64| crate::mesh::bilerp(v, s, t);
+            for j in 0..k {
+                for i in 0..k {
+                    let (s0, s1, t0, t1) = (
+                        i as f64 / k as f64,
+                        (i + 1) as f64 / k as f64,
+                        j as f64 / k as f64,
+                        (j + 1) as f64 / k as f64,
+                    );
+                    out.push(Polygon {
+                        vertices: vec![at(s0, t0), at(s1, t0), at(s1, t1), at(s0, t1)],
+                        uvs: None,
+                        ..p.clone()
+                    });
+                }
+            }
+        }
+        scene.polygons = out;
+    }
+    scene.name = name.into();
+    scene
 }
 
 fn groups_name(g: usize) -> &'static str {

@@ -9,6 +9,7 @@
 pub mod builtin;
 pub mod camera;
 pub mod obj;
+pub mod procedural;
 
 pub use camera::Camera;
 

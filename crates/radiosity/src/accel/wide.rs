@@ -1,0 +1,383 @@
+//! The 4-wide BVH used for all ray casting: the binary SAH hierarchy of `bvh.rs` collapsed so
+//! that every node holds the boxes of up to four children in structure-of-arrays form, tested
+//! against a ray at once with 4-lane SIMD (glam's `Vec4`, SSE on x86-64). Each ray precomputes
+//! its reciprocal direction and which box plane is near per axis, so an empty child lane (box
+//! +inf..-inf) misses without a separate validity mask and no NaN can appear.
+
+use super::bvh::{intersect, Aabb, BinaryBvh, Hit, Tri};
+use glam::{Vec3, Vec3A, Vec4};
+
+/// Four child boxes and their references.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+struct Node4 {
+    /// Box minima per axis (x, y, z), one lane per child.
+    lo: [Vec4; 3],
+    /// Box maxima per axis.
+    hi: [Vec4; 3],
+    /// Inner child: node index; leaf child: first triangle.
+    child: [u32; 4],
+    /// Leaf child: triangle count; inner child: 0; empty lane: 0 with an empty box.
+    count: [u32; 4],
+}
+
+const EMPTY: Node4 = Node4 {
+    lo: [Vec4::INFINITY; 3],
+    hi: [Vec4::NEG_INFINITY; 3],
+    child: [0; 4],
+    count: [0; 4],
+};
+
+/// A bounding volume hierarchy over triangles with 4-wide nodes.
+#[derive(Clone, Debug)]
+pub struct Bvh {
+    nodes: Vec<Node4>,
+    tris: Vec<Tri>,
+    ids: Vec<u32>,
+    binary_nodes: usize,
+}
+
+/// Per-ray constants of the box test.
+struct RayBox {
+    inv: [Vec4; 3],
+    o_inv: [Vec4; 3],
+    /// Per axis: direction is non-negative (near plane = lo).
+    pos: [bool; 3],
+}
+
+impl RayBox {
+    fn new(o: Vec3A, d: Vec3A) -> RayBox {
+        let safe = |x: f32| {
+            if x.abs() < 1e-20 {
+                1e-20f32.copysign(x)
+            } else {
+                x
+            }
+        };
+        let inv = [1.0 / safe(d.x), 1.0 / safe(d.y), 1.0 / safe(d.z)];
+        let oo = [o.x, o.y, o.z];
+        RayBox {
+            inv: inv.map(Vec4::splat),
+            o_inv: [0, 1, 2].map(|k| Vec4::splat(oo[k] * inv[k])),
+            pos: inv.map(|v| v >= 0.0),
+        }
+    }
+
+    /// Entry distances and a bitmask of the children whose box the segment (t_min, t_max) crosses.
+    #[inline(always)]
+    fn test(&self, n: &Node4, t_min: f32, t_max: f32) -> (Vec4, u32) {
+        let mut near = Vec4::splat(t_min);
+        let mut far = Vec4::splat(t_max);
+        for k in 0..3 {
+            let (a, b) = if self.pos[k] {
+                (n.lo[k], n.hi[k])
+            } else {
+                (n.hi[k], n.lo[k])
+            };
+            near = near.max(a * self.inv[k] - self.o_inv[k]);
+            far = far.min(b * self.inv[k] - self.o_inv[k]);
+        }
+        // Widen by a few ulps so that rounding never culls a box the segment touches.
+        (near, near.cmple(far * 1.000_000_2).bitmask())
+    }
+}
+
+impl Bvh {
+    /// Builds the hierarchy over `triangles` (any number, including zero).
+    pub fn build(triangles: &[[Vec3; 3]]) -> Bvh {
+        let bin = BinaryBvh::build(triangles);
+        let mut nodes = vec![EMPTY];
+        if !bin.tris.is_empty() {
+            collapse(&bin, 0, 0, &mut nodes);
+        }
+        Bvh {
+            nodes,
+            binary_nodes: bin.nodes.len(),
+            tris: bin.tris,
+            ids: bin.ids,
+        }
+    }
+
+    /// Number of triangles.
+    pub fn len(&self) -> usize {
+        self.tris.len()
+    }
+
+    /// True when there are no triangles.
+    pub fn is_empty(&self) -> bool {
+        self.tris.is_empty()
+    }
+
+    /// Number of 4-wide nodes (and of the binary nodes they were collapsed from).
+    pub fn node_counts(&self) -> (usize, usize) {
+        (self.nodes.len(), self.binary_nodes)
+    }
+
+    /// True if any triangle is hit at a distance in (`t_min`, `t_max`) along `o + t d`.
+    pub fn occluded(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> bool {
+        if self.tris.is_empty() {
+            return false;
+        }
+        let (o, d) = (Vec3A::from(o), Vec3A::from(d));
+        let rb = RayBox::new(o, d);
+        let mut stack = [0u32; 96];
+        let mut sp = 0usize;
+        let mut node = 0u32;
+        loop {
+            let n = &self.nodes[node as usize];
+            let (_, mut mask) = rb.test(n, t_min, t_max);
+            while mask != 0 {
+                let k = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                if n.count[k] > 0 {
+                    let first = n.child[k] as usize;
+                    for tri in &self.tris[first..first + n.count[k] as usize] {
+                        if let Some((t, _, _, _)) = intersect(tri, o, d) {
+                            if t > t_min && t < t_max {
+                                return true;
+                            }
+                        }
+                    }
+                } else {
+                    stack[sp] = n.child[k];
+                    sp += 1;
+                }
+            }
+            if sp == 0 {
+                return false;
+            }
+            sp -= 1;
+            node = stack[sp];
+        }
+    }
+
+    /// The nearest triangle hit at a distance in (`t_min`, `t_max`); with `cull_back`, triangles
+    /// seen from behind are ignored.
+    pub fn closest(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t_min: f32,
+        t_max: f32,
+        cull_back: bool,
+    ) -> Option<Hit> {
+        if self.tris.is_empty() {
+            return None;
+        }
+        let (o, d) = (Vec3A::from(o), Vec3A::from(d));
+        let rb = RayBox::new(o, d);
+        let mut best: Option<Hit> = None;
+        let mut t_best = t_max;
+        let mut stack = [(0u32, 0f32); 96];
+        let mut sp = 1usize;
+        stack[0] = (0, t_min);
+        while sp > 0 {
+            sp -= 1;
+            let (node, entry) = stack[sp];
+            if entry > t_best {
+                continue;
+            }
+            let n = &self.nodes[node as usize];
+            let (near, mut mask) = rb.test(n, t_min, t_best);
+            let near = near.to_array();
+            let mut inner = [(0u32, 0f32); 4];
+            let mut m = 0;
+            while mask != 0 {
+                let k = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                if n.count[k] > 0 {
+                    let first = n.child[k] as usize;
+                    for (off, tri) in self.tris[first..first + n.count[k] as usize]
+                        .iter()
+                        .enumerate()
+                    {
+                        if let Some((t, u, v, front)) = intersect(tri, o, d) {
+                            if t > t_min && t < t_best && (front || !cull_back) {
+                                t_best = t;
+                                best = Some(Hit {
+                                    t,
+                                    triangle: self.ids[first + off],
+                                    u,
+                                    v,
+                                    front,
+                                });
+                            }
+                        }
+                    }
+                } else {
+                    inner[m] = (n.child[k], near[k]);
+                    m += 1;
+                }
+            }
+            // Push far to near, so the nearest child is visited first.
+            inner[..m].sort_unstable_by(|a, b| b.1.total_cmp(&a.1));
+            for &c in &inner[..m] {
+                if c.1 <= t_best {
+                    stack[sp] = c;
+                    sp += 1;
+                }
+            }
+        }
+        best
+    }
+
+    /// Checks the invariants: every child box contains the boxes and triangles below it, every
+    /// triangle is reachable exactly once, the depth fits the traversal stacks.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.tris.is_empty() {
+            return Ok(());
+        }
+        let mut seen = vec![0u32; self.tris.len()];
+        // (node, box the node must fit in, depth)
+        let mut stack = vec![(0u32, None::<Aabb>, 0usize)];
+        while let Some((i, outer, depth)) = stack.pop() {
+            if depth > 60 {
+                return Err(format!(
+                    "node {i} is deeper than the traversal stacks allow"
+                ));
+            }
+            let n = &self.nodes[i as usize];
+            for k in 0..4 {
+                let b = Aabb {
+                    lo: Vec3A::new(n.lo[0][k], n.lo[1][k], n.lo[2][k]),
+                    hi: Vec3A::new(n.hi[0][k], n.hi[1][k], n.hi[2][k]),
+                };
+                let empty = b.lo.x > b.hi.x;
+                if empty {
+                    if n.count[k] != 0 {
+                        return Err(format!("node {i} lane {k}: empty box with triangles"));
+                    }
+                    continue;
+                }
+                if let Some(o) = outer {
+                    if !(o.lo.cmple(b.lo).all() && o.hi.cmpge(b.hi).all()) {
+                        return Err(format!("node {i} lane {k}: box not inside its parent's"));
+                    }
+                }
+                if n.count[k] > 0 {
+                    let first = n.child[k] as usize;
+                    for t in first..first + n.count[k] as usize {
+                        let tri = &self.tris[t];
+                        let slack = 1e-5 * (1.0 + b.hi.abs().max(b.lo.abs()).max_element());
+                        for p in [tri.v0, tri.v0 + tri.e1, tri.v0 + tri.e2] {
+                            if p.cmplt(b.lo - Vec3A::splat(slack)).any()
+                                || p.cmpgt(b.hi + Vec3A::splat(slack)).any()
+                            {
+                                return Err(format!(
+                                    "node {i} lane {k}: triangle {t} outside the leaf box"
+                                ));
+                            }
+                        }
+                        seen[t] += 1;
+                    }
+                } else {
+                    let c = n.child[k];
+                    if c as usize >= self.nodes.len() || c <= i {
+                        return Err(format!("node {i} lane {k}: invalid child {c}"));
+                    }
+                    stack.push((c, Some(b), depth + 1));
+                }
+            }
+        }
+        if let Some(k) = seen.iter().position(|&s| s != 1) {
+            return Err(format!("triangle {k} is reachable {} times", seen[k]));
+        }
+        Ok(())
+    }
+}
+
+/// Fills 4-wide node `slot` from binary node `b`: its children, expanded (largest box first)
+/// until there are four or only leaves are left.
+fn collapse(bin: &BinaryBvh, b: usize, slot: usize, nodes: &mut Vec<Node4>) {
+    let mut kids: Vec<usize> = if bin.nodes[b].count > 0 {
+        vec![b]
+    } else {
+        vec![bin.nodes[b].first as usize, bin.nodes[b].first as usize + 1]
+    };
+    while kids.len() < 4 {
+        let pick = kids
+            .iter()
+            .enumerate()
+            .filter(|(_, &k)| bin.nodes[k].count == 0)
+            .max_by(|x, y| area(&bin.nodes[*x.1].bounds).total_cmp(&area(&bin.nodes[*y.1].bounds)))
+            .map(|(i, _)| i);
+        let Some(i) = pick else { break };
+        let k = kids.remove(i);
+        kids.push(bin.nodes[k].first as usize);
+        kids.push(bin.nodes[k].first as usize + 1);
+    }
+    let mut node = EMPTY;
+    let mut inner = Vec::new();
+    for (lane, &k) in kids.iter().enumerate() {
+        let bn = &bin.nodes[k];
+        for axis in 0..3 {
+            node.lo[axis][lane] = bn.bounds.lo[axis];
+            node.hi[axis][lane] = bn.bounds.hi[axis];
+        }
+        if bn.count > 0 {
+            node.child[lane] = bn.first;
+            node.count[lane] = bn.count;
+        } else {
+            let s = nodes.len();
+            nodes.push(EMPTY);
+            node.child[lane] = s as u32;
+            inner.push((k, s));
+        }
+    }
+    nodes[slot] = node;
+    for (k, s) in inner {
+        collapse(bin, k, s, nodes);
+    }
+}
+
+fn area(b: &Aabb) -> f32 {
+    let d = (b.hi - b.lo).max(Vec3A::ZERO);
+    d.x * d.y + d.y * d.z + d.z * d.x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn wide_matches_binary_and_validates() {
+        let mut rng = rand_pcg::Pcg32::seed_from_u64(3);
+        for n in [0usize, 1, 3, 5, 17, 3000] {
+            let tris: Vec<[Vec3; 3]> = (0..n)
+                .map(|_| {
+                    let c = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 10.0;
+                    [0, 1, 2].map(|_| {
+                        c + Vec3::new(
+                            rng.gen::<f32>() - 0.5,
+                            rng.gen::<f32>() - 0.5,
+                            rng.gen::<f32>() - 0.5,
+                        )
+                    })
+                })
+                .collect();
+            let wide = Bvh::build(&tris);
+            wide.validate().unwrap();
+            let bin = BinaryBvh::build(&tris);
+            for _ in 0..2000 {
+                let o = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 12.0 - Vec3::splat(1.0);
+                let d = Vec3::new(
+                    rng.gen::<f32>() - 0.5,
+                    rng.gen::<f32>() - 0.5,
+                    rng.gen::<f32>() - 0.5,
+                )
+                .normalize();
+                let t_max = rng.gen::<f32>() * 15.0;
+                assert_eq!(
+                    wide.occluded(o, d, 0.0, t_max),
+                    bin.occluded(o, d, 0.0, t_max)
+                );
+                let (a, b) = (
+                    wide.closest(o, d, 0.0, t_max, false),
+                    bin.closest(o, d, 0.0, t_max, false),
+                );
+                assert_eq!(a.map(|h| h.triangle), b.map(|h| h.triangle));
+            }
+        }
+    }
+}
