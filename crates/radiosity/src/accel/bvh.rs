@@ -72,7 +72,7 @@ pub struct BinaryBvh {
     pub(super) ids: Vec<u32>,
 }
 
-const BINS: usize = 16;
+const BINS: usize = 32;
 const MAX_LEAF: usize = 4;
 
 impl BinaryBvh {
@@ -359,9 +359,14 @@ fn split(
     boxes: &[Aabb],
     centroids: &[Vec3A],
     cb: &Aabb,
-    parent_area: f32,
+    _parent_area: f32,
     count: usize,
 ) -> Option<usize> {
+    // Up to four triangles are one SIMD pack in the 4-wide hierarchy: testing them costs about
+    // one box test, so such a node is always a leaf.
+    if count <= MAX_LEAF {
+        return None;
+    }
     let extent = cb.hi - cb.lo;
     let mut best = (f32::INFINITY, 0usize, 0usize);
     for axis in 0..3 {
@@ -404,10 +409,6 @@ fn split(
         } else {
             Some(count / 2)
         };
-    }
-    // Traversal costs about one triangle test per node visit.
-    if count <= MAX_LEAF && best.0 + parent_area >= parent_area * count as f32 {
-        return None;
     }
     let (_, axis, b) = best;
     let scale = BINS as f32 / extent[axis];

@@ -4,7 +4,7 @@
 //! its reciprocal direction and which box plane is near per axis, so an empty child lane (box
 //! +inf..-inf) misses without a separate validity mask and no NaN can appear.
 
-use super::bvh::{intersect, Aabb, BinaryBvh, Hit, Tri};
+use super::bvh::{Aabb, BinaryBvh, Hit, Tri};
 use glam::{Vec3, Vec3A, Vec4};
 
 /// Four child boxes and their references.
@@ -28,13 +28,70 @@ const EMPTY: Node4 = Node4 {
     count: [0; 4],
 };
 
+/// Up to four triangles of one leaf in structure-of-arrays form, intersected at once
+/// (Moller-Trumbore in 4 lanes). Unused lanes hold a degenerate triangle (det = 0: no hit).
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+struct TriPack {
+    v0: [Vec4; 3],
+    e1: [Vec4; 3],
+    e2: [Vec4; 3],
+    /// Original triangle index per lane.
+    id: [u32; 4],
+}
+
 /// A bounding volume hierarchy over triangles with 4-wide nodes.
 #[derive(Clone, Debug)]
 pub struct Bvh {
     nodes: Vec<Node4>,
+    /// Triangles in leaf order (validation).
     tris: Vec<Tri>,
-    ids: Vec<u32>,
+    packs: Vec<TriPack>,
     binary_nodes: usize,
+}
+
+#[inline(always)]
+fn cross4(a: &[Vec4; 3], b: &[Vec4; 3]) -> [Vec4; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+#[inline(always)]
+fn dot4(a: &[Vec4; 3], b: &[Vec4; 3]) -> Vec4 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl TriPack {
+    /// Distances, barycentrics and determinants of the four lanes, and the mask of lanes hit
+    /// at a distance in (t_min, t_max).
+    #[inline(always)]
+    fn intersect(
+        &self,
+        o: &[Vec4; 3],
+        d: &[Vec4; 3],
+        t_min: f32,
+        t_max: f32,
+    ) -> (u32, Vec4, Vec4, Vec4, Vec4) {
+        let p = cross4(d, &self.e2);
+        let det = dot4(&self.e1, &p);
+        let inv = Vec4::ONE / det;
+        let s = [o[0] - self.v0[0], o[1] - self.v0[1], o[2] - self.v0[2]];
+        let u = dot4(&s, &p) * inv;
+        let q = cross4(&s, &self.e1);
+        let v = dot4(d, &q) * inv;
+        let t = dot4(&self.e2, &q) * inv;
+        // det != 0 and finite; NaN lanes compare false everywhere.
+        let ok = det.cmpne(Vec4::ZERO)
+            & u.cmpge(Vec4::ZERO)
+            & v.cmpge(Vec4::ZERO)
+            & (u + v).cmple(Vec4::ONE)
+            & t.cmpgt(Vec4::splat(t_min))
+            & t.cmplt(Vec4::splat(t_max));
+        (ok.bitmask(), t, u, v, det)
+    }
 }
 
 /// Per-ray constants of the box test.
@@ -87,14 +144,15 @@ impl Bvh {
     pub fn build(triangles: &[[Vec3; 3]]) -> Bvh {
         let bin = BinaryBvh::build(triangles);
         let mut nodes = vec![EMPTY];
+        let mut packs = Vec::new();
         if !bin.tris.is_empty() {
-            collapse(&bin, 0, 0, &mut nodes);
+            collapse(&bin, 0, 0, &mut nodes, &mut packs);
         }
         Bvh {
             nodes,
             binary_nodes: bin.nodes.len(),
             tris: bin.tris,
-            ids: bin.ids,
+            packs,
         }
     }
 
@@ -120,6 +178,8 @@ impl Bvh {
         }
         let (o, d) = (Vec3A::from(o), Vec3A::from(d));
         let rb = RayBox::new(o, d);
+        let o4 = [Vec4::splat(o.x), Vec4::splat(o.y), Vec4::splat(o.z)];
+        let d4 = [Vec4::splat(d.x), Vec4::splat(d.y), Vec4::splat(d.z)];
         let mut stack = [0u32; 96];
         let mut sp = 0usize;
         let mut node = 0u32;
@@ -131,11 +191,9 @@ impl Bvh {
                 mask &= mask - 1;
                 if n.count[k] > 0 {
                     let first = n.child[k] as usize;
-                    for tri in &self.tris[first..first + n.count[k] as usize] {
-                        if let Some((t, _, _, _)) = intersect(tri, o, d) {
-                            if t > t_min && t < t_max {
-                                return true;
-                            }
+                    for pack in &self.packs[first..first + n.count[k] as usize] {
+                        if pack.intersect(&o4, &d4, t_min, t_max).0 != 0 {
+                            return true;
                         }
                     }
                 } else {
@@ -166,6 +224,8 @@ impl Bvh {
         }
         let (o, d) = (Vec3A::from(o), Vec3A::from(d));
         let rb = RayBox::new(o, d);
+        let o4 = [Vec4::splat(o.x), Vec4::splat(o.y), Vec4::splat(o.z)];
+        let d4 = [Vec4::splat(d.x), Vec4::splat(d.y), Vec4::splat(d.z)];
         let mut best: Option<Hit> = None;
         let mut t_best = t_max;
         let mut stack = [(0u32, 0f32); 96];
@@ -187,19 +247,25 @@ impl Bvh {
                 mask &= mask - 1;
                 if n.count[k] > 0 {
                     let first = n.child[k] as usize;
-                    for (off, tri) in self.tris[first..first + n.count[k] as usize]
-                        .iter()
-                        .enumerate()
-                    {
-                        if let Some((t, u, v, front)) = intersect(tri, o, d) {
-                            if t > t_min && t < t_best && (front || !cull_back) {
-                                t_best = t;
+                    for pack in &self.packs[first..first + n.count[k] as usize] {
+                        let (mut hits, t, u, v, det) = pack.intersect(&o4, &d4, t_min, t_best);
+                        if cull_back {
+                            // det > 0: the ray sees the front side.
+                            hits &= det.cmpgt(Vec4::ZERO).bitmask();
+                        }
+                        let (t, u, v, det) =
+                            (t.to_array(), u.to_array(), v.to_array(), det.to_array());
+                        while hits != 0 {
+                            let l = hits.trailing_zeros() as usize;
+                            hits &= hits - 1;
+                            if t[l] < t_best {
+                                t_best = t[l];
                                 best = Some(Hit {
-                                    t,
-                                    triangle: self.ids[first + off],
-                                    u,
-                                    v,
-                                    front,
+                                    t: t[l],
+                                    triangle: pack.id[l],
+                                    u: u[l],
+                                    v: v[l],
+                                    front: det[l] > 0.0,
                                 });
                             }
                         }
@@ -256,19 +322,34 @@ impl Bvh {
                 }
                 if n.count[k] > 0 {
                     let first = n.child[k] as usize;
-                    for t in first..first + n.count[k] as usize {
-                        let tri = &self.tris[t];
-                        let slack = 1e-5 * (1.0 + b.hi.abs().max(b.lo.abs()).max_element());
-                        for p in [tri.v0, tri.v0 + tri.e1, tri.v0 + tri.e2] {
-                            if p.cmplt(b.lo - Vec3A::splat(slack)).any()
-                                || p.cmpgt(b.hi + Vec3A::splat(slack)).any()
-                            {
-                                return Err(format!(
-                                    "node {i} lane {k}: triangle {t} outside the leaf box"
-                                ));
+                    for pack in &self.packs[first..first + n.count[k] as usize] {
+                        for l in 0..4 {
+                            if pack.id[l] == u32::MAX {
+                                continue;
+                            }
+                            let at = |a: &[Vec4; 3]| Vec3A::new(a[0][l], a[1][l], a[2][l]);
+                            let v0 = at(&pack.v0);
+                            let slack = 1e-5 * (1.0 + b.hi.abs().max(b.lo.abs()).max_element());
+                            for p in [v0, v0 + at(&pack.e1), v0 + at(&pack.e2)] {
+                                if p.cmplt(b.lo - Vec3A::splat(slack)).any()
+                                    || p.cmpgt(b.hi + Vec3A::splat(slack)).any()
+                                {
+                                    return Err(format!(
+                                        "node {i} lane {k}: triangle {} outside the leaf box",
+                                        pack.id[l]
+                                    ));
+                                }
+                            }
+                            match seen.get_mut(pack.id[l] as usize) {
+                                Some(s) => *s += 1,
+                                None => {
+                                    return Err(format!(
+                                        "node {i} lane {k}: triangle id {} out of range",
+                                        pack.id[l]
+                                    ))
+                                }
                             }
                         }
-                        seen[t] += 1;
                     }
                 } else {
                     let c = n.child[k];
@@ -288,7 +369,13 @@ impl Bvh {
 
 /// Fills 4-wide node `slot` from binary node `b`: its children, expanded (largest box first)
 /// until there are four or only leaves are left.
-fn collapse(bin: &BinaryBvh, b: usize, slot: usize, nodes: &mut Vec<Node4>) {
+fn collapse(
+    bin: &BinaryBvh,
+    b: usize,
+    slot: usize,
+    nodes: &mut Vec<Node4>,
+    packs: &mut Vec<TriPack>,
+) {
     let mut kids: Vec<usize> = if bin.nodes[b].count > 0 {
         vec![b]
     } else {
@@ -315,8 +402,12 @@ fn collapse(bin: &BinaryBvh, b: usize, slot: usize, nodes: &mut Vec<Node4>) {
             node.hi[axis][lane] = bn.bounds.hi[axis];
         }
         if bn.count > 0 {
-            node.child[lane] = bn.first;
-            node.count[lane] = bn.count;
+            node.child[lane] = packs.len() as u32;
+            let range = bn.first as usize..(bn.first + bn.count) as usize;
+            for chunk in range.collect::<Vec<_>>().chunks(4) {
+                packs.push(pack(bin, chunk));
+            }
+            node.count[lane] = (packs.len() as u32) - node.child[lane];
         } else {
             let s = nodes.len();
             nodes.push(EMPTY);
@@ -326,8 +417,28 @@ fn collapse(bin: &BinaryBvh, b: usize, slot: usize, nodes: &mut Vec<Node4>) {
     }
     nodes[slot] = node;
     for (k, s) in inner {
-        collapse(bin, k, s, nodes);
+        collapse(bin, k, s, nodes, packs);
     }
+}
+
+/// Packs up to four triangles (indices into `bin.tris`) into SoA lanes.
+fn pack(bin: &BinaryBvh, tris: &[usize]) -> TriPack {
+    let mut p = TriPack {
+        v0: [Vec4::ZERO; 3],
+        e1: [Vec4::ZERO; 3],
+        e2: [Vec4::ZERO; 3],
+        id: [u32::MAX; 4],
+    };
+    for (l, &t) in tris.iter().enumerate() {
+        let tri = &bin.tris[t];
+        for a in 0..3 {
+            p.v0[a][l] = tri.v0[a];
+            p.e1[a][l] = tri.e1[a];
+            p.e2[a][l] = tri.e2[a];
+        }
+        p.id[l] = bin.ids[t];
+    }
+    p
 }
 
 fn area(b: &Aabb) -> f32 {
