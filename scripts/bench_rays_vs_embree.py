@@ -33,7 +33,7 @@ def load_obj(path):
     return np.array(tris, dtype=np.float32)
 
 def ours(scene, rays, threads, extra=()):
-    out = subprocess.run([exe, "bench", "rays", scene, "--rays", str(rays), "--threads", str(threads), *extra],
+    out = subprocess.run([exe, "bench", "rays", scene, "--rays", str(rays), "--threads", str(threads), "--hits-out", str(rays) + ".hits", *extra],
                          check=True, capture_output=True, text=True).stdout
     rates = {int(m.group(1)): float(m.group(2)) * 1e6 for m in re.finditer(r"^\| (\d+) \| ([\d.]+)M \| (\d+) of", out, re.M)}
     hits = [int(m.group(3)) for m in re.finditer(r"^\| (\d+) \| ([\d.]+)M \| (\d+) of", out, re.M)][0]
@@ -62,11 +62,13 @@ for scene in scenes:
         t = time.perf_counter()
         parts = list(ex.map(lambda s: es.run(o[s], d[s], dists=tmax[s].copy(), query="OCCLUDED"), [slice(0, half), slice(half, None)]))
         e2 = len(r) / (time.perf_counter() - t)
-    e_hits = int(np.count_nonzero(np.asarray(occ) != -1)) if occ.dtype != bool else int(occ.sum())
     rates, hits, build = ours(scene, rays_path, 2)
-    rows.append((scene, len(tris), e1, rates[1], e2, rates.get(2, float("nan")), e_hits, hits, e_build, build))
+    mine = np.fromfile(str(rays_path) + ".hits", dtype=np.uint8).astype(bool)
+    theirs = np.asarray(occ) != -1  # embreex: 0 = occluded, -1 = not
+    differ = int(np.count_nonzero(mine != theirs))
+    rows.append((scene, len(tris), e1, rates[1], e2, rates.get(2, float("nan")), differ, hits, e_build, build))
 
-print(f"| scene | triangles | Embree 1 thread | radiosity 1 thread | ratio | Embree 2 threads | radiosity 2 threads | ratio | occluded Embree / radiosity | build ms Embree / radiosity |")
+print(f"| scene | triangles | Embree 1 thread | radiosity 1 thread | ratio | Embree 2 threads | radiosity 2 threads | ratio | rays answered differently | build ms Embree / radiosity |")
 print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 for s, n, e1, r1, e2, r2, eh, h, eb, b in rows:
-    print(f"| {s} | {n:,} | {e1/1e6:.2f}M | {r1/1e6:.2f}M | {r1/e1:.2f} | {e2/1e6:.2f}M | {r2/1e6:.2f}M | {r2/e2:.2f} | {eh:,} / {h:,} | {eb:.0f} / {b:.0f} |")
+    print(f"| {s} | {n:,} | {e1/1e6:.2f}M | {r1/1e6:.2f}M | {r1/e1:.2f} | {e2/1e6:.2f}M | {r2/1e6:.2f}M | {r2/e2:.2f} | {eh:,} of {n_rays:,} | {eb:.0f} / {b:.0f} |")

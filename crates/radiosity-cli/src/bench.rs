@@ -61,6 +61,9 @@ pub struct RaysArgs {
     /// Closest-hit queries instead of any-hit occlusion.
     #[arg(long)]
     pub closest: bool,
+    /// Write one byte per ray (1 = hit) to this file, for ray-by-ray comparisons.
+    #[arg(long)]
+    pub hits_out: Option<std::path::PathBuf>,
 }
 
 fn run_rays(a: &RaysArgs) -> Result<()> {
@@ -107,6 +110,20 @@ fn run_rays(a: &RaysArgs) -> Result<()> {
         scene.name,
         tris.len()
     );
+    if let Some(path) = &a.hits_out {
+        let flags: Vec<u8> = r
+            .par_iter()
+            .map(|ray| {
+                let hit = if a.closest {
+                    bvh.closest(ray.o, ray.d, 0.0, ray.t_max, false).is_some()
+                } else {
+                    bvh.occluded(ray.o, ray.d, 0.0, ray.t_max)
+                };
+                hit as u8
+            })
+            .collect();
+        radiosity::export::write_atomic(path, &flags)?;
+    }
     println!(
         "| threads | rays/s | {} |",
         if a.closest { "hits" } else { "occluded" }
