@@ -31,7 +31,13 @@ fn hit64(t: &[Vec3; 3], o: DVec3, d: DVec3) -> Option<(f64, f64)> {
 /// triangle whose answer depends on float rounding (the ray passes within 1e-4 barycentric of
 /// its edges, within 1e-5 relative of t_min / t_max, or nearly parallel to its plane) could
 /// change the result.
-fn reference(tris: &[[Vec3; 3]], o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Option<(bool, Option<f64>)> {
+fn reference(
+    tris: &[[Vec3; 3]],
+    o: Vec3,
+    d: Vec3,
+    t_min: f32,
+    t_max: f32,
+) -> Option<(bool, Option<f64>)> {
     let (o, d) = (o.as_dvec3(), d.as_dvec3());
     let (t_min, t_max) = (t_min as f64, t_max as f64);
     let tol = 1e-5 * t_max.max(1e-3);
@@ -39,15 +45,23 @@ fn reference(tris: &[[Vec3; 3]], o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> Op
     // Smallest distance at which an ambiguous triangle might be hit.
     let mut ambiguous_at = f64::INFINITY;
     for t in tris {
-        let n = (t[1] - t[0]).cross(t[2] - t[0]).as_dvec3().normalize_or_zero();
+        let n = (t[1] - t[0])
+            .cross(t[2] - t[0])
+            .as_dvec3()
+            .normalize_or_zero();
         let grazing = n.dot(d).abs() < 1e-5;
         // Grow the triangle a little: a near miss is as ambiguous as a near hit.
         let c = (t[0] + t[1] + t[2]) / 3.0;
         let big = [0, 1, 2].map(|k| c + (t[k] - c) * 1.0004);
         let near_hit = hit64(&big, o, d);
         match hit64(t, o, d) {
-            Some((th, margin)) if !grazing && margin >= 1e-4 && (th - t_min).abs() >= tol && (th - t_max).abs() >= tol => {
-                if th > t_min && th < t_max && best.map_or(true, |b| th < b) {
+            Some((th, margin))
+                if !grazing
+                    && margin >= 1e-4
+                    && (th - t_min).abs() >= tol
+                    && (th - t_max).abs() >= tol =>
+            {
+                if th > t_min && th < t_max && best.is_none_or(|b| th < b) {
                     best = Some(th);
                 }
             }
@@ -82,10 +96,26 @@ fn random_scene(rng: &mut rand_pcg::Pcg32) -> Vec<[Vec3; 3]> {
     for j in 0..k {
         for i in 0..k {
             let (x0, z0, s) = (i as f32 / k as f32, j as f32 / k as f32, 1.0 / k as f32);
-            tris.push([Vec3::new(x0, 0.0, z0), Vec3::new(x0, 0.0, z0 + s), Vec3::new(x0 + s, 0.0, z0 + s)]);
-            tris.push([Vec3::new(x0, 0.0, z0), Vec3::new(x0 + s, 0.0, z0 + s), Vec3::new(x0 + s, 0.0, z0)]);
-            tris.push([Vec3::new(0.0, x0, z0), Vec3::new(0.0, x0 + s, z0 + s), Vec3::new(0.0, x0, z0 + s)]);
-            tris.push([Vec3::new(0.0, x0, z0), Vec3::new(0.0, x0 + s, z0), Vec3::new(0.0, x0 + s, z0 + s)]);
+            tris.push([
+                Vec3::new(x0, 0.0, z0),
+                Vec3::new(x0, 0.0, z0 + s),
+                Vec3::new(x0 + s, 0.0, z0 + s),
+            ]);
+            tris.push([
+                Vec3::new(x0, 0.0, z0),
+                Vec3::new(x0 + s, 0.0, z0 + s),
+                Vec3::new(x0 + s, 0.0, z0),
+            ]);
+            tris.push([
+                Vec3::new(0.0, x0, z0),
+                Vec3::new(0.0, x0 + s, z0 + s),
+                Vec3::new(0.0, x0, z0 + s),
+            ]);
+            tris.push([
+                Vec3::new(0.0, x0, z0),
+                Vec3::new(0.0, x0 + s, z0),
+                Vec3::new(0.0, x0 + s, z0 + s),
+            ]);
         }
     }
     for _ in 0..1500 {
@@ -146,16 +176,34 @@ fn bvh_matches_brute_force() {
             };
             checked += 1;
             by_kind[kind] += 1;
-            assert_eq!(bvh.occluded(o, d, t_min, t_max), occ, "occlusion differs for ray {o} {d} ({t_min}, {t_max})");
+            assert_eq!(
+                bvh.occluded(o, d, t_min, t_max),
+                occ,
+                "occlusion differs for ray {o} {d} ({t_min}, {t_max})"
+            );
             let h = bvh.closest(o, d, t_min, t_max, false);
-            assert_eq!(h.is_some(), occ, "closest-hit presence differs for ray {o} {d}");
+            assert_eq!(
+                h.is_some(),
+                occ,
+                "closest-hit presence differs for ray {o} {d}"
+            );
             if let (Some(h), Some(b)) = (h, best) {
-                assert!((h.t as f64 - b).abs() <= 1e-5 * b.max(1.0), "closest t {} vs {b}", h.t);
+                assert!(
+                    (h.t as f64 - b).abs() <= 1e-5 * b.max(1.0),
+                    "closest t {} vs {b}",
+                    h.t
+                );
                 hits += 1;
             }
         }
     }
     eprintln!("checked {checked} rays ({hits} hits; random, surface-to-surface, grazing: {by_kind:?}), skipped {skipped} within float tolerance");
-    assert!(checked > 12_000 && hits > 2000, "the test must exercise both outcomes");
-    assert!(by_kind.iter().all(|&k| k > 2000), "every kind of ray must be checked: {by_kind:?}");
+    assert!(
+        checked > 12_000 && hits > 2000,
+        "the test must exercise both outcomes"
+    );
+    assert!(
+        by_kind.iter().all(|&k| k > 2000),
+        "every kind of ray must be checked: {by_kind:?}"
+    );
 }

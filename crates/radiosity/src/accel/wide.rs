@@ -31,7 +31,7 @@ const EMPTY: Node4 = Node4 {
 /// Up to four triangles of one leaf in structure-of-arrays form, intersected at once
 /// (Moller-Trumbore in 4 lanes). Unused lanes hold a degenerate triangle (det = 0: no hit).
 #[derive(Clone, Copy, Debug)]
-#[repr(C, align(64))]
+#[repr(C, align(16))]
 struct TriPack {
     v0: [Vec4; 3],
     e1: [Vec4; 3],
@@ -48,6 +48,21 @@ pub struct Bvh {
     tris: Vec<Tri>,
     packs: Vec<TriPack>,
     binary_nodes: usize,
+}
+
+/// Hints the CPU to fetch both cache lines of a node.
+#[inline(always)]
+fn prefetch(n: &Node4) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: prefetching is a hint; it never faults, and the pointer is valid anyway.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let p = n as *const Node4 as *const i8;
+        _mm_prefetch(p, _MM_HINT_T0);
+        _mm_prefetch(p.add(64), _MM_HINT_T0);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = n;
 }
 
 #[inline(always)]
@@ -185,10 +200,26 @@ impl Bvh {
         let mut node = 0u32;
         loop {
             let n = &self.nodes[node as usize];
-            let (_, mut mask) = rb.test(n, t_min, t_max);
-            while mask != 0 {
-                let k = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
+            let (_, mask) = rb.test(n, t_min, t_max);
+            // Inner children first: push them and prefetch their nodes, so the memory loads
+            // overlap with the leaf tests below (traversal is bound by memory latency).
+            let mut inner = mask;
+            while inner != 0 {
+                let k = inner.trailing_zeros() as usize;
+                inner &= inner - 1;
+                if n.count[k] == 0 {
+                    // Lane order is deliberate: collapsing sorts lanes by growing box area, so
+                    // the last pushed, popped first, is the largest box: the likeliest to
+                    // hold an occluder.
+                    stack[sp] = n.child[k];
+                    sp += 1;
+                    prefetch(&self.nodes[n.child[k] as usize]);
+                }
+            }
+            let mut leaves = mask;
+            while leaves != 0 {
+                let k = leaves.trailing_zeros() as usize;
+                leaves &= leaves - 1;
                 if n.count[k] > 0 {
                     let first = n.child[k] as usize;
                     for pack in &self.packs[first..first + n.count[k] as usize] {
@@ -196,9 +227,6 @@ impl Bvh {
                             return true;
                         }
                     }
-                } else {
-                    stack[sp] = n.child[k];
-                    sp += 1;
                 }
             }
             if sp == 0 {
@@ -281,6 +309,7 @@ impl Bvh {
                 if c.1 <= t_best {
                     stack[sp] = c;
                     sp += 1;
+                    prefetch(&self.nodes[c.0 as usize]);
                 }
             }
         }
@@ -393,6 +422,9 @@ fn collapse(
         kids.push(bin.nodes[k].first as usize);
         kids.push(bin.nodes[k].first as usize + 1);
     }
+    // Smallest box first: occlusion traversal pops the last lane first, so the largest child
+    // (the likeliest to hold an occluder) is visited first.
+    kids.sort_by(|x, y| area(&bin.nodes[*x].bounds).total_cmp(&area(&bin.nodes[*y].bounds)));
     let mut node = EMPTY;
     let mut inner = Vec::new();
     for (lane, &k) in kids.iter().enumerate() {
