@@ -62,7 +62,7 @@ pub struct Hit {
     pub front: bool,
 }
 
-/// A binary bounding volume hierarchy over triangles (the build stage of the 4-wide [`super::Bvh`],
+/// A binary bounding volume hierarchy over triangles (the build stage of the 8-wide [`super::Bvh`],
 /// kept as a simple reference traversal for tests).
 #[derive(Clone, Debug)]
 pub struct BinaryBvh {
@@ -362,7 +362,7 @@ fn split(
     _parent_area: f32,
     count: usize,
 ) -> Option<usize> {
-    // Up to four triangles are one SIMD pack in the 4-wide hierarchy: testing them costs about
+    // Up to four triangles are one SIMD pack in the wide hierarchy: testing them costs about
     // one box test, so such a node is always a leaf.
     if count <= MAX_LEAF {
         return None;

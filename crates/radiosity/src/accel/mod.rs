@@ -4,7 +4,7 @@
 //!
 //! Build: binned surface area heuristic (16 bins per axis, Wald 2007 "On fast construction of
 //! SAH-based bounding volume hierarchies"), leaves of up to 4 triangles, then collapsed into a
-//! 4-wide hierarchy (`wide.rs`) whose nodes test four child boxes at once with SIMD.
+//! 8-wide hierarchy (`wide.rs`) whose nodes test eight child boxes with SIMD.
 //! Traversal: iterative with a small stack, early exit for occlusion, nearest child first for
 //! closest hit. Triangle test: Moller-Trumbore in f32.
 //! Invariants (checked by [`Bvh::validate`]): every node's box contains its children's boxes
