@@ -18,6 +18,8 @@ from embreex.mesh_construction import TriangleMesh
 exe = os.environ.get("RADIOSITY", "target/release/radiosity")
 scenes = sys.argv[1:] or ["cornell-quads", "cornell-quads-split", "boxes-540", "terrain-1080"]
 n_rays = int(os.environ.get("RAYS", "1000000"))
+# The machines are shared and noisy: every rate is the best of REPEAT runs, for both casters.
+repeat = int(os.environ.get("REPEAT", "3"))
 tmp = pathlib.Path(tempfile.mkdtemp())
 
 def load_obj(path):
@@ -54,15 +56,21 @@ for scene in scenes:
     TriangleMesh(es, tris)
     es.run(o[:1], d[:1], dists=tmax[:1], query="OCCLUDED")  # commit/build
     e_build = (time.perf_counter() - t) * 1e3
-    t = time.perf_counter()
-    occ = np.asarray(es.run(o, d, dists=tmax.copy(), query="OCCLUDED"))
-    e1 = len(r) / (time.perf_counter() - t)
+    e1 = e2 = 0.0
     half = len(r) // 2
-    with ThreadPoolExecutor(2) as ex:
+    for _ in range(repeat):
         t = time.perf_counter()
-        parts = list(ex.map(lambda s: es.run(o[s], d[s], dists=tmax[s].copy(), query="OCCLUDED"), [slice(0, half), slice(half, None)]))
-        e2 = len(r) / (time.perf_counter() - t)
+        occ = np.asarray(es.run(o, d, dists=tmax.copy(), query="OCCLUDED"))
+        e1 = max(e1, len(r) / (time.perf_counter() - t))
+        with ThreadPoolExecutor(2) as ex:
+            t = time.perf_counter()
+            list(ex.map(lambda s: es.run(o[s], d[s], dists=tmax[s].copy(), query="OCCLUDED"), [slice(0, half), slice(half, None)]))
+            e2 = max(e2, len(r) / (time.perf_counter() - t))
     rates, hits, build = ours(scene, rays_path, 2)
+    for _ in range(repeat - 1):
+        more, _, b2 = ours(scene, rays_path, 2)
+        rates = {k: max(v, more.get(k, 0.0)) for k, v in rates.items()}
+        build = min(build, b2)
     mine = np.fromfile(str(rays_path) + ".hits", dtype=np.uint8).astype(bool)
     theirs = np.asarray(occ) != -1  # embreex: 0 = occluded, -1 = not
     differ = int(np.count_nonzero(mine != theirs))
