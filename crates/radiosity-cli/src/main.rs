@@ -43,6 +43,19 @@ enum Command {
     },
     /// Benchmarks: BVH rays/s, form factors/s per method, solve time per solver.
     Bench(bench::BenchArgs),
+    /// Compare an image with a reference: relative RMSE, max error, false-colour difference.
+    Compare {
+        /// The image to check (OpenEXR, linear radiance).
+        image: PathBuf,
+        /// The reference (OpenEXR).
+        reference: PathBuf,
+        /// Write a false-colour difference PNG here (red: brighter, blue: darker).
+        #[arg(long)]
+        diff: Option<PathBuf>,
+        /// Relative difference at which the false colour saturates.
+        #[arg(long, default_value_t = 0.2)]
+        range: f64,
+    },
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -62,6 +75,8 @@ enum SolverArg {
 enum DisplayArg {
     Smooth,
     Flat,
+    Gather,
+    Pathtrace,
 }
 
 #[derive(clap::Args)]
@@ -102,9 +117,16 @@ struct RenderArgs {
     /// Do not add progressive refinement's ambient term to the displayed result.
     #[arg(long)]
     no_ambient: bool,
-    /// Display mode of the image.
-    #[arg(long, value_enum, default_value = "smooth")]
+    /// Display mode of the image: interpolated radiosity (smooth), per patch (flat), final
+    /// gather over the solution (gather), or the reference path tracer (pathtrace).
+    #[arg(long, value_enum, default_value = "gather")]
     display: DisplayArg,
+    /// Gather display: light samples per camera sample.
+    #[arg(long, default_value_t = 4)]
+    light_samples: u32,
+    /// Gather display: rays gathering the solution per camera sample.
+    #[arg(long, default_value_t = 4)]
+    gather_rays: u32,
     /// Samples per pixel (stratified).
     #[arg(long, default_value_t = 16)]
     spp: u32,
@@ -200,8 +222,14 @@ fn settings_from(a: &RenderArgs) -> Result<Settings> {
         display: match a.display {
             DisplayArg::Smooth => Display::Smooth,
             DisplayArg::Flat => Display::Flat,
+            DisplayArg::Gather => Display::Gather,
+            DisplayArg::Pathtrace => Display::Pathtrace,
         },
         spp: a.spp,
+        sampling: radiosity::render::gather::Sampling {
+            light_samples: a.light_samples,
+            gather_rays: a.gather_rays,
+        },
         width: a.width,
         height: a.height,
         camera,
@@ -343,6 +371,49 @@ fn scene_cmd(scene: &str, out: &std::path::Path) -> Result<()> {
     Ok(())
 }
 
+fn compare(
+    image: &std::path::Path,
+    reference: &std::path::Path,
+    diff: Option<&std::path::Path>,
+    range: f64,
+) -> Result<()> {
+    use radiosity::render::compare;
+    let a = export::image::read_exr(image)?;
+    let b = export::image::read_exr(reference)?;
+    let m = compare::compare(&a, &b).ok_or_else(|| {
+        anyhow::anyhow!(
+            "{} is {}x{} but {} is {}x{}",
+            image.display(),
+            a.width,
+            a.height,
+            reference.display(),
+            b.width,
+            b.height
+        )
+    })?;
+    println!(
+        "relative RMSE {:.4} ({:.2} %)",
+        m.relative_rmse,
+        100.0 * m.relative_rmse
+    );
+    println!("max abs error {:.4} W/(sr m^2)", m.max_abs_error);
+    println!("mean luminance bias {:+.3} %", 100.0 * m.mean_bias);
+    println!("{}", serde_json::to_string(&m)?);
+    if let Some(p) = diff {
+        if range.is_nan() || range <= 0.0 {
+            bail!("--range must be positive");
+        }
+        export::image::write_png_rgb8(
+            p,
+            &compare::difference_image(&a, &b, range),
+            a.width,
+            a.height,
+        )?;
+        println!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let threads = match &cli.command {
@@ -367,6 +438,12 @@ fn main() -> ExitCode {
         Command::Render(a) => render(a),
         Command::Scene { scene, out } => scene_cmd(&scene, &out),
         Command::Bench(b) => bench::run(b),
+        Command::Compare {
+            image,
+            reference,
+            diff,
+            range,
+        } => compare(&image, &reference, diff.as_deref(), range),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

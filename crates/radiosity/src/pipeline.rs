@@ -257,6 +257,7 @@ fn run_timed(
             &camera,
             settings.display,
             settings.spp,
+            &settings.sampling,
             settings.seed,
             &|d| progress(Event::Advance(d as u64)),
         ))

@@ -37,6 +37,8 @@ pub struct Settings {
     pub display: Display,
     /// Samples per pixel.
     pub spp: u32,
+    /// Light samples and gather rays per camera sample (gather display).
+    pub sampling: crate::render::gather::Sampling,
     /// Image width override.
     pub width: Option<u32>,
     /// Image height override.
@@ -69,8 +71,9 @@ impl Default for Settings {
             form_factors: Method::RAYCAST,
             solver: Solver::GaussSeidel,
             solve: SolveSettings::default(),
-            display: Display::Smooth,
+            display: Display::Gather,
             spp: 16,
+            sampling: crate::render::gather::Sampling::default(),
             width: None,
             height: None,
             camera: None,
@@ -105,6 +108,11 @@ impl Settings {
                 "tolerance {} must be in (0, 1)",
                 self.solve.tolerance
             )));
+        }
+        if self.sampling.light_samples > 4096 || self.sampling.gather_rays > 4096 {
+            return Err(Error::Setting(
+                "--light-samples and --gather-rays must be at most 4096".into(),
+            ));
         }
         if self.spp == 0 || self.spp > 65536 {
             return Err(Error::Setting("--spp must be between 1 and 65536".into()));

@@ -59,6 +59,7 @@ fn run(patches: usize, r: &Reference) -> pipeline::Outcome {
         patches: Some(patches),
         camera: Some(r.camera.clone()),
         probes: r.probes.clone(),
+        display: radiosity::render::Display::Smooth,
         spp: 16,
         ..Settings::default()
     };

@@ -7,13 +7,22 @@ use std::path::Path;
 
 /// Writes `img` tone-mapped with `scale` and `curve` as PNG.
 pub fn write_png(path: &Path, img: &Image, scale: f64, curve: tonemap::Curve) -> Result<()> {
-    let bytes = tonemap::to_srgb8(img, scale, curve);
+    write_png_rgb8(
+        path,
+        &tonemap::to_srgb8(img, scale, curve),
+        img.width,
+        img.height,
+    )
+}
+
+/// Writes 8-bit RGB pixels as PNG.
+pub fn write_png_rgb8(path: &Path, bytes: &[u8], width: u32, height: u32) -> Result<()> {
     let mut out = Vec::new();
     ::image::ImageEncoder::write_image(
         ::image::codecs::png::PngEncoder::new(&mut out),
-        &bytes,
-        img.width,
-        img.height,
+        bytes,
+        width,
+        height,
         ::image::ExtendedColorType::Rgb8,
     )
     .map_err(|e| {

@@ -3,9 +3,12 @@
 //! [`view::SceneView`] holds what rendering needs (a BVH over the patch triangles, the solution
 //! per patch and interpolated at the nodes); [`render_image`] traces `spp` stratified camera
 //! rays per pixel (box filter: the pixel value is the mean radiance over the pixel) and shades
-//! each visible point with L = B / pi, flat (per patch) or smooth (interpolated between nodes).
-//! Back sides are black unless the scene is two-sided.
+//! each visible point with L = B / pi, flat (per patch) or smooth (interpolated between nodes),
+//! or with the sampled modes of [`gather`] (final gather over the solution, or a reference path
+//! tracer). Back sides are black unless the scene is two-sided.
 
+pub mod compare;
+pub mod gather;
 pub mod tonemap;
 pub mod view;
 
@@ -25,6 +28,10 @@ pub enum Display {
     Smooth,
     /// One value per patch.
     Flat,
+    /// Final gather: exact direct light, indirect light gathered from the solution.
+    Gather,
+    /// Reference path tracing (ignores the solution).
+    Pathtrace,
 }
 
 /// A linear RGB float image, row-major, top row first; values are radiance W/(sr m^2).
@@ -53,6 +60,7 @@ pub fn render_image(
     camera: &Camera,
     display: Display,
     spp: u32,
+    sampling: &gather::Sampling,
     seed: u64,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Image {
@@ -75,7 +83,13 @@ pub fn render_image(
                         let sx = x as f64 + (i as f64 + rng.gen::<f64>()) / s as f64;
                         let sy = y as f64 + (j as f64 + rng.gen::<f64>()) / s as f64;
                         let d = camera.ray_direction(sx, sy);
-                        acc += view.radiance(eye, d, display);
+                        acc += match display {
+                            Display::Flat | Display::Smooth => view.radiance(eye, d, display),
+                            Display::Gather => {
+                                gather::gather_radiance(view, eye, d, sampling, &mut rng)
+                            }
+                            Display::Pathtrace => gather::path_radiance(view, eye, d, &mut rng),
+                        };
                     }
                 }
                 let l = acc / (s * s) as f64;

@@ -25,6 +25,22 @@ pub struct SceneView<'a> {
     pub patch_e: Vec<DVec3>,
     two_sided: bool,
     scale: f64,
+    /// Emitting front patches and the cumulative distribution of their power (for light
+    /// sampling); empty when nothing emits.
+    pub(crate) emitters: Vec<u32>,
+    pub(crate) emitter_cdf: Vec<f64>,
+}
+
+/// A ray's nearest surface.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SurfaceHit {
+    pub patch: u32,
+    pub t: f64,
+    pub front: bool,
+    /// Barycentrics and corner nodes of the hit triangle.
+    pub u: f64,
+    pub v: f64,
+    pub corners: [u32; 3],
 }
 
 /// The solution at a surface point.
@@ -54,7 +70,23 @@ impl<'a> SceneView<'a> {
                 geo.push(t.map(|c| mesh.nodes[c as usize].position.as_vec3()));
             }
         }
+        let emitters: Vec<u32> = (0..mesh.patches.len())
+            .filter(|&i| mesh.patches[i].emission.max_element() > 0.0)
+            .map(|i| i as u32)
+            .collect();
+        let mut acc = 0.0;
+        let mut emitter_cdf: Vec<f64> = emitters
+            .iter()
+            .map(|&i| {
+                let p = &mesh.patches[i as usize];
+                acc += p.area * p.emission.element_sum();
+                acc
+            })
+            .collect();
+        emitter_cdf.iter_mut().for_each(|c| *c /= acc.max(1e-300));
         SceneView {
+            emitters,
+            emitter_cdf,
             mesh,
             bvh: Bvh::build(&geo),
             tris,
@@ -67,7 +99,48 @@ impl<'a> SceneView<'a> {
         }
     }
 
-    /// Radiance seen along the ray `o + t d`.
+    /// The nearest surface along `o + t d` for t in (t_min, t_max).
+    pub(crate) fn hit(&self, o: DVec3, d: DVec3, t_min: f64, t_max: f64) -> Option<SurfaceHit> {
+        let h = self.bvh.closest(
+            o.as_vec3(),
+            d.as_vec3(),
+            t_min as f32,
+            t_max as f32,
+            self.two_sided,
+        )?;
+        let (patch, corners) = self.tris[h.triangle as usize];
+        Some(SurfaceHit {
+            patch,
+            t: h.t as f64,
+            front: h.front,
+            u: h.u as f64,
+            v: h.v as f64,
+            corners,
+        })
+    }
+
+    /// True when nothing blocks the segment from `a` to `b` (ends excluded).
+    pub(crate) fn visible(&self, a: DVec3, b: DVec3) -> bool {
+        !self
+            .bvh
+            .occluded(a.as_vec3(), (b - a).as_vec3(), 1e-4, 1.0 - 1e-4)
+    }
+
+    /// Offset for ray origins above surfaces.
+    pub(crate) fn epsilon(&self) -> f64 {
+        1e-5 * self.scale
+    }
+
+    /// Smooth radiosity at a hit.
+    pub(crate) fn smooth_b(&self, h: &SurfaceHit) -> DVec3 {
+        let c = h.corners;
+        self.node_b[c[0] as usize] * (1.0 - h.u - h.v)
+            + self.node_b[c[1] as usize] * h.u
+            + self.node_b[c[2] as usize] * h.v
+    }
+
+    /// Radiance seen along the ray `o + t d` in one of the direct display modes (flat,
+    /// smooth); the sampled modes go through `render::gather`.
     pub fn radiance(&self, o: DVec3, d: DVec3, display: Display) -> DVec3 {
         match self
             .bvh
@@ -77,7 +150,7 @@ impl<'a> SceneView<'a> {
                 let (patch, c) = self.tris[h.triangle as usize];
                 match display {
                     Display::Flat => self.patch_b[patch as usize] / PI,
-                    Display::Smooth => {
+                    Display::Smooth | Display::Gather | Display::Pathtrace => {
                         let (u, v) = (h.u as f64, h.v as f64);
                         (self.node_b[c[0] as usize] * (1.0 - u - v)
                             + self.node_b[c[1] as usize] * u

@@ -1,0 +1,207 @@
+//! The sampled display modes.
+//!
+//! - **Final gather** (`Display::Gather`): at each visible point x of patch p,
+//!   L = Ke_p + rho_p / pi * (E_direct(x) + E_indirect(x)). Direct irradiance is sampled
+//!   explicitly on the emitters (a patch chosen by power, a uniform point on it, a shadow
+//!   ray), so shadows are exact rather than at patch resolution. Indirect irradiance gathers the
+//!   radiosity solution: cosine-distributed, stratified rays look up the smooth reflected
+//!   radiosity B - pi Ke at the surfaces they hit (one bounce, then the solution). See Reichert
+//!   1992 and Lischinski et al. 1993 for final gathering over radiosity solutions.
+//! - **Path tracing** (`Display::Pathtrace`): an unbiased diffuse path tracer over the same
+//!   scene and ray caster, with next-event estimation on the emitters (emission is counted on
+//!   camera hits and through light samples only, never twice) and Russian roulette after three
+//!   bounces. It makes none of radiosity's approximations: the reference inside the tool.
+
+use super::view::SceneView;
+use glam::DVec3;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Sample counts of the sampled modes (per camera sample).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sampling {
+    /// Light samples for direct irradiance.
+    pub light_samples: u32,
+    /// Gather rays for indirect irradiance.
+    pub gather_rays: u32,
+}
+
+impl Default for Sampling {
+    fn default() -> Self {
+        Sampling {
+            light_samples: 4,
+            gather_rays: 4,
+        }
+    }
+}
+
+/// An orthonormal basis around `n`.
+fn basis(n: DVec3) -> (DVec3, DVec3) {
+    let t = n.any_orthonormal_vector();
+    (t, n.cross(t))
+}
+
+/// Cosine-distributed direction around `n` from the unit square point (a, b).
+fn cosine_dir(n: DVec3, a: f64, b: f64) -> DVec3 {
+    let (t, s) = basis(n);
+    let r = a.sqrt();
+    let phi = 2.0 * PI * b;
+    (t * (r * phi.cos()) + s * (r * phi.sin()) + n * (1.0 - a).max(0.0).sqrt()).normalize()
+}
+
+/// A uniform point on patch `i` (a triangle chosen by area, then uniform in it).
+fn point_on_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> DVec3 {
+    let p = &view.mesh.patches[i];
+    let v: Vec<DVec3> = p.vertices(view.mesh).collect();
+    let (a, b, c) = if p.n == 4 {
+        let a1 = (v[1] - v[0]).cross(v[2] - v[0]).length();
+        let a2 = (v[2] - v[0]).cross(v[3] - v[0]).length();
+        if rng.gen::<f64>() * (a1 + a2) < a1 {
+            (v[0], v[1], v[2])
+        } else {
+            (v[0], v[2], v[3])
+        }
+    } else {
+        (v[0], v[1], v[2])
+    };
+    let (mut s, mut t): (f64, f64) = (rng.gen(), rng.gen());
+    if s + t > 1.0 {
+        s = 1.0 - s;
+        t = 1.0 - t;
+    }
+    a + (b - a) * s + (c - a) * t
+}
+
+/// One light sample: an estimate of the direct irradiance at x (normal n) from all emitters.
+fn light_sample(view: &SceneView, x: DVec3, n: DVec3, rng: &mut impl Rng) -> DVec3 {
+    if view.emitters.is_empty() {
+        return DVec3::ZERO;
+    }
+    let u: f64 = rng.gen();
+    let k = view
+        .emitter_cdf
+        .partition_point(|c| *c < u)
+        .min(view.emitters.len() - 1);
+    let e = view.emitters[k] as usize;
+    let prob = view.emitter_cdf[k] - if k > 0 { view.emitter_cdf[k - 1] } else { 0.0 };
+    let pe = &view.mesh.patches[e];
+    let y = point_on_patch(view, e, rng);
+    let w = y - x;
+    let r2 = w.length_squared();
+    let dir = w / r2.sqrt();
+    let (cos_x, cos_y) = (n.dot(dir), -pe.normal.dot(dir));
+    if cos_x <= 0.0 || cos_y <= 0.0 || prob <= 0.0 {
+        return DVec3::ZERO;
+    }
+    let eps = view.epsilon();
+    if !view.visible(x + n * eps, y + pe.normal * eps) {
+        return DVec3::ZERO;
+    }
+    pe.emission * (cos_x * cos_y / r2 * pe.area / prob)
+}
+
+/// Direct and indirect irradiance at x (front normal n) by light sampling and by gathering the
+/// radiosity solution.
+pub fn irradiance(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    s: &Sampling,
+    rng: &mut impl Rng,
+) -> (DVec3, DVec3) {
+    let mut direct = DVec3::ZERO;
+    for _ in 0..s.light_samples {
+        direct += light_sample(view, x, n, rng);
+    }
+    direct /= s.light_samples.max(1) as f64;
+    let mut indirect = DVec3::ZERO;
+    let m = s.gather_rays.max(1);
+    // Stratified over the square: m strata in the radial coordinate.
+    let eps = view.epsilon();
+    for k in 0..s.gather_rays {
+        let a = (k as f64 + rng.gen::<f64>()) / m as f64;
+        let d = cosine_dir(n, a, rng.gen());
+        if let Some(h) = view.hit(x + n * eps, d, 0.0, f64::INFINITY) {
+            if h.front {
+                let q = &view.mesh.patches[h.patch as usize];
+                indirect += (view.smooth_b(&h) - q.emission * PI).max(DVec3::ZERO);
+            }
+        }
+    }
+    // E = pi * mean radiance for cosine-distributed directions; L = B_reflected / pi.
+    indirect /= m as f64;
+    (direct, indirect)
+}
+
+/// Final-gather radiance along a camera ray.
+pub fn gather_radiance(
+    view: &SceneView,
+    o: DVec3,
+    d: DVec3,
+    s: &Sampling,
+    rng: &mut impl Rng,
+) -> DVec3 {
+    let Some(h) = view.hit(o, d, 0.0, f64::INFINITY) else {
+        return DVec3::ZERO;
+    };
+    if !h.front {
+        return DVec3::ZERO;
+    }
+    let p = &view.mesh.patches[h.patch as usize];
+    let x = o + d * h.t;
+    let (direct, indirect) = irradiance(view, x, p.normal, s, rng);
+    p.emission + p.rho / PI * (direct + indirect)
+}
+
+/// Path-traced radiance along a camera ray (one light sample per bounce).
+pub fn path_radiance(view: &SceneView, o: DVec3, d: DVec3, rng: &mut impl Rng) -> DVec3 {
+    let (mut o, mut d) = (o, d);
+    let mut l = DVec3::ZERO;
+    let mut throughput = DVec3::ONE;
+    let eps = view.epsilon();
+    for depth in 0..256 {
+        let Some(h) = view.hit(o, d, 0.0, f64::INFINITY) else {
+            break;
+        };
+        if !h.front {
+            break;
+        }
+        let p = &view.mesh.patches[h.patch as usize];
+        let x = o + d * h.t;
+        if depth == 0 {
+            l += throughput * p.emission;
+        }
+        l += throughput * p.rho / PI * light_sample(view, x, p.normal, rng);
+        throughput *= p.rho;
+        if depth >= 3 {
+            let q = throughput.max_element().clamp(0.05, 0.95);
+            if rng.gen::<f64>() >= q {
+                break;
+            }
+            throughput /= q;
+        }
+        if throughput.max_element() <= 0.0 {
+            break;
+        }
+        o = x + p.normal * eps;
+        d = cosine_dir(p.normal, rng.gen(), rng.gen());
+    }
+    l
+}
+
+/// Direct and indirect irradiance at the surface point `p` with front normal `n`, estimated
+/// with `s.light_samples` light samples and `s.gather_rays` gather rays from `seed`; None when
+/// no front-facing surface is there.
+pub fn probe_irradiance(
+    view: &SceneView,
+    p: DVec3,
+    n: DVec3,
+    s: &Sampling,
+    seed: u64,
+) -> Option<(DVec3, DVec3)> {
+    let n = n.try_normalize()?;
+    view.probe(p, n)?;
+    let mut rng = rand_pcg::Pcg32::new(seed, 0xda3e_39cb_94b9_5bdb);
+    Some(irradiance(view, p, n, s, &mut rng))
+}

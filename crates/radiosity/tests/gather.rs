@@ -1,0 +1,236 @@
+//! The sampled display modes: final gather against closed-form direct illuminance, the path
+//! tracer against the furnace and against Mitsuba 3, and final gather against Mitsuba 3
+//! (better than the smooth display in the shadow regions).
+
+mod common;
+use common::*;
+use glam::DVec3;
+use radiosity::export::image::read_exr;
+use radiosity::pipeline;
+use radiosity::render::gather::{probe_irradiance, Sampling};
+use radiosity::render::{Display, Image, SceneView};
+use radiosity::scene::{builtin, Camera, Material, Polygon, Scene};
+use radiosity::settings::Settings;
+use std::f64::consts::PI;
+
+/// Howell B-3: differential element below the corner of a parallel a x b rectangle at height c.
+fn element_to_rectangle(a: f64, b: f64, c: f64) -> f64 {
+    let (x, y) = (a / c, b / c);
+    let (sx, sy) = ((1.0 + x * x).sqrt(), (1.0 + y * y).sqrt());
+    (x / sx * (y / sx).atan() + y / sy * (x / sy).atan()) / (2.0 * PI)
+}
+
+#[test]
+fn gather_direct_illuminance_matches_the_closed_form() {
+    // A 1 x 1 emitter (Ke = 1, facing down) at height 1 over a black 3 x 3 floor: the floor's
+    // irradiance is pi Ke F(dA -> rectangle), all of it direct.
+    let mk = |vertices: Vec<DVec3>, material: usize, group: usize| Polygon {
+        vertices,
+        uvs: None,
+        material,
+        group,
+        origin: format!("g{group}"),
+    };
+    let scene = Scene {
+        name: "lamp".into(),
+        polygons: vec![
+            mk(
+                rect(DVec3::new(-1.5, -1.5, 0.0), DVec3::X * 3.0, DVec3::Y * 3.0),
+                1,
+                0,
+            ),
+            mk(rect(DVec3::new(-0.5, -0.5, 1.0), DVec3::Y, DVec3::X), 0, 1),
+        ],
+        materials: vec![
+            Material {
+                name: "lamp".into(),
+                rho: DVec3::ZERO,
+                emission: DVec3::ONE,
+                texture: None,
+            },
+            Material {
+                name: "black".into(),
+                rho: DVec3::ZERO,
+                emission: DVec3::ZERO,
+                texture: None,
+            },
+        ],
+        groups: vec!["floor".into(), "lamp".into()],
+        camera: None,
+    };
+    let o = pipeline::run(
+        scene,
+        &Settings {
+            patch_size: Some(0.25),
+            render: false,
+            ..Settings::default()
+        },
+        &|_| {},
+    )
+    .unwrap();
+    let view = SceneView::new(&o.mesh, &o.solution, false, 3.0f64.hypot(3.0));
+    let s = Sampling {
+        light_samples: 65536,
+        gather_rays: 16,
+    };
+    let cases = [
+        (
+            "centre",
+            DVec3::new(0.0, 0.0, 0.0),
+            4.0 * element_to_rectangle(0.5, 0.5, 1.0),
+        ),
+        (
+            "under a corner",
+            DVec3::new(0.5, 0.5, 0.0),
+            element_to_rectangle(1.0, 1.0, 1.0),
+        ),
+        // Outside the footprint: F(A+B) - F(B) for the two rectangles of width 1 and 0.3 beyond it.
+        (
+            "outside",
+            DVec3::new(0.8, 0.0, 0.0),
+            2.0 * (element_to_rectangle(1.3, 0.5, 1.0) - element_to_rectangle(0.3, 0.5, 1.0)),
+        ),
+    ];
+    for (name, p, f) in cases {
+        let (direct, indirect) = probe_irradiance(&view, p, DVec3::Z, &s, 7).unwrap();
+        let want = PI * f;
+        let err = (direct.x - want).abs() / want;
+        eprintln!(
+            "{name}: gather direct E = {:.5}, closed form {want:.5}, error {:.3} %",
+            direct.x,
+            100.0 * err
+        );
+        assert!(err < 0.005, "{name}: {} vs {want}", direct.x);
+        assert_eq!(indirect, DVec3::ZERO, "nothing reflects in this scene");
+    }
+}
+
+fn closed_box() -> Vec<Vec<DVec3>> {
+    let (x, y, z) = (DVec3::X, DVec3::Y * 0.7, DVec3::Z * 0.5);
+    let o = DVec3::ZERO;
+    vec![
+        rect(o, x, y),
+        rect(z, y, x),
+        rect(o, z, x),
+        rect(y, x, z),
+        rect(o, y, z),
+        rect(x, z, y),
+    ]
+}
+
+#[test]
+fn path_tracer_passes_the_furnace() {
+    // Uniform rho = 0.5 and Ke = 1 in a closed box: every pixel sees L = Ke / (1 - rho) = 2.
+    let scene = scene_of(closed_box(), 0.5, 1.0);
+    let camera = Camera {
+        eye: [0.5, 0.35, 0.25],
+        look_at: [0.0, 0.0, 0.0],
+        up: [0.0, 0.0, 1.0],
+        fov_y_deg: 90.0,
+        width: 16,
+        height: 16,
+    };
+    let settings = Settings {
+        patch_size: Some(0.25),
+        display: Display::Pathtrace,
+        spp: 64,
+        camera: Some(camera),
+        ..Settings::default()
+    };
+    let o = pipeline::run(scene, &settings, &|_| {}).unwrap();
+    let img = o.image.unwrap();
+    let mean = img.pixels.iter().map(|p| p[0] as f64).sum::<f64>() / img.pixels.len() as f64;
+    eprintln!("path-traced furnace: mean radiance {mean:.4} (exact 2)");
+    assert!((mean - 2.0).abs() < 0.02, "furnace mean {mean}");
+}
+
+fn reference() -> (Camera, Image) {
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/reference");
+    let spec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("probes.json")).unwrap()).unwrap();
+    (
+        serde_json::from_value(spec["camera"].clone()).unwrap(),
+        read_exr(&dir.join("cornell-box-mitsuba.exr")).unwrap(),
+    )
+}
+
+/// Mean-radiance error and the median and 90th percentile of the 8 x 8 block luminance errors.
+fn errors(img: &Image, reference: &Image) -> (f64, f64, f64) {
+    let lum = |im: &Image, bx: u32, by: u32| {
+        let mut s = 0.0;
+        for y in by * 8..by * 8 + 8 {
+            for x in bx * 8..bx * 8 + 8 {
+                let c = im.at(x, y);
+                s += 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
+            }
+        }
+        s
+    };
+    let mut errs = Vec::new();
+    let (mut a, mut b) = (0.0, 0.0);
+    for by in 0..img.height / 8 {
+        for bx in 0..img.width / 8 {
+            let (x, y) = (lum(img, bx, by), lum(reference, bx, by));
+            a += x;
+            b += y;
+            errs.push((x - y).abs() / y.max(1e-9));
+        }
+    }
+    errs.sort_by(f64::total_cmp);
+    (
+        (a - b).abs() / b,
+        errs[errs.len() / 2],
+        errs[errs.len() * 9 / 10],
+    )
+}
+
+fn cornell(display: Display, spp: u32) -> Image {
+    let (camera, _) = reference();
+    let settings = Settings {
+        patches: Some(2000),
+        display,
+        spp,
+        camera: Some(camera),
+        ..Settings::default()
+    };
+    pipeline::run(builtin::cornell_box(), &settings, &|_| {})
+        .unwrap()
+        .image
+        .unwrap()
+}
+
+#[test]
+fn path_tracer_matches_mitsuba() {
+    let (_, reference) = reference();
+    let (mean, median, p90) = errors(&cornell(Display::Pathtrace, 256), &reference);
+    eprintln!(
+        "pathtrace vs Mitsuba: mean {:.2} %, block median {:.2} %, p90 {:.2} %",
+        100.0 * mean,
+        100.0 * median,
+        100.0 * p90
+    );
+    // Stated tolerances: both are Monte Carlo estimates of the same integral (256 vs 4096 spp).
+    assert!(
+        mean < 0.01 && median < 0.03 && p90 < 0.06,
+        "{mean} {median} {p90}"
+    );
+}
+
+#[test]
+fn final_gather_matches_mitsuba_better_than_smooth() {
+    let (_, reference) = reference();
+    let (mean, median, p90) = errors(&cornell(Display::Gather, 64), &reference);
+    let (_, _, smooth_p90) = errors(&cornell(Display::Smooth, 16), &reference);
+    eprintln!(
+        "gather vs Mitsuba: mean {:.2} %, block median {:.2} %, p90 {:.2} % (smooth display p90 {:.2} %)",
+        100.0 * mean,
+        100.0 * median,
+        100.0 * p90,
+        100.0 * smooth_p90
+    );
+    assert!(mean < 0.01 && median < 0.03, "{mean} {median}");
+    assert!(
+        p90 < smooth_p90,
+        "final gather must beat the smooth display in the shadow regions"
+    );
+}
