@@ -12,7 +12,7 @@ OUT/probes.json's "camera") and OUT/cornell-box-mitsuba-probes.json (irradiance 
 an `irradiancemeter` on a tiny disk just above the surface). Both are one-sided Lambertian, as
 in radiosity: a face reflects and emits on its counter-clockwise front only.
 """
-import json, sys, os, tempfile, pathlib
+import json, sys, os, pathlib
 import numpy as np
 import mitsuba as mi
 
@@ -26,45 +26,9 @@ probe_spp = int(os.environ.get("PROBE_SPP", "262144"))
 probes = json.load(open(out / "probes.json"))
 camera = probes["camera"]
 
-# Parse our own OBJ + MTL (polygons, one material per face run).
-mats, cur = {}, None
-for line in open(str(stem) + ".mtl"):
-    w = line.split()
-    if not w: continue
-    if w[0] == "newmtl": cur = w[1]; mats[cur] = {"Kd": [0.5] * 3, "Ke": [0.0] * 3}
-    elif w[0] in ("Kd", "Ke"): mats[cur][w[0]] = [float(x) for x in w[1:4]]
-verts, faces, cur = [], {}, None
-for line in open(str(stem) + ".obj"):
-    w = line.split()
-    if not w: continue
-    if w[0] == "v": verts.append([float(x) for x in w[1:4]])
-    elif w[0] == "usemtl": cur = w[1]
-    elif w[0] == "f":
-        idx = [int(x.split("/")[0]) - 1 for x in w[1:]]
-        for k in range(1, len(idx) - 1):  # fan: the exported polygons are convex
-            faces.setdefault(cur, []).append((idx[0], idx[k], idx[k + 1]))
-
-tmp = tempfile.mkdtemp()
-scene = {"type": "scene",
-         "integrator": {"type": "path", "max_depth": -1, "rr_depth": 8, "hide_emitters": False}}
-for name, tris in faces.items():
-    path = os.path.join(tmp, f"{name}.obj")
-    with open(path, "w") as f:
-        for t in tris:
-            for i in t: f.write("v %r %r %r\n" % tuple(verts[i]))
-        for k in range(len(tris)): f.write(f"f {3*k+1} {3*k+2} {3*k+3}\n")
-    m = mats[name]
-    shape = {"type": "obj", "filename": path, "face_normals": True,
-             "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": m["Kd"]}}}
-    if max(m["Ke"]) > 0:
-        shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": m["Ke"]}}
-    scene[name] = shape
-scene["camera"] = {
-    "type": "perspective", "fov": camera["fov_y_deg"], "fov_axis": "y",
-    "to_world": T().look_at(origin=camera["eye"], target=camera["look_at"], up=camera["up"]),
-    "film": {"type": "hdrfilm", "width": camera["width"], "height": camera["height"],
-             "rfilter": {"type": "box"}, "pixel_format": "rgb"},
-    "sampler": {"type": "stratified", "sample_count": spp}}
+sys.path.insert(0, os.path.dirname(__file__))
+import mitsuba_scene
+scene = mitsuba_scene.load(stem, camera, spp, sampler="stratified")
 sc = mi.load_dict(scene)
 img = mi.render(sc, seed=1)
 mi.util.write_bitmap(str(out / "cornell-box-mitsuba.exr"), img)

@@ -133,6 +133,9 @@ struct RenderArgs {
     /// Camera JSON file.
     #[arg(long)]
     camera: Option<PathBuf>,
+    /// Another camera JSON rendered from the same solution (repeatable): NAME-view2.png, ...
+    #[arg(long)]
+    extra_camera: Vec<PathBuf>,
     /// Image width (overrides the camera's).
     #[arg(long)]
     width: Option<u32>,
@@ -197,7 +200,19 @@ fn settings_from(a: &RenderArgs) -> Result<Settings> {
         })?,
         None => Vec::new(),
     };
+    let mut extra_cameras = Vec::new();
+    for p in &a.extra_camera {
+        let mut cam = Camera::from_json(&read_text(p)?, &p.display().to_string())?;
+        if let Some(w) = a.width {
+            cam.width = w;
+        }
+        if let Some(h) = a.height {
+            cam.height = h;
+        }
+        extra_cameras.push(cam);
+    }
     Ok(Settings {
+        extra_cameras,
         patches: a.patches,
         patch_size: a.patch_size,
         form_factors: match a.form_factors {
@@ -323,6 +338,14 @@ fn render(a: RenderArgs) -> Result<()> {
         export::image::write_exr(&p, img)?;
         written.push(p);
         let p = a.out.join(format!("{name}.png"));
+        export::image::write_png(&p, img, o.exposure_scale, settings.curve)?;
+        written.push(p);
+    }
+    for (k, img) in o.extra_images.iter().enumerate() {
+        let p = a.out.join(format!("{name}-view{}.exr", k + 2));
+        export::image::write_exr(&p, img)?;
+        written.push(p);
+        let p = a.out.join(format!("{name}-view{}.png", k + 2));
         export::image::write_png(&p, img, o.exposure_scale, settings.curve)?;
         written.push(p);
     }

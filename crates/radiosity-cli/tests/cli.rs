@@ -555,3 +555,50 @@ fn texture_is_averaged_over_each_patch() {
     // irradiance by symmetry).
     assert!((b / e - 0.4).abs() < 0.01, "B/E = {}", b / e);
 }
+
+#[test]
+fn extra_cameras_render_from_the_same_solution() {
+    // The same camera as the main view must give the same pixels (the solution is
+    // view-independent and reused), and a second camera gets its own image and timing.
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    let same = write(
+        t.path(),
+        "same.json",
+        r#"{"eye": [0.278, 0.273, -0.8], "look_at": [0.278, 0.273, 0.0], "up": [0, 1, 0], "fov_y_deg": 39.3077, "width": 24, "height": 24}"#,
+    );
+    let other = write(
+        t.path(),
+        "other.json",
+        r#"{"eye": [0.1, 0.4, 0.2], "look_at": [0.4, 0.1, 0.5], "up": [0, 1, 0], "fov_y_deg": 60, "width": 24, "height": 24}"#,
+    );
+    let o = run(&[
+        &[
+            "render",
+            "--out",
+            out.to_str().unwrap(),
+            "--extra-camera",
+            same.to_str().unwrap(),
+            "--extra-camera",
+            other.to_str().unwrap(),
+        ],
+        QUICK,
+    ]
+    .concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let main = std::fs::read(out.join("cornell-box.exr")).unwrap();
+    assert_eq!(
+        main,
+        std::fs::read(out.join("cornell-box-view2.exr")).unwrap()
+    );
+    assert_ne!(
+        main,
+        std::fs::read(out.join("cornell-box-view3.exr")).unwrap()
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("cornell-box.json")).unwrap())
+            .unwrap();
+    let views = r["extra_views"].as_array().unwrap();
+    assert_eq!(views.len(), 2);
+    assert!(views.iter().all(|v| v["render_s"].as_f64().unwrap() > 0.0));
+}

@@ -95,6 +95,8 @@ pub struct Outcome {
     pub report: Report,
     /// Warnings.
     pub warnings: Vec<String>,
+    /// Images of `settings.extra_cameras`, rendered from the same solution.
+    pub extra_images: Vec<Image>,
 }
 
 /// Loads and runs.
@@ -269,6 +271,29 @@ fn run_timed(
         (None, Some(img)) => render::tonemap::auto_exposure(img, settings.exposure_ev),
         (None, None) => 1.0,
     };
+    let mut extra_images = Vec::new();
+    let mut extra_views = Vec::new();
+    for (k, cam) in settings.extra_cameras.iter().enumerate() {
+        cam.validate(&format!("extra camera {}", k + 1))?;
+        let t = Instant::now();
+        progress(Event::Stage {
+            name: "render view",
+            total: cam.height as u64,
+        });
+        extra_images.push(render::render_image(
+            &view,
+            cam,
+            settings.display,
+            settings.spp,
+            &settings.sampling,
+            settings.seed,
+            &|d| progress(Event::Advance(d as u64)),
+        ));
+        extra_views.push(crate::export::report::ExtraView {
+            camera: cam.clone(),
+            render_s: t.elapsed().as_secs_f64(),
+        });
+    }
     let mut probes = Vec::new();
     for p in &settings.probes {
         let v = view
@@ -321,6 +346,7 @@ fn run_timed(
         groups,
         probes,
         warnings: warnings.clone(),
+        extra_views,
     };
     Ok(Outcome {
         scene,
@@ -331,6 +357,7 @@ fn run_timed(
         exposure_scale,
         report,
         warnings,
+        extra_images,
     })
 }
 

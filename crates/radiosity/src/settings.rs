@@ -61,6 +61,9 @@ pub struct Settings {
     pub render: bool,
     /// Probe points.
     pub probes: Vec<ProbeSpec>,
+    /// More cameras rendered from the same solution (view independence: no re-solve).
+    #[serde(default)]
+    pub extra_cameras: Vec<Camera>,
 }
 
 impl Default for Settings {
@@ -85,6 +88,7 @@ impl Default for Settings {
             memory_budget_bytes: 4 << 30,
             render: true,
             probes: Vec::new(),
+            extra_cameras: Vec::new(),
         }
     }
 }

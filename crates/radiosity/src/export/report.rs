@@ -78,6 +78,15 @@ pub struct ProbeReport {
     pub radiosity: [f64; 3],
 }
 
+/// A further view rendered from the same solution.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ExtraView {
+    /// Its camera.
+    pub camera: Camera,
+    /// Time to render it from the solved scene, seconds (no re-solve).
+    pub render_s: f64,
+}
+
 /// The report.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Report {
@@ -107,6 +116,9 @@ pub struct Report {
     pub probes: Vec<ProbeReport>,
     /// Warnings raised during the run.
     pub warnings: Vec<String>,
+    /// Further views of the same solution (`--extra-camera`).
+    #[serde(default)]
+    pub extra_views: Vec<ExtraView>,
 }
 
 /// Writes the report as pretty JSON.
