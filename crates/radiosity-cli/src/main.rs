@@ -124,9 +124,13 @@ struct RenderArgs {
     /// Gather display: light samples per camera sample.
     #[arg(long, default_value_t = 4)]
     light_samples: u32,
-    /// Gather display: rays gathering the solution per camera sample.
+    /// Gather display: rays gathering the solution per camera sample (with --node-gather-rays 0).
     #[arg(long, default_value_t = 4)]
     gather_rays: u32,
+    /// Gather display: gather the indirect light at the mesh nodes with this many rays and
+    /// interpolate it (faster, slightly biased in corners); 0: gather per camera sample.
+    #[arg(long, default_value_t = 0)]
+    node_gather_rays: u32,
     /// Samples per pixel (stratified).
     #[arg(long, default_value_t = 16)]
     spp: u32,
@@ -244,6 +248,7 @@ fn settings_from(a: &RenderArgs) -> Result<Settings> {
         sampling: radiosity::render::gather::Sampling {
             light_samples: a.light_samples,
             gather_rays: a.gather_rays,
+            node_gather_rays: a.node_gather_rays,
         },
         width: a.width,
         height: a.height,

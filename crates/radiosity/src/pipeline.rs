@@ -236,7 +236,14 @@ fn run_timed(
     }
 
     let t = Instant::now();
-    let view = SceneView::new(&mesh, &solution, settings.two_sided, scale);
+    let mut view = SceneView::new(&mesh, &solution, settings.two_sided, scale);
+    if settings.display == render::Display::Gather && settings.sampling.node_gather_rays > 0 {
+        view.node_indirect = Some(render::gather::node_indirect(
+            &view,
+            settings.sampling.node_gather_rays,
+            settings.seed,
+        ));
+    }
     let mut camera = settings
         .camera
         .clone()

@@ -72,6 +72,7 @@ fn gather_direct_illuminance_matches_the_closed_form() {
     let s = Sampling {
         light_samples: 65536,
         gather_rays: 16,
+        node_gather_rays: 0,
     };
     let cases = [
         (
@@ -185,11 +186,16 @@ fn errors(img: &Image, reference: &Image) -> (f64, f64, f64) {
 }
 
 fn cornell(display: Display, spp: u32) -> Image {
+    cornell_with(display, spp, Sampling::default())
+}
+
+fn cornell_with(display: Display, spp: u32, sampling: Sampling) -> Image {
     let (camera, _) = reference();
     let settings = Settings {
         patches: Some(2000),
         display,
         spp,
+        sampling,
         camera: Some(camera),
         ..Settings::default()
     };
@@ -233,4 +239,34 @@ fn final_gather_matches_mitsuba_better_than_smooth() {
         p90 < smooth_p90,
         "final gather must beat the smooth display in the shadow regions"
     );
+}
+
+#[test]
+fn node_gather_is_close_to_per_pixel_gather() {
+    // Indirect light gathered at the mesh nodes and interpolated (`node_gather_rays`) against
+    // gathering per camera sample (the default). Node gathering interpolates linearly across
+    // patches and so is biased low where indirect light varies within a patch (corners):
+    // measured 1.5 % in the image mean and 8 % at the block p90 against Mitsuba at 2000
+    // patches; stated tolerances 2 % and 10 %. The default stays per pixel (0.3 % / 4.1 %).
+    let (_, reference) = reference();
+    let per_pixel = cornell_with(Display::Gather, 64, Sampling::default());
+    let nodes = cornell_with(
+        Display::Gather,
+        64,
+        Sampling {
+            node_gather_rays: 256,
+            ..Sampling::default()
+        },
+    );
+    let (m1, _, p1) = errors(&per_pixel, &reference);
+    let (m2, _, p2) = errors(&nodes, &reference);
+    eprintln!(
+        "per-pixel gather: mean {:.2} %, p90 {:.2} %; node gather: mean {:.2} %, p90 {:.2} %",
+        100.0 * m1,
+        100.0 * p1,
+        100.0 * m2,
+        100.0 * p2
+    );
+    assert!(m2 < 0.02 && p2 < 0.10, "{m2} {p2}");
+    assert!(m1 <= m2, "per-pixel gathering is the more accurate one");
 }

@@ -23,8 +23,16 @@ use std::f64::consts::PI;
 pub struct Sampling {
     /// Light samples for direct irradiance.
     pub light_samples: u32,
-    /// Gather rays for indirect irradiance.
+    /// Gather rays for indirect irradiance, per camera sample (used when `node_gather_rays`
+    /// is 0).
     pub gather_rays: u32,
+    /// Gather rays per mesh node: when non-zero, indirect irradiance is gathered once at every
+    /// node of the patch mesh and interpolated across the patches (noise-free indirect light,
+    /// the per-pixel work is then only the light samples; about 1.8x faster at the same RMSE
+    /// on the Cornell box, but biased low where the indirect light varies within a patch:
+    /// 1.5 % in the image mean at 2000 patches, against 0.3 % per pixel).
+    #[serde(default)]
+    pub node_gather_rays: u32,
 }
 
 impl Default for Sampling {
@@ -32,6 +40,7 @@ impl Default for Sampling {
         Sampling {
             light_samples: 4,
             gather_rays: 4,
+            node_gather_rays: 0,
         }
     }
 }
@@ -150,6 +159,18 @@ pub fn gather_radiance(
     }
     let p = &view.mesh.patches[h.patch as usize];
     let x = o + d * h.t;
+    if let Some(node_e) = &view.node_indirect {
+        let mut direct = DVec3::ZERO;
+        for _ in 0..s.light_samples {
+            direct += light_sample(view, x, p.normal, rng);
+        }
+        direct /= s.light_samples.max(1) as f64;
+        let c = h.corners;
+        let indirect = node_e[c[0] as usize] * (1.0 - h.u - h.v)
+            + node_e[c[1] as usize] * h.u
+            + node_e[c[2] as usize] * h.v;
+        return p.emission + p.rho / PI * (direct + indirect);
+    }
     let (direct, indirect) = irradiance(view, x, p.normal, s, rng);
     p.emission + p.rho / PI * (direct + indirect)
 }
@@ -204,4 +225,39 @@ pub fn probe_irradiance(
     view.probe(p, n)?;
     let mut rng = rand_pcg::Pcg32::new(seed, 0xda3e_39cb_94b9_5bdb);
     Some(irradiance(view, p, n, s, &mut rng))
+}
+
+/// Indirect irradiance gathered at every node of the mesh with `rays` stratified
+/// cosine-distributed rays (seeded per node, so independent of the thread count).
+pub fn node_indirect(view: &SceneView, rays: u32, seed: u64) -> Vec<DVec3> {
+    use rayon::prelude::*;
+    let side = ((rays.max(1) as f64).sqrt().ceil() as u32).max(1);
+    let eps = view.epsilon();
+    (0..view.mesh.nodes.len())
+        .into_par_iter()
+        .map(|k| {
+            let node = &view.mesh.nodes[k];
+            let mut rng = rand_pcg::Pcg32::new(
+                crate::formfactor::raycast::pair_seed(seed, k, usize::MAX),
+                0x9e37_79b9_7f4a_7c15,
+            );
+            let n = node.normal;
+            let x = node.position + n * eps;
+            let mut sum = DVec3::ZERO;
+            for j in 0..side {
+                for i in 0..side {
+                    let a = (i as f64 + rng.gen::<f64>()) / side as f64;
+                    let b = (j as f64 + rng.gen::<f64>()) / side as f64;
+                    let d = cosine_dir(n, a, b);
+                    if let Some(h) = view.hit(x, d, 0.0, f64::INFINITY) {
+                        if h.front {
+                            let q = &view.mesh.patches[h.patch as usize];
+                            sum += (view.smooth_b(&h) - q.emission * PI).max(DVec3::ZERO);
+                        }
+                    }
+                }
+            }
+            sum / (side * side) as f64
+        })
+        .collect()
 }

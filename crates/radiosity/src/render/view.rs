@@ -29,6 +29,8 @@ pub struct SceneView<'a> {
     /// sampling); empty when nothing emits.
     pub(crate) emitters: Vec<u32>,
     pub(crate) emitter_cdf: Vec<f64>,
+    /// Indirect irradiance gathered at the nodes, when the gather display uses it.
+    pub node_indirect: Option<Vec<DVec3>>,
 }
 
 /// A ray's nearest surface.
@@ -85,6 +87,7 @@ impl<'a> SceneView<'a> {
             .collect();
         emitter_cdf.iter_mut().for_each(|c| *c /= acc.max(1e-300));
         SceneView {
+            node_indirect: None,
             emitters,
             emitter_cdf,
             mesh,
