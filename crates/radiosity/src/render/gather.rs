@@ -83,11 +83,19 @@ fn point_on_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> DVec3 {
 }
 
 /// One light sample: an estimate of the direct irradiance at x (normal n) from all emitters.
-fn light_sample(view: &SceneView, x: DVec3, n: DVec3, rng: &mut impl Rng) -> DVec3 {
+/// `stratum` k of `strata` n restricts the emitter choice to the k-th n-th of the power
+/// distribution, so that n samples together cover the emitters evenly.
+fn light_sample(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    (stratum, strata): (u32, u32),
+    rng: &mut impl Rng,
+) -> DVec3 {
     if view.emitters.is_empty() {
         return DVec3::ZERO;
     }
-    let u: f64 = rng.gen();
+    let u: f64 = (stratum as f64 + rng.gen::<f64>()) / strata.max(1) as f64;
     let k = view
         .emitter_cdf
         .partition_point(|c| *c < u)
@@ -120,8 +128,8 @@ pub fn irradiance(
     rng: &mut impl Rng,
 ) -> (DVec3, DVec3) {
     let mut direct = DVec3::ZERO;
-    for _ in 0..s.light_samples {
-        direct += light_sample(view, x, n, rng);
+    for k in 0..s.light_samples {
+        direct += light_sample(view, x, n, (k, s.light_samples), rng);
     }
     direct /= s.light_samples.max(1) as f64;
     let mut indirect = DVec3::ZERO;
@@ -161,8 +169,8 @@ pub fn gather_radiance(
     let x = o + d * h.t;
     if let Some(node_e) = &view.node_indirect {
         let mut direct = DVec3::ZERO;
-        for _ in 0..s.light_samples {
-            direct += light_sample(view, x, p.normal, rng);
+        for k in 0..s.light_samples {
+            direct += light_sample(view, x, p.normal, (k, s.light_samples), rng);
         }
         direct /= s.light_samples.max(1) as f64;
         let c = h.corners;
@@ -193,7 +201,7 @@ pub fn path_radiance(view: &SceneView, o: DVec3, d: DVec3, rng: &mut impl Rng) -
         if depth == 0 {
             l += throughput * p.emission;
         }
-        l += throughput * p.rho / PI * light_sample(view, x, p.normal, rng);
+        l += throughput * p.rho / PI * light_sample(view, x, p.normal, (0, 1), rng);
         throughput *= p.rho;
         if depth >= 3 {
             let q = throughput.max_element().clamp(0.05, 0.95);
