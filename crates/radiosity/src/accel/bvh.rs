@@ -52,7 +52,7 @@ pub(super) struct Tri {
 pub struct Hit {
     /// Distance along the (unit or not) direction.
     pub t: f32,
-    /// Index of the triangle, as given to [`Bvh::build`].
+    /// Index of the triangle, as given to [`super::Bvh::build`].
     pub triangle: u32,
     /// Barycentric coordinate of vertex 1.
     pub u: f32,
