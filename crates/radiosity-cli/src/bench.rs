@@ -9,7 +9,6 @@ use radiosity::formfactor::{Context, FormFactorMatrix, Method};
 use radiosity::mesh::{self, Subdivision};
 use radiosity::scene::builtin;
 use radiosity::solve::{self, SolveSettings};
-use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -163,52 +162,13 @@ fn run_rays(a: &RaysArgs) -> Result<()> {
     Ok(())
 }
 
-/// Random patch-to-patch occlusion segments: random triangles i and j facing each other,
-/// random points on each, end points lifted by 1e-4 of the scene diagonal.
-fn segments(tris: &[[Vec3; 3]], n: usize, seed: u64) -> Vec<(Vec3, Vec3)> {
-    let mut rng = rand_pcg::Pcg32::seed_from_u64(seed);
-    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-    for t in tris {
-        for p in t {
-            lo = lo.min(*p);
-            hi = hi.max(*p);
-        }
-    }
-    let lift = 1e-4 * (hi - lo).length();
-    let point = |t: &[Vec3; 3], rng: &mut rand_pcg::Pcg32| {
-        let (mut a, mut b): (f32, f32) = (rng.gen(), rng.gen());
-        if a + b > 1.0 {
-            a = 1.0 - a;
-            b = 1.0 - b;
-        }
-        t[0] + (t[1] - t[0]) * a + (t[2] - t[0]) * b
-    };
-    let normal = |t: &[Vec3; 3]| (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
-    let mut out = Vec::with_capacity(n);
-    while out.len() < n {
-        let (i, j) = (rng.gen_range(0..tris.len()), rng.gen_range(0..tris.len()));
-        let (pi, pj) = (point(&tris[i], &mut rng), point(&tris[j], &mut rng));
-        let (ni, nj) = (normal(&tris[i]), normal(&tris[j]));
-        let d = pj - pi;
-        if i == j || d.dot(ni) <= 0.0 || d.dot(nj) >= 0.0 {
-            continue;
-        }
-        let (o, e) = (pi + ni * lift, pj + nj * lift);
-        out.push((o, e - o));
-    }
-    out
-}
-
-fn rays_per_s(bvh: &Bvh, rays: &[(Vec3, Vec3)], parallel: bool) -> (f64, usize) {
+fn rays_per_s(bvh: &Bvh, rays: &[radiosity::accel::rays::Ray], parallel: bool) -> (f64, usize) {
     let t = Instant::now();
+    let hit = |r: &&radiosity::accel::rays::Ray| bvh.occluded(r.o, r.d, 0.0, r.t_max);
     let hits = if parallel {
-        rays.par_iter()
-            .filter(|(o, d)| bvh.occluded(*o, *d, 0.0, 1.0))
-            .count()
+        rays.par_iter().filter(hit).count()
     } else {
-        rays.iter()
-            .filter(|(o, d)| bvh.occluded(*o, *d, 0.0, 1.0))
-            .count()
+        rays.iter().filter(hit).count()
     };
     (rays.len() as f64 / t.elapsed().as_secs_f64(), hits)
 }
@@ -247,7 +207,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let t = Instant::now();
         let bvh = Bvh::build(tris);
         let build = t.elapsed().as_secs_f64() * 1e3;
-        let rays = segments(tris, 1_000_000, 7);
+        let rays = radiosity::accel::rays::patch_to_patch(tris, 1_000_000, 7);
         let (r1, hits) = rays_per_s(&bvh, &rays, false);
         let (rn, _) = rays_per_s(&bvh, &rays, true);
         println!(

@@ -45,13 +45,6 @@ fn coaxial_disks(r1: f64, r2: f64, d: f64) -> f64 {
     0.5 * (x - (x * x - 4.0 * (b / a).powi(2)).sqrt())
 }
 
-/// B-3: differential element below the corner of a parallel a x b rectangle at height c.
-fn element_to_rectangle(a: f64, b: f64, c: f64) -> f64 {
-    let (x, y) = (a / c, b / c);
-    let (sx, sy) = ((1.0 + x * x).sqrt(), (1.0 + y * y).sqrt());
-    (x / sx * (y / sx).atan() + y / sy * (x / sy).atan()) / (2.0 * PI)
-}
-
 fn check(name: &str, got: f64, want: f64, tol: f64) {
     let err = (got - want).abs() / want;
     eprintln!(

@@ -13,13 +13,6 @@ use radiosity::scene::{builtin, Camera, Material, Polygon, Scene};
 use radiosity::settings::Settings;
 use std::f64::consts::PI;
 
-/// Howell B-3: differential element below the corner of a parallel a x b rectangle at height c.
-fn element_to_rectangle(a: f64, b: f64, c: f64) -> f64 {
-    let (x, y) = (a / c, b / c);
-    let (sx, sy) = ((1.0 + x * x).sqrt(), (1.0 + y * y).sqrt());
-    (x / sx * (y / sx).atan() + y / sy * (x / sy).atan()) / (2.0 * PI)
-}
-
 #[test]
 fn gather_direct_illuminance_matches_the_closed_form() {
     // A 1 x 1 emitter (Ke = 1, facing down) at height 1 over a black 3 x 3 floor: the floor's

@@ -295,21 +295,12 @@ pub fn split_quads(mut scene: Scene, k: usize, name: &str) -> Scene {
                 out.push(p.clone());
                 continue;
             }
-            let at = |s: f64, t: f64| crate::mesh::bilerp(v, s, t);
-            for j in 0..k {
-                for i in 0..k {
-                    let (s0, s1, t0, t1) = (
-                        i as f64 / k as f64,
-                        (i + 1) as f64 / k as f64,
-                        j as f64 / k as f64,
-                        (j + 1) as f64 / k as f64,
-                    );
-                    out.push(Polygon {
-                        vertices: vec![at(s0, t0), at(s1, t0), at(s1, t1), at(s0, t1)],
-                        uvs: None,
-                        ..p.clone()
-                    });
-                }
+            for q in super::split_quad(v, k) {
+                out.push(Polygon {
+                    vertices: q.to_vec(),
+                    uvs: None,
+                    ..p.clone()
+                });
             }
         }
         scene.polygons = out;

@@ -229,6 +229,17 @@ impl Scene {
     }
 }
 
+/// The `k x k` quads of a bilinear split of quad `q` (row by row, same winding).
+pub(crate) fn split_quad(q: &[DVec3], k: usize) -> impl Iterator<Item = [DVec3; 4]> + '_ {
+    let k = k.max(1);
+    let at =
+        move |i: usize, j: usize| crate::mesh::bilerp(q, i as f64 / k as f64, j as f64 / k as f64);
+    (0..k * k).map(move |c| {
+        let (i, j) = (c % k, c / k);
+        [at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)]
+    })
+}
+
 /// Newell's area vector: direction is the front normal, length is the area.
 pub fn polygon_area_vector(v: &[DVec3]) -> DVec3 {
     let mut n = DVec3::ZERO;

@@ -35,22 +35,8 @@ fn box_faces(
         [v(x0, y0, z0), v(x0, y0, z1), v(x0, y1, z1), v(x0, y1, z0)], // -x
     ];
     for f in faces {
-        for j in 0..k {
-            for i in 0..k {
-                let (s0, s1, t0, t1) = (
-                    i as f64 / k as f64,
-                    (i + 1) as f64 / k as f64,
-                    j as f64 / k as f64,
-                    (j + 1) as f64 / k as f64,
-                );
-                let at = |s: f64, t: f64| crate::mesh::bilerp(&f, s, t);
-                out.push(quad(
-                    [at(s0, t0), at(s1, t0), at(s1, t1), at(s0, t1)],
-                    material,
-                    group,
-                    "box",
-                ));
-            }
+        for q in super::split_quad(&f, k) {
+            out.push(quad(q, material, group, "box"));
         }
     }
 }

@@ -8,6 +8,15 @@ use radiosity::formfactor::{Context, Method};
 use radiosity::mesh::{self, PatchMesh, Subdivision};
 use radiosity::scene::{Material, Polygon, Scene};
 
+/// Howell B-3: differential element below the corner of a parallel a x b rectangle at height c:
+/// F = 1/(2 pi) [A/sqrt(1+A^2) atan(B/sqrt(1+A^2)) + B/sqrt(1+B^2) atan(A/sqrt(1+B^2))],
+/// A = a/c, B = b/c.
+pub fn element_to_rectangle(a: f64, b: f64, c: f64) -> f64 {
+    let (x, y) = (a / c, b / c);
+    let (sx, sy) = ((1.0 + x * x).sqrt(), (1.0 + y * y).sqrt());
+    (x / sx * (y / sx).atan() + y / sy * (x / sy).atan()) / (2.0 * std::f64::consts::PI)
+}
+
 /// A scene whose polygons are in groups 0, 1, ... in the order given; one material each.
 pub fn scene_of(polys: Vec<Vec<DVec3>>, rho: f64, emission: f64) -> Scene {
     let groups = (0..polys.len()).collect();
