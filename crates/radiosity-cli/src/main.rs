@@ -3,6 +3,14 @@
 
 mod bench;
 
+/// `println!` that ignores a closed stdout (output piped into `head`, say) instead of panicking.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
 use anyhow::{bail, Context as _, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -376,7 +384,7 @@ fn render(a: RenderArgs) -> Result<()> {
     );
     eprintln!("wrote:");
     for p in written {
-        println!("  {}", p.display());
+        say!("  {}", p.display());
     }
     Ok(())
 }
@@ -394,7 +402,7 @@ fn scene_cmd(scene: &str, out: &std::path::Path) -> Result<()> {
     let written = export::scene_obj::write_scene(out, &scene, scene.camera.as_ref())?;
     eprintln!("wrote:");
     for p in written {
-        println!("  {}", p.display());
+        say!("  {}", p.display());
     }
     Ok(())
 }
@@ -419,14 +427,14 @@ fn compare(
             b.height
         )
     })?;
-    println!(
+    say!(
         "relative RMSE {:.4} ({:.2} %)",
         m.relative_rmse,
         100.0 * m.relative_rmse
     );
-    println!("max abs error {:.4} W/(sr m^2)", m.max_abs_error);
-    println!("mean luminance bias {:+.3} %", 100.0 * m.mean_bias);
-    println!("{}", serde_json::to_string(&m)?);
+    say!("max abs error {:.4} W/(sr m^2)", m.max_abs_error);
+    say!("mean luminance bias {:+.3} %", 100.0 * m.mean_bias);
+    say!("{}", serde_json::to_string(&m)?);
     if let Some(p) = diff {
         if range.is_nan() || range <= 0.0 {
             bail!("--range must be positive");
@@ -437,7 +445,7 @@ fn compare(
             a.width,
             a.height,
         )?;
-        println!("wrote {}", p.display());
+        say!("wrote {}", p.display());
     }
     Ok(())
 }
