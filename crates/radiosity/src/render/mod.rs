@@ -20,6 +20,9 @@ use serde::{Deserialize, Serialize};
 
 pub use view::SceneView;
 
+/// Coverage rays per side for pixels on an emitter's edge (32 x 32 = 1024 primary rays).
+const EDGE_SAMPLES_PER_SIDE: u32 = 32;
+
 /// How the solution is displayed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -77,22 +80,49 @@ pub fn render_image(
                     crate::formfactor::raycast::pair_seed(seed, x as usize, y as usize),
                     0x5851_f42d_4c95_7f2d,
                 );
-                let mut acc = DVec3::ZERO;
+                // Samples split by what they see: an emitter, or anything else.
+                let (mut on, mut off) = ((DVec3::ZERO, 0u32), (DVec3::ZERO, 0u32));
                 for j in 0..s {
                     for i in 0..s {
                         let sx = x as f64 + (i as f64 + rng.gen::<f64>()) / s as f64;
                         let sy = y as f64 + (j as f64 + rng.gen::<f64>()) / s as f64;
                         let d = camera.ray_direction(sx, sy);
-                        acc += match display {
+                        let l = match display {
                             Display::Flat | Display::Smooth => view.radiance(eye, d, display),
                             Display::Gather => {
                                 gather::gather_radiance(view, eye, d, sampling, &mut rng)
                             }
                             Display::Pathtrace => gather::path_radiance(view, eye, d, &mut rng),
                         };
+                        let bin = if view.sees_emitter(eye, d) {
+                            &mut on
+                        } else {
+                            &mut off
+                        };
+                        bin.0 += l;
+                        bin.1 += 1;
                     }
                 }
-                let l = acc / (s * s) as f64;
+                let l = if on.1 > 0 && off.1 > 0 {
+                    // The pixel straddles an emitter's edge, where a few samples cannot tell
+                    // its coverage (emitters are tens of times brighter than what surrounds
+                    // them, so these pixels dominate the image error). Estimate the coverage
+                    // with many primary rays, which cost one ray each, and weight the two
+                    // groups' mean radiance by it.
+                    let k = EDGE_SAMPLES_PER_SIDE;
+                    let mut covered = 0u32;
+                    for j in 0..k {
+                        for i in 0..k {
+                            let sx = x as f64 + (i as f64 + rng.gen::<f64>()) / k as f64;
+                            let sy = y as f64 + (j as f64 + rng.gen::<f64>()) / k as f64;
+                            covered += view.sees_emitter(eye, camera.ray_direction(sx, sy)) as u32;
+                        }
+                    }
+                    let f = covered as f64 / (k * k) as f64;
+                    on.0 / on.1 as f64 * f + off.0 / off.1 as f64 * (1.0 - f)
+                } else {
+                    (on.0 + off.0) / (s * s) as f64
+                };
                 row.push([l.x as f32, l.y as f32, l.z as f32]);
             }
             let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;

@@ -122,6 +122,14 @@ impl<'a> SceneView<'a> {
         })
     }
 
+    /// True when the ray's nearest surface is the front of an emitter.
+    pub(crate) fn sees_emitter(&self, o: DVec3, d: DVec3) -> bool {
+        match self.hit(o, d, 0.0, f64::INFINITY) {
+            Some(h) => h.front && self.mesh.patches[h.patch as usize].emission.max_element() > 0.0,
+            None => false,
+        }
+    }
+
     /// True when nothing blocks the segment from `a` to `b` (ends excluded).
     pub(crate) fn visible(&self, a: DVec3, b: DVec3) -> bool {
         !self
