@@ -127,36 +127,69 @@ pub fn irradiance(
     s: &Sampling,
     rng: &mut impl Rng,
 ) -> (DVec3, DVec3) {
+    irradiance_in_pixel(view, x, n, s, (0, 1, &[]), rng)
+}
+
+/// A camera sample's place in its pixel: (index, samples in the pixel, the pixel's permutation
+/// of the gather cells, or empty).
+pub type PixelSample<'a> = (u32, u32, &'a [u32]);
+
+/// As [`irradiance`], for camera sample `j` of the `nj` samples of one pixel: the gather
+/// directions of all the pixel's samples are stratified jointly on a square grid over the
+/// cosine-weighted hemisphere, the cells dealt to the samples by the pixel's random
+/// permutation `perm` (so that no sample position is tied to a direction band), which gives a
+/// pixel's estimate far less noise than independent samples. An empty `perm` stratifies each
+/// sample on its own.
+fn irradiance_in_pixel(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    s: &Sampling,
+    (j, nj, perm): PixelSample,
+    rng: &mut impl Rng,
+) -> (DVec3, DVec3) {
     let mut direct = DVec3::ZERO;
-    for k in 0..s.light_samples {
-        direct += light_sample(view, x, n, (k, s.light_samples), rng);
+    let l = s.light_samples;
+    for k in 0..l {
+        direct += light_sample(view, x, n, (k, l), rng);
     }
-    direct /= s.light_samples.max(1) as f64;
+    direct /= l.max(1) as f64;
     let mut indirect = DVec3::ZERO;
-    let m = s.gather_rays.max(1);
-    // Stratified over the square: m strata in the radial coordinate.
+    let m = s.gather_rays;
+    let joint = perm.len() as u32 == nj * m && nj > 1;
+    let total = if joint { nj * m } else { m };
+    let side = (total as f64).sqrt().round() as u32;
     let eps = view.epsilon();
-    for k in 0..s.gather_rays {
-        let a = (k as f64 + rng.gen::<f64>()) / m as f64;
-        let d = cosine_dir(n, a, rng.gen());
+    for k in 0..m {
+        let g = if joint { perm[(j * m + k) as usize] } else { k };
+        let (a, b) = if side * side == total && side > 0 {
+            (
+                ((g % side) as f64 + rng.gen::<f64>()) / side as f64,
+                ((g / side) as f64 + rng.gen::<f64>()) / side as f64,
+            )
+        } else {
+            ((g as f64 + rng.gen::<f64>()) / total as f64, rng.gen())
+        };
+        let d = cosine_dir(n, a, b);
         if let Some(h) = view.hit(x + n * eps, d, 0.0, f64::INFINITY) {
             if h.front {
-                let q = &view.mesh.patches[h.patch as usize];
-                indirect += (view.smooth_b(&h) - q.emission * PI).max(DVec3::ZERO);
+                indirect += view.smooth_reflected(&h);
             }
         }
     }
     // E = pi * mean radiance for cosine-distributed directions; L = B_reflected / pi.
-    indirect /= m as f64;
+    indirect /= m.max(1) as f64;
     (direct, indirect)
 }
 
 /// Final-gather radiance along a camera ray.
+/// `pixel_sample` places this camera sample in its pixel (see [`PixelSample`]).
 pub fn gather_radiance(
     view: &SceneView,
     o: DVec3,
     d: DVec3,
     s: &Sampling,
+    pixel_sample: PixelSample,
     rng: &mut impl Rng,
 ) -> DVec3 {
     let Some(h) = view.hit(o, d, 0.0, f64::INFINITY) else {
@@ -179,7 +212,7 @@ pub fn gather_radiance(
             + node_e[c[2] as usize] * h.v;
         return p.emission + p.rho / PI * (direct + indirect);
     }
-    let (direct, indirect) = irradiance(view, x, p.normal, s, rng);
+    let (direct, indirect) = irradiance_in_pixel(view, x, p.normal, s, pixel_sample, rng);
     p.emission + p.rho / PI * (direct + indirect)
 }
 
@@ -259,8 +292,7 @@ pub fn node_indirect(view: &SceneView, rays: u32, seed: u64) -> Vec<DVec3> {
                     let d = cosine_dir(n, a, b);
                     if let Some(h) = view.hit(x, d, 0.0, f64::INFINITY) {
                         if h.front {
-                            let q = &view.mesh.patches[h.patch as usize];
-                            sum += (view.smooth_b(&h) - q.emission * PI).max(DVec3::ZERO);
+                            sum += view.smooth_reflected(&h);
                         }
                     }
                 }

@@ -80,6 +80,15 @@ pub fn render_image(
                     crate::formfactor::raycast::pair_seed(seed, x as usize, y as usize),
                     0x5851_f42d_4c95_7f2d,
                 );
+                // The pixel's permutation of its gather cells (see gather::irradiance_in_pixel).
+                let cells = s * s * sampling.gather_rays;
+                let perm: Vec<u32> = if display == Display::Gather && (2..=4096).contains(&cells) {
+                    let mut p: Vec<u32> = (0..cells).collect();
+                    rand::seq::SliceRandom::shuffle(p.as_mut_slice(), &mut rng);
+                    p
+                } else {
+                    Vec::new()
+                };
                 // Samples split by what they see: an emitter, or anything else.
                 let (mut on, mut off) = ((DVec3::ZERO, 0u32), (DVec3::ZERO, 0u32));
                 for j in 0..s {
@@ -89,9 +98,14 @@ pub fn render_image(
                         let d = camera.ray_direction(sx, sy);
                         let l = match display {
                             Display::Flat | Display::Smooth => view.radiance(eye, d, display),
-                            Display::Gather => {
-                                gather::gather_radiance(view, eye, d, sampling, &mut rng)
-                            }
+                            Display::Gather => gather::gather_radiance(
+                                view,
+                                eye,
+                                d,
+                                sampling,
+                                (j * s + i, s * s, &perm),
+                                &mut rng,
+                            ),
                             Display::Pathtrace => gather::path_radiance(view, eye, d, &mut rng),
                         };
                         let bin = if view.sees_emitter(eye, d) {

@@ -21,6 +21,8 @@ pub struct SceneView<'a> {
     pub node_b: Vec<DVec3>,
     /// Irradiance per node.
     pub node_e: Vec<DVec3>,
+    /// Reflected radiosity B - pi Ke per node (what gathering looks up).
+    pub node_reflected: Vec<DVec3>,
     /// Irradiance per patch.
     pub patch_e: Vec<DVec3>,
     two_sided: bool,
@@ -96,6 +98,14 @@ impl<'a> SceneView<'a> {
             patch_b: solution.radiosity.clone(),
             node_b: mesh.node_values(&solution.radiosity),
             node_e: mesh.node_values(&solution.irradiance),
+            node_reflected: mesh.node_values(
+                &solution
+                    .radiosity
+                    .iter()
+                    .zip(&mesh.patches)
+                    .map(|(b, p)| (*b - p.emission * PI).max(DVec3::ZERO))
+                    .collect::<Vec<_>>(),
+            ),
             patch_e: solution.irradiance.clone(),
             two_sided,
             scale,
@@ -142,12 +152,12 @@ impl<'a> SceneView<'a> {
         1e-5 * self.scale
     }
 
-    /// Smooth radiosity at a hit.
-    pub(crate) fn smooth_b(&self, h: &SurfaceHit) -> DVec3 {
+    /// Smooth reflected radiosity (B - pi Ke) at a hit.
+    pub(crate) fn smooth_reflected(&self, h: &SurfaceHit) -> DVec3 {
         let c = h.corners;
-        self.node_b[c[0] as usize] * (1.0 - h.u - h.v)
-            + self.node_b[c[1] as usize] * h.u
-            + self.node_b[c[2] as usize] * h.v
+        self.node_reflected[c[0] as usize] * (1.0 - h.u - h.v)
+            + self.node_reflected[c[1] as usize] * h.u
+            + self.node_reflected[c[2] as usize] * h.v
     }
 
     /// Radiance seen along the ray `o + t d` in one of the direct display modes (flat,
