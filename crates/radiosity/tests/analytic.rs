@@ -197,15 +197,9 @@ fn two_sided_back_faces_receive_light() {
     // side faces the emitter. One-sided: the back is black and no probe finds a front there.
     // Two-sided: the back is a patch of its own and its irradiance at the centre is
     // pi Ke F, with F = 4 x B-3(0.5, 0.5, 1) for the centred parallel square.
-    use radiosity::scene::{Material, Polygon, Scene};
+    use radiosity::scene::{Material, Scene};
     use radiosity::settings::{ProbeSpec, Settings};
-    let mk = |vertices: Vec<DVec3>, material: usize, group: usize| Polygon {
-        vertices,
-        uvs: None,
-        material,
-        group,
-        origin: format!("g{group}"),
-    };
+    let mk = polygon;
     let scene = Scene {
         name: "panel".into(),
         polygons: vec![

@@ -9,7 +9,7 @@ use radiosity::export::image::read_exr;
 use radiosity::pipeline;
 use radiosity::render::gather::{probe_irradiance, Sampling};
 use radiosity::render::{Display, Image, SceneView};
-use radiosity::scene::{builtin, Camera, Material, Polygon, Scene};
+use radiosity::scene::{builtin, Camera, Material, Scene};
 use radiosity::settings::Settings;
 use std::f64::consts::PI;
 
@@ -17,13 +17,7 @@ use std::f64::consts::PI;
 fn gather_direct_illuminance_matches_the_closed_form() {
     // A 1 x 1 emitter (Ke = 1, facing down) at height 1 over a black 3 x 3 floor: the floor's
     // irradiance is pi Ke F(dA -> rectangle), all of it direct.
-    let mk = |vertices: Vec<DVec3>, material: usize, group: usize| Polygon {
-        vertices,
-        uvs: None,
-        material,
-        group,
-        origin: format!("g{group}"),
-    };
+    let mk = polygon;
     let scene = Scene {
         name: "lamp".into(),
         polygons: vec![

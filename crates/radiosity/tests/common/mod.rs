@@ -17,6 +17,17 @@ pub fn element_to_rectangle(a: f64, b: f64, c: f64) -> f64 {
     (x / sx * (y / sx).atan() + y / sy * (x / sy).atan()) / (2.0 * std::f64::consts::PI)
 }
 
+/// One polygon with its material and group (origin "g<group>").
+pub fn polygon(vertices: Vec<DVec3>, material: usize, group: usize) -> Polygon {
+    Polygon {
+        vertices,
+        uvs: None,
+        material,
+        group,
+        origin: format!("g{group}"),
+    }
+}
+
 /// A scene whose polygons are in groups 0, 1, ... in the order given; one material each.
 pub fn scene_of(polys: Vec<Vec<DVec3>>, rho: f64, emission: f64) -> Scene {
     let groups = (0..polys.len()).collect();
