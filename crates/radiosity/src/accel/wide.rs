@@ -6,7 +6,7 @@
 //! its reciprocal direction and which box plane is near per axis, so an empty child lane (box
 //! +inf..-inf) misses without a separate validity mask and no NaN can appear.
 
-use super::bvh::{Aabb, BinaryBvh, Hit, Tri};
+use super::bvh::{Aabb, BinaryBvh, Hit};
 use glam::{Vec3, Vec3A, Vec4};
 
 /// Eight child boxes and their references.
@@ -49,10 +49,9 @@ struct TriPack {
 #[derive(Clone, Debug)]
 pub struct Bvh {
     nodes: Vec<Node8>,
-    /// Triangles in leaf order (validation).
-    tris: Vec<Tri>,
     packs: Vec<TriPack>,
-    binary_nodes: usize,
+    /// Number of triangles (the packs hold them; unused lanes are padding).
+    triangles: usize,
 }
 
 /// Hints the CPU to fetch both cache lines of a node.
@@ -177,30 +176,24 @@ impl Bvh {
         }
         Bvh {
             nodes,
-            binary_nodes: bin.nodes.len(),
-            tris: bin.tris,
             packs,
+            triangles: bin.tris.len(),
         }
     }
 
     /// Number of triangles.
     pub fn len(&self) -> usize {
-        self.tris.len()
+        self.triangles
     }
 
     /// True when there are no triangles.
     pub fn is_empty(&self) -> bool {
-        self.tris.is_empty()
-    }
-
-    /// Number of 8-wide nodes (and of the binary nodes they were collapsed from).
-    pub fn node_counts(&self) -> (usize, usize) {
-        (self.nodes.len(), self.binary_nodes)
+        self.triangles == 0
     }
 
     /// True if any triangle is hit at a distance in (`t_min`, `t_max`) along `o + t d`.
     pub fn occluded(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> bool {
-        if self.tris.is_empty() {
+        if self.is_empty() {
             return false;
         }
         let (o, d) = (Vec3A::from(o), Vec3A::from(d));
@@ -259,7 +252,7 @@ impl Bvh {
         t_max: f32,
         cull_back: bool,
     ) -> Option<Hit> {
-        if self.tris.is_empty() {
+        if self.is_empty() {
             return None;
         }
         let (o, d) = (Vec3A::from(o), Vec3A::from(d));
@@ -330,10 +323,10 @@ impl Bvh {
     /// Checks the invariants: every child box contains the boxes and triangles below it, every
     /// triangle is reachable exactly once, the depth fits the traversal stacks.
     pub fn validate(&self) -> Result<(), String> {
-        if self.tris.is_empty() {
+        if self.is_empty() {
             return Ok(());
         }
-        let mut seen = vec![0u32; self.tris.len()];
+        let mut seen = vec![0u32; self.triangles];
         // (node, box the node must fit in, depth)
         let mut stack = vec![(0u32, None::<Aabb>, 0usize)];
         while let Some((i, outer, depth)) = stack.pop() {
