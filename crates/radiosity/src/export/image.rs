@@ -44,12 +44,18 @@ pub fn write_exr(path: &Path, img: &Image) -> Result<()> {
     });
     let image = exr::prelude::Image::from_channels((w, h), channels);
     let mut buf = std::io::Cursor::new(Vec::new());
-    image.write().to_buffered(&mut buf).map_err(|e| {
-        Error::input(
-            path.display().to_string(),
-            format!("EXR encoding failed: {e}"),
-        )
-    })?;
+    // Compressing blocks in parallel writes them in completion order: the same pixels could
+    // give different files from run to run. Sequential writing keeps outputs byte-identical.
+    image
+        .write()
+        .non_parallel()
+        .to_buffered(&mut buf)
+        .map_err(|e| {
+            Error::input(
+                path.display().to_string(),
+                format!("EXR encoding failed: {e}"),
+            )
+        })?;
     write_atomic(path, buf.get_ref())
 }
 
