@@ -12,7 +12,7 @@
 //!   camera hits and through light samples only, never twice) and Russian roulette after three
 //!   bounces. It makes none of radiosity's approximations: the reference inside the tool.
 
-use super::view::SceneView;
+use super::view::{SceneView, SurfaceHit};
 use glam::DVec3;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -183,16 +183,18 @@ fn irradiance_in_pixel(
 }
 
 /// Final-gather radiance along a camera ray.
-/// `pixel_sample` places this camera sample in its pixel (see [`PixelSample`]).
-pub fn gather_radiance(
+/// `hit` is the camera ray's nearest surface; `pixel_sample` places this camera sample in
+/// its pixel (see [`PixelSample`]).
+pub(crate) fn gather_radiance(
     view: &SceneView,
     o: DVec3,
     d: DVec3,
+    hit: Option<&SurfaceHit>,
     s: &Sampling,
     pixel_sample: PixelSample,
     rng: &mut impl Rng,
 ) -> DVec3 {
-    let Some(h) = view.hit(o, d, 0.0, f64::INFINITY) else {
+    let Some(&h) = hit else {
         return DVec3::ZERO;
     };
     if !h.front {
@@ -216,14 +218,27 @@ pub fn gather_radiance(
     p.emission + p.rho / PI * (direct + indirect)
 }
 
-/// Path-traced radiance along a camera ray (one light sample per bounce).
-pub fn path_radiance(view: &SceneView, o: DVec3, d: DVec3, rng: &mut impl Rng) -> DVec3 {
+/// Path-traced radiance along a camera ray whose nearest surface is `first` (one light sample
+/// per bounce).
+pub(crate) fn path_radiance(
+    view: &SceneView,
+    o: DVec3,
+    d: DVec3,
+    first: Option<SurfaceHit>,
+    rng: &mut impl Rng,
+) -> DVec3 {
     let (mut o, mut d) = (o, d);
     let mut l = DVec3::ZERO;
     let mut throughput = DVec3::ONE;
     let eps = view.epsilon();
+    let mut next = first;
     for depth in 0..256 {
-        let Some(h) = view.hit(o, d, 0.0, f64::INFINITY) else {
+        let hit = if depth == 0 {
+            next.take()
+        } else {
+            view.hit(o, d, 0.0, f64::INFINITY)
+        };
+        let Some(h) = hit else {
             break;
         };
         if !h.front {

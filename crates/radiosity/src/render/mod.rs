@@ -96,19 +96,24 @@ pub fn render_image(
                         let sx = x as f64 + (i as f64 + rng.gen::<f64>()) / s as f64;
                         let sy = y as f64 + (j as f64 + rng.gen::<f64>()) / s as f64;
                         let d = camera.ray_direction(sx, sy);
+                        // One primary ray serves the shading and the emitter test.
+                        let hit = view.hit(eye, d, 0.0, f64::INFINITY);
                         let l = match display {
-                            Display::Flat | Display::Smooth => view.radiance(eye, d, display),
+                            Display::Flat | Display::Smooth => view.shade(hit.as_ref(), display),
                             Display::Gather => gather::gather_radiance(
                                 view,
                                 eye,
                                 d,
+                                hit.as_ref(),
                                 sampling,
                                 (j * s + i, s * s, &perm),
                                 &mut rng,
                             ),
-                            Display::Pathtrace => gather::path_radiance(view, eye, d, &mut rng),
+                            Display::Pathtrace => {
+                                gather::path_radiance(view, eye, d, hit, &mut rng)
+                            }
                         };
-                        let bin = if view.sees_emitter(eye, d) {
+                        let bin = if view.is_emitter(hit.as_ref()) {
                             &mut on
                         } else {
                             &mut off

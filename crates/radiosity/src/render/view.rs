@@ -134,10 +134,14 @@ impl<'a> SceneView<'a> {
 
     /// True when the ray's nearest surface is the front of an emitter.
     pub(crate) fn sees_emitter(&self, o: DVec3, d: DVec3) -> bool {
-        match self.hit(o, d, 0.0, f64::INFINITY) {
-            Some(h) => h.front && self.mesh.patches[h.patch as usize].emission.max_element() > 0.0,
-            None => false,
-        }
+        self.is_emitter(self.hit(o, d, 0.0, f64::INFINITY).as_ref())
+    }
+
+    /// True when `hit` is the front of an emitter.
+    pub(crate) fn is_emitter(&self, hit: Option<&SurfaceHit>) -> bool {
+        hit.is_some_and(|h| {
+            h.front && self.mesh.patches[h.patch as usize].emission.max_element() > 0.0
+        })
     }
 
     /// True when nothing blocks the segment from `a` to `b` (ends excluded).
@@ -163,23 +167,23 @@ impl<'a> SceneView<'a> {
     /// Radiance seen along the ray `o + t d` in one of the direct display modes (flat,
     /// smooth); the sampled modes go through `render::gather`.
     pub fn radiance(&self, o: DVec3, d: DVec3, display: Display) -> DVec3 {
-        match self
-            .bvh
-            .closest(o.as_vec3(), d.as_vec3(), 0.0, f32::INFINITY, self.two_sided)
-        {
-            Some(h) if h.front => {
-                let (patch, c) = self.tris[h.triangle as usize];
-                match display {
-                    Display::Flat => self.patch_b[patch as usize] / PI,
-                    Display::Smooth | Display::Gather | Display::Pathtrace => {
-                        let (u, v) = (h.u as f64, h.v as f64);
-                        (self.node_b[c[0] as usize] * (1.0 - u - v)
-                            + self.node_b[c[1] as usize] * u
-                            + self.node_b[c[2] as usize] * v)
-                            / PI
-                    }
+        self.shade(self.hit(o, d, 0.0, f64::INFINITY).as_ref(), display)
+    }
+
+    /// Radiance of a primary hit in the direct display modes: B / pi, per patch (flat) or
+    /// interpolated (every other mode); black for a miss or a back side.
+    pub(crate) fn shade(&self, hit: Option<&SurfaceHit>, display: Display) -> DVec3 {
+        match hit {
+            Some(h) if h.front => match display {
+                Display::Flat => self.patch_b[h.patch as usize] / PI,
+                _ => {
+                    let c = h.corners;
+                    (self.node_b[c[0] as usize] * (1.0 - h.u - h.v)
+                        + self.node_b[c[1] as usize] * h.u
+                        + self.node_b[c[2] as usize] * h.v)
+                        / PI
                 }
-            }
+            },
             _ => DVec3::ZERO,
         }
     }
