@@ -48,6 +48,15 @@ fn good_obj(dir: &Path, kd: &str, ke: &str) -> PathBuf {
     )
 }
 
+/// `radiosity render SCENE --out OUT` must fail with `needle` and write nothing.
+fn render_fails(scene: &str, needle: &str, out: &Path) {
+    assert_fails(
+        &run(&["render", scene, "--out", out.to_str().unwrap()]),
+        needle,
+        out,
+    );
+}
+
 fn assert_fails(o: &Output, needle: &str, out: &Path) {
     let e = stderr(o);
     assert!(
@@ -222,16 +231,7 @@ fn unsupported_format() {
     let t = tempfile::tempdir().unwrap();
     let p = write(t.path(), "scene.fbx", "binary junk");
     let out = t.path().join("out");
-    assert_fails(
-        &run(&[
-            "render",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]),
-        "unsupported scene format",
-        &out,
-    );
+    render_fails(p.to_str().unwrap(), "unsupported scene format", &out);
 }
 
 #[test]
@@ -243,16 +243,7 @@ fn nan_vertex_names_the_line() {
         "v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n",
     );
     let out = t.path().join("out");
-    assert_fails(
-        &run(&[
-            "render",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]),
-        "bad.obj:3",
-        &out,
-    );
+    render_fails(p.to_str().unwrap(), "bad.obj:3", &out);
 }
 
 #[test]
@@ -260,16 +251,7 @@ fn face_with_missing_vertex_names_the_line() {
     let t = tempfile::tempdir().unwrap();
     let p = write(t.path(), "bad.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n");
     let out = t.path().join("out");
-    assert_fails(
-        &run(&[
-            "render",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]),
-        "bad.obj:4",
-        &out,
-    );
+    render_fails(p.to_str().unwrap(), "bad.obj:4", &out);
 }
 
 #[test]
@@ -277,16 +259,7 @@ fn truncated_or_empty_file() {
     let t = tempfile::tempdir().unwrap();
     let p = write(t.path(), "empty.obj", "# nothing\nv 0 0");
     let out = t.path().join("out");
-    assert_fails(
-        &run(&[
-            "render",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]),
-        "empty.obj:2",
-        &out,
-    );
+    render_fails(p.to_str().unwrap(), "empty.obj:2", &out);
 }
 
 #[test]
@@ -294,16 +267,7 @@ fn reflectance_of_one_is_refused() {
     let t = tempfile::tempdir().unwrap();
     let p = good_obj(t.path(), "1.0 0.5 0.5", "10 10 10");
     let out = t.path().join("out");
-    assert_fails(
-        &run(&[
-            "render",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]),
-        "must be below 1",
-        &out,
-    );
+    render_fails(p.to_str().unwrap(), "must be below 1", &out);
 }
 
 #[test]
@@ -311,16 +275,7 @@ fn negative_emission_is_refused() {
     let t = tempfile::tempdir().unwrap();
     let p = good_obj(t.path(), "0.5 0.5 0.5", "-1 2 2");
     let out = t.path().join("out");
-    assert_fails(
-        &run(&[
-            "render",
-            p.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]),
-        "non-negative",
-        &out,
-    );
+    render_fails(p.to_str().unwrap(), "non-negative", &out);
 }
 
 #[test]
