@@ -11,6 +11,8 @@ macro_rules! say {
     }};
 }
 
+mod view;
+
 use anyhow::{bail, Context as _, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -48,6 +50,14 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "out")]
         out: PathBuf,
+    },
+    /// Walk through a baked scene in the browser: serves a viewer for NAME.glb on 127.0.0.1.
+    View {
+        /// The baked scene (`radiosity render` writes NAME.glb).
+        glb: PathBuf,
+        /// Port on 127.0.0.1 (0: any free port).
+        #[arg(long, default_value_t = 0)]
+        port: u16,
     },
     /// Benchmarks: BVH rays/s, form factors/s per method, solve time per solver.
     Bench(bench::BenchArgs),
@@ -157,6 +167,10 @@ struct RenderArgs {
     /// Exposure adjustment in stops (on top of the automatic exposure).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     exposure: f64,
+    /// Fixed exposure scale instead of the automatic one (displayed = scale x radiance): the
+    /// `exposure_scale` of an earlier report, so that stills of other cameras match it.
+    #[arg(long)]
+    exposure_scale: Option<f64>,
     /// Filmic tone curve (ACES fit) instead of clipping.
     #[arg(long)]
     filmic: bool,
@@ -172,6 +186,12 @@ struct RenderArgs {
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long)]
     threads: Option<usize>,
+    /// After writing, serve the browser viewer for NAME.glb (as `radiosity view` does).
+    #[arg(long)]
+    view: bool,
+    /// Port of the viewer on 127.0.0.1 with --view (0: any free port).
+    #[arg(long, default_value_t = 0)]
+    port: u16,
     /// Memory the form-factor matrix may use, e.g. 4G or 512M.
     #[arg(long, default_value = "4G")]
     memory_budget: String,
@@ -262,7 +282,7 @@ fn settings_from(a: &RenderArgs) -> Result<Settings> {
         height: a.height,
         camera,
         exposure_ev: a.exposure,
-        exposure_scale: None,
+        exposure_scale: a.exposure_scale,
         curve: if a.filmic {
             Curve::Filmic
         } else {
@@ -362,9 +382,8 @@ fn render(a: RenderArgs) -> Result<()> {
         export::image::write_png(&p, img, o.exposure_scale, settings.curve)?;
         written.push(p);
     }
-    let node_b = o.mesh.node_values(&o.solution.radiosity);
     let p = a.out.join(format!("{name}.glb"));
-    export::gltf::write_glb(&p, &o.mesh, &node_b, o.exposure_scale, name)?;
+    export::gltf::write_glb(&p, &o.mesh, &o.solution.radiosity, &o.report)?;
     written.push(p);
     let p = a.out.join(format!("{name}.json"));
     export::report::write_report(&p, &o.report)?;
@@ -383,8 +402,11 @@ fn render(a: RenderArgs) -> Result<()> {
         t.render
     );
     eprintln!("wrote:");
-    for p in written {
+    for p in &written {
         say!("  {}", p.display());
+    }
+    if a.view {
+        view::serve(&a.out.join(format!("{name}.glb")), a.port)?;
     }
     Ok(())
 }
@@ -474,6 +496,7 @@ fn main() -> ExitCode {
         Command::Render(a) => render(a),
         Command::Scene { scene, out } => scene_cmd(&scene, &out),
         Command::Bench(b) => bench::run(b),
+        Command::View { glb, port } => view::serve(&glb, port),
         Command::Compare {
             image,
             reference,

@@ -1,34 +1,54 @@
-//! Baked mesh as glTF 2.0 binary (`.glb`): the patch mesh with one vertex per node, and the
-//! solved radiosity as vertex colours.
+//! Baked mesh as glTF 2.0 binary (`.glb`): the patch mesh with the solved radiosity as vertex
+//! attributes, the run's camera, and what a viewer needs to show it as the PNG does.
+//!
+//! Layout: one triangle primitive; every patch has its own corner vertices (so that a viewer
+//! can show one flat value per patch and find patch outlines: an edge used by one triangle of
+//! its patch is on the patch boundary). Corners of neighbouring patches at the same node carry
+//! the same node values, so the smooth display has no seams.
 //!
 //! - `COLOR_0` (float RGB, linear): the displayed radiance `exposure_scale * B / pi` (the same
-//!   exposure as the PNG), clipped to [0, 1] as glTF requires, so that an unlit viewer shows
+//!   exposure as the PNG), clipped to [0, 1] as glTF requires, so that any unlit viewer shows
 //!   the solution as the PNG does.
-//! - `_RADIOSITY` (float RGB, an application-specific attribute): B in W/m^2, unscaled.
+//! - `_RADIOSITY` (float RGB, application-specific): the node radiosity B in W/m^2, unscaled.
+//! - `_RADIOSITY_FLAT` (float RGB): the radiosity B of the patch the vertex belongs to.
 //! - The material uses `KHR_materials_unlit`: what a viewer shows is the baked light.
-//! - `extras.radiosity`: units and the exposure scale, for tools that want the raw numbers.
+//! - A perspective camera node: the camera of the run's image.
+//! - `extras.radiosity`: units, exposure scale and tone curve of the PNG, the camera JSON,
+//!   counts and timings (documented in the README).
 
 use super::write_atomic;
 use crate::error::Result;
+use crate::export::report::Report;
 use crate::mesh::PatchMesh;
-use glam::DVec3;
+use glam::{DMat3, DQuat, DVec3};
 use serde_json::json;
 use std::path::Path;
 
-/// Builds the `.glb` bytes for `mesh` with per-node radiosity `node_b`.
-pub fn glb_bytes(
-    mesh: &PatchMesh,
-    node_b: &[DVec3],
-    exposure_scale: f64,
-    scene_name: &str,
-) -> Vec<u8> {
-    let nv = mesh.nodes.len();
+/// Builds the `.glb` bytes for `mesh` with per-patch radiosity `patch_b`; `report` is the run's
+/// report (exposure, tone curve, camera, timings).
+pub fn glb_bytes(mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Vec<u8> {
+    let node_b = mesh.node_values(patch_b);
+    let exposure_scale = report.exposure_scale;
+    // Per-patch corner vertices: (node, patch).
+    let mut corners: Vec<(u32, u32)> = Vec::new();
     let mut indices: Vec<u32> = Vec::new();
-    for p in &mesh.patches {
+    for (pi, p) in mesh.patches.iter().enumerate() {
+        let first = corners.len() as u32;
+        let cs = &p.corners[..p.n as usize];
+        for &c in cs {
+            corners.push((c, pi as u32));
+        }
         for t in p.triangles() {
-            indices.extend_from_slice(&t);
+            for node in t {
+                let k = cs
+                    .iter()
+                    .position(|&c| c == node)
+                    .expect("a triangle uses its corners");
+                indices.push(first + k as u32);
+            }
         }
     }
+    let nv = corners.len();
     let mut bin: Vec<u8> = Vec::new();
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
@@ -37,70 +57,109 @@ pub fn glb_bytes(
             bin.extend_from_slice(&c.to_le_bytes());
         }
     };
-    for n in &mesh.nodes {
-        let p = n.position.as_vec3().to_array();
+    for &(n, _) in &corners {
+        let p = mesh.nodes[n as usize].position.as_vec3().to_array();
         for k in 0..3 {
             lo[k] = lo[k].min(p[k]);
             hi[k] = hi[k].max(p[k]);
         }
         push3(&mut bin, p);
     }
-    let normals_at = bin.len();
-    for n in &mesh.nodes {
-        push3(
-            &mut bin,
-            n.normal.as_vec3().normalize_or(glam::Vec3::Y).to_array(),
-        );
+    let mut views = vec![0usize];
+    views.push(bin.len());
+    for &(n, _) in &corners {
+        let normal = mesh.nodes[n as usize].normal.as_vec3();
+        push3(&mut bin, normal.normalize_or(glam::Vec3::Y).to_array());
     }
-    let colors_at = bin.len();
-    for b in node_b {
-        let c = (*b * (exposure_scale / std::f64::consts::PI)).clamp(DVec3::ZERO, DVec3::ONE);
+    views.push(bin.len());
+    for &(n, _) in &corners {
+        let b = node_b[n as usize];
+        let c = (b * (exposure_scale / std::f64::consts::PI)).clamp(DVec3::ZERO, DVec3::ONE);
         push3(&mut bin, c.as_vec3().to_array());
     }
-    let raw_at = bin.len();
-    for b in node_b {
-        push3(&mut bin, b.max(DVec3::ZERO).as_vec3().to_array());
+    views.push(bin.len());
+    for &(n, _) in &corners {
+        push3(
+            &mut bin,
+            node_b[n as usize].max(DVec3::ZERO).as_vec3().to_array(),
+        );
+    }
+    views.push(bin.len());
+    for &(_, p) in &corners {
+        push3(
+            &mut bin,
+            patch_b[p as usize].max(DVec3::ZERO).as_vec3().to_array(),
+        );
     }
     let indices_at = bin.len();
     for i in &indices {
         bin.extend_from_slice(&i.to_le_bytes());
     }
     let vec3_len = nv * 12;
+    let mut buffer_views: Vec<serde_json::Value> = views
+        .iter()
+        .map(|&at| json!({"buffer": 0, "byteOffset": at, "byteLength": vec3_len, "target": 34962}))
+        .collect();
+    buffer_views.push(json!({"buffer": 0, "byteOffset": indices_at, "byteLength": indices.len() * 4, "target": 34963}));
+    let mut accessors: Vec<serde_json::Value> = (0..views.len())
+        .map(|k| json!({"bufferView": k, "componentType": 5126, "count": nv, "type": "VEC3"}))
+        .collect();
+    accessors[0]["min"] = json!(lo);
+    accessors[0]["max"] = json!(hi);
+    accessors.push(json!({"bufferView": views.len(), "componentType": 5125, "count": indices.len(), "type": "SCALAR"}));
+
+    // glTF cameras look down their node's -Z with +Y up.
+    let cam = &report.camera;
+    let (right, up, forward) = cam.frame();
+    let rotation = DQuat::from_mat3(&DMat3::from_cols(right, up, -forward)).normalize();
+    let diagonal = DVec3::from(hi.map(f64::from)) - DVec3::from(lo.map(f64::from));
+    let znear = (1e-3 * diagonal.length()).max(1e-6);
+    let name = &report.scene;
+    let t = &report.timings_s;
     let doc = json!({
         "asset": {"version": "2.0", "generator": concat!("radiosity ", env!("CARGO_PKG_VERSION"))},
         "extensionsUsed": ["KHR_materials_unlit"],
         "scene": 0,
-        "scenes": [{"name": scene_name, "nodes": [0]}],
-        "nodes": [{"name": scene_name, "mesh": 0}],
+        "scenes": [{"name": name, "nodes": [0, 1]}],
+        "nodes": [
+            {"name": name, "mesh": 0},
+            {"name": "camera", "camera": 0, "translation": cam.eye, "rotation": rotation.to_array()}
+        ],
+        "cameras": [{"name": "camera", "type": "perspective", "perspective": {
+            "aspectRatio": cam.width as f64 / cam.height as f64,
+            "yfov": cam.fov_y_deg.to_radians(),
+            "znear": znear
+        }}],
         "materials": [{
             "name": "baked radiosity (unlit vertex colours)",
             "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0},
             "extensions": {"KHR_materials_unlit": {}}
         }],
-        "meshes": [{"name": scene_name, "primitives": [{
-            "attributes": {"POSITION": 0, "NORMAL": 1, "COLOR_0": 2, "_RADIOSITY": 3},
-            "indices": 4, "material": 0, "mode": 4
+        "meshes": [{"name": name, "primitives": [{
+            "attributes": {"POSITION": 0, "NORMAL": 1, "COLOR_0": 2, "_RADIOSITY": 3, "_RADIOSITY_FLAT": 4},
+            "indices": 5, "material": 0, "mode": 4
         }]}],
         "buffers": [{"byteLength": bin.len()}],
-        "bufferViews": [
-            {"buffer": 0, "byteOffset": 0, "byteLength": vec3_len, "target": 34962},
-            {"buffer": 0, "byteOffset": normals_at, "byteLength": vec3_len, "target": 34962},
-            {"buffer": 0, "byteOffset": colors_at, "byteLength": vec3_len, "target": 34962},
-            {"buffer": 0, "byteOffset": raw_at, "byteLength": vec3_len, "target": 34962},
-            {"buffer": 0, "byteOffset": indices_at, "byteLength": indices.len() * 4, "target": 34963}
-        ],
-        "accessors": [
-            {"bufferView": 0, "componentType": 5126, "count": nv, "type": "VEC3", "min": lo, "max": hi},
-            {"bufferView": 1, "componentType": 5126, "count": nv, "type": "VEC3"},
-            {"bufferView": 2, "componentType": 5126, "count": nv, "type": "VEC3"},
-            {"bufferView": 3, "componentType": 5126, "count": nv, "type": "VEC3"},
-            {"bufferView": 4, "componentType": 5125, "count": indices.len(), "type": "SCALAR"}
-        ],
+        "bufferViews": buffer_views,
+        "accessors": accessors,
         "extras": {"radiosity": {
+            "format_version": 1,
+            "scene": name,
             "COLOR_0": "min(1, exposure_scale * B / pi): linear radiance W/(sr m^2) times the PNG's exposure, clipped",
-            "_RADIOSITY": "radiosity B in W/m^2",
+            "_RADIOSITY": "radiosity B in W/m^2 at the patch corners (smooth)",
+            "_RADIOSITY_FLAT": "radiosity B in W/m^2 of the vertex's patch (flat)",
+            "units": "W/m^2",
+            "photometric": false,
             "exposure_scale": exposure_scale,
-            "patches": mesh.patches.len()
+            "tone_curve": report.settings.curve,
+            "camera": cam,
+            "patches": mesh.patches.len(),
+            "elements": mesh.patches.len(),
+            "nodes": mesh.nodes.len(),
+            "solver": report.settings.solver,
+            "image_display": report.display,
+            "timings_s": t,
+            "solve_s": t.form_factors + t.solve
         }}
     });
     let mut json_bytes = serde_json::to_vec(&doc).expect("plain data");
@@ -125,12 +184,6 @@ pub fn glb_bytes(
 }
 
 /// Writes the baked mesh.
-pub fn write_glb(
-    path: &Path,
-    mesh: &PatchMesh,
-    node_b: &[DVec3],
-    exposure_scale: f64,
-    scene_name: &str,
-) -> Result<()> {
-    write_atomic(path, &glb_bytes(mesh, node_b, exposure_scale, scene_name))
+pub fn write_glb(path: &Path, mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Result<()> {
+    write_atomic(path, &glb_bytes(mesh, patch_b, report))
 }

@@ -1,0 +1,484 @@
+//! End-to-end tests of `radiosity view`: the server's routes and refusals (raw HTTP, so that
+//! `..` reaches the server unnormalised), and the viewer page in Debian's headless Chromium
+//! driven by `tools/viewer-test.mjs` (playwright-core): colours at known screen positions for
+//! each display mode, key-driven movement, the `C` camera JSON rendered as a still, and the
+//! screenshot against the PNG of the same camera and exposure.
+
+use glam::DVec3;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{channel, Receiver};
+use std::time::Duration;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_radiosity"))
+}
+
+/// A running `radiosity view`, killed on drop; its stdout lines arrive on `lines`.
+struct Server {
+    child: Child,
+    addr: SocketAddr,
+    lines: Receiver<String>,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Server {
+    fn start(glb: &Path) -> Server {
+        let mut child = bin()
+            .args(["view", glb.to_str().unwrap()])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("the binary runs");
+        let stdout = child.stdout.take().unwrap();
+        let (tx, lines) = channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let first = lines
+            .recv_timeout(Duration::from_secs(20))
+            .expect("the server prints its URL");
+        let url = first
+            .strip_prefix("viewer: http://")
+            .and_then(|u| u.strip_suffix('/'))
+            .unwrap_or_else(|| panic!("unexpected first line {first:?}"));
+        Server {
+            child,
+            addr: url.parse().expect("an address"),
+            lines,
+        }
+    }
+
+    fn url(&self) -> String {
+        format!("http://{}/", self.addr)
+    }
+
+    /// Sends a raw request line (and Host header) and returns (status, body).
+    fn raw(&self, method: &str, target: &str, host: &str) -> (u16, Vec<u8>) {
+        let mut s = TcpStream::connect(self.addr).unwrap();
+        write!(
+            s,
+            "{method} {target} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\nContent-Length: 0\r\n\r\n"
+        )
+        .unwrap();
+        let mut buf = Vec::new();
+        s.read_to_end(&mut buf).unwrap();
+        let end = buf
+            .windows(4)
+            .position(|w| w == b"\r\n\r\n")
+            .expect("a header");
+        let head = String::from_utf8_lossy(&buf[..end]).to_string();
+        let status: u16 = head.split(' ').nth(1).unwrap().parse().unwrap();
+        (status, buf[end + 4..].to_vec())
+    }
+
+    fn get(&self, target: &str) -> (u16, Vec<u8>) {
+        self.raw("GET", target, &self.addr.to_string())
+    }
+}
+
+fn bake(out: &Path, extra: &[&str]) {
+    let o = bin()
+        .args([
+            "render",
+            "--out",
+            out.to_str().unwrap(),
+            "--display",
+            "smooth",
+        ])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn server_serves_only_its_routes_on_loopback() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    bake(
+        &out,
+        &["--patches", "120", "--width", "16", "--height", "16"],
+    );
+    let glb = out.join("cornell-box.glb");
+    // A secret next to the baked file must stay out of reach.
+    std::fs::write(out.join("secret.txt"), "do not serve").unwrap();
+    let s = Server::start(&glb);
+    assert!(s.addr.ip().is_loopback(), "bound to {}", s.addr);
+
+    let (code, body) = s.get("/");
+    assert_eq!(code, 200);
+    assert!(String::from_utf8_lossy(&body).contains("viewer.js"));
+    let (code, body) = s.get("/scene.glb");
+    assert_eq!(code, 200);
+    assert_eq!(body, std::fs::read(&glb).unwrap());
+    let (code, body) = s.get("/vendor/three.module.js");
+    assert_eq!(code, 200);
+    assert!(body.len() > 10_000);
+
+    for bad in [
+        "/../Cargo.toml",
+        "/vendor/../../Cargo.toml",
+        "/%2e%2e/Cargo.toml",
+        "/..%2fCargo.toml",
+        "/secret.txt",
+        "/cornell-box.glb",
+        "/etc/passwd",
+        "//etc/passwd",
+        "/vendor/",
+        "/vendor/../index.html",
+        "/nonexistent.js",
+    ] {
+        let (code, body) = s.get(bad);
+        assert_eq!(code, 404, "{bad} gave {code}");
+        assert!(!String::from_utf8_lossy(&body).contains("do not serve"));
+    }
+    assert_eq!(s.raw("DELETE", "/scene.glb", &s.addr.to_string()).0, 405);
+    assert_eq!(s.raw("POST", "/camera", &s.addr.to_string()).0, 400);
+    // DNS rebinding: a page from another origin that resolves to 127.0.0.1 sends its own Host.
+    assert_eq!(s.raw("GET", "/scene.glb", "evil.example:80").0, 403);
+    assert_eq!(
+        s.raw("GET", "/", &format!("localhost:{}", s.addr.port())).0,
+        200
+    );
+
+    // Not reachable through another interface of this machine (when it has one).
+    let routed = std::net::UdpSocket::bind("0.0.0.0:0")
+        .and_then(|u| u.connect("10.255.255.255:9").map(|_| u))
+        .and_then(|u| u.local_addr());
+    match routed {
+        Ok(a) if !a.ip().is_loopback() && !a.ip().is_unspecified() => {
+            let other = SocketAddr::new(a.ip(), s.addr.port());
+            assert!(
+                TcpStream::connect_timeout(&other, Duration::from_secs(2)).is_err(),
+                "the viewer answers on {other}"
+            );
+        }
+        _ => eprintln!("no non-loopback interface here: the bind address check above stands"),
+    }
+}
+
+#[test]
+fn view_refuses_bad_files() {
+    let t = tempfile::tempdir().unwrap();
+    let missing = t.path().join("missing.glb");
+    let o = bin()
+        .args(["view", missing.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.glb"));
+    for (name, bytes) in [
+        ("short.glb", &b"glT"[..]),
+        ("text.glb", &b"this is not a binary glTF file"[..]),
+        ("v1.glb", &b"glTF\x01\x00\x00\x00\x0c\x00\x00\x00"[..]),
+    ] {
+        let p = t.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        let o = bin().args(["view", p.to_str().unwrap()]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{name} was accepted");
+        assert!(err.contains(name), "{name}: {err}");
+    }
+}
+
+// ---- the page in Chromium ----
+
+struct Png {
+    w: u32,
+    h: u32,
+    px: Vec<[f64; 3]>,
+}
+
+fn load_png(p: &Path) -> Png {
+    let img = image::open(p)
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+        .to_rgb8();
+    Png {
+        w: img.width(),
+        h: img.height(),
+        px: img
+            .pixels()
+            .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+            .collect(),
+    }
+}
+
+impl Png {
+    /// Mean colour of the 5x5 block around (x, y).
+    fn at(&self, (x, y): (f64, f64)) -> [f64; 3] {
+        let (x, y) = (x.round() as i64, y.round() as i64);
+        let mut s = [0.0; 3];
+        let mut n = 0.0;
+        for dy in -2..=2 {
+            for dx in -2..=2 {
+                let (px, py) = (x + dx, y + dy);
+                assert!(
+                    px >= 0 && py >= 0 && px < self.w as i64 && py < self.h as i64,
+                    "({x}, {y}) is off the {}x{} screen",
+                    self.w,
+                    self.h
+                );
+                let c = self.px[(py as u32 * self.w + px as u32) as usize];
+                for k in 0..3 {
+                    s[k] += c[k];
+                }
+                n += 1.0;
+            }
+        }
+        s.map(|v| v / n)
+    }
+    fn mean(&self) -> [f64; 3] {
+        let mut s = [0.0; 3];
+        for c in &self.px {
+            for k in 0..3 {
+                s[k] += c[k];
+            }
+        }
+        s.map(|v| v / self.px.len() as f64)
+    }
+    fn mean_abs_diff(&self, o: &Png) -> f64 {
+        assert_eq!((self.w, self.h), (o.w, o.h));
+        let s: f64 = self
+            .px
+            .iter()
+            .zip(&o.px)
+            .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).sum::<f64>())
+            .sum();
+        s / (3.0 * self.px.len() as f64)
+    }
+}
+
+fn luma(c: [f64; 3]) -> f64 {
+    0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
+}
+
+/// Pixel position of world point `p` for camera JSON `cam`.
+fn project(cam: &serde_json::Value, p: [f64; 3]) -> (f64, f64) {
+    let v = |k: &str| {
+        DVec3::from(
+            <[f64; 3]>::try_from(serde_json::from_value::<Vec<f64>>(cam[k].clone()).unwrap())
+                .unwrap(),
+        )
+    };
+    let (eye, at, up) = (v("eye"), v("look_at"), v("up"));
+    let forward = (at - eye).normalize();
+    let right = forward.cross(up).normalize();
+    let up = right.cross(forward);
+    let (w, h) = (
+        cam["width"].as_f64().unwrap(),
+        cam["height"].as_f64().unwrap(),
+    );
+    let t = (0.5 * cam["fov_y_deg"].as_f64().unwrap().to_radians()).tan();
+    let d = DVec3::from(p) - eye;
+    let z = d.dot(forward);
+    let x = d.dot(right) / (z * t * w / h);
+    let y = d.dot(up) / (z * t);
+    ((x + 1.0) * 0.5 * w, (1.0 - y) * 0.5 * h)
+}
+
+#[test]
+fn viewer_in_headless_chromium_shows_the_solution() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let tools = root.join("tools");
+    assert!(
+        tools.join("node_modules/playwright-core").exists(),
+        "playwright-core is not installed: run `npm ci --prefix tools` (scripts/test does this)"
+    );
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    assert!(
+        Path::new(&chromium).exists(),
+        "{chromium} is missing: install Debian's chromium package (scripts/test does this as root)"
+    );
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    bake(&out, &[]);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("cornell-box.json")).unwrap()).unwrap();
+    let cam = report["camera"].clone();
+    let (w, h) = (
+        cam["width"].as_u64().unwrap(),
+        cam["height"].as_u64().unwrap(),
+    );
+
+    let server = Server::start(&out.join("cornell-box.glb"));
+    let shots = t.path().join("shots");
+    std::fs::create_dir_all(&shots).unwrap();
+    let o = Command::new("node")
+        .arg(tools.join("viewer-test.mjs"))
+        .args([
+            &server.url(),
+            shots.to_str().unwrap(),
+            &w.to_string(),
+            &h.to_string(),
+        ])
+        .env("CHROMIUM", &chromium)
+        .output()
+        .expect("node runs");
+    assert!(
+        o.status.success(),
+        "viewer-test.mjs failed:\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let result: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(shots.join("result.json")).unwrap()).unwrap();
+    assert_eq!(result["errors"], serde_json::json!([]), "page errors");
+    if let Ok(keep) = std::env::var("RADIOSITY_KEEP_SHOTS") {
+        // For the docs: RADIOSITY_KEEP_SHOTS=docs/viewer cargo test --release viewer_in
+        std::fs::create_dir_all(&keep).unwrap();
+        for f in std::fs::read_dir(&shots).unwrap().flatten() {
+            std::fs::copy(f.path(), Path::new(&keep).join(f.file_name())).unwrap();
+        }
+    }
+
+    let smooth = load_png(&shots.join("smooth.png"));
+    assert_eq!((smooth.w as u64, smooth.h as u64), (w, h));
+    // Known screen positions of the Cornell box (world points projected with the camera).
+    let red = smooth.at(project(&cam, [0.556, 0.3, 0.35]));
+    let green = smooth.at(project(&cam, [0.0, 0.3, 0.35]));
+    let light = smooth.at(project(&cam, [0.278, 0.5488, 0.279]));
+    let back = smooth.at(project(&cam, [0.3, 0.4, 0.559]));
+    let floor_near = smooth.at(project(&cam, [0.35, 0.0, 0.20]));
+    let floor_far = smooth.at(project(&cam, [0.50, 0.0, 0.03]));
+    eprintln!("red {red:?} green {green:?} light {light:?} back {back:?} floor near {floor_near:?} far {floor_far:?}");
+    assert!(
+        red[0] > 2.5 * red[1] && red[0] > 2.5 * red[2],
+        "left wall {red:?}"
+    );
+    assert!(
+        green[1] > 1.3 * green[0] && green[1] > 2.0 * green[2],
+        "right wall {green:?}"
+    );
+    assert!(light.iter().all(|&c| c >= 250.0), "light {light:?}");
+    assert!(
+        luma(back) > 60.0 && luma(back) < luma(light),
+        "back wall {back:?}"
+    );
+    assert!(
+        luma(floor_near) > 1.1 * luma(floor_far),
+        "floor near the light {floor_near:?}, far {floor_far:?}"
+    );
+
+    // The PNG still of the same camera and exposure.
+    let still = load_png(&out.join("cornell-box.png"));
+    let (ms, mp) = (smooth.mean(), still.mean());
+    eprintln!(
+        "mean colour: viewer {ms:?}, PNG {mp:?}, mean abs diff {:.3}",
+        smooth.mean_abs_diff(&still)
+    );
+    for k in 0..3 {
+        assert!(
+            (ms[k] - mp[k]).abs() < 1.5,
+            "mean colour viewer {ms:?} vs PNG {mp:?}"
+        );
+    }
+    assert!(smooth.mean_abs_diff(&still) < 1.5);
+
+    // Flat patches: a different picture with the same overall light.
+    let flat = load_png(&shots.join("flat.png"));
+    let mf = flat.mean();
+    assert!(flat.mean_abs_diff(&smooth) > 1.0, "flat looks like smooth");
+    for k in 0..3 {
+        assert!(
+            (mf[k] - ms[k]).abs() < 0.05 * ms[k] + 2.0,
+            "flat mean {mf:?} vs smooth {ms:?}"
+        );
+    }
+    let fred = flat.at(project(&cam, [0.556, 0.3, 0.35]));
+    assert!(fred[0] > 2.5 * fred[1], "flat left wall {fred:?}");
+    // Wireframe: dark patch outlines across the back wall (patches ~30 pixels wide there).
+    let wire = load_png(&shots.join("wireframe.png"));
+    let (a, b) = (
+        project(&cam, [0.45, 0.45, 0.559]),
+        project(&cam, [0.1, 0.1, 0.559]),
+    );
+    let (mut darker, mut all) = (0, 0);
+    for y in a.1 as u32..b.1 as u32 {
+        for x in a.0 as u32..b.0 as u32 {
+            let i = (y * wire.w + x) as usize;
+            all += 1;
+            if luma(wire.px[i]) < 0.6 * luma(smooth.px[i]) {
+                darker += 1;
+            }
+        }
+    }
+    let share = darker as f64 / all as f64;
+    eprintln!("share of the back wall darkened by outlines: {share:.3}");
+    assert!(share > 0.03, "no outlines ({share})");
+    // False colour: the light is the top of the scale (red), the red wall is not red any more.
+    let fc = load_png(&shots.join("falsecolour.png"));
+    let flight = fc.at(project(&cam, [0.278, 0.5488, 0.279]));
+    let fwall = fc.at(project(&cam, [0.556, 0.3, 0.35]));
+    eprintln!("false colour: light {flight:?}, left wall {fwall:?}");
+    assert!(
+        flight[0] > 180.0 && flight[0] > 1.8 * flight[1] && flight[2] < 60.0,
+        "light {flight:?}"
+    );
+    assert!(fwall[2] > fwall[0], "left wall in false colour {fwall:?}");
+
+    // Movement with W: the view changed, and the printed camera says where it went.
+    let moved = load_png(&shots.join("moved.png"));
+    assert!(
+        moved.mean_abs_diff(&smooth) > 3.0,
+        "W did not move the camera"
+    );
+    let printed = server
+        .lines
+        .iter()
+        .find_map(|l| l.strip_prefix("camera: ").map(str::to_string))
+        .expect("the server printed the camera");
+    let new_cam: serde_json::Value = serde_json::from_str(&printed).unwrap();
+    for key in ["eye", "look_at", "up"] {
+        for k in 0..3 {
+            let (a, b) = (new_cam[key][k].as_f64(), result["camera"][key][k].as_f64());
+            assert_eq!(
+                a, b,
+                "{key}: server printed {new_cam}, page has {}",
+                result["camera"]
+            );
+        }
+    }
+    let z = |c: &serde_json::Value| c["eye"][2].as_f64().unwrap();
+    assert!(
+        z(&new_cam) > z(&cam) + 0.05,
+        "eye {} -> {}",
+        cam["eye"],
+        new_cam["eye"]
+    );
+    for k in 0..2 {
+        assert!(
+            (new_cam["eye"][k].as_f64().unwrap() - cam["eye"][k].as_f64().unwrap()).abs() < 1e-3
+        );
+    }
+    // ... and it renders as the same still.
+    let cam_file = t.path().join("moved.camera.json");
+    std::fs::write(&cam_file, &printed).unwrap();
+    let out2 = t.path().join("out2");
+    let scale = report["exposure_scale"].as_f64().unwrap().to_string();
+    bake(
+        &out2,
+        &[
+            "--camera",
+            cam_file.to_str().unwrap(),
+            "--exposure-scale",
+            &scale,
+        ],
+    );
+    let still2 = load_png(&out2.join("cornell-box.png"));
+    let d = moved.mean_abs_diff(&still2);
+    eprintln!("moved view vs still from the printed camera: mean abs diff {d:.3}");
+    assert!(d < 1.5, "the printed camera renders another view ({d})");
+}
