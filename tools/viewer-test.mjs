@@ -3,7 +3,7 @@
 // (crates/radiosity-cli/tests/viewer.rs).
 //
 // usage: node tools/viewer-test.mjs URL OUT_DIR WIDTH HEIGHT
-// writes OUT_DIR/{smooth,flat,wireframe,falsecolour,moved,hud}.png and OUT_DIR/result.json
+// writes OUT_DIR/{smooth,flat,wireframe,falsecolour,moved,hud,hud-falsecolour}.png and OUT_DIR/result.json
 // ({camera, errors, renderer, frames}); exits non-zero if the page never becomes ready.
 
 import { chromium } from 'playwright-core';
@@ -65,10 +65,13 @@ try {
     return gl ? gl.getParameter(gl.RENDERER) : 'no webgl2';
   });
   // The page as a person sees it, with the panel, for the docs.
-  await page.goto(url);
-  await page.waitForFunction(() => window.radiosityViewer?.ready, null, { timeout: 60000 });
-  await frames(3);
-  await shot('hud');
+  await page.setViewportSize({ width: 960, height: 600 });
+  for (const mode of ['smooth', 'falsecolour']) {
+    await page.goto(`${url}?mode=${mode}`);
+    await page.waitForFunction(() => window.radiosityViewer?.ready, null, { timeout: 60000 });
+    await frames(3);
+    await shot(mode === 'smooth' ? 'hud' : 'hud-falsecolour');
+  }
   writeFileSync(join(out, 'result.json'), JSON.stringify({ camera, errors, renderer }, null, 1));
 } finally {
   await browser.close();

@@ -296,11 +296,11 @@ function setupFalseColour(values) {
       if (t < 0 || t > 1) continue;
       const d = document.createElement('div');
       d.style.bottom = `${100 * t}%`;
-      d.textContent = `— ${v >= 1000 || v < 0.01 ? v.toExponential(0) : v}`;
+      d.textContent = `— ${v >= 1000 || v < 0.01 ? v.toExponential(0) : Number(v.toPrecision(2))}`;
       ticks.appendChild(d);
     }
   }
-  $('units').textContent = info.photometric ? 'illuminance-weighted, lux' : 'luminance of B, W/m²';
+  $('units').textContent = info.photometric ? 'lux' : 'B (luminance), W/m²';
 }
 
 function patchOutlines(geometry) {
@@ -383,7 +383,7 @@ function loop(now) {
 function load() {
   new GLTFLoader().load('/scene.glb', (gltf) => {
     info = gltf.userData?.radiosity ?? {};
-    info.scene = gltf.scene.children[0]?.name || info.scene;
+    info.scene = info.scene || gltf.scene.children[0]?.name;
     const meshes = [];
     gltf.scene.traverse((o) => { if (o.isMesh) meshes.push(o); });
     if (!meshes.length) throw new Error('the .glb has no mesh');

@@ -187,3 +187,94 @@ pub fn glb_bytes(mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Vec<u8
 pub fn write_glb(path: &Path, mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Result<()> {
     write_atomic(path, &glb_bytes(mesh, patch_b, report))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::{run_source, Source};
+    use crate::settings::Settings;
+
+    /// (JSON, BIN) chunks of a `.glb`.
+    fn chunks(glb: &[u8]) -> (serde_json::Value, &[u8]) {
+        assert_eq!(&glb[0..4], b"glTF");
+        let n = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
+        let json = serde_json::from_slice(&glb[20..20 + n]).unwrap();
+        (json, &glb[20 + n + 8..])
+    }
+
+    fn vec3s(doc: &serde_json::Value, bin: &[u8], accessor: usize) -> Vec<DVec3> {
+        let a = &doc["accessors"][accessor];
+        let view = &doc["bufferViews"][a["bufferView"].as_u64().unwrap() as usize];
+        let at = view["byteOffset"].as_u64().unwrap() as usize;
+        (0..a["count"].as_u64().unwrap() as usize)
+            .map(|i| {
+                let f = |k: usize| {
+                    let o = at + 12 * i + 4 * k;
+                    f32::from_le_bytes(bin[o..o + 4].try_into().unwrap()) as f64
+                };
+                DVec3::new(f(0), f(1), f(2))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn glb_carries_flat_and_smooth_values_and_the_camera() {
+        let settings = Settings {
+            patches: Some(150),
+            render: false,
+            ..Settings::default()
+        };
+        let o = run_source(&Source::Builtin("cornell-box".into()), &settings, &|_| {}).unwrap();
+        let glb = glb_bytes(&o.mesh, &o.solution.radiosity, &o.report);
+        let (doc, bin) = chunks(&glb);
+        let attrs = &doc["meshes"][0]["primitives"][0]["attributes"];
+        let at = |name: &str| attrs[name].as_u64().unwrap() as usize;
+        let pos = vec3s(&doc, bin, at("POSITION"));
+        let smooth = vec3s(&doc, bin, at("_RADIOSITY"));
+        let flat = vec3s(&doc, bin, at("_RADIOSITY_FLAT"));
+        let color = vec3s(&doc, bin, at("COLOR_0"));
+        let corners: usize = o.mesh.patches.iter().map(|p| p.n as usize).sum();
+        assert_eq!(pos.len(), corners);
+        let node_b = o.mesh.node_values(&o.solution.radiosity);
+        let scale = o.report.exposure_scale / std::f64::consts::PI;
+        let close = |a: DVec3, b: DVec3| {
+            (a - b).abs().max_element() <= 1e-6 * b.abs().max_element().max(1.0)
+        };
+        let mut v = 0;
+        for (pi, p) in o.mesh.patches.iter().enumerate() {
+            for &c in &p.corners[..p.n as usize] {
+                assert!(close(pos[v], o.mesh.nodes[c as usize].position));
+                assert!(close(smooth[v], node_b[c as usize]));
+                assert!(close(flat[v], o.solution.radiosity[pi]));
+                let want = (node_b[c as usize] * scale).clamp(DVec3::ZERO, DVec3::ONE);
+                assert!(close(color[v], want));
+                v += 1;
+            }
+        }
+        // Indices stay within their patch's vertices and cover every patch's area.
+        let idx = &doc["accessors"][doc["meshes"][0]["primitives"][0]["indices"]
+            .as_u64()
+            .unwrap() as usize];
+        let tris: usize = o.mesh.patches.iter().map(|p| p.n as usize - 2).sum();
+        assert_eq!(idx["count"].as_u64().unwrap() as usize, 3 * tris);
+        // The camera node looks down -Z with +Y up.
+        let cam = &o.report.camera;
+        let node = &doc["nodes"][1];
+        let q: Vec<f64> = serde_json::from_value(node["rotation"].clone()).unwrap();
+        let q = DQuat::from_xyzw(q[0], q[1], q[2], q[3]);
+        let (_, up, forward) = cam.frame();
+        assert!((q * DVec3::NEG_Z - forward).length() < 1e-9);
+        assert!((q * DVec3::Y - up).length() < 1e-9);
+        let extras = &doc["extras"]["radiosity"];
+        assert_eq!(
+            extras["patches"].as_u64().unwrap() as usize,
+            o.mesh.patches.len()
+        );
+        assert_eq!(
+            extras["exposure_scale"].as_f64().unwrap(),
+            o.report.exposure_scale
+        );
+        let back: crate::scene::Camera = serde_json::from_value(extras["camera"].clone()).unwrap();
+        assert_eq!(&back, cam);
+    }
+}
