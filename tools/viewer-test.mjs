@@ -22,6 +22,10 @@ const browser = await chromium.launch({
   args: ['--use-angle=swiftshader', '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist', '--no-sandbox'],
 });
 const errors = [];
+const t0 = Date.now();
+// Steps go to stderr with their time, so that a failure says where it stopped.
+const step = (what) => process.stderr.write(`[viewer-test ${((Date.now() - t0) / 1000).toFixed(1)} s] ${what}\n`);
+step('chromium started');
 try {
   const page = await browser.newPage({ viewport: { width, height }, deviceScaleFactor: 1 });
   page.on('pageerror', (e) => errors.push(`page error: ${e.message}`));
@@ -33,10 +37,12 @@ try {
   };
   const shot = async (name) => page.screenshot({ path: join(out, `${name}.png`) });
 
+  step(`loading ${url}?hud=0`);
   await page.goto(`${url}?hud=0`);
   await page.waitForFunction(() => window.radiosityViewer?.ready || window.radiosityViewer?.error, null, { timeout: 60000 });
   const loadError = await page.evaluate(() => window.radiosityViewer.error);
   if (loadError) throw new Error(`viewer failed to load the scene: ${loadError}`);
+  step('scene ready');
   await frames(3);
   await shot('smooth');
   for (const [key, name] of [['2', 'flat'], ['3', 'wireframe'], ['4', 'falsecolour']]) {
@@ -46,6 +52,7 @@ try {
     if (mode !== name) throw new Error(`key ${key} gave mode ${mode}, not ${name}`);
     await shot(name);
   }
+  step('display modes done');
   await page.keyboard.press('1');
   await frames(3);
   // Walk forward: hold W for a while.
@@ -55,10 +62,12 @@ try {
   await page.keyboard.up('w');
   await frames(3);
   await shot('moved');
+  step('moved');
   await page.keyboard.press('c');
   await page.waitForFunction(() => window.radiosityViewer.lastCamera !== null, null, { timeout: 10000 });
   // Let the POST reach the server before the test reads its output.
   await page.waitForFunction(() => document.getElementById('status').textContent.includes('printed'), null, { timeout: 10000 });
+  step('camera printed');
   const camera = await page.evaluate(() => window.radiosityViewer.lastCamera);
   const renderer = await page.evaluate(() => {
     const gl = document.createElement('canvas').getContext('webgl2');
@@ -72,6 +81,7 @@ try {
     await frames(3);
     await shot(mode === 'smooth' ? 'hud' : 'hud-falsecolour');
   }
+  step('docs screenshots done');
   writeFileSync(join(out, 'result.json'), JSON.stringify({ camera, errors, renderer }, null, 1));
 } finally {
   await browser.close();
