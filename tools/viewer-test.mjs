@@ -69,6 +69,20 @@ try {
   await page.waitForFunction(() => document.getElementById('status').textContent.includes('printed'), null, { timeout: 10000 });
   step('camera printed');
   const camera = await page.evaluate(() => window.radiosityViewer.lastCamera);
+  // Walk mode: M switches, A strafes left.
+  await page.keyboard.press('m');
+  const nav = await page.evaluate(() => window.radiosityViewer.nav);
+  if (nav !== 'walk') throw new Error(`M gave navigation ${nav}, not walk`);
+  const before = await page.evaluate(() => window.radiosityViewer.eye());
+  await page.keyboard.down('a');
+  await page.waitForTimeout(300);
+  await frames(2);
+  await page.keyboard.up('a');
+  const after = await page.evaluate(() => window.radiosityViewer.eye());
+  if (Math.hypot(after[0] - before[0], after[1] - before[1], after[2] - before[2]) < 1e-3) {
+    throw new Error(`A did not move the camera in walk mode (${before} -> ${after})`);
+  }
+  await page.keyboard.press('m');
   const renderer = await page.evaluate(() => {
     const gl = document.createElement('canvas').getContext('webgl2');
     return gl ? gl.getParameter(gl.RENDERER) : 'no webgl2';

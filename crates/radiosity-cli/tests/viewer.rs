@@ -32,8 +32,13 @@ impl Drop for Server {
 
 impl Server {
     fn start(glb: &Path) -> Server {
+        Server::spawn(&["view", glb.to_str().unwrap()])
+    }
+
+    /// Runs the binary with `args` and waits for the line with the viewer's URL.
+    fn spawn(args: &[&str]) -> Server {
         let mut child = bin()
-            .args(["view", glb.to_str().unwrap()])
+            .args(args)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
@@ -48,7 +53,8 @@ impl Server {
             }
         });
         let first = lines
-            .recv_timeout(Duration::from_secs(20))
+            .iter()
+            .find(|l| l.starts_with("viewer: "))
             .expect("the server prints its URL");
         let url = first
             .strip_prefix("viewer: http://")
@@ -168,6 +174,29 @@ fn server_serves_only_its_routes_on_loopback() {
         }
         _ => eprintln!("no non-loopback interface here: the bind address check above stands"),
     }
+}
+
+#[test]
+fn render_view_bakes_then_serves() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    let s = Server::spawn(&[
+        "render",
+        "--out",
+        out.to_str().unwrap(),
+        "--patches",
+        "120",
+        "--width",
+        "16",
+        "--height",
+        "16",
+        "--spp",
+        "1",
+        "--view",
+    ]);
+    let (code, body) = s.get("/scene.glb");
+    assert_eq!(code, 200);
+    assert_eq!(body, std::fs::read(out.join("cornell-box.glb")).unwrap());
 }
 
 #[test]
@@ -435,9 +464,8 @@ fn viewer_in_headless_chromium_shows_the_solution() {
         moved.mean_abs_diff(&smooth) > 3.0,
         "W did not move the camera"
     );
-    let printed = server
-        .lines
-        .iter()
+    // recv_timeout, not iter(): a server that never prints must fail the test, not hang it.
+    let printed = std::iter::from_fn(|| server.lines.recv_timeout(Duration::from_secs(10)).ok())
         .find_map(|l| l.strip_prefix("camera: ").map(str::to_string))
         .expect("the server printed the camera");
     let new_cam: serde_json::Value = serde_json::from_str(&printed).unwrap();

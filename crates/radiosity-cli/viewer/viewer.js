@@ -37,6 +37,7 @@ const api = {
   error: null,
 };
 window.radiosityViewer = api;
+api.eye = () => camera.position.toArray();
 
 const $ = (id) => document.getElementById(id);
 const status = (text) => { $('status').textContent = text; };
