@@ -87,6 +87,7 @@ enum SolverArg {
     Jacobi,
     GaussSeidel,
     Shooting,
+    Hierarchical,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -126,9 +127,15 @@ struct RenderArgs {
     /// Solver.
     #[arg(long, value_enum, default_value = "gauss-seidel")]
     solver: SolverArg,
-    /// Stop when the residual power is below this share of the emitted power.
+    /// Stop when the residual power is below this share of the emitted power; for
+    /// `--solver hierarchical` also the refinement oracle's: the most power one link may carry,
+    /// as a share of the emitted power (smaller: more elements, a more accurate answer).
     #[arg(long, default_value_t = 1e-4)]
     tolerance: f64,
+    /// Hierarchical solver: elements are not split below this area (scene units^2; default
+    /// the total area x 1e-6).
+    #[arg(long, default_value_t = 0.0)]
+    min_element_area: f64,
     /// Most sweeps (gathering) or shots (shooting); 0 = automatic.
     #[arg(long, default_value_t = 0)]
     max_iterations: usize,
@@ -260,6 +267,17 @@ fn settings_from(a: &RenderArgs) -> Result<Settings> {
             SolverArg::Jacobi => Solver::Jacobi,
             SolverArg::GaussSeidel => Solver::GaussSeidel,
             SolverArg::Shooting => Solver::Shooting,
+            SolverArg::Hierarchical => Solver::Hierarchical,
+        },
+        hierarchy: radiosity::solve::hierarchical::HierarchySettings {
+            tolerance: a.tolerance,
+            min_area: a.min_element_area,
+            max_sweeps: if a.max_iterations > 0 {
+                a.max_iterations
+            } else {
+                200
+            },
+            ..Default::default()
         },
         solve: radiosity::solve::SolveSettings {
             tolerance: a.tolerance,
@@ -335,6 +353,11 @@ impl Progress {
             Event::Residual(it, r) => {
                 if let Some(b) = bar.as_ref() {
                     b.set_message(format!("iteration {it}, residual {r:.2e}"));
+                }
+            }
+            Event::Status(m) => {
+                if let Some(b) = bar.as_ref() {
+                    b.set_message(m);
                 }
             }
             Event::Warning(w) => {

@@ -10,6 +10,7 @@ use crate::mesh::{self, PatchMesh, Subdivision};
 use crate::render::{self, Image, SceneView};
 use crate::scene::{builtin, obj, Camera, Scene, Warning};
 use crate::settings::Settings;
+use crate::solve::hierarchical::HierarchyStats;
 use crate::solve::{self, Solution, Solver};
 use glam::DVec3;
 use std::path::PathBuf;
@@ -75,6 +76,8 @@ pub enum Event {
     Residual(usize, f64),
     /// A warning for the user.
     Warning(String),
+    /// What the current stage is doing (shown next to its bar).
+    Status(String),
 }
 
 /// Everything a run produced.
@@ -141,92 +144,23 @@ fn run_timed(
     }
     let load_s = load_s + t.elapsed().as_secs_f64();
 
-    let t = Instant::now();
-    progress(Event::Stage {
-        name: "mesh",
-        total: 0,
-    });
-    let target = match (settings.patch_size, settings.patches) {
-        (Some(h), _) => Subdivision::PatchSize(h),
-        (None, Some(n)) => Subdivision::Budget(n),
-        (None, None) => Subdivision::Budget(1000),
-    };
-    let mut mesh = mesh::discretize(&scene, target)?;
-    if let Subdivision::Budget(b) = target {
-        if mesh.patches.len() > b + b / 2 {
-            let w = format!(
-                "the patch budget {b} is below what the input needs (at least one patch per polygon): {} patches",
-                mesh.patches.len()
-            );
-            progress(Event::Warning(w.clone()));
-            warnings.push(w);
-        }
-    }
-    if settings.two_sided {
-        mesh.make_two_sided();
-    }
     let (lo, hi) = scene.bounds();
     let scale = (hi - lo).length();
-    let occluders = Bvh::build(&mesh::triangulate(&scene));
-    let mesh_s = t.elapsed().as_secs_f64();
+    let (mesh, solution, mesh_s, ff_s, solve_s, hierarchy) =
+        if settings.solver == Solver::Hierarchical {
+            solve_hierarchical(&scene, settings, progress, &mut warnings)?
+        } else {
+            let (mesh, solution, mesh_s, ff_s, solve_s) =
+                solve_on_patches(&scene, settings, progress, &mut warnings, scale)?;
+            (mesh, solution, mesh_s, ff_s, solve_s, None)
+        };
     let n = mesh.patches.len();
-
-    let ctx = Context {
-        mesh: &mesh,
-        occluders: &occluders,
-        scale,
-        seed: settings.seed,
-        two_sided: settings.two_sided,
-    };
-    let t = Instant::now();
-    let matrix = if settings.solver.needs_matrix() {
-        let need = FormFactorMatrix::bytes_for(n);
-        if need > settings.memory_budget_bytes as u128 {
-            return Err(Error::Budget(format!(
-                "the form-factor matrix for {n} patches needs {:.2} GiB, more than the memory budget of {:.2} GiB; \
-                 use --solver shooting (progressive refinement stores no matrix), fewer patches (--patches), or a larger --memory-budget",
-                need as f64 / (1u64 << 30) as f64,
-                settings.memory_budget_bytes as f64 / (1u64 << 30) as f64
-            )));
-        }
-        progress(Event::Stage {
-            name: "form factors",
-            total: n as u64,
-        });
-        Some(FormFactorMatrix::compute(
-            settings.form_factors,
-            &ctx,
-            &|d| progress(Event::Advance(d as u64)),
-        ))
-    } else {
-        None
-    };
-    let ff_s = t.elapsed().as_secs_f64();
-
-    let t = Instant::now();
-    progress(Event::Stage {
-        name: "solve",
-        total: 0,
-    });
-    let report_residual = |it: usize, r: f64| progress(Event::Residual(it, r));
-    let solution = match (settings.solver, &matrix) {
-        (Solver::Jacobi, Some(m)) => {
-            solve::gathering::solve(&mesh, m, &settings.solve, false, &report_residual)
-        }
-        (Solver::GaussSeidel, Some(m)) => {
-            solve::gathering::solve(&mesh, m, &settings.solve, true, &report_residual)
-        }
-        _ => solve::shooting::solve(
-            &mesh,
-            settings.form_factors,
-            &ctx,
-            &settings.solve,
-            &report_residual,
-        ),
-    };
-    drop(matrix);
-    let solve_s = t.elapsed().as_secs_f64();
-    if solution.residual > settings.solve.tolerance {
+    if solution.residual
+        > settings
+            .solve
+            .tolerance
+            .min(settings.hierarchy.solve_tolerance)
+    {
         let w = format!(
             "the solver stopped after {} iterations at residual {:.3e}, above the tolerance {:.1e}",
             solution.iterations, solution.residual, settings.solve.tolerance
@@ -354,6 +288,7 @@ fn run_timed(
         probes,
         warnings: warnings.clone(),
         extra_views,
+        hierarchy,
     };
     Ok(Outcome {
         scene,
@@ -366,6 +301,201 @@ fn run_timed(
         warnings,
         extra_images,
     })
+}
+
+/// Mesh, solution and stage times.
+type Solved = (PatchMesh, Solution, f64, f64, f64);
+
+/// The patch-based solvers: subdivide, then matrix gathering or shooting.
+fn solve_on_patches(
+    scene: &Scene,
+    settings: &Settings,
+    progress: &(dyn Fn(Event) + Sync),
+    warnings: &mut Vec<String>,
+    scale: f64,
+) -> Result<Solved> {
+    let t = Instant::now();
+    progress(Event::Stage {
+        name: "mesh",
+        total: 0,
+    });
+    let target = match (settings.patch_size, settings.patches) {
+        (Some(h), _) => Subdivision::PatchSize(h),
+        (None, Some(n)) => Subdivision::Budget(n),
+        (None, None) => Subdivision::Budget(1000),
+    };
+    let mut mesh = mesh::discretize(scene, target)?;
+    if let Subdivision::Budget(b) = target {
+        if mesh.patches.len() > b + b / 2 {
+            let w = format!(
+                "the patch budget {b} is below what the input needs (at least one patch per polygon): {} patches",
+                mesh.patches.len()
+            );
+            progress(Event::Warning(w.clone()));
+            warnings.push(w);
+        }
+    }
+    if settings.two_sided {
+        mesh.make_two_sided();
+    }
+    let occluders = Bvh::build(&mesh::triangulate(scene));
+    let mesh_s = t.elapsed().as_secs_f64();
+    let n = mesh.patches.len();
+
+    let ctx = Context {
+        mesh: &mesh,
+        occluders: &occluders,
+        scale,
+        seed: settings.seed,
+        two_sided: settings.two_sided,
+    };
+    let t = Instant::now();
+    let matrix = if settings.solver.needs_matrix() {
+        let need = FormFactorMatrix::bytes_for(n);
+        if need > settings.memory_budget_bytes as u128 {
+            return Err(Error::Budget(format!(
+                "the form-factor matrix for {n} patches needs {:.2} GiB, more than the memory budget of {:.2} GiB; \
+                 use --solver shooting (progressive refinement stores no matrix), fewer patches (--patches), or a larger --memory-budget",
+                need as f64 / (1u64 << 30) as f64,
+                settings.memory_budget_bytes as f64 / (1u64 << 30) as f64
+            )));
+        }
+        progress(Event::Stage {
+            name: "form factors",
+            total: n as u64,
+        });
+        Some(FormFactorMatrix::compute(
+            settings.form_factors,
+            &ctx,
+            &|d| progress(Event::Advance(d as u64)),
+        ))
+    } else {
+        None
+    };
+    let ff_s = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    progress(Event::Stage {
+        name: "solve",
+        total: 0,
+    });
+    let report_residual = |it: usize, r: f64| progress(Event::Residual(it, r));
+    let solution = match (settings.solver, &matrix) {
+        (Solver::Jacobi, Some(m)) => {
+            solve::gathering::solve(&mesh, m, &settings.solve, false, &report_residual)
+        }
+        (Solver::GaussSeidel, Some(m)) => {
+            solve::gathering::solve(&mesh, m, &settings.solve, true, &report_residual)
+        }
+        _ => solve::shooting::solve(
+            &mesh,
+            settings.form_factors,
+            &ctx,
+            &settings.solve,
+            &report_residual,
+        ),
+    };
+    drop(matrix);
+    let solve_s = t.elapsed().as_secs_f64();
+    Ok((mesh, solution, mesh_s, ff_s, solve_s))
+}
+
+/// The hierarchical solver: it makes the patches (its leaf elements) while it solves.
+#[allow(clippy::type_complexity)]
+fn solve_hierarchical(
+    scene: &Scene,
+    settings: &Settings,
+    progress: &(dyn Fn(Event) + Sync),
+    warnings: &mut Vec<String>,
+) -> Result<(PatchMesh, Solution, f64, f64, f64, Option<HierarchyStats>)> {
+    use crate::solve::hierarchical::{self, HierarchyError, HierarchyEvent};
+    let t = Instant::now();
+    progress(Event::Stage {
+        name: "mesh",
+        total: 0,
+    });
+    let occluders = Bvh::build(&mesh::triangulate(scene));
+    let mesh_s = t.elapsed().as_secs_f64();
+    progress(Event::Stage {
+        name: "refine links",
+        total: 0,
+    });
+    let stage = std::sync::Mutex::new(0u8);
+    let on_event = |e: HierarchyEvent| match e {
+        HierarchyEvent::Refine {
+            pass,
+            pending,
+            links,
+            elements,
+        } => {
+            let mut s = stage.lock().unwrap();
+            if *s != 1 {
+                *s = 1;
+                progress(Event::Stage {
+                    name: "refine links",
+                    total: 0,
+                });
+            }
+            progress(Event::Status(format!(
+                "pass {pass}: {pending} pairs to decide, {links} links, {elements} elements"
+            )));
+        }
+        HierarchyEvent::Sweep(it, r) => {
+            let mut s = stage.lock().unwrap();
+            if *s != 2 {
+                *s = 2;
+                progress(Event::Stage {
+                    name: "sweeps",
+                    total: 0,
+                });
+            }
+            progress(Event::Residual(it, r));
+        }
+        HierarchyEvent::Coarsen(tol) => progress(Event::Warning(format!(
+            "the element tree and links exceed the memory budget: restarting at tolerance {tol:.1e}"
+        ))),
+    };
+    let mut hs = settings.hierarchy;
+    hs.solve_tolerance = hs.solve_tolerance.min(settings.solve.tolerance);
+    let sol = hierarchical::solve(
+        scene,
+        &occluders,
+        &hs,
+        settings.seed,
+        settings.memory_budget_bytes,
+        &on_event,
+    )
+    .map_err(|e| match e {
+        HierarchyError::Memory(m) => Error::Budget(m),
+    })?;
+    if sol.stats.tolerance > settings.hierarchy.tolerance {
+        warnings.push(format!(
+            "the memory budget forced the hierarchical tolerance from {:.1e} to {:.1e}",
+            settings.hierarchy.tolerance, sol.stats.tolerance
+        ));
+    }
+    let t = Instant::now();
+    let leaves = sol.leaves.len();
+    let mesh = mesh::from_patches(scene, sol.leaves, sol.typical_edge);
+    if mesh.patches.len() != leaves {
+        return Err(Error::Setting(format!(
+            "internal: {} of {leaves} leaf elements were degenerate",
+            leaves - mesh.patches.len()
+        )));
+    }
+    let mesh_s = mesh_s + t.elapsed().as_secs_f64();
+    let solution = Solution {
+        radiosity: sol.radiosity,
+        irradiance: sol.irradiance,
+        iterations: sol.stats.sweeps,
+        residual: sol.residual,
+        escaped_w: sol.lost_w,
+        back_absorbed_w: DVec3::ZERO,
+        unshot_w: DVec3::ZERO,
+        ambient: DVec3::ZERO,
+    };
+    let (ff_s, solve_s) = (sol.stats.refine_s, sol.stats.sweep_s);
+    Ok((mesh, solution, mesh_s, ff_s, solve_s, Some(sol.stats)))
 }
 
 /// Area-weighted means of B and E per group over the front patches.

@@ -64,6 +64,9 @@ pub struct Settings {
     /// More cameras rendered from the same solution (view independence: no re-solve).
     #[serde(default)]
     pub extra_cameras: Vec<Camera>,
+    /// Settings of the hierarchical solver.
+    #[serde(default)]
+    pub hierarchy: crate::solve::hierarchical::HierarchySettings,
 }
 
 impl Default for Settings {
@@ -89,6 +92,7 @@ impl Default for Settings {
             render: true,
             probes: Vec::new(),
             extra_cameras: Vec::new(),
+            hierarchy: Default::default(),
         }
     }
 }
@@ -112,6 +116,23 @@ impl Settings {
                 "tolerance {} must be in (0, 1)",
                 self.solve.tolerance
             )));
+        }
+        let h = &self.hierarchy;
+        if !(h.tolerance > 0.0 && h.tolerance < 1.0) {
+            return Err(Error::Setting(format!(
+                "hierarchical tolerance {} must be in (0, 1)",
+                h.tolerance
+            )));
+        }
+        if !(h.min_area >= 0.0 && h.min_area.is_finite()) {
+            return Err(Error::Setting(
+                "the smallest element area must be a non-negative number".into(),
+            ));
+        }
+        if self.solver == crate::solve::Solver::Hierarchical && self.two_sided {
+            return Err(Error::Setting(
+                "--two-sided is not supported by --solver hierarchical yet; use --solver gauss-seidel or shooting".into(),
+            ));
         }
         if self.sampling.light_samples > 4096 || self.sampling.gather_rays > 4096 {
             return Err(Error::Setting(

@@ -266,6 +266,7 @@ fn thread_count_does_not_change_the_result() {
         (Solver::Jacobi, Method::RAYCAST),
         (Solver::GaussSeidel, Method::HEMICUBE),
         (Solver::Shooting, Method::RAYCAST),
+        (Solver::Hierarchical, Method::RAYCAST),
     ] {
         let a = run(1, solver, method);
         let b = run(3, solver, method);
@@ -296,4 +297,61 @@ fn cornell_seeded(seed: u64) -> Vec<DVec3> {
         .unwrap()
         .solution
         .radiosity
+}
+
+/// Hierarchical radiosity with clustering: the furnace on the closed box, where every link
+/// level (cluster-cluster, cluster-element, element-element) must add up to the full
+/// hemisphere for every leaf.
+fn hierarchical_furnace(rho: f64, tolerance: f64) -> f64 {
+    let ke = 1.0;
+    let scene = scene_of(closed_box(1.0, 0.7, 0.5), rho, ke);
+    let settings = Settings {
+        solver: Solver::Hierarchical,
+        solve: radiosity::solve::SolveSettings {
+            tolerance: 1e-7,
+            max_iterations: 0,
+            ambient: false,
+        },
+        hierarchy: radiosity::solve::hierarchical::HierarchySettings {
+            tolerance,
+            max_sweeps: 1000,
+            ..Default::default()
+        },
+        render: false,
+        ..Settings::default()
+    };
+    let o = pipeline::run(scene, &settings, &|_| {}).unwrap();
+    let want = std::f64::consts::PI * ke / (1.0 - rho);
+    let area: f64 = o.mesh.patches.iter().map(|p| p.area).sum();
+    let (mut worst, mut mean) = (0.0f64, 0.0);
+    for (p, b) in o.mesh.patches.iter().zip(&o.solution.radiosity) {
+        let e = ((b.x - want) / want).abs();
+        worst = worst.max(e);
+        mean += e * p.area / area;
+    }
+    let h = o.report.hierarchy.as_ref().unwrap();
+    // Closed box: nothing may escape; what the links miss of the hemisphere shows up here.
+    let escaped = o.report.energy.escaped_w[0] / o.report.energy.emitted_w[0];
+    eprintln!(
+        "hierarchical furnace rho {rho} tolerance {tolerance:e}: {} leaves, {} links, area-mean error {mean:.2e}, worst {worst:.2e}, escaped {escaped:.2e}",
+        h.leaves, h.links
+    );
+    assert!(escaped.abs() < 0.005, "closed box leaks {escaped}");
+    mean
+}
+
+#[test]
+fn hierarchical_furnace_holds_and_converges() {
+    // Measured: 6.2e-3, 3.1e-3, 1.4e-3 at rho 0.5; 3.0e-3 at rho 0.9 (tolerance 1e-4).
+    let errors: Vec<f64> = [1e-3, 1e-4, 1e-5]
+        .iter()
+        .map(|&t| hierarchical_furnace(0.5, t))
+        .collect();
+    assert!(errors[1] < 0.005 && errors[2] < 0.005, "furnace {errors:?}");
+    assert!(
+        errors[0] > errors[1] && errors[1] > errors[2],
+        "a tighter tolerance must give a more accurate answer: {errors:?}"
+    );
+    let mean = hierarchical_furnace(0.9, 1e-4);
+    assert!(mean < 0.005, "furnace rho 0.9: {mean}");
 }

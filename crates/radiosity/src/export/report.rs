@@ -119,6 +119,9 @@ pub struct Report {
     /// Further views of the same solution (`--extra-camera`).
     #[serde(default)]
     pub extra_views: Vec<ExtraView>,
+    /// Hierarchical solver statistics (elements, links, shadow rays, memory).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hierarchy: Option<crate::solve::hierarchical::HierarchyStats>,
 }
 
 /// Writes the report as pretty JSON.

@@ -98,13 +98,13 @@ pub struct PatchMesh {
 }
 
 /// A primitive ready to be gridded: a planar convex quad or a triangle, with texture coordinates.
-struct Prim {
-    p: Vec<DVec3>,
-    uv: Option<Vec<DVec2>>,
+pub(crate) struct Prim {
+    pub(crate) p: Vec<DVec3>,
+    pub(crate) uv: Option<Vec<DVec2>>,
 }
 
 /// Splits an input polygon into quads/triangles.
-fn primitives(poly: &crate::scene::Polygon) -> Vec<Prim> {
+pub(crate) fn primitives(poly: &crate::scene::Polygon) -> Vec<Prim> {
     let v = &poly.vertices;
     let n = polygon_area_vector(v);
     let normal = n.normalize();
@@ -202,10 +202,18 @@ fn count(prims: &[Prim], h: f64) -> usize {
 }
 
 /// A patch before its corners are welded into nodes.
-struct RawPatch {
-    p: Vec<DVec3>,
-    uv: Option<Vec<DVec2>>,
-    polygon: usize,
+pub(crate) struct RawPatch {
+    pub(crate) p: Vec<DVec3>,
+    pub(crate) uv: Option<Vec<DVec2>>,
+    pub(crate) polygon: usize,
+}
+
+/// A patch mesh from given patches (the leaves of the hierarchical solver's element trees):
+/// corners welded into nodes and T-junctions anchored exactly as [`discretize`] does; `h` is
+/// a typical patch edge (the search-grid size of the anchoring). Patches keep their order.
+pub(crate) fn from_patches(scene: &Scene, raw: Vec<RawPatch>, h: f64) -> PatchMesh {
+    let (lo, hi) = scene.bounds();
+    nodes::weld(scene, raw, h, (hi - lo).length())
 }
 
 /// Subdivides `scene` into patches.

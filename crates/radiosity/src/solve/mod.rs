@@ -3,6 +3,9 @@
 //! - [`gathering`]: Jacobi and Gauss-Seidel sweeps over the stored form-factor matrix.
 //! - [`shooting`]: progressive refinement (Cohen, Chen, Wallace & Greenberg 1988), Southwell
 //!   iteration on unshot radiosity; stores no matrix, computes one row per shot.
+//! - [`hierarchical`]: hierarchical radiosity with clustering (Hanrahan et al. 1991, Smits et
+//!   al. 1994): element trees and links refined by an error oracle; it makes its own patches
+//!   (the leaf elements) instead of solving on a given mesh.
 //!
 //! All return a [`Solution`]: radiosity B and irradiance E per patch (W/m^2), and the power
 //! bookkeeping that the report's energy balance uses. Convergence is measured as the residual
@@ -10,6 +13,7 @@
 //! emitted power.
 
 pub mod gathering;
+pub mod hierarchical;
 pub mod shooting;
 
 use crate::mesh::PatchMesh;
@@ -26,12 +30,14 @@ pub enum Solver {
     GaussSeidel,
     /// Progressive refinement (shooting), no matrix.
     Shooting,
+    /// Hierarchical radiosity with clustering (adaptive elements, links, no matrix).
+    Hierarchical,
 }
 
 impl Solver {
     /// Whether the solver needs the full form-factor matrix.
     pub fn needs_matrix(self) -> bool {
-        !matches!(self, Solver::Shooting)
+        matches!(self, Solver::Jacobi | Solver::GaussSeidel)
     }
 }
 

@@ -1,0 +1,201 @@
+//! Hierarchical radiosity with clustering: agreement with the full-matrix solution on the
+//! Cornell box, a crack-free element mesh, the memory budget, and clustering keeping the
+//! initial linking far below n^2. (Furnace, energy balance, convergence with the tolerance and
+//! thread independence are in conservation.rs.)
+
+mod common;
+use glam::DVec3;
+use radiosity::pipeline;
+use radiosity::render::SceneView;
+use radiosity::scene::builtin;
+use radiosity::settings::{ProbeSpec, Settings};
+use radiosity::solve::hierarchical::HierarchySettings;
+use radiosity::solve::{Solution, Solver};
+
+fn probes() -> Vec<ProbeSpec> {
+    let p = |name: &str, p: [f64; 3], n: [f64; 3]| ProbeSpec {
+        name: name.into(),
+        p,
+        n,
+    };
+    vec![
+        p("floor right", [0.45, 0.0, 0.12], [0.0, 1.0, 0.0]),
+        p("floor front", [0.4, 0.0, 0.05], [0.0, 1.0, 0.0]),
+        p("back wall", [0.28, 0.3, 0.5592], [0.0, 0.0, -1.0]),
+        p("ceiling corner", [0.1, 0.5488, 0.45], [0.0, -1.0, 0.0]),
+        p("tall block top", [0.37, 0.33, 0.35], [0.0, 1.0, 0.0]),
+    ]
+}
+
+#[test]
+fn agrees_with_fine_gauss_seidel_on_the_cornell_box() {
+    let base = Settings {
+        render: false,
+        probes: probes(),
+        ..Settings::default()
+    };
+    let gs = pipeline::run(
+        builtin::cornell_box(),
+        &Settings {
+            patches: Some(4000),
+            ..base.clone()
+        },
+        &|_| {},
+    )
+    .unwrap();
+    let hr = pipeline::run(
+        builtin::cornell_box(),
+        &Settings {
+            solver: Solver::Hierarchical,
+            ..base
+        },
+        &|_| {},
+    )
+    .unwrap();
+    let h = hr.report.hierarchy.as_ref().unwrap();
+    eprintln!(
+        "hierarchical: {} leaves, {} links, {} shadow rays; Gauss-Seidel: {} patches",
+        h.leaves,
+        h.links,
+        h.shadow_rays,
+        gs.mesh.patches.len()
+    );
+    // Measured: within 1.5 % except the ceiling (-2.5 %, the darkest group, lit only
+    // indirectly), and GS itself moves by up to 0.6 % from 4,000 to 12,000 patches.
+    let mut worst: f64 = 0.0;
+    for (a, b) in gs.report.groups.iter().zip(&hr.report.groups) {
+        assert_eq!(a.name, b.name);
+        for c in 0..3 {
+            let e = (b.radiosity[c] - a.radiosity[c]) / a.radiosity[c];
+            eprintln!("  {} channel {c}: {:+.4}", a.name, e);
+            worst = worst.max(e.abs());
+        }
+    }
+    assert!(worst < 0.035, "group means differ by {worst}");
+    let mut worst: f64 = 0.0;
+    for (a, b) in gs.report.probes.iter().zip(&hr.report.probes) {
+        let e = (b.irradiance[0] - a.irradiance[0]) / a.irradiance[0];
+        eprintln!("  probe {}: {:+.4}", a.name, e);
+        worst = worst.max(e.abs());
+    }
+    // Probes in smooth regions; the ceiling corner carries the ceiling's bias (measured -5 %).
+    assert!(worst < 0.06, "probes differ by {worst}");
+}
+
+#[test]
+fn element_mesh_has_no_cracks() {
+    let settings = Settings {
+        solver: Solver::Hierarchical,
+        render: false,
+        ..Settings::default()
+    };
+    let o = pipeline::run(builtin::cornell_box(), &settings, &|_| {}).unwrap();
+    let n = o.mesh.patches.len();
+    assert!(
+        !o.mesh.anchors.is_empty(),
+        "adaptive elements meet at T-junctions"
+    );
+    // A deliberately rough per-element field: interpolation must still be continuous.
+    let rough: Vec<DVec3> = (0..n)
+        .map(|i| DVec3::splat(((i * 7919) % 97) as f64 + 1.0))
+        .collect();
+    let sol = Solution {
+        irradiance: rough.clone(),
+        radiosity: rough,
+        ..o.solution.clone()
+    };
+    let view = SceneView::new(&o.mesh, &sol, false, 1.0);
+    // Walk across the floor and the back wall in tiny steps: a crack is a jump.
+    let mut worst: f64 = 0.0;
+    let mut crossings = 0;
+    for (origin, dir, normal) in [
+        (
+            DVec3::new(0.01, 0.0, 0.013),
+            DVec3::new(0.9, 0.0, 0.43),
+            DVec3::Y,
+        ),
+        (
+            DVec3::new(0.3, 0.0, 0.02),
+            DVec3::new(0.2, 0.0, 0.98),
+            DVec3::Y,
+        ),
+        (
+            DVec3::new(0.01, 0.02, 0.559),
+            DVec3::new(0.8, 0.6, 0.0),
+            DVec3::NEG_Z,
+        ),
+    ] {
+        let dir = dir.normalize();
+        let mut last: Option<(u32, f64)> = None;
+        for k in 0..20_000 {
+            let p = origin + dir * (k as f64 * 2.5e-5);
+            let Some(v) = view.probe(p, normal) else {
+                continue;
+            };
+            if let Some((patch, b)) = last {
+                if patch != v.patch {
+                    crossings += 1;
+                    worst = worst.max((v.radiosity.x - b).abs() / b);
+                }
+            }
+            last = Some((v.patch, v.radiosity.x));
+        }
+    }
+    eprintln!("{crossings} element edges crossed, largest jump {worst:.2e} (steps of 25 um)");
+    assert!(crossings > 50);
+    // The rough field changes by up to ~100 % over an element (~1 cm): a 25 um step may move it
+    // by ~0.5 %; a crack would jump by tens of percent.
+    assert!(worst < 0.02, "crack between elements: jump {worst}");
+}
+
+#[test]
+fn memory_budget_coarsens_the_tolerance() {
+    let settings = Settings {
+        solver: Solver::Hierarchical,
+        render: false,
+        hierarchy: HierarchySettings {
+            tolerance: 1e-6,
+            ..Default::default()
+        },
+        memory_budget_bytes: 8 << 20,
+        ..Settings::default()
+    };
+    let o = pipeline::run(builtin::cornell_box(), &settings, &|_| {}).unwrap();
+    let h = o.report.hierarchy.as_ref().unwrap();
+    eprintln!("tolerance {:e}, peak {} bytes", h.tolerance, h.peak_bytes);
+    assert!(h.tolerance > 1e-6, "the budget did not coarsen");
+    assert!(h.peak_bytes <= 8 << 20);
+    assert!(o.warnings.iter().any(|w| w.contains("memory budget")));
+}
+
+#[test]
+fn clustering_avoids_all_pairs_linking() {
+    // 30,752 small triangles: all pairs would be 4.7e8 links.
+    let settings = Settings {
+        solver: Solver::Hierarchical,
+        render: false,
+        hierarchy: HierarchySettings {
+            tolerance: 1e-3,
+            ..Default::default()
+        },
+        ..Settings::default()
+    };
+    let o = pipeline::run(
+        builtin::builtin("cornell-quads-split").unwrap(),
+        &settings,
+        &|_| {},
+    )
+    .unwrap();
+    let h = o.report.hierarchy.as_ref().unwrap();
+    let n = 30_752f64;
+    eprintln!(
+        "{} elements, {} clusters, {} links ({:.1} per element; n^2 = {:.1e})",
+        h.elements,
+        h.clusters,
+        h.links,
+        h.links as f64 / h.elements as f64,
+        n * n
+    );
+    assert!(h.clusters > 0);
+    assert!((h.links as f64) < 0.01 * n * n, "{} links", h.links);
+}
