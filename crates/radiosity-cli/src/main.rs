@@ -100,9 +100,10 @@ enum DisplayArg {
 
 #[derive(clap::Args)]
 struct RenderArgs {
-    /// Built-in scene name (cornell-box) or a Wavefront .obj file.
-    #[arg(default_value = "cornell-box")]
-    scene: String,
+    /// Built-in scene name (cornell-box) or Wavefront .obj files; several are merged into one
+    /// scene (a data set plus a file with the lights you add, say).
+    #[arg(default_value = "cornell-box", num_args = 1..)]
+    scene: Vec<String>,
     /// Output folder.
     #[arg(long, default_value = "out")]
     out: PathBuf,
@@ -379,7 +380,7 @@ impl Progress {
 
 fn render(a: RenderArgs) -> Result<()> {
     let settings = settings_from(&a)?;
-    let source = Source::parse(&a.scene);
+    let source = Source::parse_all(&a.scene);
     let progress = Progress {
         bar: Mutex::new(None),
     };

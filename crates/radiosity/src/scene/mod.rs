@@ -101,6 +101,24 @@ pub struct Scene {
 pub struct Warning(pub String);
 
 impl Scene {
+    /// This scene with `other`'s polygons, materials and groups added (indices shifted); the
+    /// name and camera are this scene's (the other's camera if this has none).
+    pub fn merge(mut self, other: Scene) -> Scene {
+        let (m0, g0) = (self.materials.len(), self.groups.len());
+        self.materials.extend(other.materials);
+        self.groups.extend(other.groups);
+        self.polygons
+            .extend(other.polygons.into_iter().map(|mut p| {
+                p.material += m0;
+                p.group += g0;
+                p
+            }));
+        if self.camera.is_none() {
+            self.camera = other.camera;
+        }
+        self
+    }
+
     /// Checks every value once at the boundary and removes degenerate polygons.
     ///
     /// Errors: NaN/inf coordinates, reflectance outside [0, 1), negative or non-finite emission,

@@ -25,8 +25,9 @@
 //!   stratified points of the part of the source in front of the receiver, weighted by the
 //!   kernel cos cos / r^2 (a large source's near and far parts count as they contribute); with
 //!   a cluster at either end, a 4-sample Monte
-//!   Carlo estimate over area-uniform point pairs with the kernel `A_s cos cos / (pi r^2)`
-//!   and one shadow ray per pair (the oracle keeps these links far-field).
+//!   Carlo estimate over area-uniform point pairs, each sample the disk form factor of its
+//!   share of the source, `(A_s / 4) cos cos / (pi r^2 + A_s / 4)`, with one shadow ray per
+//!   pair (the oracle keeps these links far-field, where the disk form is exact).
 //! - Solution: Jacobi sweeps of gather (H_r = sum over r's links of F B_s) and push-pull
 //!   (irradiance pushed down to the leaves, where B = E + rho H; B pulled up as area-weighted
 //!   means). A cluster receiver's irradiance goes to all its elements alike (the isotropic
@@ -645,15 +646,16 @@ impl Ctx<'_> {
             }
             rays += 1;
             if self.visible(x, nx, y, ny) {
-                // No disk regularization with the whole source area: a cluster's area is
-                // spread over its volume, and the oracle keeps cluster links far-field.
-                f += a_s * cx * cy / (PI * r2.max(1e-8 * self.scale * self.scale));
+                // Each sample stands for a_s / K of the source: the disk form of that share
+                // keeps a close pair bounded (F <= 1) instead of 1 / r^2.
+                let share = a_s / K as f64;
+                f += K as f64 * share * cx * cy / (PI * r2 + share);
                 seen += 1;
             } else {
                 blocked += 1;
             }
         }
-        (f / K as f64, rays, seen == 0 || blocked == 0)
+        ((f / K as f64).min(1.0), rays, seen == 0 || blocked == 0)
     }
 
     /// Upper bound of F for a link with a cluster: source area over pi d^2 at the closest
@@ -793,7 +795,7 @@ impl Ctx<'_> {
         if f <= 0.0 {
             return (Decision::Drop, rays);
         }
-        (Decision::Link(f as f32), rays)
+        (Decision::Link(f.min(1.0) as f32), rays)
     }
 }
 
@@ -1244,8 +1246,19 @@ fn sweeps(
         state.b_e = b_new;
         state.db_e = lo.iter().zip(&hi).map(|(l, h)| h - l).collect();
         pull_clusters(tree, state);
+        let previous = residual;
         residual = change / p_emit;
         done = sweep + 1;
+        // Links whose factors add up to more than the hemisphere (noisy cluster estimates)
+        // would make the sweeps grow without bound: stop rather than return garbage.
+        if residual.is_finite()
+            && previous.is_finite()
+            && sweep > 20
+            && residual > previous * 1.5
+            && residual > 1.0
+        {
+            break;
+        }
         progress(HierarchyEvent::Sweep(sweeps_before + done, residual));
         if residual < settings.solve_tolerance {
             break;
