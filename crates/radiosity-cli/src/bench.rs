@@ -38,6 +38,104 @@ pub struct BenchArgs {
 pub enum What {
     /// Cast the rays of a ray file against a scene's triangles; rays/s per thread count.
     Rays(RaysArgs),
+    /// Hierarchical radiosity at scale: elements, links, shadow rays, time and peak memory
+    /// per run, and the fitted growth exponent of time against elements.
+    Hierarchical(HierarchicalArgs),
+}
+
+/// Arguments of `radiosity bench hierarchical`.
+#[derive(clap::Args)]
+pub struct HierarchicalArgs {
+    /// Runs as `SCENE[+SCENE...]@TOLERANCE` (files or built-ins joined by `+` are merged).
+    #[arg(
+        value_delimiter = ',',
+        default_value = "cornell-box@1e-4,cornell-box@1e-5,cornell-box@3e-6,cornell-box@1e-6"
+    )]
+    pub runs: Vec<String>,
+    /// Memory budget per run (e.g. 8G).
+    #[arg(long, default_value = "8G")]
+    pub memory_budget: String,
+}
+
+/// Peak resident memory of this process since the last reset, bytes (Linux; None elsewhere).
+fn peak_rss() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Resets the peak-RSS counter (Linux: writing 5 to clear_refs).
+fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+fn run_hierarchical(a: &HierarchicalArgs) -> Result<()> {
+    use radiosity::pipeline::{self, Source};
+    use radiosity::settings::Settings;
+    use radiosity::solve::Solver;
+    let budget = crate::parse_size(&a.memory_budget)?;
+    println!(
+        "radiosity bench hierarchical: {} threads, memory budget {}\n",
+        rayon::current_num_threads(),
+        a.memory_budget
+    );
+    println!("| scene | input triangles | tolerance | elements | leaves | links | shadow rays | refine s | sweeps s | total s | peak RSS MiB |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let mut fit: Vec<(f64, f64)> = Vec::new();
+    for run in &a.runs {
+        let (scenes, tol) = run
+            .rsplit_once('@')
+            .ok_or_else(|| anyhow::anyhow!("run '{run}' is not SCENE@TOLERANCE"))?;
+        let tolerance: f64 = tol.parse()?;
+        let parts: Vec<&str> = scenes.split('+').collect();
+        let source = Source::parse_all(&parts);
+        let (scene, _) = source.load()?;
+        let triangles = radiosity::mesh::triangulate(&scene.clone().validate()?.0).len();
+        let settings = Settings {
+            solver: Solver::Hierarchical,
+            render: false,
+            memory_budget_bytes: budget,
+            hierarchy: radiosity::solve::hierarchical::HierarchySettings {
+                tolerance,
+                ..Default::default()
+            },
+            solve: radiosity::solve::SolveSettings {
+                tolerance: tolerance.min(1e-4),
+                ..Default::default()
+            },
+            ..Settings::default()
+        };
+        reset_peak_rss();
+        let t = Instant::now();
+        let o = pipeline::run(scene, &settings, &|_| {})?;
+        let total = t.elapsed().as_secs_f64();
+        let h = o.report.hierarchy.as_ref().expect("hierarchical stats");
+        let rss = peak_rss().map_or("-".to_string(), |b| {
+            format!("{:.0}", b as f64 / (1u64 << 20) as f64)
+        });
+        println!(
+            "| {} | {triangles} | {tolerance:.0e} | {} | {} | {} | {} | {:.2} | {:.2} | {total:.2} | {rss} |",
+            o.scene.name, h.elements, h.leaves, h.links, h.shadow_rays, h.refine_s, h.sweep_s
+        );
+        if o.scene.name == "cornell-box" {
+            fit.push(((h.elements as f64).ln(), total.ln()));
+        }
+    }
+    if fit.len() >= 2 {
+        let n = fit.len() as f64;
+        let (mx, my) = (
+            fit.iter().map(|p| p.0).sum::<f64>() / n,
+            fit.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let sxy: f64 = fit.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        let sxx: f64 = fit.iter().map(|p| (p.0 - mx).powi(2)).sum();
+        println!(
+            "\ngrowth of time with elements on the Cornell box (least squares, log-log): time ~ elements^{:.2}",
+            sxy / sxx
+        );
+    }
+    Ok(())
 }
 
 /// Arguments of `radiosity bench rays`.
@@ -175,8 +273,10 @@ fn rays_per_s(bvh: &Bvh, rays: &[radiosity::accel::rays::Ray], parallel: bool) -
 
 /// Runs the benchmarks and prints the tables.
 pub fn run(args: BenchArgs) -> Result<()> {
-    if let Some(What::Rays(r)) = &args.what {
-        return run_rays(r);
+    match &args.what {
+        Some(What::Rays(r)) => return run_rays(r),
+        Some(What::Hierarchical(h)) => return run_hierarchical(h),
+        None => {}
     }
     let scene = builtin::cornell_box();
     let (scene, _) = scene.validate()?;
