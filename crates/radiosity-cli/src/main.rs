@@ -84,6 +84,8 @@ enum FormFactorArg {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum SolverArg {
+    /// Hierarchical, or Gauss-Seidel with --two-sided (which hierarchical does not support yet).
+    Auto,
     Jacobi,
     GaussSeidel,
     Shooting,
@@ -125,8 +127,9 @@ struct RenderArgs {
     /// Ray-cast points per side on each receiving patch (s*s points and shadow rays per pair).
     #[arg(long, default_value_t = 2)]
     raycast_samples: u32,
-    /// Solver.
-    #[arg(long, value_enum, default_value = "gauss-seidel")]
+    /// Solver: hierarchical radiosity with clustering, full-matrix gathering, or progressive
+    /// refinement; auto (the default) is hierarchical, or gauss-seidel with --two-sided.
+    #[arg(long, value_enum, default_value = "auto")]
     solver: SolverArg,
     /// Stop when the residual power is below this share of the emitted power; for
     /// `--solver hierarchical` also the refinement oracle's: the most power one link may carry,
@@ -265,6 +268,8 @@ fn settings_from(a: &RenderArgs) -> Result<Settings> {
             },
         },
         solver: match a.solver {
+            SolverArg::Auto if a.two_sided => Solver::GaussSeidel,
+            SolverArg::Auto => Solver::Hierarchical,
             SolverArg::Jacobi => Solver::Jacobi,
             SolverArg::GaussSeidel => Solver::GaussSeidel,
             SolverArg::Shooting => Solver::Shooting,

@@ -106,7 +106,9 @@ fn header(name: &str, value: &str) -> tiny_http::Header {
 }
 
 fn respond(req: tiny_http::Request, status: u16, content_type: &str, body: &[u8]) {
+    // A Content-Length instead of chunked transfer for large bodies: simpler for clients.
     let r = tiny_http::Response::from_data(body.to_vec())
+        .with_chunked_threshold(usize::MAX)
         .with_status_code(status)
         .with_header(header("Content-Type", content_type))
         .with_header(header("Cache-Control", "no-store"))

@@ -394,6 +394,8 @@ fn matrix_over_budget_names_the_solver_to_use() {
     assert_fails(
         &run(&[
             "render",
+            "--solver",
+            "gauss-seidel",
             "--patches",
             "2000",
             "--memory-budget",
@@ -433,6 +435,8 @@ fn warnings_during_a_stage_reach_stderr_without_a_terminal() {
     let out = t.path().join("out");
     let o = run(&[
         "render",
+        "--solver",
+        "gauss-seidel",
         "--patches",
         "5",
         "--width",

@@ -492,6 +492,15 @@ fn solve_hierarchical(
     };
     let mut hs = settings.hierarchy;
     hs.solve_tolerance = hs.solve_tolerance.min(settings.solve.tolerance);
+    // The oracle decides the elements; a patch size still bounds how small they get.
+    if let (Some(h), true) = (settings.patch_size, hs.min_area == 0.0) {
+        hs.min_area = h * h;
+    }
+    if settings.patches.is_some() {
+        let w = "the patch budget (--patches) is ignored by the hierarchical solver: the tolerance decides the elements (--tolerance, --min-element-area, --patch-size as the smallest edge)".to_string();
+        progress(Event::Warning(w.clone()));
+        warnings.push(w);
+    }
     let sol = hierarchical::solve(
         scene,
         &occluders,

@@ -18,6 +18,7 @@ use crate::error::{Error, Result};
 use crate::scene::{polygon_area_vector, Scene};
 use glam::{DVec2, DVec3};
 
+pub(crate) use nodes::texture_mean;
 pub use nodes::Anchor;
 
 /// How finely to subdivide.

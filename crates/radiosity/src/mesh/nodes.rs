@@ -29,6 +29,29 @@ fn cell(p: DVec3, size: f64) -> Cell {
     (q.x as i64, q.y as i64, q.z as i64)
 }
 
+/// Mean of `tex` over the patch with texture coordinates `uv` (3 or 4 corners): 4 x 4
+/// stratified samples.
+pub(crate) fn texture_mean(tex: &crate::scene::Texture, uv: &[glam::DVec2]) -> DVec3 {
+    let mut sum = DVec3::ZERO;
+    for j in 0..4 {
+        for i in 0..4 {
+            let (s, t) = ((i as f64 + 0.5) / 4.0, (j as f64 + 0.5) / 4.0);
+            let st = if uv.len() == 4 {
+                bilerp(uv, s, t)
+            } else {
+                let (s, t) = if s + t > 1.0 {
+                    (1.0 - s, 1.0 - t)
+                } else {
+                    (s, t)
+                };
+                uv[0] * (1.0 - s - t) + uv[1] * s + uv[2] * t
+            };
+            sum += tex.sample(st);
+        }
+    }
+    sum / 16.0
+}
+
 pub(super) fn weld(scene: &Scene, raw: Vec<RawPatch>, h: f64, diag: f64) -> PatchMesh {
     let eps = 1e-6 * diag.max(1e-30);
     let mut nodes: Vec<Node> = Vec::new();
@@ -45,26 +68,8 @@ pub(super) fn weld(scene: &Scene, raw: Vec<RawPatch>, h: f64, diag: f64) -> Patc
         let mat = &scene.materials[poly.material];
         let mut rho = mat.rho;
         if let (Some(tex), Some(uv)) = (&mat.texture, &r.uv) {
-            // Average of the texture over the patch, 4x4 stratified samples.
-            let mut sum = DVec3::ZERO;
-            for j in 0..4 {
-                for i in 0..4 {
-                    let (s, t) = ((i as f64 + 0.5) / 4.0, (j as f64 + 0.5) / 4.0);
-                    let st = if uv.len() == 4 {
-                        bilerp(uv, s, t)
-                    } else {
-                        let (s, t) = if s + t > 1.0 {
-                            (1.0 - s, 1.0 - t)
-                        } else {
-                            (s, t)
-                        };
-                        uv[0] * (1.0 - s - t) + uv[1] * s + uv[2] * t
-                    };
-                    sum += tex.sample(st);
-                }
-            }
             // The product stays below 1 because both factors are.
-            rho *= sum / 16.0;
+            rho *= texture_mean(tex, uv);
         }
         let mut corners = [0u32; 4];
         for (k, p) in r.p.iter().enumerate() {

@@ -161,6 +161,8 @@ struct Element {
     first_child: u32,
     /// Parent element, or the cluster that holds a root (tagged with CLUSTER).
     parent: u32,
+    /// Reflectance: the material's times the texture's mean over the element.
+    rho: DVec3,
 }
 
 struct Cluster {
@@ -179,9 +181,23 @@ struct Prims {
     polygon: Vec<usize>,
     rho: Vec<DVec3>,
     emit: Vec<DVec3>,
+    /// Texture index per primitive (into `textures`).
+    tex: Vec<Option<u32>>,
+    textures: Vec<crate::scene::Texture>,
 }
 
 impl Prims {
+    /// Texture coordinates at domain point `d` of primitive `prim`, if it has them.
+    fn uv_at(&self, prim: u32, d: DVec2) -> Option<DVec2> {
+        self.uv[prim as usize].as_ref().map(|t| {
+            if t.len() == 4 {
+                bilerp(t, d.x, d.y)
+            } else {
+                t[0] + (t[1] - t[0]) * d.x + (t[2] - t[0]) * d.y
+            }
+        })
+    }
+
     fn at(&self, prim: u32, d: DVec2) -> DVec3 {
         let v = &self.p[prim as usize];
         if v.len() == 4 {
@@ -210,7 +226,15 @@ fn make_element(prims: &Prims, prim: u32, n: u8, dom: [DVec2; 4], parent: u32) -
     let av = polygon_area_vector(&p[..n as usize]);
     let area = av.length();
     let centroid = p[..n as usize].iter().copied().sum::<DVec3>() / n as f64;
+    let mut rho = prims.rho[prim as usize];
+    if let Some(t) = prims.tex[prim as usize] {
+        let uv: Option<Vec<DVec2>> = (0..n as usize).map(|k| prims.uv_at(prim, dom[k])).collect();
+        if let Some(uv) = uv {
+            rho *= crate::mesh::texture_mean(&prims.textures[t as usize], &uv);
+        }
+    }
     Element {
+        rho,
         prim,
         n,
         dom,
@@ -231,10 +255,20 @@ impl Tree {
             polygon: Vec::new(),
             rho: Vec::new(),
             emit: Vec::new(),
+            tex: Vec::new(),
+            textures: Vec::new(),
         };
+        let mut tex_of_material: Vec<Option<u32>> = Vec::new();
+        for m in &scene.materials {
+            tex_of_material.push(m.texture.as_ref().map(|t| {
+                prims.textures.push(t.clone());
+                prims.textures.len() as u32 - 1
+            }));
+        }
         for (i, poly) in scene.polygons.iter().enumerate() {
             let m = &scene.materials[poly.material];
             for pr in primitives(poly) {
+                prims.tex.push(tex_of_material[poly.material]);
                 prims.p.push(pr.p);
                 prims.uv.push(pr.uv);
                 prims.polygon.push(i);
@@ -916,12 +950,8 @@ fn attempt(
     };
     let eps = tolerance * p_emit;
     // Ambient estimate of the irradiance for the first pass's oracle.
-    let rho_mean: DVec3 = tree
-        .elements
-        .iter()
-        .map(|e| tree.prims.rho[e.prim as usize] * e.area)
-        .sum::<DVec3>()
-        / total_area.max(1e-300);
+    let rho_mean: DVec3 =
+        tree.elements.iter().map(|e| e.rho * e.area).sum::<DVec3>() / total_area.max(1e-300);
     let ambient_h =
         emitted / total_area.max(1e-300) / (DVec3::ONE - rho_mean).max(DVec3::splat(1e-3));
 
@@ -929,7 +959,7 @@ fn attempt(
         b_e: tree
             .elements
             .iter()
-            .map(|e| tree.prims.emit[e.prim as usize] + tree.prims.rho[e.prim as usize] * ambient_h)
+            .map(|e| tree.prims.emit[e.prim as usize] + e.rho * ambient_h)
             .collect(),
         b_c: Vec::new(),
         db_e: vec![0.0; tree.elements.len()],
@@ -1223,7 +1253,7 @@ fn sweeps(
         for i in (0..ne).rev() {
             let e = &tree.elements[i];
             b_new[i] = if e.first_child == NONE {
-                tree.prims.emit[e.prim as usize] + tree.prims.rho[e.prim as usize] * h_down[i]
+                tree.prims.emit[e.prim as usize] + e.rho * h_down[i]
             } else {
                 let f = e.first_child as usize;
                 (f..f + 4)
