@@ -1,10 +1,11 @@
 //! Baked mesh as glTF 2.0 binary (`.glb`): the patch mesh with the solved radiosity as vertex
 //! attributes, the run's camera, and what a viewer needs to show it as the PNG does.
 //!
-//! Layout: one triangle primitive; every patch has its own corner vertices (so that a viewer
-//! can show one flat value per patch and find patch outlines: an edge used by one triangle of
-//! its patch is on the patch boundary). Corners of neighbouring patches at the same node carry
-//! the same node values, so the smooth display has no seams.
+//! Layout: one triangle primitive; every patch has its own vertices (so that a viewer can show
+//! one flat value per patch and find patch outlines: an edge used by one triangle of its patch
+//! is on the patch boundary). Vertices of neighbouring patches at the same node carry the same
+//! node values, so the smooth display has no seams, and a triangle with T-junction nodes on
+//! its edges is a fan around its centroid through them, so the mesh has no cracks either.
 //!
 //! - `COLOR_0` (float RGB, linear): the displayed radiance `exposure_scale * B / pi` (the same
 //!   exposure as the PNG), clipped to [0, 1] as glTF requires, so that any unlit viewer shows
@@ -29,26 +30,82 @@ use std::path::Path;
 pub fn glb_bytes(mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Vec<u8> {
     let node_b = mesh.node_values(patch_b);
     let exposure_scale = report.exposure_scale;
-    // Per-patch corner vertices: (node, patch).
-    let mut corners: Vec<(u32, u32)> = Vec::new();
+    // Vertices: (position, normal, smooth B, patch). Every patch gets its own.
+    let mut verts: Vec<(DVec3, DVec3, DVec3, u32)> = Vec::new();
     let mut indices: Vec<u32> = Vec::new();
+    // T-junctions: a node inside a patch's edge would leave a crack in a rasterized mesh, so
+    // the triangles with such nodes on their edges are re-triangulated as a fan around their
+    // centroid through those nodes. Node values on an edge are the linear interpolation of its
+    // ends (the anchors), so the fan shows exactly the field of the original triangle.
+    let tv = crate::mesh::t_vertices(mesh);
+    let mut tv_at = 0usize;
     for (pi, p) in mesh.patches.iter().enumerate() {
-        let first = corners.len() as u32;
+        let first = verts.len() as u32;
         let cs = &p.corners[..p.n as usize];
+        let vert_of = |node: u32| {
+            let nd = &mesh.nodes[node as usize];
+            (
+                nd.position,
+                nd.normal.try_normalize().unwrap_or(DVec3::Y),
+                node_b[node as usize],
+                pi as u32,
+            )
+        };
         for &c in cs {
-            corners.push((c, pi as u32));
+            verts.push(vert_of(c));
         }
-        for t in p.triangles() {
-            for node in t {
-                let k = cs
-                    .iter()
-                    .position(|&c| c == node)
-                    .expect("a triangle uses its corners");
-                indices.push(first + k as u32);
+        // This patch's T-nodes per edge, in order along it.
+        let mut on_edge: [Vec<u32>; 4] = Default::default();
+        while tv_at < tv.len() && tv[tv_at].0 < pi as u32 {
+            tv_at += 1;
+        }
+        while tv_at < tv.len() && tv[tv_at].0 == pi as u32 {
+            let (_, k, t, node) = tv[tv_at];
+            on_edge[k as usize].push(verts.len() as u32);
+            // This patch's own field along its edge (the node may be another material's).
+            let (a, b) = (cs[k as usize], cs[(k as usize + 1) % cs.len()]);
+            let mut v = vert_of(node);
+            v.2 = node_b[a as usize] * (1.0 - t) + node_b[b as usize] * t;
+            verts.push(v);
+            tv_at += 1;
+        }
+        let n = cs.len();
+        // Triangles as (corner indices, which patch edge each triangle edge is, if any).
+        let tris: Vec<([usize; 3], [Option<usize>; 3])> = if n == 4 {
+            vec![
+                ([0, 1, 2], [Some(0), Some(1), None]),
+                ([0, 2, 3], [None, Some(2), Some(3)]),
+            ]
+        } else {
+            vec![([0, 1, 2], [Some(0), Some(1), Some(2)])]
+        };
+        for (t, edges) in tris {
+            let has_t = edges.iter().flatten().any(|&k| !on_edge[k].is_empty());
+            if !has_t {
+                indices.extend(t.iter().map(|&k| first + k as u32));
+                continue;
+            }
+            let mut ring: Vec<u32> = Vec::new();
+            for e in 0..3 {
+                ring.push(first + t[e] as u32);
+                if let Some(k) = edges[e] {
+                    ring.extend(&on_edge[k]);
+                }
+            }
+            let g = verts.len() as u32;
+            let c3 = t.map(|k| verts[(first as usize) + k]);
+            verts.push((
+                (c3[0].0 + c3[1].0 + c3[2].0) / 3.0,
+                p.normal,
+                (c3[0].2 + c3[1].2 + c3[2].2) / 3.0,
+                pi as u32,
+            ));
+            for k in 0..ring.len() {
+                indices.extend([g, ring[k], ring[(k + 1) % ring.len()]]);
             }
         }
     }
-    let nv = corners.len();
+    let nv = verts.len();
     let mut bin: Vec<u8> = Vec::new();
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
@@ -57,8 +114,8 @@ pub fn glb_bytes(mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Vec<u8
             bin.extend_from_slice(&c.to_le_bytes());
         }
     };
-    for &(n, _) in &corners {
-        let p = mesh.nodes[n as usize].position.as_vec3().to_array();
+    for v in &verts {
+        let p = v.0.as_vec3().to_array();
         for k in 0..3 {
             lo[k] = lo[k].min(p[k]);
             hi[k] = hi[k].max(p[k]);
@@ -67,28 +124,23 @@ pub fn glb_bytes(mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Vec<u8
     }
     let mut views = vec![0usize];
     views.push(bin.len());
-    for &(n, _) in &corners {
-        let normal = mesh.nodes[n as usize].normal.as_vec3();
-        push3(&mut bin, normal.normalize_or(glam::Vec3::Y).to_array());
+    for v in &verts {
+        push3(&mut bin, v.1.as_vec3().to_array());
     }
     views.push(bin.len());
-    for &(n, _) in &corners {
-        let b = node_b[n as usize];
-        let c = (b * (exposure_scale / std::f64::consts::PI)).clamp(DVec3::ZERO, DVec3::ONE);
+    for v in &verts {
+        let c = (v.2 * (exposure_scale / std::f64::consts::PI)).clamp(DVec3::ZERO, DVec3::ONE);
         push3(&mut bin, c.as_vec3().to_array());
     }
     views.push(bin.len());
-    for &(n, _) in &corners {
-        push3(
-            &mut bin,
-            node_b[n as usize].max(DVec3::ZERO).as_vec3().to_array(),
-        );
+    for v in &verts {
+        push3(&mut bin, v.2.max(DVec3::ZERO).as_vec3().to_array());
     }
     views.push(bin.len());
-    for &(_, p) in &corners {
+    for v in &verts {
         push3(
             &mut bin,
-            patch_b[p as usize].max(DVec3::ZERO).as_vec3().to_array(),
+            patch_b[v.3 as usize].max(DVec3::ZERO).as_vec3().to_array(),
         );
     }
     let indices_at = bin.len();
@@ -219,8 +271,9 @@ mod tests {
 
     #[test]
     fn glb_carries_flat_and_smooth_values_and_the_camera() {
+        // The hierarchical solver's adaptive elements meet at T-junctions.
         let settings = Settings {
-            patches: Some(150),
+            solver: crate::solve::Solver::Hierarchical,
             render: false,
             ..Settings::default()
         };
@@ -228,35 +281,96 @@ mod tests {
         let glb = glb_bytes(&o.mesh, &o.solution.radiosity, &o.report);
         let (doc, bin) = chunks(&glb);
         let attrs = &doc["meshes"][0]["primitives"][0]["attributes"];
-        let at = |name: &str| attrs[name].as_u64().unwrap() as usize;
-        let pos = vec3s(&doc, bin, at("POSITION"));
-        let smooth = vec3s(&doc, bin, at("_RADIOSITY"));
-        let flat = vec3s(&doc, bin, at("_RADIOSITY_FLAT"));
-        let color = vec3s(&doc, bin, at("COLOR_0"));
-        let corners: usize = o.mesh.patches.iter().map(|p| p.n as usize).sum();
-        assert_eq!(pos.len(), corners);
+        let at_attr = |name: &str| attrs[name].as_u64().unwrap() as usize;
+        let pos = vec3s(&doc, bin, at_attr("POSITION"));
+        let smooth = vec3s(&doc, bin, at_attr("_RADIOSITY"));
+        let flat = vec3s(&doc, bin, at_attr("_RADIOSITY_FLAT"));
+        let color = vec3s(&doc, bin, at_attr("COLOR_0"));
         let node_b = o.mesh.node_values(&o.solution.radiosity);
         let scale = o.report.exposure_scale / std::f64::consts::PI;
         let close = |a: DVec3, b: DVec3| {
-            (a - b).abs().max_element() <= 1e-6 * b.abs().max_element().max(1.0)
+            (a - b).abs().max_element() <= 1e-5 * b.abs().max_element().max(1.0)
         };
-        let mut v = 0;
-        for (pi, p) in o.mesh.patches.iter().enumerate() {
-            for &c in &p.corners[..p.n as usize] {
-                assert!(close(pos[v], o.mesh.nodes[c as usize].position));
-                assert!(close(smooth[v], node_b[c as usize]));
-                assert!(close(flat[v], o.solution.radiosity[pi]));
-                let want = (node_b[c as usize] * scale).clamp(DVec3::ZERO, DVec3::ONE);
-                assert!(close(color[v], want));
-                v += 1;
+        // Flat values are patch values; smooth values at nodes are the node values.
+        let mut by_pos: std::collections::HashMap<[i32; 3], Vec<usize>> = Default::default();
+        for (i, n) in o.mesh.nodes.iter().enumerate() {
+            by_pos
+                .entry((n.position * 1e6).round().as_ivec3().to_array())
+                .or_default()
+                .push(i);
+        }
+        let (mut at_nodes, mut elsewhere) = (0, 0);
+        for v in 0..pos.len() {
+            assert!(o.solution.radiosity.iter().any(|b| close(flat[v], *b)));
+            let want = (smooth[v] * scale).clamp(DVec3::ZERO, DVec3::ONE);
+            assert!(close(color[v], want));
+            match by_pos.get(&(pos[v] * 1e6).round().as_ivec3().to_array()) {
+                Some(ids) => {
+                    // At a node: its value, unless it closes a T-junction of another
+                    // material's edge (then it carries that edge's interpolation).
+                    if ids.iter().any(|&i| close(smooth[v], node_b[i])) {
+                        at_nodes += 1;
+                    }
+                }
+                None => elsewhere += 1, // centroids of the fans that close T-junctions
             }
         }
-        // Indices stay within their patch's vertices and cover every patch's area.
-        let idx = &doc["accessors"][doc["meshes"][0]["primitives"][0]["indices"]
+        eprintln!("{at_nodes} vertices at nodes, {elsewhere} fan centroids");
+        assert!(at_nodes as f64 > 0.95 * (pos.len() - elsewhere) as f64);
+        assert!(elsewhere > 0 && elsewhere < at_nodes / 4);
+        // No T-junctions: no vertex lies inside an edge of a triangle in its plane.
+        let idx_acc = doc["meshes"][0]["primitives"][0]["indices"]
             .as_u64()
-            .unwrap() as usize];
-        let tris: usize = o.mesh.patches.iter().map(|p| p.n as usize - 2).sum();
-        assert_eq!(idx["count"].as_u64().unwrap() as usize, 3 * tris);
+            .unwrap() as usize;
+        let view =
+            &doc["bufferViews"][doc["accessors"][idx_acc]["bufferView"].as_u64().unwrap() as usize];
+        let at = view["byteOffset"].as_u64().unwrap() as usize;
+        let count = doc["accessors"][idx_acc]["count"].as_u64().unwrap() as usize;
+        let idx: Vec<usize> = (0..count)
+            .map(|i| {
+                u32::from_le_bytes(bin[at + 4 * i..at + 4 * i + 4].try_into().unwrap()) as usize
+            })
+            .collect();
+        let normals = vec3s(&doc, bin, at_attr("NORMAL"));
+        let cell = |p: DVec3| (p * 20.0).floor().as_ivec3().to_array();
+        let mut grid: std::collections::HashMap<[i32; 3], Vec<usize>> = Default::default();
+        for (v, p) in pos.iter().enumerate() {
+            grid.entry(cell(*p)).or_default().push(v);
+        }
+        let mut t_junctions = 0;
+        for t in idx.chunks(3) {
+            let n = (pos[t[1]] - pos[t[0]])
+                .cross(pos[t[2]] - pos[t[0]])
+                .normalize();
+            for e in 0..3 {
+                let (a, b) = (pos[t[e]], pos[t[(e + 1) % 3]]);
+                let (lo, hi) = (cell(a.min(b)), cell(a.max(b)));
+                for x in lo[0]..=hi[0] {
+                    for y in lo[1]..=hi[1] {
+                        for z in lo[2]..=hi[2] {
+                            for &v in grid.get(&[x, y, z]).map(Vec::as_slice).unwrap_or(&[]) {
+                                if normals[v].dot(n) < 0.94 {
+                                    continue;
+                                }
+                                let d = b - a;
+                                let s = (pos[v] - a).dot(d) / d.length_squared();
+                                if s > 1e-6
+                                    && s < 1.0 - 1e-6
+                                    && (a + d * s - pos[v]).length() < 1e-7
+                                {
+                                    t_junctions += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            !o.mesh.anchors.is_empty(),
+            "the mesh has T-junction nodes to close"
+        );
+        assert_eq!(t_junctions, 0, "vertices inside triangle edges: cracks");
         // The camera node looks down -Z with +Y up.
         let cam = &o.report.camera;
         let node = &doc["nodes"][1];

@@ -18,8 +18,8 @@ use crate::error::{Error, Result};
 use crate::scene::{polygon_area_vector, Scene};
 use glam::{DVec2, DVec3};
 
-pub(crate) use nodes::texture_mean;
 pub use nodes::Anchor;
+pub(crate) use nodes::{t_vertices, texture_mean};
 
 /// How finely to subdivide.
 #[derive(Clone, Copy, Debug, PartialEq)]

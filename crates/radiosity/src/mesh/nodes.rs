@@ -145,8 +145,17 @@ fn find_or_add(
     id
 }
 
-/// Finds nodes that lie inside an edge of a patch they are not a corner of.
-fn find_anchors(nodes: &[Node], patches: &[Patch], h: f64, eps: f64) -> Vec<Anchor> {
+/// Calls `hit(patch, edge k, a, b, node, t, |b - a|^2)` for every node that lies strictly
+/// inside edge k (corners a -> b) of a patch it is not a corner of, on the same material and
+/// plane: the T-junctions.
+fn edge_hits(
+    nodes: &[Node],
+    patches: &[Patch],
+    h: f64,
+    eps: f64,
+    any_material: bool,
+    mut hit: impl FnMut(usize, usize, u32, u32, u32, f64, f64),
+) {
     let size = 2.0 * h;
     let mut grid: HashMap<Cell, Vec<u32>> = HashMap::new();
     for (i, n) in nodes.iter().enumerate() {
@@ -154,9 +163,7 @@ fn find_anchors(nodes: &[Node], patches: &[Patch], h: f64, eps: f64) -> Vec<Anch
             .or_default()
             .push(i as u32);
     }
-    // node -> (edge length, anchor); the longest edge wins.
-    let mut best: HashMap<u32, (f64, Anchor)> = HashMap::new();
-    for p in patches {
+    for (pi, p) in patches.iter().enumerate() {
         let n = p.n as usize;
         for k in 0..n {
             let (a, b) = (p.corners[k], p.corners[(k + 1) % n]);
@@ -178,8 +185,10 @@ fn find_anchors(nodes: &[Node], patches: &[Patch], h: f64, eps: f64) -> Vec<Anch
                                 continue;
                             }
                             let node = &nodes[c as usize];
-                            if node.material != p.material
-                                || node.normal.dot(p.normal) <= CREASE_COS
+                            if (!any_material && node.material != p.material)
+                                || node.normal.dot(p.normal).abs() <= CREASE_COS
+                                || (any_material && node.position == pa)
+                                || (any_material && node.position == pb)
                             {
                                 continue;
                             }
@@ -190,16 +199,51 @@ fn find_anchors(nodes: &[Node], patches: &[Patch], h: f64, eps: f64) -> Vec<Anch
                             if (pa + d * t - node.position).length() > eps {
                                 continue;
                             }
-                            let e = best.entry(c).or_insert((0.0, Anchor { node: c, a, b, t }));
-                            if len2 > e.0 {
-                                *e = (len2, Anchor { node: c, a, b, t });
-                            }
+                            hit(pi, k, a, b, c, t, len2);
                         }
                     }
                 }
             }
         }
     }
+}
+
+/// Nodes inside patch edges, of any material (a light's edge against the ceiling too), for
+/// exporters that must close the cracks a T-junction leaves in a rasterized mesh:
+/// `(patch, edge k, t along the edge, node)`, sorted, one per position.
+pub(crate) fn t_vertices(mesh: &super::PatchMesh) -> Vec<(u32, u8, f64, u32)> {
+    let (lo, hi) = mesh.nodes.iter().fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), n| (lo.min(n.position), hi.max(n.position)),
+    );
+    let eps = 1e-6 * (hi - lo).length().max(1e-30);
+    let mut out = Vec::new();
+    edge_hits(
+        &mesh.nodes,
+        &mesh.patches,
+        mesh.patch_size,
+        eps,
+        true,
+        |p, k, _, _, node, t, _| {
+            out.push((p as u32, k as u8, t, node));
+        },
+    );
+    out.sort_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)).then(x.2.total_cmp(&y.2)));
+    // Nodes of several materials at one point of an edge: one vertex.
+    out.dedup_by(|x, y| x.0 == y.0 && x.1 == y.1 && (x.2 - y.2).abs() < 1e-9);
+    out
+}
+
+/// Finds nodes that lie inside an edge of a patch they are not a corner of.
+fn find_anchors(nodes: &[Node], patches: &[Patch], h: f64, eps: f64) -> Vec<Anchor> {
+    // node -> (edge length, anchor); the longest edge wins.
+    let mut best: HashMap<u32, (f64, Anchor)> = HashMap::new();
+    edge_hits(nodes, patches, h, eps, false, |_, _, a, b, c, t, len2| {
+        let e = best.entry(c).or_insert((0.0, Anchor { node: c, a, b, t }));
+        if len2 > e.0 {
+            *e = (len2, Anchor { node: c, a, b, t });
+        }
+    });
     let mut anchors: Vec<(f64, Anchor)> = best.into_values().collect();
     // Coarsest edges first, so an anchored edge end is final before it is used; ties by node
     // index keep the order deterministic.
