@@ -78,6 +78,7 @@ impl Source {
                 let ext = p.extension().map(|e| e.to_string_lossy().to_lowercase());
                 match ext.as_deref() {
                     Some("obj") => obj::load_obj(p),
+                    Some("xml") => crate::scene::mitsuba::load_mitsuba(p),
                     _ if !p.exists() => Err(Error::input(
                         p.display().to_string(),
                         format!(
@@ -87,7 +88,7 @@ impl Source {
                     )),
                     _ => Err(Error::input(
                         p.display().to_string(),
-                        "unsupported scene format; use a Wavefront .obj file (with its .mtl)",
+                        "unsupported scene format; use a Wavefront .obj file (with its .mtl) or a Mitsuba scene .xml",
                     )),
                 }
             }

@@ -1,0 +1,121 @@
+//! The Mitsuba scene reader: shapes with transforms, BSDFs and emitters by reference, the
+//! camera, and refusals that name the line.
+
+use radiosity::scene::mitsuba::load_mitsuba;
+use std::path::Path;
+
+fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const QUAD: &str = "v 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nf 1 4 3 2\n";
+
+#[test]
+fn reads_shapes_materials_emitters_and_the_camera() {
+    let t = tempfile::tempdir().unwrap();
+    write(t.path(), "quad.obj", QUAD);
+    let xml = write(
+        t.path(),
+        "scene.xml",
+        r#"<?xml version="1.0"?>
+<scene version="2.2.1">
+  <sensor type="perspective">
+    <float name="fov" value="90"/>
+    <transform name="to_world">
+      <matrix value="1 0 0 0  0 1 0 2  0 0 1 -3  0 0 0 1"/>
+    </transform>
+    <film type="hdrfilm"><integer name="width" value="200"/><integer name="height" value="100"/></film>
+  </sensor>
+  <bsdf type="twosided" id="Red"><bsdf type="diffuse"><rgb name="reflectance" value="0.6, 0.1, 0.1"/></bsdf></bsdf>
+  <bsdf type="dielectric" id="Glass"/>
+  <emitter type="area" id="Lamp"><rgb name="radiance" value="5, 4, 3"/></emitter>
+  <shape type="obj">
+    <string name="filename" value="quad.obj"/>
+    <transform name="to_world"><scale value="2"/><translate x="1" y="0" z="0"/></transform>
+    <ref id="Red"/>
+  </shape>
+  <shape type="obj">
+    <string name="filename" value="quad.obj"/>
+    <transform name="to_world"><rotate x="1" angle="180"/><translate y="3"/></transform>
+    <ref id="Lamp"/>
+  </shape>
+  <shape type="obj"><string name="filename" value="quad.obj"/><ref id="Glass"/></shape>
+  <shape type="obj"><string name="filename" value="missing.obj"/></shape>
+  <shape type="sphere"/>
+</scene>"#,
+    );
+    let (scene, warnings) = load_mitsuba(&xml).unwrap();
+    let w: Vec<&str> = warnings.iter().map(|w| w.0.as_str()).collect();
+    eprintln!("{w:#?}");
+    assert_eq!(
+        scene.polygons.len(),
+        2,
+        "glass and missing shapes are left out"
+    );
+    // Scale 2 then translate x 1: the quad spans x 1..3.
+    let xs: Vec<f64> = scene.polygons[0].vertices.iter().map(|v| v.x).collect();
+    assert!(
+        xs.iter().all(|x| (1.0..=3.0).contains(x)) && xs.contains(&3.0),
+        "{xs:?}"
+    );
+    let red = &scene.materials[scene.polygons[0].material];
+    assert!((red.rho.x - 0.6).abs() < 1e-12 && red.emission.x == 0.0);
+    // Rotated 180 degrees about x and lifted to y = 3: it faces down and emits.
+    let lamp = &scene.polygons[1];
+    assert!(lamp.vertices.iter().all(|v| (v.y - 3.0).abs() < 1e-9));
+    let n = radiosity::scene::polygon_area_vector(&lamp.vertices);
+    assert!(n.y < 0.0, "the lamp faces down");
+    assert_eq!(
+        scene.materials[lamp.material].emission.to_array(),
+        [5.0, 4.0, 3.0]
+    );
+    // Camera: at (0, 2, -3) looking down +z; fov 90 across x of a 2:1 film -> 53.13 vertical.
+    let cam = scene.camera.unwrap();
+    assert_eq!(cam.eye, [0.0, 2.0, -3.0]);
+    assert_eq!(cam.look_at, [0.0, 2.0, -2.0]);
+    assert!(
+        (cam.fov_y_deg - 53.130102).abs() < 1e-4,
+        "{}",
+        cam.fov_y_deg
+    );
+    assert_eq!((cam.width, cam.height), (200, 100));
+    for needle in ["two-sided", "glass", "missing.obj", "sphere"] {
+        assert!(
+            w.iter().any(|m| m.contains(needle)),
+            "no warning about {needle}"
+        );
+    }
+}
+
+#[test]
+fn refuses_malformed_files_naming_the_line() {
+    let t = tempfile::tempdir().unwrap();
+    let xml = write(
+        t.path(),
+        "bad.xml",
+        "<scene>\n  <shape type=\"obj\">\n</scene>\n",
+    );
+    let e = load_mitsuba(&xml).unwrap_err().to_string();
+    assert!(e.contains("bad.xml:") && e.contains("malformed XML"), "{e}");
+    let xml = write(t.path(), "other.xml", "<?xml version=\"1.0\"?><mesh/>");
+    let e = load_mitsuba(&xml).unwrap_err().to_string();
+    assert!(e.contains("not a Mitsuba scene"), "{e}");
+    write(t.path(), "quad.obj", QUAD);
+    let xml = write(
+        t.path(),
+        "bright.xml",
+        "<scene>\n<shape type=\"obj\"><string name=\"filename\" value=\"quad.obj\"/>\n<bsdf type=\"diffuse\"><rgb name=\"reflectance\" value=\"1.5\"/></bsdf></shape></scene>",
+    );
+    let e = load_mitsuba(&xml).unwrap_err().to_string();
+    assert!(
+        e.contains("bright.xml:3") && e.contains("reflectance"),
+        "{e}"
+    );
+    let xml = write(t.path(), "empty.xml", "<scene></scene>");
+    assert!(load_mitsuba(&xml)
+        .unwrap_err()
+        .to_string()
+        .contains("no loadable shapes"));
+}
