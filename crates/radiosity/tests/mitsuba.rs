@@ -119,3 +119,29 @@ fn refuses_malformed_files_naming_the_line() {
         .to_string()
         .contains("no loadable shapes"));
 }
+
+#[test]
+fn reads_version_0_4_files_with_lookat_and_flattened_folders() {
+    // Mitsuba 0.4 names (toWorld, fovAxis), a lookat camera, and files referred to as
+    // data/<name> but stored next to the scene (as the Veach door data set is).
+    let t = tempfile::tempdir().unwrap();
+    write(t.path(), "quad.obj", QUAD);
+    let xml = write(
+        t.path(),
+        "scene.xml",
+        r#"<scene version="0.4.0">
+  <sensor type="perspective">
+    <float name="fov" value="60"/><string name="fovAxis" value="y"/>
+    <transform name="toWorld"><lookat origin="0, 1, 5" target="0, 1, 0" up="0, 1, 0"/></transform>
+  </sensor>
+  <shape type="obj"><string name="filename" value="data/quad.obj"/>
+    <emitter type="area"><spectrum name="radiance" value="10"/></emitter></shape>
+</scene>"#,
+    );
+    let (scene, _) = load_mitsuba(&xml).unwrap();
+    assert_eq!(scene.polygons.len(), 1);
+    assert_eq!(scene.materials[0].emission.to_array(), [10.0; 3]);
+    let cam = scene.camera.unwrap();
+    assert_eq!(cam.eye, [0.0, 1.0, 5.0]);
+    assert!((cam.look_at[2] - 4.0).abs() < 1e-12 && cam.fov_y_deg == 60.0);
+}

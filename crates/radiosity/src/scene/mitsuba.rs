@@ -1,8 +1,9 @@
 //! Mitsuba scene files (`scene.xml`, Mitsuba 0.6 / 2 / 3 formats): the subset a diffuse scene
 //! needs, read with roxmltree.
 //!
-//! - `<shape type="obj">` with `filename`, a `to_world` (or `toWorld`) transform (`matrix`,
-//!   `translate`, `scale`, `rotate` in document order), and a BSDF and area emitter, inline or
+//! - `<shape type="obj">` with `filename` (looked up next to the scene file too, when a data
+//!   set was copied without its sub-folders), a `to_world` (or `toWorld`) transform (`matrix`,
+//!   `translate`, `scale`, `rotate`, `lookat` in document order), and a BSDF and area emitter, inline or
 //!   by `<ref id>`. The OBJ's own materials are replaced by the shape's BSDF.
 //! - BSDFs (reflectances in [0, 1]; above 0.95 lowered to 0.95 with a warning, since Mitsuba
 //!   scenes often use a perfect white that radiosity cannot converge with): `diffuse` (`reflectance` as `rgb`/`spectrum`/`float` or a `bitmap` texture), the
@@ -87,6 +88,22 @@ fn transform(node: roxmltree::Node) -> DMat4 {
                     DMat4::from_scale(DVec3::new(get("x", 1.0), get("y", 1.0), get("z", 1.0)))
                 }
             }
+            "lookat" => {
+                let v = |k: &str| {
+                    let f = floats(c.attribute(k).unwrap_or(""));
+                    (f.len() == 3).then(|| DVec3::new(f[0], f[1], f[2]))
+                };
+                match (v("origin"), v("target"), v("up").or(Some(DVec3::Y))) {
+                    (Some(o), Some(t), Some(up)) => {
+                        // Mitsuba's look-at frame: z to the target, x = up x z, y = z x x.
+                        let z = (t - o).normalize_or_zero();
+                        let x = up.cross(z).normalize_or_zero();
+                        let y = z.cross(x);
+                        DMat4::from_cols(x.extend(0.0), y.extend(0.0), z.extend(0.0), o.extend(1.0))
+                    }
+                    _ => DMat4::IDENTITY,
+                }
+            }
             "rotate" => {
                 let axis = DVec3::new(get("x", 0.0), get("y", 0.0), get("z", 0.0));
                 match axis.try_normalize() {
@@ -145,7 +162,16 @@ fn material(
             if let Some(p) = prop(node, key) {
                 if p.tag_name().name() == "texture" {
                     if let Some(f) = prop(p, "filename").and_then(|f| f.attribute("value")) {
-                        let file = base.join(f);
+                        let mut file = base.join(f);
+                        if !file.exists() {
+                            if let Some(flat) = file
+                                .file_name()
+                                .map(|n| base.join(n))
+                                .filter(|f| f.exists())
+                            {
+                                file = flat;
+                            }
+                        }
                         match load_texture(&file) {
                             Ok(t) => {
                                 m.rho = DVec3::ONE * 0.999;
@@ -253,7 +279,17 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
             )));
             continue;
         };
-        let file = base.join(file);
+        let mut file = base.join(file);
+        if !file.exists() {
+            // Data sets are often copied without the scene's sub-folders (data/x.obj -> x.obj).
+            if let Some(flat) = file
+                .file_name()
+                .map(|n| base.join(n))
+                .filter(|f| f.exists())
+            {
+                file = flat;
+            }
+        }
         if !file.exists() {
             warnings.push(Warning(format!(
                 "{here}: {} is missing; shape skipped",
