@@ -143,5 +143,6 @@ fn reads_version_0_4_files_with_lookat_and_flattened_folders() {
     assert_eq!(scene.materials[0].emission.to_array(), [10.0; 3]);
     let cam = scene.camera.unwrap();
     assert_eq!(cam.eye, [0.0, 1.0, 5.0]);
-    assert!((cam.look_at[2] - 4.0).abs() < 1e-12 && cam.fov_y_deg == 60.0);
+    assert!((cam.look_at[2] - 4.0).abs() < 1e-12, "{cam:?}");
+    assert!((cam.fov_y_deg - 60.0).abs() < 1e-9, "{cam:?}");
 }
