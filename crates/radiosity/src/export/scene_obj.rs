@@ -1,6 +1,8 @@
 //! Writes a scene as Wavefront OBJ + MTL + camera JSON, so that other renderers (for example
 //! `scripts/mitsuba_reference.py`) can render exactly the same scene: one `o` per group, one
-//! `usemtl` per material, polygons as they are (counter-clockwise from the front), `Kd` and `Ke`.
+//! `usemtl` per material, polygons as they are (counter-clockwise from the front), `Kd` and `Ke`,
+//! texture coordinates and `map_Kd` (the texture file's path) where the scene has them.
+//! Material names are made unique (a suffix `_N`), since MTL files key materials by name.
 
 use super::write_atomic;
 use crate::error::Result;
@@ -16,12 +18,26 @@ pub fn write_scene(
 ) -> Result<Vec<std::path::PathBuf>> {
     let name = &scene.name;
     let mut mtl = String::from("# written by radiosity: Kd = diffuse reflectance (linear RGB), Ke = emitted radiance W/(sr m^2)\n");
-    for m in &scene.materials {
+    let mut names: Vec<String> = Vec::new();
+    for (i, m) in scene.materials.iter().enumerate() {
+        let base: String = m.name.split_whitespace().collect::<Vec<_>>().join("_");
+        let name = if names.contains(&base) || base.is_empty() {
+            format!("{base}_{i}")
+        } else {
+            base
+        };
         let _ = writeln!(
             mtl,
-            "newmtl {}\nKd {} {} {}\nKe {} {} {}\n",
-            m.name, m.rho.x, m.rho.y, m.rho.z, m.emission.x, m.emission.y, m.emission.z
+            "newmtl {}\nKd {} {} {}\nKe {} {} {}",
+            name, m.rho.x, m.rho.y, m.rho.z, m.emission.x, m.emission.y, m.emission.z
         );
+        if let Some(t) = &m.texture {
+            let path = std::path::Path::new(&t.path);
+            let abs = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
+            let _ = writeln!(mtl, "map_Kd {}", abs.display());
+        }
+        mtl.push('\n');
+        names.push(name);
     }
     let mut obj = format!("# written by radiosity: scene '{name}', units as in the scene (metres for built-in scenes)\nmtllib {name}.mtl\n");
     // Polygons in their original order (so a reload numbers patches the same way); a new `o`
@@ -35,14 +51,20 @@ pub fn write_scene(
             material = usize::MAX;
         }
         if p.material != material {
-            let _ = writeln!(obj, "usemtl {}", scene.materials[p.material].name);
+            let _ = writeln!(obj, "usemtl {}", names[p.material]);
             material = p.material;
         }
         for v in &p.vertices {
             let _ = writeln!(obj, "v {} {} {}", v.x, v.y, v.z);
         }
+        // One vt per v keeps the indices equal (f i/i).
+        let uvs = p.uvs.as_ref().filter(|u| u.len() == p.vertices.len());
+        for k in 0..p.vertices.len() {
+            let t = uvs.map(|u| u[k]).unwrap_or_default();
+            let _ = writeln!(obj, "vt {} {}", t.x, t.y);
+        }
         let idx: Vec<String> = (0..p.vertices.len())
-            .map(|k| (next + k).to_string())
+            .map(|k| format!("{0}/{0}", next + k))
             .collect();
         let _ = writeln!(obj, "f {}", idx.join(" "));
         next += p.vertices.len();
