@@ -160,6 +160,11 @@ struct RenderArgs {
     /// interpolate it (faster, slightly biased in corners); 0: gather per camera sample.
     #[arg(long, default_value_t = 0)]
     node_gather_rays: u32,
+    /// Gather display: per camera sample, also sample this many bright patches as secondary
+    /// lights (multiple importance sampling with the gather rays): about half the variance of
+    /// the indirect light at about twice the render time; for scenes lit mostly indirectly.
+    #[arg(long, default_value_t = 0)]
+    secondary_samples: u32,
     /// Samples per pixel (stratified).
     #[arg(long, default_value_t = 16)]
     spp: u32,
@@ -301,6 +306,7 @@ fn settings_from(a: &RenderArgs) -> Result<Settings> {
             light_samples: a.light_samples,
             gather_rays: a.gather_rays,
             node_gather_rays: a.node_gather_rays,
+            secondary_samples: a.secondary_samples,
         },
         width: a.width,
         height: a.height,

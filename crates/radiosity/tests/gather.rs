@@ -60,6 +60,7 @@ fn gather_direct_illuminance_matches_the_closed_form() {
         light_samples: 65536,
         gather_rays: 16,
         node_gather_rays: 0,
+        secondary_samples: 0,
     };
     let cases = [
         (
@@ -256,4 +257,36 @@ fn node_gather_is_close_to_per_pixel_gather() {
     );
     assert!(m2 < 0.02 && p2 < 0.10, "{m2} {p2}");
     assert!(m1 <= m2, "per-pixel gathering is the more accurate one");
+}
+
+#[test]
+fn secondary_light_sampling_is_unbiased_and_less_noisy() {
+    // Sampling bright patches as secondary lights (MIS with the gather rays) must converge to
+    // the same image (Mitsuba) and, at equal camera samples, have less noise than gather rays
+    // alone: the block median error is mostly noise at 4 spp.
+    let (_, reference) = reference();
+    let plain = cornell_with(Display::Gather, 4, Sampling::default());
+    let mis = cornell_with(
+        Display::Gather,
+        4,
+        Sampling {
+            secondary_samples: 4,
+            ..Sampling::default()
+        },
+    );
+    let (m1, med1, _) = errors(&plain, &reference);
+    let (m2, med2, _) = errors(&mis, &reference);
+    eprintln!(
+        "gather at 4 spp: mean {:.2} %, block median {:.2} %; with secondary lights: mean {:.2} %, block median {:.2} %",
+        100.0 * m1,
+        100.0 * med1,
+        100.0 * m2,
+        100.0 * med2
+    );
+    // Same camera samples (same emitter-edge coverage): the image means must agree.
+    let (bias, _, _) = errors(&mis, &plain);
+    eprintln!("image mean difference {:.3} %", 100.0 * bias);
+    assert!(bias < 0.005, "secondary light sampling is biased: {bias}");
+    assert!((m2 - m1).abs() < 0.005, "{m1} {m2}");
+    assert!(med2 < 0.85 * med1, "no noise reduction: {med2} vs {med1}");
 }

@@ -33,6 +33,12 @@ pub struct SceneView<'a> {
     pub(crate) emitter_cdf: Vec<f64>,
     /// Indirect irradiance gathered at the nodes, when the gather display uses it.
     pub node_indirect: Option<Vec<DVec3>>,
+    /// Front patches that reflect light and the cumulative distribution of their reflected
+    /// power A (B - pi Ke) (for sampling them as secondary lights in the final gather), and
+    /// each patch's probability under it (0 for patches not in the list).
+    pub(crate) reflectors: Vec<u32>,
+    pub(crate) reflector_cdf: Vec<f64>,
+    pub(crate) reflector_prob: Vec<f64>,
 }
 
 /// A ray's nearest surface.
@@ -88,7 +94,36 @@ impl<'a> SceneView<'a> {
             })
             .collect();
         emitter_cdf.iter_mut().for_each(|c| *c /= acc.max(1e-300));
+        let front = mesh.front_patches.min(mesh.patches.len());
+        let power: Vec<f64> = (0..mesh.patches.len())
+            .map(|i| {
+                let p = &mesh.patches[i];
+                let refl = (solution.radiosity[i] - p.emission * PI).max(DVec3::ZERO);
+                if i < front || two_sided {
+                    p.area * refl.element_sum()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let reflectors: Vec<u32> = (0..mesh.patches.len())
+            .filter(|&i| power[i] > 0.0)
+            .map(|i| i as u32)
+            .collect();
+        let total: f64 = reflectors.iter().map(|&i| power[i as usize]).sum();
+        let mut acc = 0.0;
+        let reflector_cdf: Vec<f64> = reflectors
+            .iter()
+            .map(|&i| {
+                acc += power[i as usize] / total.max(1e-300);
+                acc
+            })
+            .collect();
+        let reflector_prob: Vec<f64> = power.iter().map(|p| p / total.max(1e-300)).collect();
         SceneView {
+            reflectors,
+            reflector_cdf,
+            reflector_prob,
             node_indirect: None,
             emitters,
             emitter_cdf,
