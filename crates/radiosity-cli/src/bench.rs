@@ -91,7 +91,6 @@ fn run_hierarchical(a: &HierarchicalArgs) -> Result<()> {
         let parts: Vec<&str> = scenes.split('+').collect();
         let source = Source::parse_all(&parts);
         let (scene, _) = source.load()?;
-        let triangles = radiosity::mesh::triangulate(&scene.clone().validate()?.0).len();
         let settings = Settings {
             solver: Solver::Hierarchical,
             render: false,
@@ -114,6 +113,8 @@ fn run_hierarchical(a: &HierarchicalArgs) -> Result<()> {
         let rss = peak_rss().map_or("-".to_string(), |b| {
             format!("{:.0}", b as f64 / (1u64 << 20) as f64)
         });
+        // Counted after the peak-RSS reading, so the count's allocation is not in it.
+        let triangles = radiosity::mesh::triangulate(&o.scene).len();
         println!(
             "| {} | {triangles} | {tolerance:.0e} | {} | {} | {} | {} | {:.2} | {:.2} | {total:.2} | {rss} |",
             o.scene.name, h.elements, h.leaves, h.links, h.shadow_rays, h.refine_s, h.sweep_s

@@ -28,42 +28,39 @@ const VIEWER_CSS: &str = include_str!("../viewer/viewer.css");
 /// Largest camera JSON the server accepts.
 const MAX_BODY: u64 = 16 * 1024;
 
-/// Checks that `path` is a readable binary glTF (magic and version), naming the file if not.
-fn check_glb(path: &Path) -> Result<()> {
-    let mut head = [0u8; 12];
-    let mut f = std::fs::File::open(path)
+/// Reads `path` and checks that it is a binary glTF 2.0 (magic and version), naming the file
+/// if not. Returns the PNG's exposure scale recorded in its `extras.radiosity`, if any.
+fn check_glb(path: &Path) -> Result<Option<f64>> {
+    let bytes = std::fs::read(path)
         .with_context(|| format!("{}: cannot open the baked scene", path.display()))?;
-    f.read_exact(&mut head).map_err(|_| {
-        anyhow::anyhow!(
+    if bytes.len() < 12 {
+        bail!(
             "{}: too short to be a .glb file (truncated?)",
             path.display()
-        )
-    })?;
-    if &head[0..4] != b"glTF" {
+        );
+    }
+    if &bytes[0..4] != b"glTF" {
         bail!(
             "{}: not a binary glTF (.glb) file; give the NAME.glb that `radiosity render` wrote",
             path.display()
         );
     }
-    let version = u32::from_le_bytes(head[4..8].try_into().unwrap());
+    let version = u32::from_le_bytes(bytes[4..8].try_into().unwrap());
     if version != 2 {
         bail!(
             "{}: glTF version {version}; the viewer reads glTF 2.0",
             path.display()
         );
     }
-    Ok(())
-}
-
-/// The PNG's exposure scale recorded in the .glb's `extras.radiosity`, if any.
-fn glb_exposure_scale(path: &Path) -> Option<f64> {
-    let bytes = std::fs::read(path).ok()?;
-    let len = u32::from_le_bytes(bytes.get(12..16)?.try_into().ok()?) as usize;
-    if bytes.get(16..20)? != b"JSON" {
-        return None;
-    }
-    let doc: serde_json::Value = serde_json::from_slice(bytes.get(20..20 + len)?).ok()?;
-    doc["extras"]["radiosity"]["exposure_scale"].as_f64()
+    let exposure = || -> Option<f64> {
+        let len = u32::from_le_bytes(bytes.get(12..16)?.try_into().ok()?) as usize;
+        if bytes.get(16..20)? != b"JSON" {
+            return None;
+        }
+        let doc: serde_json::Value = serde_json::from_slice(bytes.get(20..20 + len)?).ok()?;
+        doc["extras"]["radiosity"]["exposure_scale"].as_f64()
+    };
+    Ok(exposure())
 }
 
 /// What a request gets back.
@@ -120,8 +117,7 @@ fn respond(req: tiny_http::Request, status: u16, content_type: &str, body: &[u8]
 /// Serves the viewer for `glb` on 127.0.0.1:`port` (0: a free port) until the process is
 /// stopped. Prints the URL (and every camera the viewer sends) on stdout.
 pub fn serve(glb: &Path, port: u16) -> Result<()> {
-    check_glb(glb)?;
-    let exposure_scale = glb_exposure_scale(glb).unwrap_or(1.0);
+    let exposure_scale = check_glb(glb)?.unwrap_or(1.0);
     if let Some(why) = vendor::MISSING {
         bail!(
             "this radiosity binary was built without the viewer's three.js files ({why}); \

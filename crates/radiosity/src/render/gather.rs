@@ -68,32 +68,9 @@ fn cosine_dir(n: DVec3, a: f64, b: f64) -> DVec3 {
     (t * (r * phi.cos()) + s * (r * phi.sin()) + n * (1.0 - a).max(0.0).sqrt()).normalize()
 }
 
-/// A uniform point on patch `i` (a triangle chosen by area, then uniform in it).
-fn point_on_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> DVec3 {
-    let p = &view.mesh.patches[i];
-    let v: Vec<DVec3> = p.vertices(view.mesh).collect();
-    let (a, b, c) = if p.n == 4 {
-        let a1 = (v[1] - v[0]).cross(v[2] - v[0]).length();
-        let a2 = (v[2] - v[0]).cross(v[3] - v[0]).length();
-        if rng.gen::<f64>() * (a1 + a2) < a1 {
-            (v[0], v[1], v[2])
-        } else {
-            (v[0], v[2], v[3])
-        }
-    } else {
-        (v[0], v[1], v[2])
-    };
-    let (mut s, mut t): (f64, f64) = (rng.gen(), rng.gen());
-    if s + t > 1.0 {
-        s = 1.0 - s;
-        t = 1.0 - t;
-    }
-    a + (b - a) * s + (c - a) * t
-}
-
-/// A uniform point on patch `i` and the smooth reflected radiosity (B - pi Ke) there, as a
-/// gather ray that hits the point would look it up.
-fn point_on_patch_reflected(view: &SceneView, i: usize, rng: &mut impl Rng) -> (DVec3, DVec3) {
+/// A uniform point on patch `i`: a triangle of it chosen by area (its corner nodes), then
+/// barycentric coordinates (s, t) uniform in it.
+fn sample_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> ([u32; 3], f64, f64) {
     let p = &view.mesh.patches[i];
     let c = p.corners;
     let pos = |k: u32| view.mesh.nodes[k as usize].position;
@@ -117,10 +94,29 @@ fn point_on_patch_reflected(view: &SceneView, i: usize, rng: &mut impl Rng) -> (
         s = 1.0 - s;
         t = 1.0 - t;
     }
-    let (a, b, cc) = (pos(tri[0]), pos(tri[1]), pos(tri[2]));
+    (tri, s, t)
+}
+
+/// The point at barycentric (s, t) of the triangle of nodes `tri`.
+fn node_point(view: &SceneView, tri: [u32; 3], s: f64, t: f64) -> DVec3 {
+    let pos = |k: u32| view.mesh.nodes[k as usize].position;
+    let (a, b, c) = (pos(tri[0]), pos(tri[1]), pos(tri[2]));
+    a + (b - a) * s + (c - a) * t
+}
+
+/// A uniform point on patch `i`.
+fn point_on_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> DVec3 {
+    let (tri, s, t) = sample_patch(view, i, rng);
+    node_point(view, tri, s, t)
+}
+
+/// A uniform point on patch `i` and the smooth reflected radiosity (B - pi Ke) there, as a
+/// gather ray that hits the point would look it up.
+fn point_on_patch_reflected(view: &SceneView, i: usize, rng: &mut impl Rng) -> (DVec3, DVec3) {
+    let (tri, s, t) = sample_patch(view, i, rng);
     let r = |k: usize| view.node_reflected[tri[k] as usize];
     (
-        a + (b - a) * s + (cc - a) * t,
+        node_point(view, tri, s, t),
         r(0) * (1.0 - s - t) + r(1) * s + r(2) * t,
     )
 }

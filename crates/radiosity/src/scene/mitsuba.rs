@@ -35,6 +35,43 @@ fn floats(s: &str) -> Vec<f64> {
         .collect()
 }
 
+/// Child elements of `node` with tag `tag`.
+fn elements<'a>(
+    node: roxmltree::Node<'a, 'a>,
+    tag: &'static str,
+) -> impl Iterator<Item = roxmltree::Node<'a, 'a>> {
+    node.children()
+        .filter(move |c| c.is_element() && c.tag_name().name() == tag)
+}
+
+/// The `to_world` (Mitsuba 2/3) or `toWorld` (0.x) transform of `node`, identity if none.
+fn to_world(node: roxmltree::Node) -> DMat4 {
+    elements(node, "transform")
+        .find(|c| matches!(c.attribute("name"), Some("to_world" | "toWorld")))
+        .map(transform)
+        .unwrap_or(DMat4::IDENTITY)
+}
+
+/// `file` relative to the scene folder `base`; data sets are often copied without the scene's
+/// sub-folders (data/x.obj -> x.obj), so a missing path falls back to the bare name.
+fn resolve(base: &Path, file: &str) -> std::path::PathBuf {
+    let path = base.join(file);
+    if path.exists() {
+        return path;
+    }
+    path.file_name()
+        .map(|n| base.join(n))
+        .filter(|f| f.exists())
+        .unwrap_or(path)
+}
+
+/// Adds `w` unless it was said already (a BSDF shared by many shapes warns once).
+fn warn_once(warnings: &mut Vec<Warning>, w: String) {
+    if !warnings.iter().any(|x| x.0 == w) {
+        warnings.push(Warning(w));
+    }
+}
+
 /// Value of a child property `<TAG name="name" value="..."/>`.
 fn prop<'a>(node: roxmltree::Node<'a, 'a>, name: &str) -> Option<roxmltree::Node<'a, 'a>> {
     node.children()
@@ -132,11 +169,10 @@ fn material(
     let here = loc(path, doc, node);
     match kind {
         "twosided" => {
-            let w =
-                format!("{here}: two-sided BSDF '{name}': faces stay one-sided (back sides black)");
-            if !warnings.iter().any(|x| x.0 == w) {
-                warnings.push(Warning(w));
-            }
+            warn_once(
+                warnings,
+                format!("{here}: two-sided BSDF '{name}': faces stay one-sided (back sides black)"),
+            );
             let inner = node
                 .children()
                 .find(|c| c.is_element() && matches!(c.tag_name().name(), "bsdf" | "ref"));
@@ -162,16 +198,7 @@ fn material(
             if let Some(p) = prop(node, key) {
                 if p.tag_name().name() == "texture" {
                     if let Some(f) = prop(p, "filename").and_then(|f| f.attribute("value")) {
-                        let mut file = base.join(f);
-                        if !file.exists() {
-                            if let Some(flat) = file
-                                .file_name()
-                                .map(|n| base.join(n))
-                                .filter(|f| f.exists())
-                            {
-                                file = flat;
-                            }
-                        }
+                        let file = resolve(base, f);
                         match load_texture(&file) {
                             Ok(t) => {
                                 m.rho = DVec3::ONE * 0.999;
@@ -206,12 +233,12 @@ fn material(
             Ok(Some(m))
         }
         "dielectric" | "roughdielectric" | "thindielectric" => {
-            let w = format!(
-                "{here}: '{name}' is glass ({kind}); left out, since diffuse transport cannot pass light through it"
+            warn_once(
+                warnings,
+                format!(
+                    "{here}: '{name}' is glass ({kind}); left out, since diffuse transport cannot pass light through it"
+                ),
             );
-            if !warnings.iter().any(|x| x.0 == w) {
-                warnings.push(Warning(w));
-            }
             Ok(None)
         }
         other => {
@@ -242,14 +269,10 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
     }
     let base = path.parent().unwrap_or(Path::new("."));
     let mut warnings = Vec::new();
-    let bsdfs: HashMap<String, roxmltree::Node> = root
-        .children()
-        .filter(|c| c.is_element() && c.tag_name().name() == "bsdf")
+    let bsdfs: HashMap<String, roxmltree::Node> = elements(root, "bsdf")
         .filter_map(|c| c.attribute("id").map(|id| (id.to_string(), c)))
         .collect();
-    let emitters: HashMap<String, roxmltree::Node> = root
-        .children()
-        .filter(|c| c.is_element() && c.tag_name().name() == "emitter")
+    let emitters: HashMap<String, roxmltree::Node> = elements(root, "emitter")
         .filter_map(|c| c.attribute("id").map(|id| (id.to_string(), c)))
         .collect();
     let stem = path
@@ -261,10 +284,7 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         name: stem,
         ..Scene::default()
     };
-    for shape in root
-        .children()
-        .filter(|c| c.is_element() && c.tag_name().name() == "shape")
-    {
+    for shape in elements(root, "shape") {
         let here = loc(path, &doc, shape);
         let kind = shape.attribute("type").unwrap_or("");
         if kind != "obj" {
@@ -279,17 +299,7 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
             )));
             continue;
         };
-        let mut file = base.join(file);
-        if !file.exists() {
-            // Data sets are often copied without the scene's sub-folders (data/x.obj -> x.obj).
-            if let Some(flat) = file
-                .file_name()
-                .map(|n| base.join(n))
-                .filter(|f| f.exists())
-            {
-                file = flat;
-            }
-        }
+        let file = resolve(base, file);
         if !file.exists() {
             warnings.push(Warning(format!(
                 "{here}: {} is missing; shape skipped",
@@ -297,15 +307,7 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
             )));
             continue;
         }
-        let to_world = shape
-            .children()
-            .find(|c| {
-                c.is_element()
-                    && c.tag_name().name() == "transform"
-                    && matches!(c.attribute("name"), Some("to_world" | "toWorld"))
-            })
-            .map(transform)
-            .unwrap_or(DMat4::IDENTITY);
+        let to_world = to_world(shape);
         // The shape's BSDF and emitter, inline or by reference.
         let (mut bsdf, mut emitter) = (None, None);
         for c in shape.children().filter(|c| c.is_element()) {
@@ -364,22 +366,9 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         }
     }
     // The camera: Mitsuba's looks down +z of its to_world with +y up.
-    if let Some(sensor) = root
-        .children()
-        .find(|c| c.is_element() && c.tag_name().name() == "sensor")
-    {
-        let m = sensor
-            .children()
-            .find(|c| {
-                c.is_element()
-                    && c.tag_name().name() == "transform"
-                    && matches!(c.attribute("name"), Some("to_world" | "toWorld"))
-            })
-            .map(transform)
-            .unwrap_or(DMat4::IDENTITY);
-        let film = sensor
-            .children()
-            .find(|c| c.is_element() && c.tag_name().name() == "film");
+    if let Some(sensor) = elements(root, "sensor").next() {
+        let m = to_world(sensor);
+        let film = elements(sensor, "film").next();
         let int = |n: &str, d: u32| {
             film.and_then(|f| prop(f, n))
                 .and_then(|p| p.attribute("value"))

@@ -379,6 +379,11 @@ impl Tree {
         }
     }
 
+    /// Whether `node` may be split: clusters always, elements down to 4 x `min_area`.
+    fn splittable(&self, node: u32, min_area: f64) -> bool {
+        node & CLUSTER != 0 || self.elements[node as usize].area >= 4.0 * min_area
+    }
+
     fn area(&self, node: u32) -> f64 {
         if node & CLUSTER != 0 {
             self.clusters[(node & !CLUSTER) as usize].area
@@ -527,7 +532,7 @@ struct Ctx<'a> {
 
 impl Ctx<'_> {
     fn splittable(&self, node: u32) -> bool {
-        node & CLUSTER != 0 || self.tree.elements[node as usize].area >= 4.0 * self.min_area
+        self.tree.splittable(node, self.min_area)
     }
 
     /// Size used to choose which end of a link to split.
@@ -626,13 +631,12 @@ impl Ctx<'_> {
 
     /// Whether 16 rays from a 4 x 4 grid of r's points to stratified points of s are all
     /// blocked: (rays, all blocked).
-    fn hidden_16(&self, ri: u32, si: u32) -> (u32, bool) {
+    /// `clip` is s clipped to r's plane, as `ee_factor` left it.
+    fn hidden_16(&self, ri: u32, si: u32, clip: &[DVec3]) -> (u32, bool) {
         let (r, s) = (
             &self.tree.elements[ri as usize],
             &self.tree.elements[si as usize],
         );
-        let mut clip = Vec::new();
-        clip_to_plane(&s.p[..s.n as usize], r.centroid, r.normal, &mut clip);
         if clip.len() < 3 {
             return (0, true);
         }
@@ -646,7 +650,7 @@ impl Ctx<'_> {
                 ((k % 4) as f64 + rng.gen::<f64>()) * 0.25,
                 ((k / 4) as f64 + rng.gen::<f64>()) * 0.25,
             );
-            let y = point_in_polygon(&clip, u, v);
+            let y = point_in_polygon(clip, u, v);
             if (x - y).dot(s.normal) <= 0.0 {
                 continue;
             }
@@ -784,7 +788,7 @@ impl Ctx<'_> {
                 if f == 0.0 && agreed && rays > 0 {
                     // Four blocked rays may all start in a shadowed corner of a large
                     // receiver: drop only if a 4 x 4 grid of rays agrees.
-                    let more = self.hidden_16(r, s);
+                    let more = self.hidden_16(r, s, clip);
                     if more.1 {
                         return (Decision::Drop, rays + more.0);
                     }
@@ -991,40 +995,29 @@ fn attempt(
             // A link is re-decided when, with the solved B, it carries more than eps (its
             // factor's variation across r is not stored, so its power is the bound) while s's
             // radiosity varies, or when its power alone is above 8 eps.
-            let ctx_split = |r: u32, s: u32, f: f32, st: &State| {
+            let needs_split = |r: u32, s: u32, f: f32, st: &State| {
                 let a_r = tree.area(r);
                 let p =
                     (f as f64 * a_r * st.db(s)).max(st.b(s).max_element() * f as f64 * a_r / 8.0);
-                let can =
-                    |n: u32| n & CLUSTER != 0 || tree.elements[n as usize].area >= 4.0 * min_area;
-                p > eps && (can(r) || can(s))
+                p > eps && (tree.splittable(r, min_area) || tree.splittable(s, min_area))
             };
-            let mut keep_e = Vec::with_capacity(state.links_e.len());
-            for (r, ls) in state.links_e.iter().enumerate() {
-                let mut kept = Vec::with_capacity(ls.len());
-                for &(s, f) in ls {
-                    if ctx_split(r as u32, s, f, &state) {
-                        pending.push((r as u32, s));
-                    } else {
-                        kept.push((s, f));
-                    }
+            let (mut links_e, mut links_c) = (
+                std::mem::take(&mut state.links_e),
+                std::mem::take(&mut state.links_c),
+            );
+            for (lists, tag) in [(&mut links_e, 0), (&mut links_c, CLUSTER)] {
+                for (r, ls) in lists.iter_mut().enumerate() {
+                    let r = r as u32 | tag;
+                    ls.retain(|&(s, f)| {
+                        let split = needs_split(r, s, f, &state);
+                        if split {
+                            pending.push((r, s));
+                        }
+                        !split
+                    });
                 }
-                keep_e.push(kept);
             }
-            let mut keep_c = Vec::with_capacity(state.links_c.len());
-            for (r, ls) in state.links_c.iter().enumerate() {
-                let mut kept = Vec::with_capacity(ls.len());
-                for &(s, f) in ls {
-                    if ctx_split(r as u32 | CLUSTER, s, f, &state) {
-                        pending.push((r as u32 | CLUSTER, s));
-                    } else {
-                        kept.push((s, f));
-                    }
-                }
-                keep_c.push(kept);
-            }
-            state.links_e = keep_e;
-            state.links_c = keep_c;
+            (state.links_e, state.links_c) = (links_e, links_c);
             // Converged: no link needs refining with the solved B.
             if pending.is_empty() {
                 break;
@@ -1128,18 +1121,7 @@ fn attempt(
             continue;
         }
         let n = e.n as usize;
-        let uv = tree.prims.uv[e.prim as usize].as_ref().map(|t| {
-            (0..n)
-                .map(|k| {
-                    let d = e.dom[k];
-                    if t.len() == 4 {
-                        bilerp(t, d.x, d.y)
-                    } else {
-                        t[0] + (t[1] - t[0]) * d.x + (t[2] - t[0]) * d.y
-                    }
-                })
-                .collect()
-        });
+        let uv: Option<Vec<DVec2>> = (0..n).map(|k| tree.prims.uv_at(e.prim, e.dom[k])).collect();
         leaves.push(RawPatch {
             p: e.p[..n].to_vec(),
             uv,
