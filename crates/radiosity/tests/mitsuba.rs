@@ -146,3 +146,27 @@ fn reads_version_0_4_files_with_lookat_and_flattened_folders() {
     assert!((cam.look_at[2] - 4.0).abs() < 1e-12, "{cam:?}");
     assert!((cam.fov_y_deg - 60.0).abs() < 1e-9, "{cam:?}");
 }
+
+#[test]
+fn warnings_inside_two_sided_bsdfs_are_reported_once() {
+    // A perfect white inside a twosided wrapper, shared by two shapes: lowered to 0.95, and
+    // the user hears it once.
+    let t = tempfile::tempdir().unwrap();
+    write(t.path(), "quad.obj", QUAD);
+    let xml = write(
+        t.path(),
+        "scene.xml",
+        r#"<scene version="2.2.1">
+  <bsdf type="twosided" id="White"><bsdf type="diffuse"><rgb name="reflectance" value="1, 1, 1"/></bsdf></bsdf>
+  <shape type="obj"><string name="filename" value="quad.obj"/><ref id="White"/></shape>
+  <shape type="obj"><string name="filename" value="quad.obj"/><ref id="White"/></shape>
+</scene>"#,
+    );
+    let (scene, warnings) = load_mitsuba(&xml).unwrap();
+    assert!(scene.materials.iter().all(|m| m.rho.max_element() <= 0.95));
+    let lowered = warnings
+        .iter()
+        .filter(|w| w.0.contains("lowered to 0.95"))
+        .count();
+    assert_eq!(lowered, 1, "{warnings:?}");
+}

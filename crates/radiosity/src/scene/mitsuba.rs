@@ -180,11 +180,11 @@ fn material(
                 Some(i) if i.tag_name().name() == "ref" => {
                     let id = i.attribute("id").unwrap_or("");
                     match bsdfs.get(id) {
-                        Some(b) => material(path, doc, *b, bsdfs, &mut Vec::new(), name),
+                        Some(b) => material(path, doc, *b, bsdfs, warnings, name),
                         None => Ok(None),
                     }
                 }
-                Some(i) => material(path, doc, i, bsdfs, &mut Vec::new(), name),
+                Some(i) => material(path, doc, i, bsdfs, warnings, name),
                 None => Ok(None),
             }
         }
@@ -204,9 +204,12 @@ fn material(
                                 m.rho = DVec3::ONE * 0.999;
                                 m.texture = Some(t);
                             }
-                            Err(e) => warnings.push(Warning(format!(
+                            Err(e) => warn_once(
+                                warnings,
+                                format!(
                                 "{here}: texture of '{name}' not loaded ({e}); grey 0.5 instead"
-                            ))),
+                            ),
+                            ),
                         }
                     }
                 } else if let Some(c) = colour(p) {
@@ -224,10 +227,10 @@ fn material(
             }
             if m.rho.max_element() > 0.95 && m.texture.is_none() {
                 // Path tracers accept a perfect white; radiosity needs rho < 1 to converge.
-                warnings.push(Warning(format!(
+                warn_once(warnings, format!(
                     "{here}: reflectance {:?} of '{name}' lowered to 0.95 (radiosity needs rho < 1)",
                     m.rho.to_array()
-                )));
+                ));
                 m.rho = m.rho.min(DVec3::splat(0.95));
             }
             Ok(Some(m))
@@ -242,9 +245,12 @@ fn material(
             Ok(None)
         }
         other => {
-            warnings.push(Warning(format!(
+            warn_once(
+                warnings,
+                format!(
                 "{here}: BSDF '{name}' of type '{other}' is not diffuse; reflectance 0.5 instead"
-            )));
+            ),
+            );
             Ok(Some(Material::diffuse(name, [0.5; 3])))
         }
     }
