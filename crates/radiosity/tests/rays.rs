@@ -207,3 +207,102 @@ fn bvh_matches_brute_force() {
         "every kind of ray must be checked: {by_kind:?}"
     );
 }
+
+/// A closed, bumpy surface of shared edges and vertices: a cube whose faces are n x n grids
+/// split into triangles, vertices pushed randomly along the face normal.
+fn closed_bumpy_cube(n: usize, rng: &mut rand_pcg::Pcg32) -> (Vec<[Vec3; 3]>, Vec<Vec3>) {
+    let mut tris = Vec::new();
+    let mut verts = Vec::new();
+    // Shared vertex positions, keyed on integer grid coordinates, so edges and corners
+    // between faces use bit-identical floats.
+    let mut at = std::collections::HashMap::new();
+    let mut vertex = |g: [i32; 3], rng: &mut rand_pcg::Pcg32| -> Vec3 {
+        *at.entry(g).or_insert_with(|| {
+            let p = Vec3::new(g[0] as f32, g[1] as f32, g[2] as f32) / n as f32 - 0.5;
+            let on_edge = g.iter().filter(|&&c| c == 0 || c == n as i32).count() > 1;
+            // Interior face vertices move in and out; cube edges stay put (so the cube
+            // stays closed where three faces meet).
+            let bump = if on_edge {
+                0.0
+            } else {
+                (rng.gen::<f32>() - 0.5) * 0.3 / n as f32
+            };
+            let p = p * (1.0 + bump);
+            verts.push(p);
+            p
+        })
+    };
+    for axis in 0..3 {
+        for side in [0, n as i32] {
+            for j in 0..n as i32 {
+                for i in 0..n as i32 {
+                    let g = |a: i32, b: i32| {
+                        let mut c = [0; 3];
+                        c[axis] = side;
+                        c[(axis + 1) % 3] = a;
+                        c[(axis + 2) % 3] = b;
+                        c
+                    };
+                    let q = [g(i, j), g(i + 1, j), g(i + 1, j + 1), g(i, j + 1)];
+                    let p = q.map(|c| vertex(c, rng));
+                    // Alternate the diagonal so that vertices have 4 and 8 triangles.
+                    if (i + j) % 2 == 0 {
+                        tris.push([p[0], p[1], p[2]]);
+                        tris.push([p[0], p[2], p[3]]);
+                    } else {
+                        tris.push([p[0], p[1], p[3]]);
+                        tris.push([p[1], p[2], p[3]]);
+                    }
+                }
+            }
+        }
+    }
+    (tris, verts)
+}
+
+/// Watertightness: rays from inside a closed mesh aimed exactly at its vertices and at points
+/// on its shared edges can never escape, whatever the rounding, because the intersection test
+/// evaluates each shared edge's function identically (with opposite signs) for the two
+/// triangles that share it (Woop, Benthin and Wald 2013, "Watertight ray/triangle
+/// intersection"), and box tests widen the far distance by their rounding bound (Ize 2013).
+/// Measured when this test was written: Moller-Trumbore let 27,590 of 262,664 rays through,
+/// the watertight test with the old box test 18 (culled at leaf boxes), both together none.
+#[test]
+fn rays_through_shared_edges_and_vertices_never_leak() {
+    let mut rng = rand_pcg::Pcg32::seed_from_u64(5);
+    let (tris, verts) = closed_bumpy_cube(24, &mut rng);
+    let bvh = Bvh::build(&tris);
+    bvh.validate().unwrap();
+    let mut targets: Vec<Vec3> = verts.clone();
+    for t in &tris {
+        for e in 0..3 {
+            let (a, b) = (t[e], t[(e + 1) % 3]);
+            for s in [0.5f32, 0.25, 0.1] {
+                targets.push(a + (b - a) * s);
+            }
+        }
+    }
+    let (mut leaks, mut rays) = (0usize, 0usize);
+    for (k, &p) in targets.iter().enumerate() {
+        // Origins spread inside the cube, some far off-centre (steep angles at the walls).
+        for _ in 0..4 {
+            let o = (Vec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5) * 0.8;
+            let d = (p - o).normalize();
+            rays += 1;
+            let hit = bvh.closest(o, d, 0.0, f32::INFINITY, false);
+            let occ = bvh.occluded(o, d, 0.0, 10.0);
+            if hit.is_none() || !occ {
+                leaks += 1;
+                if leaks < 5 {
+                    eprintln!("leak {k}: {o} -> {p} (closest {hit:?}, occluded {occ})");
+                }
+            }
+        }
+    }
+    eprintln!("{rays} rays at shared edges and vertices, {leaks} escaped");
+    assert!(rays > 80_000);
+    assert_eq!(
+        leaks, 0,
+        "rays escaped the closed mesh through shared edges or vertices"
+    );
+}

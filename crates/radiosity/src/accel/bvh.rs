@@ -39,12 +39,49 @@ pub(super) struct Node {
     pub(super) count: u32,
 }
 
-/// Precomputed triangle for the Moller-Trumbore test.
+/// A triangle's vertices, in the order given (the watertight test needs the vertices
+/// themselves, not edge vectors: a shared edge must be computed from the same two floats).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Tri {
-    pub(super) v0: Vec3A,
-    pub(super) e1: Vec3A,
-    pub(super) e2: Vec3A,
+    pub(super) v: [Vec3A; 3],
+}
+
+/// Per-ray constants of the watertight ray/triangle test (Woop, Benthin and Wald 2013,
+/// "Watertight ray/triangle intersection", JCGT 2(1)): the axis of the direction's largest
+/// component becomes z, and a shear maps the ray onto the +z axis through the origin. The
+/// three edge functions of a triangle are then 2D cross products of its sheared vertices, and
+/// an edge shared by two triangles gets the same value with opposite signs in both: a ray can
+/// pass through one of them or both, never between.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Shear {
+    /// kx, ky, kz: the axes, a cyclic rotation of x, y, z (kx = kz + 1, ky = kz + 2 mod 3).
+    pub(super) k: [usize; 3],
+    /// Sx = d[kx]/d[kz], Sy = d[ky]/d[kz], Sz = 1/d[kz].
+    pub(super) s: [f32; 3],
+    /// d[kz] < 0: the projection is mirrored, so a positive determinant means the back side.
+    /// (The paper swaps kx and ky instead; that negates every edge function exactly, so the
+    /// answers are the same, and a fixed rotation lets the SIMD test use constant indices.)
+    pub(super) flip: bool,
+}
+
+impl Shear {
+    pub(super) fn new(d: Vec3A) -> Shear {
+        let a = d.abs();
+        let kz = if a.x >= a.y && a.x >= a.z {
+            0
+        } else if a.y >= a.z {
+            1
+        } else {
+            2
+        };
+        let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
+        let sz = 1.0 / d[kz];
+        Shear {
+            k: [kx, ky, kz],
+            s: [d[kx] * sz, d[ky] * sz, sz],
+            flip: d[kz] < 0.0,
+        }
+    }
 }
 
 /// Result of a closest-hit query.
@@ -143,11 +180,8 @@ impl BinaryBvh {
             .iter()
             .map(|&i| {
                 let t = &triangles[i as usize];
-                let v0 = Vec3A::from(t[0]);
                 Tri {
-                    v0,
-                    e1: Vec3A::from(t[1]) - v0,
-                    e2: Vec3A::from(t[2]) - v0,
+                    v: t.map(Vec3A::from),
                 }
             })
             .collect();
@@ -176,6 +210,7 @@ impl BinaryBvh {
         let o = Vec3A::from(o);
         let d = Vec3A::from(d);
         let inv = d.recip();
+        let sh = Shear::new(d);
         let mut stack = [0u32; 64];
         let mut sp = 0usize;
         let mut node = 0u32;
@@ -183,7 +218,7 @@ impl BinaryBvh {
             let nd = &self.nodes[node as usize];
             if nd.count > 0 {
                 for k in nd.first..nd.first + nd.count {
-                    if let Some((t, _, _, _)) = intersect(&self.tris[k as usize], o, d) {
+                    if let Some((t, _, _, _)) = intersect(&self.tris[k as usize], o, &sh) {
                         if t > t_min && t < t_max {
                             return true;
                         }
@@ -235,6 +270,7 @@ impl BinaryBvh {
         let o = Vec3A::from(o);
         let d = Vec3A::from(d);
         let inv = d.recip();
+        let sh = Shear::new(d);
         let mut best: Option<Hit> = None;
         let mut t_best = t_max;
         let mut stack = [0u32; 64];
@@ -245,7 +281,7 @@ impl BinaryBvh {
             let nd = &self.nodes[node as usize];
             if nd.count > 0 {
                 for k in nd.first..nd.first + nd.count {
-                    if let Some((t, u, v, front)) = intersect(&self.tris[k as usize], o, d) {
+                    if let Some((t, u, v, front)) = intersect(&self.tris[k as usize], o, &sh) {
                         if t > t_min && t < t_best && (front || !cull_back) {
                             t_best = t;
                             best = Some(Hit {
@@ -315,7 +351,7 @@ impl BinaryBvh {
                 for k in n.first..n.first + n.count {
                     let t = &self.tris[k as usize];
                     let mut b = Aabb::EMPTY;
-                    for p in [t.v0, t.v0 + t.e1, t.v0 + t.e2] {
+                    for p in t.v {
                         b.grow(p);
                     }
                     // The stored edges are differences, so allow one ulp-scale slack.
@@ -427,6 +463,10 @@ fn split(
     Some(mid)
 }
 
+/// Widening of a box's far distance that covers the rounding of (plane - o) * inv: 1 + 2 gamma_3
+/// (Ize 2013, "Robust BVH ray traversal"; gamma_n = n u / (1 - n u), u = 2^-24).
+pub(super) const WIDEN: f32 = 1.0 + 6.0 * (f32::EPSILON / 2.0) / (1.0 - 3.0 * (f32::EPSILON / 2.0));
+
 #[inline(always)]
 fn slab(b: &Aabb, o: Vec3A, inv: Vec3A, t_min: f32, t_max: f32) -> Option<f32> {
     let t0 = (b.lo - o) * inv;
@@ -434,35 +474,38 @@ fn slab(b: &Aabb, o: Vec3A, inv: Vec3A, t_min: f32, t_max: f32) -> Option<f32> {
     let near = t0.min(t1).max_element().max(t_min);
     let far = t0.max(t1).min_element().min(t_max);
     // NaN (0 * inf on a box face) compares false; treat those as hits to stay conservative.
-    if near <= far * 1.000_000_2 || near.is_nan() || far.is_nan() {
+    if near <= far * WIDEN || near.is_nan() || far.is_nan() {
         Some(near)
     } else {
         None
     }
 }
 
-/// Moller-Trumbore; returns (t, u, v, front).
+/// The watertight test (see [`Shear`]); returns (t, u, v, front) with u and v the
+/// barycentric coordinates of vertices 1 and 2. Edge functions that are exactly zero count as
+/// inside for both triangles (inclusive edges: a ray through a shared edge or vertex hits at
+/// least one of the triangles, never none).
 #[inline(always)]
-pub(super) fn intersect(tri: &Tri, o: Vec3A, d: Vec3A) -> Option<(f32, f32, f32, bool)> {
-    let p = d.cross(tri.e2);
-    let det = tri.e1.dot(p);
+pub(super) fn intersect(tri: &Tri, o: Vec3A, sh: &Shear) -> Option<(f32, f32, f32, bool)> {
+    let [kx, ky, kz] = sh.k;
+    let [sx, sy, sz] = sh.s;
+    let [a, b, c] = tri.v.map(|p| p - o);
+    let (ax, ay) = (a[kx] - sx * a[kz], a[ky] - sy * a[kz]);
+    let (bx, by) = (b[kx] - sx * b[kz], b[ky] - sy * b[kz]);
+    let (cx, cy) = (c[kx] - sx * c[kz], c[ky] - sy * c[kz]);
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return None;
+    }
+    let det = u + v + w;
     if det == 0.0 || !det.is_finite() {
         return None;
     }
-    let inv = 1.0 / det;
-    let s = o - tri.v0;
-    let u = s.dot(p) * inv;
-    if !(0.0..=1.0).contains(&u) {
-        return None;
-    }
-    let q = s.cross(tri.e1);
-    let v = d.dot(q) * inv;
-    if v < 0.0 || u + v > 1.0 {
-        return None;
-    }
-    let t = tri.e2.dot(q) * inv;
-    // det = -d . (e1 x e2): positive when the ray travels against the normal (sees the front).
-    Some((t, u, v, det > 0.0))
+    let t = (u * (sz * a[kz]) + v * (sz * b[kz]) + w * (sz * c[kz])) / det;
+    // det > 0 (unmirrored): the vertices run counter-clockwise as seen from the origin.
+    Some((t, v / det, w / det, (det > 0.0) != sh.flip))
 }
 
 #[cfg(test)]
@@ -474,13 +517,11 @@ mod tests {
     fn brute_closest(tris: &[[Vec3; 3]], o: Vec3, d: Vec3, t_max: f32) -> Option<(f32, u32)> {
         let mut best = None;
         for (i, t) in tris.iter().enumerate() {
-            let v0 = Vec3A::from(t[0]);
             let tri = Tri {
-                v0,
-                e1: Vec3A::from(t[1]) - v0,
-                e2: Vec3A::from(t[2]) - v0,
+                v: t.map(Vec3A::from),
             };
-            if let Some((th, _, _, _)) = intersect(&tri, Vec3A::from(o), Vec3A::from(d)) {
+            let sh = Shear::new(Vec3A::from(d));
+            if let Some((th, _, _, _)) = intersect(&tri, Vec3A::from(o), &sh) {
                 if th > 0.0 && th < t_max && best.is_none_or(|(b, _)| th < b) {
                     best = Some((th, i as u32));
                 }

@@ -6,7 +6,8 @@
 //! SAH-based bounding volume hierarchies"), leaves of up to 4 triangles, then collapsed into a
 //! 8-wide hierarchy (`wide.rs`) whose nodes test eight child boxes with SIMD.
 //! Traversal: iterative with a small stack, early exit for occlusion, nearest child first for
-//! closest hit. Triangle test: Moller-Trumbore in f32.
+//! closest hit. Triangle test: watertight (Woop, Benthin and Wald 2013) in f32, so rays
+//! through shared edges and vertices never slip between triangles.
 //! Invariants (checked by [`Bvh::validate`]): every node's box contains its children's boxes
 //! and triangles, and every triangle is reachable exactly once.
 

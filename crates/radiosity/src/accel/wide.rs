@@ -6,7 +6,7 @@
 //! its reciprocal direction and which box plane is near per axis, so an empty child lane (box
 //! +inf..-inf) misses without a separate validity mask and no NaN can appear.
 
-use super::bvh::{Aabb, BinaryBvh, Hit};
+use super::bvh::{Aabb, BinaryBvh, Hit, Shear, WIDEN};
 use glam::{Vec3, Vec3A, Vec4};
 
 /// Eight child boxes and their references.
@@ -33,16 +33,37 @@ const EMPTY: Node8 = Node8 {
     count: [0; W],
 };
 
-/// Up to four triangles of one leaf in structure-of-arrays form, intersected at once
-/// (Moller-Trumbore in 4 lanes). Unused lanes hold a degenerate triangle (det = 0: no hit).
+/// Up to four triangles of one leaf in structure-of-arrays form, intersected at once (the
+/// watertight test of `bvh.rs` in 4 lanes, the same operations in the same order, so both
+/// traversals give bit-identical answers). Unused lanes hold a degenerate triangle (all
+/// vertices at the origin: det = 0, no hit).
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
 struct TriPack {
-    v0: [Vec4; 3],
-    e1: [Vec4; 3],
-    e2: [Vec4; 3],
+    /// Vertex i of each lane, per axis.
+    v: [[Vec4; 3]; 3],
     /// Original triangle index per lane.
     id: [u32; 4],
+}
+
+/// Per-ray constants of the 4-lane triangle test: the origin and shear of [`Shear`], splatted.
+struct RayTri {
+    kz: usize,
+    o: [Vec4; 3],
+    s: [Vec4; 3],
+    flip: bool,
+}
+
+impl RayTri {
+    fn new(o: Vec3A, d: Vec3A) -> RayTri {
+        let sh = Shear::new(d);
+        RayTri {
+            kz: sh.k[2],
+            o: [Vec4::splat(o.x), Vec4::splat(o.y), Vec4::splat(o.z)],
+            s: sh.s.map(Vec4::splat),
+            flip: sh.flip,
+        }
+    }
 }
 
 /// A bounding volume hierarchy over triangles with 8-wide nodes.
@@ -52,6 +73,18 @@ pub struct Bvh {
     packs: Vec<TriPack>,
     /// Number of triangles (the packs hold them; unused lanes are padding).
     triangles: usize,
+}
+
+/// True when the CPU runs the AVX2 builds of the traversals (detected once, then cached by std).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn avx2() -> bool {
+    std::is_x86_feature_detected!("avx2")
+        && std::is_x86_feature_detected!("fma")
+        && std::is_x86_feature_detected!("bmi1")
+        && std::is_x86_feature_detected!("bmi2")
+        && std::is_x86_feature_detected!("lzcnt")
+        && std::is_x86_feature_detected!("popcnt")
 }
 
 /// Hints the CPU to fetch both cache lines of a node.
@@ -70,54 +103,55 @@ fn prefetch(n: &Node8) {
     let _ = n;
 }
 
-#[inline(always)]
-fn cross4(a: &[Vec4; 3], b: &[Vec4; 3]) -> [Vec4; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-#[inline(always)]
-fn dot4(a: &[Vec4; 3], b: &[Vec4; 3]) -> Vec4 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
 impl TriPack {
-    /// Distances, barycentrics and determinants of the four lanes, and the mask of lanes hit
-    /// at a distance in (t_min, t_max).
+    /// The mask of lanes hit at a distance in (t_min, t_max), their distances and barycentrics
+    /// (vertices 1 and 2), and the mask of lanes seen from the front.
     #[inline(always)]
-    fn intersect(
+    fn intersect(&self, r: &RayTri, t_min: f32, t_max: f32) -> (u32, Vec4, Vec4, Vec4, u32) {
+        // One instance per dominant axis, so every index below is a constant.
+        match r.kz {
+            0 => self.intersect_k::<1, 2, 0>(r, t_min, t_max),
+            1 => self.intersect_k::<2, 0, 1>(r, t_min, t_max),
+            _ => self.intersect_k::<0, 1, 2>(r, t_min, t_max),
+        }
+    }
+
+    #[inline(always)]
+    fn intersect_k<const KX: usize, const KY: usize, const KZ: usize>(
         &self,
-        o: &[Vec4; 3],
-        d: &[Vec4; 3],
+        r: &RayTri,
         t_min: f32,
         t_max: f32,
-    ) -> (u32, Vec4, Vec4, Vec4, Vec4) {
-        let p = cross4(d, &self.e2);
-        let det = dot4(&self.e1, &p);
-        let inv = Vec4::ONE / det;
-        let s = [o[0] - self.v0[0], o[1] - self.v0[1], o[2] - self.v0[2]];
-        let u = dot4(&s, &p) * inv;
-        let q = cross4(&s, &self.e1);
-        let v = dot4(d, &q) * inv;
-        let t = dot4(&self.e2, &q) * inv;
-        // det != 0 and finite; NaN lanes compare false everywhere.
-        let ok = det.cmpne(Vec4::ZERO)
-            & u.cmpge(Vec4::ZERO)
-            & v.cmpge(Vec4::ZERO)
-            & (u + v).cmple(Vec4::ONE)
-            & t.cmpgt(Vec4::splat(t_min))
-            & t.cmplt(Vec4::splat(t_max));
-        (ok.bitmask(), t, u, v, det)
+    ) -> (u32, Vec4, Vec4, Vec4, u32) {
+        let [sx, sy, sz] = r.s;
+        // Vertex minus origin along one axis, as `p - o` of the scalar test.
+        let rel = |i: usize, k: usize| self.v[i][k] - r.o[k];
+        let (az, bz, cz) = (rel(0, KZ), rel(1, KZ), rel(2, KZ));
+        let (ax, ay) = (rel(0, KX) - sx * az, rel(0, KY) - sy * az);
+        let (bx, by) = (rel(1, KX) - sx * bz, rel(1, KY) - sy * bz);
+        let (cx, cy) = (rel(2, KX) - sx * cz, rel(2, KY) - sy * cz);
+        let u = cx * by - cy * bx;
+        let v = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        let z = Vec4::ZERO;
+        let mixed = (u.cmplt(z) | v.cmplt(z) | w.cmplt(z)) & (u.cmpgt(z) | v.cmpgt(z) | w.cmpgt(z));
+        if mixed.all() {
+            // Most packs miss: skip the distances.
+            return (0, z, z, z, 0);
+        }
+        let det = u + v + w;
+        let t = (u * (sz * az) + v * (sz * bz) + w * (sz * cz)) / det;
+        // det != 0; NaN lanes (t) compare false.
+        let ok = !mixed & det.cmpne(z) & t.cmpgt(Vec4::splat(t_min)) & t.cmplt(Vec4::splat(t_max));
+        let front = if r.flip { det.cmplt(z) } else { det.cmpgt(z) };
+        (ok.bitmask(), t, v / det, w / det, front.bitmask())
     }
 }
 
 /// Per-ray constants of the box test.
 struct RayBox {
     inv: [Vec4; 3],
-    o_inv: [Vec4; 3],
+    o: [Vec4; 3],
     /// Per axis: direction is non-negative (near plane = lo).
     pos: [bool; 3],
 }
@@ -132,15 +166,20 @@ impl RayBox {
             }
         };
         let inv = [1.0 / safe(d.x), 1.0 / safe(d.y), 1.0 / safe(d.z)];
-        let oo = [o.x, o.y, o.z];
         RayBox {
             inv: inv.map(Vec4::splat),
-            o_inv: [0, 1, 2].map(|k| Vec4::splat(oo[k] * inv[k])),
+            o: [o.x, o.y, o.z].map(Vec4::splat),
             pos: inv.map(|v| v >= 0.0),
         }
     }
 
     /// Entry distances and a bitmask of the children whose box the segment (t_min, t_max) crosses.
+    ///
+    /// Conservative (Ize 2013, "Robust BVH ray traversal"): the plane distances are computed as
+    /// (plane - o) * inv and the far distance is widened by their rounding bound ([`WIDEN`]), so rounding never culls a box that the
+    /// segment touches (a ray aimed exactly at a vertex on a box's corner must reach the
+    /// triangles there). The faster o * inv precomputed form has an absolute error of the size
+    /// of o * inv, which let rays slip past leaf boxes at shared vertices.
     #[inline(always)]
     fn test(&self, n: &Node8, t_min: f32, t_max: f32) -> ([f32; W], u32) {
         let mut out = [0f32; W];
@@ -154,11 +193,10 @@ impl RayBox {
                 } else {
                     (n.hi[k][h], n.lo[k][h])
                 };
-                near = near.max(a * self.inv[k] - self.o_inv[k]);
-                far = far.min(b * self.inv[k] - self.o_inv[k]);
+                near = near.max((a - self.o[k]) * self.inv[k]);
+                far = far.min((b - self.o[k]) * self.inv[k]);
             }
-            // Widen by a few ulps so that rounding never culls a box the segment touches.
-            mask |= near.cmple(far * 1.000_000_2).bitmask() << (4 * h);
+            mask |= near.cmple(far * WIDEN).bitmask() << (4 * h);
             out[4 * h..4 * h + 4].copy_from_slice(&near.to_array());
         }
         (out, mask)
@@ -193,13 +231,30 @@ impl Bvh {
 
     /// True if any triangle is hit at a distance in (`t_min`, `t_max`) along `o + t d`.
     pub fn occluded(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            // SAFETY: the CPU has the features the function is compiled for (checked above).
+            return unsafe { self.occluded_avx2(o, d, t_min, t_max) };
+        }
+        self.occluded_any_cpu(o, d, t_min, t_max)
+    }
+
+    /// [`Bvh::occluded`] compiled for AVX2/FMA/BMI (VEX encoding, tzcnt; the same IEEE
+    /// operations, so the same answers, measured 10-30 % faster).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
+    unsafe fn occluded_avx2(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> bool {
+        self.occluded_any_cpu(o, d, t_min, t_max)
+    }
+
+    #[inline(always)]
+    fn occluded_any_cpu(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> bool {
         if self.is_empty() {
             return false;
         }
         let (o, d) = (Vec3A::from(o), Vec3A::from(d));
         let rb = RayBox::new(o, d);
-        let o4 = [Vec4::splat(o.x), Vec4::splat(o.y), Vec4::splat(o.z)];
-        let d4 = [Vec4::splat(d.x), Vec4::splat(d.y), Vec4::splat(d.z)];
+        let rt = RayTri::new(o, d);
         let mut stack = [0u32; 96];
         let mut sp = 0usize;
         let mut node = 0u32;
@@ -228,7 +283,7 @@ impl Bvh {
                 if n.count[k] > 0 {
                     let first = n.child[k] as usize;
                     for pack in &self.packs[first..first + n.count[k] as usize] {
-                        if pack.intersect(&o4, &d4, t_min, t_max).0 != 0 {
+                        if pack.intersect(&rt, t_min, t_max).0 != 0 {
                             return true;
                         }
                     }
@@ -252,13 +307,43 @@ impl Bvh {
         t_max: f32,
         cull_back: bool,
     ) -> Option<Hit> {
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            // SAFETY: the CPU has the features the function is compiled for (checked above).
+            return unsafe { self.closest_avx2(o, d, t_min, t_max, cull_back) };
+        }
+        self.closest_any_cpu(o, d, t_min, t_max, cull_back)
+    }
+
+    /// [`Bvh::closest`] compiled for AVX2/FMA/BMI, as [`Bvh::occluded_avx2`].
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
+    unsafe fn closest_avx2(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t_min: f32,
+        t_max: f32,
+        cull_back: bool,
+    ) -> Option<Hit> {
+        self.closest_any_cpu(o, d, t_min, t_max, cull_back)
+    }
+
+    #[inline(always)]
+    fn closest_any_cpu(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t_min: f32,
+        t_max: f32,
+        cull_back: bool,
+    ) -> Option<Hit> {
         if self.is_empty() {
             return None;
         }
         let (o, d) = (Vec3A::from(o), Vec3A::from(d));
         let rb = RayBox::new(o, d);
-        let o4 = [Vec4::splat(o.x), Vec4::splat(o.y), Vec4::splat(o.z)];
-        let d4 = [Vec4::splat(d.x), Vec4::splat(d.y), Vec4::splat(d.z)];
+        let rt = RayTri::new(o, d);
         let mut best: Option<Hit> = None;
         let mut t_best = t_max;
         let mut stack = [(0u32, 0f32); 96];
@@ -280,13 +365,11 @@ impl Bvh {
                 if n.count[k] > 0 {
                     let first = n.child[k] as usize;
                     for pack in &self.packs[first..first + n.count[k] as usize] {
-                        let (mut hits, t, u, v, det) = pack.intersect(&o4, &d4, t_min, t_best);
+                        let (mut hits, t, u, v, front) = pack.intersect(&rt, t_min, t_best);
                         if cull_back {
-                            // det > 0: the ray sees the front side.
-                            hits &= det.cmpgt(Vec4::ZERO).bitmask();
+                            hits &= front;
                         }
-                        let (t, u, v, det) =
-                            (t.to_array(), u.to_array(), v.to_array(), det.to_array());
+                        let (t, u, v) = (t.to_array(), u.to_array(), v.to_array());
                         while hits != 0 {
                             let l = hits.trailing_zeros() as usize;
                             hits &= hits - 1;
@@ -297,7 +380,7 @@ impl Bvh {
                                     triangle: pack.id[l],
                                     u: u[l],
                                     v: v[l],
-                                    front: det[l] > 0.0,
+                                    front: front & (1 << l) != 0,
                                 });
                             }
                         }
@@ -369,9 +452,8 @@ impl Bvh {
                                 continue;
                             }
                             let at = |a: &[Vec4; 3]| Vec3A::new(a[0][l], a[1][l], a[2][l]);
-                            let v0 = at(&pack.v0);
                             let slack = 1e-5 * (1.0 + b.hi.abs().max(b.lo.abs()).max_element());
-                            for p in [v0, v0 + at(&pack.e1), v0 + at(&pack.e2)] {
+                            for p in pack.v.iter().map(at) {
                                 if p.cmplt(b.lo - Vec3A::splat(slack)).any()
                                     || p.cmpgt(b.hi + Vec3A::splat(slack)).any()
                                 {
@@ -468,17 +550,15 @@ fn collapse(
 /// Packs up to four triangles (indices into `bin.tris`) into SoA lanes.
 fn pack(bin: &BinaryBvh, tris: &[usize]) -> TriPack {
     let mut p = TriPack {
-        v0: [Vec4::ZERO; 3],
-        e1: [Vec4::ZERO; 3],
-        e2: [Vec4::ZERO; 3],
+        v: [[Vec4::ZERO; 3]; 3],
         id: [u32::MAX; 4],
     };
     for (l, &t) in tris.iter().enumerate() {
         let tri = &bin.tris[t];
-        for a in 0..3 {
-            p.v0[a][l] = tri.v0[a];
-            p.e1[a][l] = tri.e1[a];
-            p.e2[a][l] = tri.e2[a];
+        for (i, vi) in tri.v.iter().enumerate() {
+            for a in 0..3 {
+                p.v[i][a][l] = vi[a];
+            }
         }
         p.id[l] = bin.ids[t];
     }
