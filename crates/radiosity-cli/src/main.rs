@@ -67,6 +67,12 @@ enum Command {
         image: PathBuf,
         /// The reference (OpenEXR).
         reference: PathBuf,
+        /// A second, independent half of a noisy reference (same spp, another seed): the
+        /// reference becomes the mean of the two, and its own noise, measured from their
+        /// difference, is subtracted from the error (for path-traced references that cannot
+        /// converge, such as the Veach door's).
+        #[arg(long)]
+        noise: Option<PathBuf>,
         /// Write a false-colour difference PNG here (red: brighter, blue: darker).
         #[arg(long)]
         diff: Option<PathBuf>,
@@ -165,6 +171,15 @@ struct RenderArgs {
     /// the indirect light at about twice the render time; for scenes lit mostly indirectly.
     #[arg(long, default_value_t = 0)]
     secondary_samples: u32,
+    /// Gather display: irradiance cache with this many gather rays per record (the indirect
+    /// light is gathered at sparse records and interpolated: no grain on indirectly lit
+    /// surfaces); 0: gather per camera sample.
+    #[arg(long, default_value_t = 1024)]
+    cache_rays: u32,
+    /// Gather display: accuracy of the irradiance cache (Ward's a; smaller places records more
+    /// densely and blurs less).
+    #[arg(long, default_value_t = 0.1)]
+    cache_accuracy: f64,
     /// Samples per pixel (stratified).
     #[arg(long, default_value_t = 16)]
     spp: u32,
@@ -307,6 +322,8 @@ fn settings_from(a: &RenderArgs) -> Result<Settings> {
             gather_rays: a.gather_rays,
             node_gather_rays: a.node_gather_rays,
             secondary_samples: a.secondary_samples,
+            cache_rays: a.cache_rays,
+            cache_accuracy: a.cache_accuracy,
         },
         width: a.width,
         height: a.height,
@@ -467,23 +484,44 @@ fn scene_cmd(scene: &str, out: &std::path::Path) -> Result<()> {
 fn compare(
     image: &std::path::Path,
     reference: &std::path::Path,
+    noise: Option<&std::path::Path>,
     diff: Option<&std::path::Path>,
     range: f64,
 ) -> Result<()> {
     use radiosity::render::compare;
     let a = export::image::read_exr(image)?;
-    let b = export::image::read_exr(reference)?;
-    let m = compare::compare(&a, &b).ok_or_else(|| {
+    let mut b = export::image::read_exr(reference)?;
+    let size_error = |p: &std::path::Path, b: &radiosity::render::Image| {
         anyhow::anyhow!(
             "{} is {}x{} but {} is {}x{}",
             image.display(),
             a.width,
             a.height,
-            reference.display(),
+            p.display(),
             b.width,
             b.height
         )
-    })?;
+    };
+    if let Some(n) = noise {
+        let b2 = export::image::read_exr(n)?;
+        let m = compare::compare_with_halves(&a, &b, &b2).ok_or_else(|| size_error(n, &b2))?;
+        say!(
+            "relative RMSE {:.4} ({:.2} %, resolution {:.2} %), the reference's noise ({:.2} %) subtracted; {:.2} % against the mean of the halves",
+            m.relative_rmse,
+            100.0 * m.relative_rmse,
+            100.0 * m.resolution,
+            100.0 * m.reference_noise,
+            100.0 * m.relative_rmse_raw
+        );
+        say!("mean luminance bias {:+.3} %", 100.0 * m.mean_bias);
+        say!("{}", serde_json::to_string(&m)?);
+        // The difference image is against the mean of the halves.
+        for (p, q) in b.pixels.iter_mut().zip(&b2.pixels) {
+            *p = [0, 1, 2].map(|c| 0.5 * (p[c] + q[c]));
+        }
+        return write_diff(&a, &b, diff, range);
+    }
+    let m = compare::compare(&a, &b).ok_or_else(|| size_error(reference, &b))?;
     say!(
         "relative RMSE {:.4} ({:.2} %)",
         m.relative_rmse,
@@ -492,13 +530,23 @@ fn compare(
     say!("max abs error {:.4} W/(sr m^2)", m.max_abs_error);
     say!("mean luminance bias {:+.3} %", 100.0 * m.mean_bias);
     say!("{}", serde_json::to_string(&m)?);
+    write_diff(&a, &b, diff, range)
+}
+
+fn write_diff(
+    a: &radiosity::render::Image,
+    b: &radiosity::render::Image,
+    diff: Option<&std::path::Path>,
+    range: f64,
+) -> Result<()> {
+    use radiosity::render::compare;
     if let Some(p) = diff {
         if range.is_nan() || range <= 0.0 {
             bail!("--range must be positive");
         }
         export::image::write_png_rgb8(
             p,
-            &compare::difference_image(&a, &b, range),
+            &compare::difference_image(a, b, range),
             a.width,
             a.height,
         )?;
@@ -535,9 +583,10 @@ fn main() -> ExitCode {
         Command::Compare {
             image,
             reference,
+            noise,
             diff,
             range,
-        } => compare(&image, &reference, diff.as_deref(), range),
+        } => compare(&image, &reference, noise.as_deref(), diff.as_deref(), range),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -427,6 +427,17 @@ fn bad_settings_are_refused() {
         "--threads",
         &out,
     );
+    assert_fails(
+        &run(&[
+            "render",
+            "--cache-accuracy",
+            "NaN",
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "--cache-accuracy",
+        &out,
+    );
 }
 
 #[test]

@@ -139,6 +139,15 @@ impl Settings {
                 "--light-samples and --gather-rays must be at most 4096".into(),
             ));
         }
+        if self.sampling.cache_rays > 65536 {
+            return Err(Error::Setting("--cache-rays must be at most 65536".into()));
+        }
+        let a = self.sampling.cache_accuracy;
+        if !(a.is_finite() && a > 0.0 && a <= 1.0) {
+            return Err(Error::Setting(format!(
+                "--cache-accuracy must be in (0, 1] (got {a}); 0.1 is the default, smaller is denser"
+            )));
+        }
         if self.spp == 0 || self.spp > 65536 {
             return Err(Error::Setting("--spp must be between 1 and 65536".into()));
         }

@@ -59,8 +59,7 @@ fn gather_direct_illuminance_matches_the_closed_form() {
     let s = Sampling {
         light_samples: 65536,
         gather_rays: 16,
-        node_gather_rays: 0,
-        secondary_samples: 0,
+        ..PER_SAMPLE
     };
     let cases = [
         (
@@ -173,11 +172,25 @@ fn errors(img: &Image, reference: &Image) -> (f64, f64, f64) {
     )
 }
 
+/// Gathering per camera sample, without the irradiance cache.
+const PER_SAMPLE: Sampling = Sampling {
+    light_samples: 4,
+    gather_rays: 4,
+    node_gather_rays: 0,
+    secondary_samples: 0,
+    cache_rays: 0,
+    cache_accuracy: 0.1,
+};
+
 fn cornell(display: Display, spp: u32) -> Image {
     cornell_with(display, spp, Sampling::default())
 }
 
 fn cornell_with(display: Display, spp: u32, sampling: Sampling) -> Image {
+    cornell_seeded(display, spp, sampling, Settings::default().seed)
+}
+
+fn cornell_seeded(display: Display, spp: u32, sampling: Sampling, seed: u64) -> Image {
     let (camera, _) = reference();
     let settings = Settings {
         patches: Some(2000),
@@ -185,6 +198,7 @@ fn cornell_with(display: Display, spp: u32, sampling: Sampling) -> Image {
         spp,
         sampling,
         camera: Some(camera),
+        seed,
         ..Settings::default()
     };
     pipeline::run(builtin::cornell_box(), &settings, &|_| {})
@@ -232,18 +246,18 @@ fn final_gather_matches_mitsuba_better_than_smooth() {
 #[test]
 fn node_gather_is_close_to_per_pixel_gather() {
     // Indirect light gathered at the mesh nodes and interpolated (`node_gather_rays`) against
-    // gathering per camera sample (the default). Node gathering interpolates linearly across
+    // gathering per camera sample. Node gathering interpolates linearly across
     // patches and so is biased low where indirect light varies within a patch (corners):
     // measured 1.5 % in the image mean and 8 % at the block p90 against Mitsuba at 2000
     // patches; stated tolerances 2 % and 10 %. The default stays per pixel (0.3 % / 4.1 %).
     let (_, reference) = reference();
-    let per_pixel = cornell_with(Display::Gather, 64, Sampling::default());
+    let per_pixel = cornell_with(Display::Gather, 64, PER_SAMPLE);
     let nodes = cornell_with(
         Display::Gather,
         64,
         Sampling {
             node_gather_rays: 256,
-            ..Sampling::default()
+            ..PER_SAMPLE
         },
     );
     let (m1, _, p1) = errors(&per_pixel, &reference);
@@ -265,13 +279,13 @@ fn secondary_light_sampling_is_unbiased_and_less_noisy() {
     // the same image (Mitsuba) and, at equal camera samples, have less noise than gather rays
     // alone: the block median error is mostly noise at 4 spp.
     let (_, reference) = reference();
-    let plain = cornell_with(Display::Gather, 4, Sampling::default());
+    let plain = cornell_with(Display::Gather, 4, PER_SAMPLE);
     let mis = cornell_with(
         Display::Gather,
         4,
         Sampling {
             secondary_samples: 4,
-            ..Sampling::default()
+            ..PER_SAMPLE
         },
     );
     let (m1, med1, _) = errors(&plain, &reference);
@@ -289,4 +303,67 @@ fn secondary_light_sampling_is_unbiased_and_less_noisy() {
     assert!(bias < 0.005, "secondary light sampling is biased: {bias}");
     assert!((m2 - m1).abs() < 0.005, "{m1} {m2}");
     assert!(med2 < 0.85 * med1, "no noise reduction: {med2} vs {med1}");
+}
+
+#[test]
+fn irradiance_cache_is_accurate_and_thread_independent() {
+    // The irradiance cache (the default) against per-sample gathering and Mitsuba, at the same
+    // camera samples; and the same image, bit for bit, with 1 and 3 threads (records are
+    // placed level by level and seeded per pixel).
+    let (_, reference) = reference();
+    let per_sample = cornell_with(Display::Gather, 16, PER_SAMPLE);
+    let cached = cornell_with(Display::Gather, 16, Sampling::default());
+    let (m1, med1, p1) = errors(&per_sample, &reference);
+    let (m2, med2, p2) = errors(&cached, &reference);
+    eprintln!(
+        "per-sample gather: mean {:.2} %, block median {:.2} %, p90 {:.2} %; irradiance cache: mean {:.2} %, block median {:.2} %, p90 {:.2} %",
+        100.0 * m1, 100.0 * med1, 100.0 * p1, 100.0 * m2, 100.0 * med2, 100.0 * p2
+    );
+    // Grain of the indirect light: the median per-pixel relative difference between renders
+    // with two seeds, with enough light samples that the direct light's noise is small (the
+    // median, because pixels on the emitter's edge differ most and say nothing about grain).
+    let grain = |sampling: Sampling| {
+        let sampling = Sampling {
+            light_samples: 64,
+            ..sampling
+        };
+        let a = cornell_seeded(Display::Gather, 4, sampling, 1);
+        let b = cornell_seeded(Display::Gather, 4, sampling, 2);
+        let lum = |c: DVec3| 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
+        let mut d: Vec<f64> = (0..a.height)
+            .flat_map(|y| (0..a.width).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                let (p, q) = (lum(a.at(x, y)), lum(b.at(x, y)));
+                (p - q).abs() / q.max(1e-9)
+            })
+            .collect();
+        d.sort_by(f64::total_cmp);
+        d[d.len() / 2]
+    };
+    let (g1, g2) = (grain(PER_SAMPLE), grain(Sampling::default()));
+    eprintln!(
+        "grain (median per-pixel difference between seeds): per-sample gather {:.2} %, irradiance cache {:.2} %",
+        100.0 * g1,
+        100.0 * g2
+    );
+    assert!((m2 - m1).abs() < 0.005, "cache biased: {m2} vs {m1}");
+    assert!(
+        g2 < 0.7 * g1,
+        "the cache must take the grain out: {g2} vs {g1}"
+    );
+    assert!(
+        p2 < 1.2 * p1,
+        "the cache must not blur the shadows: {p2} vs {p1}"
+    );
+    let with = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| cornell_with(Display::Gather, 4, Sampling::default()))
+    };
+    assert!(
+        with(1).pixels == with(3).pixels,
+        "the cached image depends on the thread count"
+    );
 }

@@ -15,6 +15,7 @@
 //!   camera hits and through light samples only, never twice) and Russian roulette after three
 //!   bounces. It makes none of radiosity's approximations: the reference inside the tool.
 
+use super::cache::IrradianceCache;
 use super::view::{SceneView, SurfaceHit};
 use glam::DVec3;
 use rand::Rng;
@@ -41,6 +42,18 @@ pub struct Sampling {
     /// indirect light on the Cornell box and the Veach door at about twice the render time.
     #[serde(default)]
     pub secondary_samples: u32,
+    /// Gather rays per irradiance-cache record (0: no cache). With a cache, the indirect
+    /// irradiance is gathered at sparse records with this many rays and interpolated
+    /// ([`super::cache`]); the per-sample gather rays then serve only where no record reaches.
+    #[serde(default)]
+    pub cache_rays: u32,
+    /// Accuracy `a` of the irradiance cache (Ward's; smaller places records more densely).
+    #[serde(default = "default_cache_accuracy")]
+    pub cache_accuracy: f64,
+}
+
+fn default_cache_accuracy() -> f64 {
+    0.1
 }
 
 impl Default for Sampling {
@@ -50,6 +63,8 @@ impl Default for Sampling {
             gather_rays: 4,
             node_gather_rays: 0,
             secondary_samples: 0,
+            cache_rays: 1024,
+            cache_accuracy: default_cache_accuracy(),
         }
     }
 }
@@ -280,6 +295,8 @@ fn irradiance_in_pixel(
 /// Final-gather radiance along a camera ray.
 /// `hit` is the camera ray's nearest surface; `pixel_sample` places this camera sample in
 /// its pixel (see [`PixelSample`]).
+/// `cache` is the image's irradiance cache and the pixel the camera sample belongs to.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn gather_radiance(
     view: &SceneView,
     o: DVec3,
@@ -287,6 +304,7 @@ pub(crate) fn gather_radiance(
     hit: Option<&SurfaceHit>,
     s: &Sampling,
     pixel_sample: PixelSample,
+    cache: Option<(&IrradianceCache, u32, u32)>,
     rng: &mut impl Rng,
 ) -> DVec3 {
     let Some(&h) = hit else {
@@ -297,16 +315,24 @@ pub(crate) fn gather_radiance(
     }
     let p = &view.mesh.patches[h.patch as usize];
     let x = o + d * h.t;
-    if let Some(node_e) = &view.node_indirect {
+    let cached = match (&view.node_indirect, cache) {
+        (Some(node_e), _) => {
+            let c = h.corners;
+            Some(
+                node_e[c[0] as usize] * (1.0 - h.u - h.v)
+                    + node_e[c[1] as usize] * h.u
+                    + node_e[c[2] as usize] * h.v,
+            )
+        }
+        (None, Some((cache, px, py))) => cache.lookup(px, py, x, p.normal),
+        (None, None) => None,
+    };
+    if let Some(indirect) = cached {
         let mut direct = DVec3::ZERO;
         for k in 0..s.light_samples {
             direct += light_sample(view, x, p.normal, (k, s.light_samples), rng);
         }
         direct /= s.light_samples.max(1) as f64;
-        let c = h.corners;
-        let indirect = node_e[c[0] as usize] * (1.0 - h.u - h.v)
-            + node_e[c[1] as usize] * h.u
-            + node_e[c[2] as usize] * h.v;
         return p.emission + p.rho / PI * (direct + indirect);
     }
     let (direct, indirect) = irradiance_in_pixel(view, x, p.normal, s, pixel_sample, rng);
@@ -378,12 +404,40 @@ pub fn probe_irradiance(
     Some(irradiance(view, p, n, s, &mut rng))
 }
 
+/// Indirect irradiance at x (front normal n) gathered from the solution with side x side
+/// stratified cosine-distributed rays, and the harmonic mean distance of the surfaces hit
+/// (infinite when every ray escapes).
+pub(crate) fn gather_hemisphere(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    side: u32,
+    rng: &mut impl Rng,
+) -> (DVec3, f64) {
+    let o = x + n * view.epsilon();
+    let (mut sum, mut inv_t) = (DVec3::ZERO, 0.0);
+    for j in 0..side {
+        for i in 0..side {
+            let a = (i as f64 + rng.gen::<f64>()) / side as f64;
+            let b = (j as f64 + rng.gen::<f64>()) / side as f64;
+            let d = cosine_dir(n, a, b);
+            if let Some(h) = view.hit(o, d, 0.0, f64::INFINITY) {
+                inv_t += 1.0 / h.t.max(1e-300);
+                if h.front {
+                    sum += view.smooth_reflected(&h);
+                }
+            }
+        }
+    }
+    let count = (side * side) as f64;
+    (sum / count, count / inv_t)
+}
+
 /// Indirect irradiance gathered at every node of the mesh with `rays` stratified
 /// cosine-distributed rays (seeded per node, so independent of the thread count).
 pub fn node_indirect(view: &SceneView, rays: u32, seed: u64) -> Vec<DVec3> {
     use rayon::prelude::*;
     let side = ((rays.max(1) as f64).sqrt().ceil() as u32).max(1);
-    let eps = view.epsilon();
     (0..view.mesh.nodes.len())
         .into_par_iter()
         .map(|k| {
@@ -392,22 +446,7 @@ pub fn node_indirect(view: &SceneView, rays: u32, seed: u64) -> Vec<DVec3> {
                 crate::formfactor::raycast::pair_seed(seed, k, usize::MAX),
                 0x9e37_79b9_7f4a_7c15,
             );
-            let n = node.normal;
-            let x = node.position + n * eps;
-            let mut sum = DVec3::ZERO;
-            for j in 0..side {
-                for i in 0..side {
-                    let a = (i as f64 + rng.gen::<f64>()) / side as f64;
-                    let b = (j as f64 + rng.gen::<f64>()) / side as f64;
-                    let d = cosine_dir(n, a, b);
-                    if let Some(h) = view.hit(x, d, 0.0, f64::INFINITY) {
-                        if h.front {
-                            sum += view.smooth_reflected(&h);
-                        }
-                    }
-                }
-            }
-            sum / (side * side) as f64
+            gather_hemisphere(view, node.position, node.normal, side, &mut rng).0
         })
         .collect()
 }

@@ -7,6 +7,7 @@
 //! or with the sampled modes of [`gather`] (final gather over the solution, or a reference path
 //! tracer). Back sides are black unless the scene is two-sided.
 
+pub mod cache;
 pub mod compare;
 pub mod gather;
 pub mod tonemap;
@@ -71,6 +72,17 @@ pub fn render_image(
     let s = ((spp.max(1) as f64).sqrt().floor() as u32).max(1);
     let eye = DVec3::from(camera.eye);
     let done = std::sync::atomic::AtomicUsize::new(0);
+    let cache =
+        (display == Display::Gather && sampling.cache_rays > 0 && view.node_indirect.is_none())
+            .then(|| {
+                cache::IrradianceCache::build(
+                    view,
+                    camera,
+                    sampling.cache_rays,
+                    sampling.cache_accuracy,
+                    seed,
+                )
+            });
     let rows: Vec<Vec<[f32; 3]>> = (0..h)
         .into_par_iter()
         .map(|y| {
@@ -107,6 +119,7 @@ pub fn render_image(
                                 hit.as_ref(),
                                 sampling,
                                 (j * s + i, s * s, &perm),
+                                cache.as_ref().map(|c| (c, x, y)),
                                 &mut rng,
                             ),
                             Display::Pathtrace => {
