@@ -174,7 +174,7 @@ struct RenderArgs {
     /// Gather display: irradiance cache with this many gather rays per record (the indirect
     /// light is gathered at sparse records and interpolated: no grain on indirectly lit
     /// surfaces); 0: gather per camera sample.
-    #[arg(long, default_value_t = 1024)]
+    #[arg(long, default_value_t = 512)]
     cache_rays: u32,
     /// Gather display: accuracy of the irradiance cache (Ward's a; smaller places records more
     /// densely and blurs less).

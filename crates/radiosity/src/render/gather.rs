@@ -63,7 +63,7 @@ impl Default for Sampling {
             gather_rays: 4,
             node_gather_rays: 0,
             secondary_samples: 0,
-            cache_rays: 1024,
+            cache_rays: 512,
             cache_accuracy: default_cache_accuracy(),
         }
     }
