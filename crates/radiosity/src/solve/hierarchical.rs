@@ -837,6 +837,9 @@ impl Ctx<'_> {
     }
 }
 
+/// The sweeps also go on until no leaf's B changes by more than this share of itself.
+const RELATIVE_SWEEP_TOLERANCE: f64 = 1e-3;
+
 /// Per-node state of the solution.
 struct State {
     /// B per element and per cluster.
@@ -1199,6 +1202,14 @@ fn sweeps(
     let mut h_down = vec![DVec3::ZERO; ne];
     let mut residual = f64::INFINITY;
     let mut done = 0;
+    let leaf_area: f64 = tree
+        .elements
+        .iter()
+        .filter(|e| e.first_child == NONE)
+        .map(|e| e.area)
+        .sum();
+    // Radiosities below this are too dim to matter for the relative test.
+    let b_floor = 1e-6 * p_emit / leaf_area.max(1e-300);
     for sweep in 0..settings.max_sweeps.max(1) {
         // Gather.
         let gather = |ls: &Vec<(u32, f32)>| -> DVec3 {
@@ -1230,6 +1241,10 @@ fn sweeps(
         }
         // Leaves: B = E + rho H; pull up (children have higher indices).
         let mut change = 0.0;
+        // Largest change of a leaf's B relative to its B: the power residual alone could stop
+        // the sweeps while a dim region (a room lit through a door gap, with a few per cent of
+        // the emitted power) is still far from converged.
+        let mut max_rel = 0.0f64;
         let mut b_new = vec![DVec3::ZERO; ne];
         let (mut lo, mut hi) = (vec![0.0f64; ne], vec![0.0f64; ne]);
         for i in (0..ne).rev() {
@@ -1252,7 +1267,9 @@ fn sweeps(
                 hi[i] = (f..f + 4).map(|k| hi[k]).fold(f64::NEG_INFINITY, f64::max);
             }
             if e.first_child == NONE {
-                change += (b_new[i] - state.b_e[i]).abs().max_element() * e.area;
+                let d = (b_new[i] - state.b_e[i]).abs().max_element();
+                change += d * e.area;
+                max_rel = max_rel.max(d / (b_new[i].max_element() + b_floor));
             }
         }
         state.b_e = b_new;
@@ -1272,7 +1289,7 @@ fn sweeps(
             break;
         }
         progress(HierarchyEvent::Sweep(sweeps_before + done, residual));
-        if residual < settings.solve_tolerance {
+        if residual < settings.solve_tolerance && max_rel < RELATIVE_SWEEP_TOLERANCE {
             break;
         }
     }
