@@ -199,3 +199,142 @@ fn clustering_avoids_all_pairs_linking() {
     assert!(h.clusters > 0);
     assert!((h.links as f64) < 0.01 * n * n, "{} links", h.links);
 }
+
+/// Two rooms side by side sharing the wall x = 1, with a vertical slot in it (z in
+/// [0.45, 0.5]); a light under room A's ceiling, room B lit only through the slot. OBJ text;
+/// faces counter-clockwise seen from inside.
+fn two_rooms_with_a_slot() -> String {
+    let mut v: Vec<[f64; 3]> = Vec::new();
+    let mut f: Vec<(&str, [usize; 4])> = Vec::new();
+    let mut quad = |q: [[f64; 3]; 4], mat: &'static str| {
+        let b = v.len() + 1;
+        v.extend(q);
+        f.push((mat, [b, b + 1, b + 2, b + 3]));
+    };
+    for (x0, x1) in [(0.0, 1.0), (1.0, 2.0)] {
+        quad(
+            [[x0, 0., 0.], [x0, 0., 1.], [x1, 0., 1.], [x1, 0., 0.]],
+            "white",
+        );
+        quad(
+            [[x0, 1., 0.], [x1, 1., 0.], [x1, 1., 1.], [x0, 1., 1.]],
+            "white",
+        );
+        quad(
+            [[x0, 0., 0.], [x1, 0., 0.], [x1, 1., 0.], [x0, 1., 0.]],
+            "white",
+        );
+        quad(
+            [[x0, 0., 1.], [x0, 1., 1.], [x1, 1., 1.], [x1, 0., 1.]],
+            "white",
+        );
+    }
+    // Outer walls, full; the shared wall x = 1 from both sides, with the slot.
+    quad(
+        [[0., 0., 0.], [0., 1., 0.], [0., 1., 1.], [0., 0., 1.]],
+        "white",
+    );
+    quad(
+        [[2., 0., 0.], [2., 0., 1.], [2., 1., 1.], [2., 1., 0.]],
+        "white",
+    );
+    for (z0, z1) in [(0.0, 0.45), (0.5, 1.0)] {
+        quad(
+            [[1., 0., z0], [1., 0., z1], [1., 1., z1], [1., 1., z0]],
+            "white",
+        );
+        quad(
+            [[1., 0., z0], [1., 1., z0], [1., 1., z1], [1., 0., z1]],
+            "white",
+        );
+    }
+    quad(
+        [
+            [0.4, 0.999, 0.4],
+            [0.6, 0.999, 0.4],
+            [0.6, 0.999, 0.6],
+            [0.4, 0.999, 0.6],
+        ],
+        "light",
+    );
+    let mut obj = String::from("mtllib rooms.mtl\n");
+    for p in &v {
+        obj += &format!("v {} {} {}\n", p[0], p[1], p[2]);
+    }
+    for (mat, q) in &f {
+        obj += &format!("usemtl {mat}\nf {} {} {} {}\n", q[0], q[1], q[2], q[3]);
+    }
+    obj
+}
+
+#[test]
+fn light_through_a_slot_matches_the_path_tracer() {
+    // The Veach door's case in miniature: the room we look at gets its light only through a
+    // slot from the next room. The hierarchical solution (final gather over it) must agree
+    // with the built-in path tracer in the image mean; uniform patches do not (they spread
+    // the slot's light over whole patches; measured +27 % at 5,833 patches, +35 % at 1,461).
+    // Stated tolerance 8 %: the slot's transport rests on a few visibility rays per link, and
+    // the hierarchical mean moves with them: -0.9 % to +2.0 % over seeds 1-4 at 160 x 120 and
+    // 80 x 60 from the command line, -5.8 % here (39,249 leaves).
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("rooms.obj"), two_rooms_with_a_slot()).unwrap();
+    std::fs::write(
+        dir.path().join("rooms.mtl"),
+        "newmtl white\nKd 0.7 0.7 0.7\nnewmtl light\nKd 0 0 0\nKe 50 50 50\n",
+    )
+    .unwrap();
+    let (scene, _) = radiosity::scene::obj::load_obj(&dir.path().join("rooms.obj")).unwrap();
+    let camera = radiosity::scene::Camera {
+        eye: [1.9, 0.5, 0.95],
+        look_at: [1.0, 0.4, 0.2],
+        up: [0.0, 1.0, 0.0],
+        fov_y_deg: 70.0,
+        width: 80,
+        height: 60,
+    };
+    let mean = |settings: Settings| {
+        let o = pipeline::run(scene.clone(), &settings, &|_| {}).unwrap();
+        let img = o.image.unwrap();
+        img.pixels.iter().map(|p| p[1] as f64).sum::<f64>() / img.pixels.len() as f64
+    };
+    let base = Settings {
+        camera: Some(camera),
+        ..Settings::default()
+    };
+    let pt = mean(Settings {
+        display: radiosity::render::Display::Pathtrace,
+        spp: 256,
+        solver: Solver::Hierarchical,
+        hierarchy: HierarchySettings {
+            tolerance: 1e-3,
+            ..HierarchySettings::default()
+        },
+        ..base.clone()
+    });
+    let hr = mean(Settings {
+        solver: Solver::Hierarchical,
+        hierarchy: HierarchySettings {
+            tolerance: 1e-5,
+            solve_tolerance: 1e-5,
+            ..HierarchySettings::default()
+        },
+        ..base.clone()
+    });
+    let gs = mean(Settings {
+        patches: Some(1500),
+        ..base
+    });
+    eprintln!(
+        "room behind the slot, image mean: path tracer {pt:.4}, hierarchical 1e-5 {hr:.4} ({:+.2} %), uniform 1500 patches {gs:.4} ({:+.2} %)",
+        100.0 * (hr / pt - 1.0),
+        100.0 * (gs / pt - 1.0)
+    );
+    assert!(
+        (hr / pt - 1.0).abs() < 0.08,
+        "hierarchical {hr} vs path tracer {pt}"
+    );
+    assert!(
+        (gs / pt - 1.0).abs() > 0.06,
+        "the test must tell a coarse solution apart"
+    );
+}
