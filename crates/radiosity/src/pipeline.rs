@@ -206,7 +206,8 @@ fn run_timed(
     }
 
     let t = Instant::now();
-    let mut view = SceneView::new(&mesh, &solution, settings.two_sided, scale);
+    let mut view = SceneView::new(&mesh, &solution, settings.two_sided, scale)
+        .with_materials(&scene.materials);
     if settings.display == render::Display::Gather && settings.sampling.node_gather_rays > 0 {
         view.node_indirect = Some(render::gather::node_indirect(
             &view,

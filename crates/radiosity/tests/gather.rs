@@ -367,3 +367,68 @@ fn irradiance_cache_is_accurate_and_thread_independent() {
         "the cached image depends on the thread count"
     );
 }
+
+#[test]
+fn textures_are_looked_up_per_pixel() {
+    // A floor with a 2 x 2 checker texture (sRGB 64 and 230: linear 0.051 and 0.791), lit from
+    // above, seen from above. The solution uses each patch's mean reflectance; the gather
+    // display must show the checker: the image over a dark and a bright square differs by the
+    // texels' ratio (15.5), not by nothing (the floor is one patch).
+    let dir = tempfile::tempdir().unwrap();
+    // 16 x 16 texels in four uniform 8 x 8 quadrants, so that bilinear filtering near the
+    // quadrants' centres sees one value.
+    let tex = image::RgbImage::from_fn(16, 16, |x, y| {
+        let v = if (x / 8 + y / 8) % 2 == 0 { 64 } else { 230 };
+        image::Rgb([v, v, v])
+    });
+    tex.save(dir.path().join("checker.png")).unwrap();
+    std::fs::write(
+        dir.path().join("floor.mtl"),
+        "newmtl checker\nKd 0.9 0.9 0.9\nmap_Kd checker.png\nnewmtl light\nKd 0 0 0\nKe 10 10 10\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("floor.obj"),
+        "mtllib floor.mtl\nv -1 0 -1\nv -1 0 1\nv 1 0 1\nv 1 0 -1\nvt 0 1\nvt 0 0\nvt 1 0\nvt 1 1\n\
+         usemtl checker\nf 1/1 2/2 3/3 4/4\n\
+         v -0.5 2 -0.5\nv 0.5 2 -0.5\nv 0.5 2 0.5\nv -0.5 2 0.5\nusemtl light\nf 5 6 7 8\n",
+    )
+    .unwrap();
+    let (scene, _) = radiosity::scene::obj::load_obj(&dir.path().join("floor.obj")).unwrap();
+    let camera = Camera {
+        eye: [0.0, 1.5, 0.001],
+        look_at: [0.0, 0.0, 0.0],
+        up: [0.0, 0.0, -1.0],
+        fov_y_deg: 60.0,
+        width: 64,
+        height: 64,
+    };
+    let settings = Settings {
+        patches: Some(1),
+        camera: Some(camera),
+        spp: 4,
+        ..Settings::default()
+    };
+    let o = pipeline::run(scene, &settings, &|_| {}).unwrap();
+    assert_eq!(
+        o.mesh
+            .patches
+            .iter()
+            .filter(|p| p.emission == DVec3::ZERO)
+            .count(),
+        1,
+        "the floor is one patch"
+    );
+    let img = o.image.unwrap();
+    // Texel centres: (u, v) = (0.25, 0.75) etc. are x, z = +-0.5, pixels 13 and 50; compare the
+    // two diagonals.
+    let q = |x: u32, y: u32| img.at(x, y).y;
+    let (a, b) = (q(13, 13) + q(50, 50), q(50, 13) + q(13, 50));
+    let ratio = a.max(b) / a.min(b);
+    let expected = 0.791 / 0.051;
+    eprintln!("checker contrast in the image {ratio:.2}, texels {expected:.2}");
+    assert!(
+        (ratio / expected - 1.0).abs() < 0.1,
+        "texture not shown per pixel: contrast {ratio} vs {expected}"
+    );
+}

@@ -53,6 +53,9 @@ pub struct Patch {
     pub rho: DVec3,
     /// Emitted radiance Ke, W/(sr m^2).
     pub emission: DVec3,
+    /// Texture coordinates of the corners (first `n`), when the polygon has them: the
+    /// displays look the texture up per pixel, while the solution uses the mean `rho`.
+    pub uv: Option<[glam::DVec2; 4]>,
 }
 
 impl Patch {
@@ -379,9 +382,17 @@ impl PatchMesh {
                 for k in 0..n {
                     c[k] = p.corners[n - 1 - k] + off;
                 }
+                let uv = p.uv.map(|t| {
+                    let mut r = t;
+                    for k in 0..n {
+                        r[k] = t[n - 1 - k];
+                    }
+                    r
+                });
                 Patch {
                     corners: c,
                     normal: -p.normal,
+                    uv,
                     ..p.clone()
                 }
             })

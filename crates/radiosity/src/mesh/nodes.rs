@@ -87,6 +87,11 @@ pub(super) fn weld(scene: &Scene, raw: Vec<RawPatch>, h: f64, diag: f64) -> Patc
             centroid,
             rho,
             emission: mat.emission,
+            uv: r.uv.as_ref().filter(|t| t.len() == r.p.len()).map(|t| {
+                let mut c = [glam::DVec2::ZERO; 4];
+                c[..t.len()].copy_from_slice(t);
+                c
+            }),
         });
     }
     // Node normals: area-weighted mean of the sharing patches.

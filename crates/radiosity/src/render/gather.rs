@@ -333,10 +333,10 @@ pub(crate) fn gather_radiance(
             direct += light_sample(view, x, p.normal, (k, s.light_samples), rng);
         }
         direct /= s.light_samples.max(1) as f64;
-        return p.emission + p.rho / PI * (direct + indirect);
+        return p.emission + view.albedo(&h) / PI * (direct + indirect);
     }
     let (direct, indirect) = irradiance_in_pixel(view, x, p.normal, s, pixel_sample, rng);
-    p.emission + p.rho / PI * (direct + indirect)
+    p.emission + view.albedo(&h) / PI * (direct + indirect)
 }
 
 /// Path-traced radiance along a camera ray whose nearest surface is `first` (one light sample
@@ -370,8 +370,9 @@ pub(crate) fn path_radiance(
         if depth == 0 {
             l += throughput * p.emission;
         }
-        l += throughput * p.rho / PI * light_sample(view, x, p.normal, (0, 1), rng);
-        throughput *= p.rho;
+        let rho = view.albedo(&h);
+        l += throughput * rho / PI * light_sample(view, x, p.normal, (0, 1), rng);
+        throughput *= rho;
         if depth >= 3 {
             let q = throughput.max_element().clamp(0.05, 0.95);
             if rng.gen::<f64>() >= q {

@@ -39,6 +39,9 @@ pub struct SceneView<'a> {
     pub(crate) reflectors: Vec<u32>,
     pub(crate) reflector_cdf: Vec<f64>,
     pub(crate) reflector_prob: Vec<f64>,
+    /// The scene's materials, when the sampled displays should look textures up per pixel
+    /// (see [`SceneView::with_materials`]).
+    materials: Option<&'a [crate::scene::Material]>,
 }
 
 /// A ray's nearest surface.
@@ -144,7 +147,39 @@ impl<'a> SceneView<'a> {
             patch_e: solution.irradiance.clone(),
             two_sided,
             scale,
+            materials: None,
         }
+    }
+
+    /// Lets the final gather and the path tracer use the reflectance of `materials`' textures
+    /// at each hit (bilinear) instead of the patch's mean: the solution's irradiance is smooth
+    /// at the element scale, the texture's detail is not.
+    pub fn with_materials(mut self, materials: &'a [crate::scene::Material]) -> Self {
+        self.materials = Some(materials);
+        self
+    }
+
+    /// Reflectance at a hit: the material's Kd times its texture at the hit's texture
+    /// coordinates, when known (see [`SceneView::with_materials`]), else the patch's mean.
+    pub(crate) fn albedo(&self, h: &SurfaceHit) -> DVec3 {
+        let p = &self.mesh.patches[h.patch as usize];
+        let (Some(mats), Some(uv)) = (self.materials, p.uv.as_ref()) else {
+            return p.rho;
+        };
+        let Some(mat) = mats.get(p.material as usize) else {
+            return p.rho;
+        };
+        let Some(tex) = &mat.texture else {
+            return p.rho;
+        };
+        // The hit's triangle is corners (0, 1, 2) or (0, 2, 3) of the patch.
+        let slots = if h.corners == [p.corners[0], p.corners[1], p.corners[2]] {
+            [0, 1, 2]
+        } else {
+            [0, 2, 3]
+        };
+        let st = uv[slots[0]] * (1.0 - h.u - h.v) + uv[slots[1]] * h.u + uv[slots[2]] * h.v;
+        (mat.rho * tex.bilinear(st)).min(DVec3::splat(0.999))
     }
 
     /// The nearest surface along `o + t d` for t in (t_min, t_max).

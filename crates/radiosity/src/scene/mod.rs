@@ -32,6 +32,24 @@ pub struct Texture {
 
 impl Texture {
     /// Bilinear-free lookup (nearest texel) with wrapping, `uv` in OBJ convention (v up).
+    /// Bilinear lookup (texel centres at half-integer positions, wrapping), as renderers
+    /// display textures; [`Texture::sample`] is the nearest texel.
+    pub fn bilinear(&self, uv: DVec2) -> DVec3 {
+        let (w, h) = (self.width as i64, self.height as i64);
+        let x = (uv.x - uv.x.floor()) * w as f64 - 0.5;
+        let y = (1.0 - (uv.y - uv.y.floor())) * h as f64 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let at = |i: i64, j: i64| {
+            let t = self.texels[(j.rem_euclid(h) * w + i.rem_euclid(w)) as usize];
+            DVec3::new(t[0] as f64, t[1] as f64, t[2] as f64)
+        };
+        let (i, j) = (x0 as i64, y0 as i64);
+        (at(i, j) * (1.0 - fx) + at(i + 1, j) * fx) * (1.0 - fy)
+            + (at(i, j + 1) * (1.0 - fx) + at(i + 1, j + 1) * fx) * fy
+    }
+
+    /// Nearest-texel lookup (wrapping).
     pub fn sample(&self, uv: DVec2) -> DVec3 {
         let u = uv.x - uv.x.floor();
         let v = uv.y - uv.y.floor();
