@@ -119,6 +119,12 @@ fn renders_the_builtin_scene_with_all_outputs() {
         .unwrap();
     let b: Vec<f64> = serde_json::from_value(red["radiosity"].clone()).unwrap();
     assert!(b[0] > 5.0 * b[1], "red wall radiosity {b:?}");
+    // The default final gather interpolates an irradiance cache, and the report says so.
+    let cache = &report["irradiance_cache"];
+    assert!(
+        cache["records"].as_u64().unwrap_or(0) > 0 && cache["rays"].as_u64().unwrap_or(0) > 0,
+        "report lacks the irradiance cache: {cache}"
+    );
 }
 
 #[test]

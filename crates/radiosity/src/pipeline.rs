@@ -227,12 +227,12 @@ fn run_timed(
         camera.height = h;
     }
     camera.validate("camera")?;
-    let image = if settings.render {
+    let (image, cache_stats) = if settings.render {
         progress(Event::Stage {
             name: "render",
             total: camera.height as u64,
         });
-        Some(render::render_image(
+        let (image, stats) = render::render_image_with_stats(
             &view,
             &camera,
             settings.display,
@@ -240,9 +240,10 @@ fn run_timed(
             &settings.sampling,
             settings.seed,
             &|d| progress(Event::Advance(d as u64)),
-        ))
+        );
+        (Some(image), stats)
     } else {
-        None
+        (None, None)
     };
     let exposure_scale = match (settings.exposure_scale, &image) {
         (Some(s), _) => s,
@@ -326,6 +327,7 @@ fn run_timed(
         warnings: warnings.clone(),
         extra_views,
         hierarchy,
+        irradiance_cache: cache_stats,
     };
     Ok(Outcome {
         scene,

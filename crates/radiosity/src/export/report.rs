@@ -122,6 +122,9 @@ pub struct Report {
     /// Hierarchical solver statistics (elements, links, shadow rays, memory).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hierarchy: Option<crate::solve::hierarchical::HierarchyStats>,
+    /// The first image's irradiance cache (records, gather rays, seconds), when it had one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub irradiance_cache: Option<crate::render::CacheStats>,
 }
 
 /// Writes the report as pretty JSON.

@@ -57,6 +57,17 @@ impl Image {
     }
 }
 
+/// What an image's irradiance cache held (see [`cache`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CacheStats {
+    /// Records placed.
+    pub records: usize,
+    /// Gather rays cast for them.
+    pub rays: u64,
+    /// Seconds spent placing and gathering them.
+    pub seconds: f64,
+}
+
 /// Renders `camera`'s view with `spp` samples per pixel (rounded down to a square for
 /// stratification, at least 1).
 pub fn render_image(
@@ -68,10 +79,24 @@ pub fn render_image(
     seed: u64,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Image {
+    render_image_with_stats(view, camera, display, spp, sampling, seed, progress).0
+}
+
+/// As [`render_image`], also returning the irradiance cache's statistics when one was used.
+pub fn render_image_with_stats(
+    view: &SceneView,
+    camera: &Camera,
+    display: Display,
+    spp: u32,
+    sampling: &gather::Sampling,
+    seed: u64,
+    progress: &(dyn Fn(usize) + Sync),
+) -> (Image, Option<CacheStats>) {
     let (w, h) = (camera.width, camera.height);
     let s = ((spp.max(1) as f64).sqrt().floor() as u32).max(1);
     let eye = DVec3::from(camera.eye);
     let done = std::sync::atomic::AtomicUsize::new(0);
+    let t = std::time::Instant::now();
     let cache =
         (display == Display::Gather && sampling.cache_rays > 0 && view.node_indirect.is_none())
             .then(|| {
@@ -83,6 +108,11 @@ pub fn render_image(
                     seed,
                 )
             });
+    let stats = cache.as_ref().map(|c| CacheStats {
+        records: c.len(),
+        rays: c.rays,
+        seconds: t.elapsed().as_secs_f64(),
+    });
     let rows: Vec<Vec<[f32; 3]>> = (0..h)
         .into_par_iter()
         .map(|y| {
@@ -162,9 +192,10 @@ pub fn render_image(
             row
         })
         .collect();
-    Image {
+    let image = Image {
         width: w,
         height: h,
         pixels: rows.into_iter().flatten().collect(),
-    }
+    };
+    (image, stats)
 }
