@@ -575,6 +575,43 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
+    /// The AVX2 builds of the traversals give the same answers, bit for bit, as the builds for
+    /// any CPU (the same IEEE operations; Rust never fuses a multiply and an add by itself).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_builds_answer_the_same() {
+        if !avx2() {
+            return;
+        }
+        let mut rng = rand_pcg::Pcg32::seed_from_u64(5);
+        let tris: Vec<[Vec3; 3]> = (0..2000)
+            .map(|_| {
+                let c = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 10.0;
+                [0, 1, 2].map(|_| {
+                    c + Vec3::new(rng.gen::<f32>(), rng.gen::<f32>(), rng.gen::<f32>()) - 0.5
+                })
+            })
+            .collect();
+        let bvh = Bvh::build(&tris);
+        let mut hits = 0;
+        for _ in 0..20_000 {
+            let o = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 12.0 - Vec3::splat(1.0);
+            let d = (Vec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5).normalize();
+            let t_max = rng.gen::<f32>() * 15.0;
+            // SAFETY: avx2() said the CPU has the features.
+            let (occ, hit) = unsafe {
+                (
+                    bvh.occluded_avx2(o, d, 0.0, t_max),
+                    bvh.closest_avx2(o, d, 0.0, t_max, false),
+                )
+            };
+            assert_eq!(occ, bvh.occluded_any_cpu(o, d, 0.0, t_max));
+            assert_eq!(hit, bvh.closest_any_cpu(o, d, 0.0, t_max, false));
+            hits += hit.is_some() as u32;
+        }
+        assert!(hits > 1000, "the test must exercise hits: {hits}");
+    }
+
     #[test]
     fn wide_matches_binary_and_validates() {
         let mut rng = rand_pcg::Pcg32::seed_from_u64(3);
