@@ -68,7 +68,9 @@ pub struct IrradianceCache {
 impl IrradianceCache {
     /// Places and gathers the records for `camera`'s image: `rays` gather rays per record
     /// (rounded up to a square), accuracy `a` (Ward's; smaller is denser), `seed` for the rays.
+    /// An accuracy outside (0, 1] (refused by `Settings::validate`) is taken as 1.
     pub fn build(view: &SceneView, camera: &Camera, rays: u32, a: f64, seed: u64) -> Self {
+        let a = if a > 0.0 && a <= 1.0 { a } else { 1.0 };
         let (w, h) = (camera.width, camera.height);
         let eye = DVec3::from(camera.eye);
         // World size of a pixel at unit distance.
