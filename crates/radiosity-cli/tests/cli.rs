@@ -578,3 +578,71 @@ fn extra_cameras_render_from_the_same_solution() {
     assert_eq!(views.len(), 2);
     assert!(views.iter().all(|v| v["render_s"].as_f64().unwrap() > 0.0));
 }
+
+#[test]
+fn compare_measures_against_a_reference_and_its_noisy_halves() {
+    let t = tempfile::tempdir().unwrap();
+    let render = |name: &str, seed: &str, size: &str| {
+        let out = t.path().join(name);
+        let o = run(&[
+            "render",
+            "--patches",
+            "120",
+            "--width",
+            size,
+            "--height",
+            size,
+            "--spp",
+            "1",
+            "--seed",
+            seed,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        out.join("cornell-box.exr").to_str().unwrap().to_string()
+    };
+    let (a, b, c) = (
+        render("a", "1", "24"),
+        render("b", "2", "24"),
+        render("c", "3", "24"),
+    );
+    let small = render("small", "1", "16");
+    let o = run(&["compare", &a, &b]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(text.contains("relative RMSE"), "{text}");
+    // Against two halves: the noise-subtracted error is below the raw one.
+    let o = run(&["compare", &a, &b, "--noise", &c]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    let json: serde_json::Value =
+        serde_json::from_str(text.lines().find(|l| l.starts_with('{')).unwrap()).unwrap();
+    let (corrected, raw) = (
+        json["relative_rmse"].as_f64().unwrap(),
+        json["relative_rmse_raw"].as_f64().unwrap(),
+    );
+    assert!(
+        corrected < raw && json["reference_noise"].as_f64().unwrap() > 0.0,
+        "{json}"
+    );
+    // Bad input: sizes that differ, a missing file; each named, non-zero exit.
+    for args in [
+        vec!["compare", a.as_str(), small.as_str()],
+        vec!["compare", a.as_str(), b.as_str(), "--noise", small.as_str()],
+    ] {
+        let o = run(&args);
+        assert!(!o.status.success());
+        assert!(
+            stderr(&o).contains("24x24") && stderr(&o).contains("16x16"),
+            "{}",
+            stderr(&o)
+        );
+    }
+    let o = run(&["compare", "/nonexistent/x.exr", &a]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("/nonexistent/x.exr"),
+        "{}",
+        stderr(&o)
+    );
+}
