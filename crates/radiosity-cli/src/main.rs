@@ -178,7 +178,7 @@ struct RenderArgs {
     cache_rays: u32,
     /// Gather display: accuracy of the irradiance cache (Ward's a; smaller places records more
     /// densely and blurs less).
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.2)]
     cache_accuracy: f64,
     /// Samples per pixel (stratified).
     #[arg(long, default_value_t = 16)]

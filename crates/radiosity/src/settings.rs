@@ -145,7 +145,7 @@ impl Settings {
         let a = self.sampling.cache_accuracy;
         if !(a.is_finite() && a > 0.0 && a <= 1.0) {
             return Err(Error::Setting(format!(
-                "--cache-accuracy must be in (0, 1] (got {a}); 0.1 is the default, smaller is denser"
+                "--cache-accuracy must be in (0, 1] (got {a}); 0.2 is the default, smaller is denser"
             )));
         }
         if self.spp == 0 || self.spp > 65536 {

@@ -179,7 +179,7 @@ const PER_SAMPLE: Sampling = Sampling {
     node_gather_rays: 0,
     secondary_samples: 0,
     cache_rays: 0,
-    cache_accuracy: 0.1,
+    cache_accuracy: 0.2,
 };
 
 fn cornell(display: Display, spp: u32) -> Image {

@@ -5,7 +5,10 @@
 //! interreflection". A record at x_i (normal n_i) holds the indirect irradiance E_i gathered
 //! from the radiosity solution with `rays` stratified cosine-distributed rays, and R_i, the
 //! harmonic mean distance of the surfaces those rays hit (small near corners and contacts,
-//! where the irradiance changes fast). Its error estimate at x (normal n) is
+//! where the irradiance changes fast), and the irradiance's translational and rotational
+//! gradients estimated from the same rays (Ward and Heckbert 1992), with which a record is
+//! extrapolated to the points it serves; R_i is also limited to E_i / |grad E_i|. Its error
+//! estimate at x (normal n) is
 //! eps_i(x) = |x - x_i| / R_i + sqrt(1 - n . n_i); records with eps_i < a (`accuracy`), not in
 //! front of x, are blended with weights 1 - eps_i / a, which fall to zero at the edge of a
 //! record's reach, so the interpolated irradiance has no seams (Tabellion and Lamorlette 2004
@@ -23,7 +26,7 @@
 //!
 //! Direct light is not cached: it is still sampled per camera sample (exact soft shadows).
 
-use super::gather::gather_hemisphere;
+use super::gather::cosine_basis;
 use super::view::SceneView;
 use crate::scene::Camera;
 use glam::DVec3;
@@ -50,6 +53,10 @@ struct Record {
     r: f64,
     /// Indirect irradiance, W/m^2 per channel.
     e: DVec3,
+    /// Translational gradient per channel (dE_c/dx, world space, in the tangent plane).
+    gt: [DVec3; 3],
+    /// Rotational gradient per channel: E_c(n') ~ E_c + (n_i x n') . gr[c].
+    gr: [DVec3; 3],
 }
 
 /// The records of one image and a screen-space grid to find them.
@@ -128,11 +135,30 @@ impl IrradianceCache {
                         ),
                         0x2545_f491_4f6c_dd1d,
                     );
-                    let (e, harmonic) = gather_hemisphere(view, x, n, side, &mut rng);
+                    let g = gather_record(view, x, n, side, &mut rng);
                     let footprint = (x - eye).length() * pixel_angle;
-                    let r =
-                        harmonic.clamp(MIN_REACH_PX * footprint / a, MAX_REACH_PX * footprint / a);
-                    (k, Record { x, n, r, e })
+                    // A steep gradient limits the reach too (Krivanek et al. 2006, "Making
+                    // radiance and irradiance caching practical"): R <= E / |grad E|, so that
+                    // no record is extrapolated past where its value would change by more
+                    // than itself.
+                    let steep = (0..3)
+                        .map(|c| g.e[c] / g.gt[c].length().max(1e-300))
+                        .fold(f64::INFINITY, f64::min);
+                    let r = g
+                        .harmonic
+                        .min(steep)
+                        .clamp(MIN_REACH_PX * footprint / a, MAX_REACH_PX * footprint / a);
+                    (
+                        k,
+                        Record {
+                            x,
+                            n,
+                            r,
+                            e: g.e,
+                            gt: g.gt,
+                            gr: g.gr,
+                        },
+                    )
                 })
                 .collect();
             cache.rays += new.len() as u64 * (side * side) as u64;
@@ -203,10 +229,167 @@ impl IrradianceCache {
             let eps = dx.length() / r.r + (1.0 - cos).max(0.0).sqrt();
             if eps < a {
                 let wgt = 1.0 - eps / a;
-                sum += r.e * wgt;
+                // Extrapolate the record to x with its gradients (Ward and Heckbert 1992).
+                let turn = r.n.cross(n);
+                let e = r.e
+                    + DVec3::new(
+                        dx.dot(r.gt[0]) + turn.dot(r.gr[0]),
+                        dx.dot(r.gt[1]) + turn.dot(r.gr[1]),
+                        dx.dot(r.gt[2]) + turn.dot(r.gr[2]),
+                    );
+                sum += e.max(DVec3::ZERO) * wgt;
                 weight += wgt;
             }
         }
         (weight > 0.0).then(|| sum / weight)
+    }
+}
+
+/// A record's gather: irradiance, harmonic mean distance and gradients.
+pub(crate) struct Gathered {
+    pub(crate) e: DVec3,
+    pub(crate) harmonic: f64,
+    pub(crate) gt: [DVec3; 3],
+    pub(crate) gr: [DVec3; 3],
+}
+
+/// Gathers the solution at x (front normal n) with side x side stratified cosine-distributed
+/// rays (cell (i, j): sin^2 theta in [i, i+1)/M, phi in [j, j+1) 2 pi / N, M = N = side), and
+/// estimates the irradiance's gradients from the same rays (Ward and Heckbert 1992,
+/// "Irradiance gradients", in the form of Krivanek et al. 2005 for cosine-weighted cells):
+///
+/// rotational: sum over phi cells k of v_k (pi / MN) sum_j tan theta_j L_jk (the sign for
+/// E(n') ~ E + (n_i x n') . grad, with v_k = n x u_k; Ward and Heckbert write it for n x n_i);
+/// translational: sum over k of u_k (2 pi / N) sum_{j>=1} sin theta_j- cos^2 theta_j- /
+/// min(r_jk, r_j-1,k) (L_jk - L_j-1,k) + v_k- sum_j (sin theta_j+ - sin theta_j-) /
+/// min(r_jk, r_j,k-1) (L_jk - L_j,k-1), with u_k the cell's direction in the tangent plane,
+/// v_k- perpendicular to the boundary between cells k-1 and k, and r the hit distances.
+pub(crate) fn gather_record(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    side: u32,
+    rng: &mut impl rand::Rng,
+) -> Gathered {
+    use std::f64::consts::PI;
+    let m = side as usize;
+    let (t, s) = cosine_basis(n);
+    let o = x + n * view.epsilon();
+    // Radiance L (= reflected B / pi) and hit distance per cell, [theta][phi].
+    let mut l = vec![DVec3::ZERO; m * m];
+    let mut r = vec![f64::INFINITY; m * m];
+    let mut tan = vec![0.0; m * m];
+    let mut inv_t = 0.0;
+    for i in 0..m {
+        for j in 0..m {
+            let a = (i as f64 + rng.gen::<f64>()) / m as f64;
+            let b = (j as f64 + rng.gen::<f64>()) / m as f64;
+            let (sin, cos) = (a.sqrt(), (1.0 - a).max(0.0).sqrt());
+            let phi = 2.0 * PI * b;
+            let d = (t * (sin * phi.cos()) + s * (sin * phi.sin()) + n * cos).normalize();
+            tan[i * m + j] = sin / cos.max(1e-6);
+            if let Some(h) = view.hit(o, d, 0.0, f64::INFINITY) {
+                inv_t += 1.0 / h.t.max(1e-300);
+                r[i * m + j] = h.t.max(1e-300);
+                if h.front {
+                    l[i * m + j] = view.smooth_reflected(&h) / PI;
+                }
+            }
+        }
+    }
+    let count = (m * m) as f64;
+    let e = l.iter().copied().sum::<DVec3>() * (PI / count);
+    let (mut gt, mut gr) = ([DVec3::ZERO; 3], [DVec3::ZERO; 3]);
+    let add = |g: &mut [DVec3; 3], dir: DVec3, v: DVec3| {
+        g[0] += dir * v.x;
+        g[1] += dir * v.y;
+        g[2] += dir * v.z;
+    };
+    for k in 0..m {
+        let phi = 2.0 * PI * (k as f64 + 0.5) / m as f64;
+        let u_k = t * phi.cos() + s * phi.sin();
+        let v_k = -t * phi.sin() + s * phi.cos();
+        let phi_minus = 2.0 * PI * k as f64 / m as f64;
+        let v_minus = -t * phi_minus.sin() + s * phi_minus.cos();
+        let km = (k + m - 1) % m;
+        let (mut rot, mut along_theta, mut along_phi) = (DVec3::ZERO, DVec3::ZERO, DVec3::ZERO);
+        for j in 0..m {
+            rot += l[j * m + k] * tan[j * m + k];
+            let sin_minus = (j as f64 / m as f64).sqrt();
+            let sin_plus = ((j + 1) as f64 / m as f64).sqrt();
+            if j > 0 {
+                let cos2 = 1.0 - sin_minus * sin_minus;
+                let rmin = r[j * m + k].min(r[(j - 1) * m + k]);
+                along_theta += (l[j * m + k] - l[(j - 1) * m + k]) * (sin_minus * cos2 / rmin);
+            }
+            let rmin = r[j * m + k].min(r[j * m + km]);
+            along_phi += (l[j * m + k] - l[j * m + km]) * ((sin_plus - sin_minus) / rmin);
+        }
+        add(&mut gr, v_k, rot * (PI / count));
+        add(&mut gt, u_k, along_theta * (2.0 * PI / m as f64));
+        add(&mut gt, v_minus, along_phi);
+    }
+    Gathered {
+        e,
+        harmonic: count / inv_t,
+        gt,
+        gr,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// The gradients agree with finite differences of the irradiance (gathered with many rays)
+    /// at a floor point near a wall of the Cornell box, where the indirect light changes fast.
+    #[test]
+    fn gradients_match_finite_differences() {
+        let settings = crate::settings::Settings {
+            render: false,
+            patches: Some(1500),
+            ..crate::settings::Settings::default()
+        };
+        let o =
+            crate::pipeline::run(crate::scene::builtin::cornell_box(), &settings, &|_| {}).unwrap();
+        let view = SceneView::new(&o.mesh, &o.solution, false, 0.8);
+        let x = DVec3::new(0.04, 0.0, 0.28);
+        let n = DVec3::Y;
+        let gather = |x: DVec3, n: DVec3, side: u32, seed: u64| {
+            let mut rng = rand_pcg::Pcg32::seed_from_u64(seed);
+            gather_record(&view, x, n, side, &mut rng)
+        };
+        let g = gather(x, n, 64, 1);
+        let (t, s) = cosine_basis(n);
+        let lum = |e: DVec3| 0.2126 * e.x + 0.7152 * e.y + 0.0722 * e.z;
+        let lum_grad = |v: &[DVec3; 3], d: DVec3| {
+            0.2126 * v[0].dot(d) + 0.7152 * v[1].dot(d) + 0.0722 * v[2].dot(d)
+        };
+        let h = 0.01;
+        for dir in [DVec3::X, DVec3::Z] {
+            let fd = (lum(gather(x + dir * h, n, 160, 2).e)
+                - lum(gather(x - dir * h, n, 160, 3).e))
+                / (2.0 * h);
+            let est = lum_grad(&g.gt, dir);
+            eprintln!("translational along {dir}: gradient {est:.4}, finite difference {fd:.4}");
+            assert!(
+                (est - fd).abs() < 0.25 * fd.abs().max(0.05 * lum(g.e)),
+                "translational gradient {est} vs {fd}"
+            );
+        }
+        let eps = 0.05;
+        for w in [t, s] {
+            let n2 = (n + w * eps).normalize();
+            let fd = (lum(gather(x, n2, 160, 4).e)
+                - lum(gather(x, (n - w * eps).normalize(), 160, 5).e))
+                / (2.0 * eps);
+            let est = lum_grad(&g.gr, n.cross(w));
+            eprintln!("rotational about {w}: gradient {est:.4}, finite difference {fd:.4}");
+            assert!(
+                (est - fd).abs() < 0.25 * fd.abs().max(0.05 * lum(g.e)),
+                "rotational {est} vs {fd}"
+            );
+        }
     }
 }

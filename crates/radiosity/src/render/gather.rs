@@ -53,7 +53,7 @@ pub struct Sampling {
 }
 
 fn default_cache_accuracy() -> f64 {
-    0.1
+    0.2
 }
 
 impl Default for Sampling {
@@ -67,6 +67,11 @@ impl Default for Sampling {
             cache_accuracy: default_cache_accuracy(),
         }
     }
+}
+
+/// An orthonormal basis around `n`.
+pub(crate) fn cosine_basis(n: DVec3) -> (DVec3, DVec3) {
+    basis(n)
 }
 
 /// An orthonormal basis around `n`.
