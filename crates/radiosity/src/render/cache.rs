@@ -7,7 +7,8 @@
 //! harmonic mean distance of the surfaces those rays hit (small near corners and contacts,
 //! where the irradiance changes fast), and the irradiance's translational and rotational
 //! gradients estimated from the same rays (Ward and Heckbert 1992), with which a record is
-//! extrapolated to the points it serves; R_i is also limited to E_i / |grad E_i|. Its error
+//! extrapolated to the points it serves (the change bounded to half its value: noisy gradients
+//! at edges made bright blobs); R_i is also limited to E_i / |grad E_i|. Its error
 //! estimate at x (normal n) is
 //! eps_i(x) = |x - x_i| / R_i + sqrt(1 - n . n_i); records with eps_i < a (`accuracy`), not in
 //! front of x, are blended with weights 1 - eps_i / a, which fall to zero at the edge of a
@@ -230,14 +231,16 @@ impl IrradianceCache {
             if eps < a {
                 let wgt = 1.0 - eps / a;
                 // Extrapolate the record to x with its gradients (Ward and Heckbert 1992).
+                // The change is bounded to half the record's value either way: a noisy
+                // gradient at an edge must not extrapolate into a blob.
                 let turn = r.n.cross(n);
-                let e = r.e
-                    + DVec3::new(
-                        dx.dot(r.gt[0]) + turn.dot(r.gr[0]),
-                        dx.dot(r.gt[1]) + turn.dot(r.gr[1]),
-                        dx.dot(r.gt[2]) + turn.dot(r.gr[2]),
-                    );
-                sum += e.max(DVec3::ZERO) * wgt;
+                let change = DVec3::new(
+                    dx.dot(r.gt[0]) + turn.dot(r.gr[0]),
+                    dx.dot(r.gt[1]) + turn.dot(r.gr[1]),
+                    dx.dot(r.gt[2]) + turn.dot(r.gr[2]),
+                );
+                let e = r.e + change.clamp(-0.5 * r.e, 0.5 * r.e);
+                sum += e * wgt;
                 weight += wgt;
             }
         }
