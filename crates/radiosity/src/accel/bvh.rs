@@ -354,7 +354,8 @@ impl BinaryBvh {
                     for p in t.v {
                         b.grow(p);
                     }
-                    // The stored edges are differences, so allow one ulp-scale slack.
+                    // The vertices are stored as given, so they lie in the box exactly; the
+                    // slack only keeps the check from depending on that.
                     let slack = 1e-5 * (1.0 + b.hi.abs().max(b.lo.abs()).max_element());
                     let grown = Aabb {
                         lo: n.bounds.lo - Vec3A::splat(slack),

@@ -46,26 +46,6 @@ struct TriPack {
     id: [u32; 4],
 }
 
-/// Per-ray constants of the 4-lane triangle test: the origin and shear of [`Shear`], splatted.
-struct RayTri {
-    kz: usize,
-    o: [Vec4; 3],
-    s: [Vec4; 3],
-    flip: bool,
-}
-
-impl RayTri {
-    fn new(o: Vec3A, d: Vec3A) -> RayTri {
-        let sh = Shear::new(d);
-        RayTri {
-            kz: sh.k[2],
-            o: [Vec4::splat(o.x), Vec4::splat(o.y), Vec4::splat(o.z)],
-            s: sh.s.map(Vec4::splat),
-            flip: sh.flip,
-        }
-    }
-}
-
 /// A bounding volume hierarchy over triangles with 8-wide nodes.
 #[derive(Clone, Debug)]
 pub struct Bvh {
@@ -107,7 +87,7 @@ impl TriPack {
     /// The mask of lanes hit at a distance in (t_min, t_max), their distances and barycentrics
     /// (vertices 1 and 2), and the mask of lanes seen from the front.
     #[inline(always)]
-    fn intersect(&self, r: &RayTri, t_min: f32, t_max: f32) -> (u32, Vec4, Vec4, Vec4, u32) {
+    fn intersect(&self, r: &Ray4, t_min: f32, t_max: f32) -> (u32, Vec4, Vec4, Vec4, u32) {
         // One instance per dominant axis, so every index below is a constant.
         match r.kz {
             0 => self.intersect_k::<1, 2, 0>(r, t_min, t_max),
@@ -119,7 +99,7 @@ impl TriPack {
     #[inline(always)]
     fn intersect_k<const KX: usize, const KY: usize, const KZ: usize>(
         &self,
-        r: &RayTri,
+        r: &Ray4,
         t_min: f32,
         t_max: f32,
     ) -> (u32, Vec4, Vec4, Vec4, u32) {
@@ -148,16 +128,21 @@ impl TriPack {
     }
 }
 
-/// Per-ray constants of the box test.
-struct RayBox {
-    inv: [Vec4; 3],
+/// Per-ray constants of the box and triangle tests, splatted to 4 lanes.
+struct Ray4 {
+    /// Origin per axis (both tests).
     o: [Vec4; 3],
+    inv: [Vec4; 3],
     /// Per axis: direction is non-negative (near plane = lo).
     pos: [bool; 3],
+    /// The triangle test's dominant axis, shear and mirroring (see [`Shear`]).
+    kz: usize,
+    s: [Vec4; 3],
+    flip: bool,
 }
 
-impl RayBox {
-    fn new(o: Vec3A, d: Vec3A) -> RayBox {
+impl Ray4 {
+    fn new(o: Vec3A, d: Vec3A) -> Ray4 {
         let safe = |x: f32| {
             if x.abs() < 1e-20 {
                 1e-20f32.copysign(x)
@@ -166,10 +151,14 @@ impl RayBox {
             }
         };
         let inv = [1.0 / safe(d.x), 1.0 / safe(d.y), 1.0 / safe(d.z)];
-        RayBox {
-            inv: inv.map(Vec4::splat),
+        let sh = Shear::new(d);
+        Ray4 {
             o: [o.x, o.y, o.z].map(Vec4::splat),
+            inv: inv.map(Vec4::splat),
             pos: inv.map(|v| v >= 0.0),
+            kz: sh.k[2],
+            s: sh.s.map(Vec4::splat),
+            flip: sh.flip,
         }
     }
 
@@ -253,14 +242,13 @@ impl Bvh {
             return false;
         }
         let (o, d) = (Vec3A::from(o), Vec3A::from(d));
-        let rb = RayBox::new(o, d);
-        let rt = RayTri::new(o, d);
+        let ray = Ray4::new(o, d);
         let mut stack = [0u32; 96];
         let mut sp = 0usize;
         let mut node = 0u32;
         loop {
             let n = &self.nodes[node as usize];
-            let (_, mask) = rb.test(n, t_min, t_max);
+            let (_, mask) = ray.test(n, t_min, t_max);
             // Inner children first: push them and prefetch their nodes, so the memory loads
             // overlap with the leaf tests below (traversal is bound by memory latency).
             let mut inner = mask;
@@ -283,7 +271,7 @@ impl Bvh {
                 if n.count[k] > 0 {
                     let first = n.child[k] as usize;
                     for pack in &self.packs[first..first + n.count[k] as usize] {
-                        if pack.intersect(&rt, t_min, t_max).0 != 0 {
+                        if pack.intersect(&ray, t_min, t_max).0 != 0 {
                             return true;
                         }
                     }
@@ -342,8 +330,7 @@ impl Bvh {
             return None;
         }
         let (o, d) = (Vec3A::from(o), Vec3A::from(d));
-        let rb = RayBox::new(o, d);
-        let rt = RayTri::new(o, d);
+        let ray = Ray4::new(o, d);
         let mut best: Option<Hit> = None;
         let mut t_best = t_max;
         let mut stack = [(0u32, 0f32); 96];
@@ -356,7 +343,7 @@ impl Bvh {
                 continue;
             }
             let n = &self.nodes[node as usize];
-            let (near, mut mask) = rb.test(n, t_min, t_best);
+            let (near, mut mask) = ray.test(n, t_min, t_best);
             let mut inner = [(0u32, 0f32); W];
             let mut m = 0;
             while mask != 0 {
@@ -365,7 +352,7 @@ impl Bvh {
                 if n.count[k] > 0 {
                     let first = n.child[k] as usize;
                     for pack in &self.packs[first..first + n.count[k] as usize] {
-                        let (mut hits, t, u, v, front) = pack.intersect(&rt, t_min, t_best);
+                        let (mut hits, t, u, v, front) = pack.intersect(&ray, t_min, t_best);
                         if cull_back {
                             hits &= front;
                         }
