@@ -27,7 +27,7 @@
 //!
 //! Direct light is not cached: it is still sampled per camera sample (exact soft shadows).
 
-use super::gather::cosine_basis;
+use super::gather::{basis, cosine_dir};
 use super::view::SceneView;
 use crate::scene::Camera;
 use glam::DVec3;
@@ -248,7 +248,8 @@ impl IrradianceCache {
     }
 }
 
-/// A record's gather: irradiance, harmonic mean distance and gradients.
+/// A record's gather: irradiance, harmonic mean distance and gradients (also the node gather
+/// of `gather::node_indirect`, which uses the irradiance only).
 pub(crate) struct Gathered {
     pub(crate) e: DVec3,
     pub(crate) harmonic: f64,
@@ -276,7 +277,7 @@ pub(crate) fn gather_record(
 ) -> Gathered {
     use std::f64::consts::PI;
     let m = side as usize;
-    let (t, s) = cosine_basis(n);
+    let (t, s) = basis(n);
     let o = x + n * view.epsilon();
     // Radiance L (= reflected B / pi) and hit distance per cell, [theta][phi].
     let mut l = vec![DVec3::ZERO; m * m];
@@ -287,10 +288,8 @@ pub(crate) fn gather_record(
         for j in 0..m {
             let a = (i as f64 + rng.gen::<f64>()) / m as f64;
             let b = (j as f64 + rng.gen::<f64>()) / m as f64;
-            let (sin, cos) = (a.sqrt(), (1.0 - a).max(0.0).sqrt());
-            let phi = 2.0 * PI * b;
-            let d = (t * (sin * phi.cos()) + s * (sin * phi.sin()) + n * cos).normalize();
-            tan[i * m + j] = sin / cos.max(1e-6);
+            let d = cosine_dir(n, a, b);
+            tan[i * m + j] = a.sqrt() / (1.0 - a).max(0.0).sqrt().max(1e-6);
             if let Some(h) = view.hit(o, d, 0.0, f64::INFINITY) {
                 inv_t += 1.0 / h.t.max(1e-300);
                 r[i * m + j] = h.t.max(1e-300);
@@ -364,7 +363,7 @@ mod tests {
             gather_record(&view, x, n, side, &mut rng)
         };
         let g = gather(x, n, 64, 1);
-        let (t, s) = cosine_basis(n);
+        let (t, s) = basis(n);
         let lum = |e: DVec3| 0.2126 * e.x + 0.7152 * e.y + 0.0722 * e.z;
         let lum_grad = |v: &[DVec3; 3], d: DVec3| {
             0.2126 * v[0].dot(d) + 0.7152 * v[1].dot(d) + 0.0722 * v[2].dot(d)

@@ -70,18 +70,14 @@ impl Default for Sampling {
 }
 
 /// An orthonormal basis around `n`.
-pub(crate) fn cosine_basis(n: DVec3) -> (DVec3, DVec3) {
-    basis(n)
-}
-
-/// An orthonormal basis around `n`.
-fn basis(n: DVec3) -> (DVec3, DVec3) {
+pub(crate) fn basis(n: DVec3) -> (DVec3, DVec3) {
     let t = n.any_orthonormal_vector();
     (t, n.cross(t))
 }
 
-/// Cosine-distributed direction around `n` from the unit square point (a, b).
-fn cosine_dir(n: DVec3, a: f64, b: f64) -> DVec3 {
+/// Cosine-distributed direction around `n` from the unit square point (a, b):
+/// sin^2 theta = a, phi = 2 pi b, in the frame of [`basis`].
+pub(crate) fn cosine_dir(n: DVec3, a: f64, b: f64) -> DVec3 {
     let (t, s) = basis(n);
     let r = a.sqrt();
     let phi = 2.0 * PI * b;
@@ -177,6 +173,23 @@ fn light_sample(
     pe.emission * (cos_x * cos_y / r2 * pe.area / prob)
 }
 
+/// Direct irradiance at x (front normal n): the mean of `s.light_samples` stratified light
+/// samples.
+fn direct_irradiance(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    s: &Sampling,
+    rng: &mut impl Rng,
+) -> DVec3 {
+    let l = s.light_samples;
+    let mut direct = DVec3::ZERO;
+    for k in 0..l {
+        direct += light_sample(view, x, n, (k, l), rng);
+    }
+    direct / l.max(1) as f64
+}
+
 /// Direct and indirect irradiance at x (front normal n) by light sampling and by gathering the
 /// radiosity solution.
 pub fn irradiance(
@@ -207,12 +220,7 @@ fn irradiance_in_pixel(
     (j, nj, perm): PixelSample,
     rng: &mut impl Rng,
 ) -> (DVec3, DVec3) {
-    let mut direct = DVec3::ZERO;
-    let l = s.light_samples;
-    for k in 0..l {
-        direct += light_sample(view, x, n, (k, l), rng);
-    }
-    direct /= l.max(1) as f64;
+    let direct = direct_irradiance(view, x, n, s, rng);
     // Indirect light by two strategies combined with the balance heuristic (Veach & Guibas
     // 1995): m cosine-distributed gather rays, and q samples of patches chosen by reflected
     // power (the bright patches of the solution act as secondary lights; without them a
@@ -333,11 +341,7 @@ pub(crate) fn gather_radiance(
         (None, None) => None,
     };
     if let Some(indirect) = cached {
-        let mut direct = DVec3::ZERO;
-        for k in 0..s.light_samples {
-            direct += light_sample(view, x, p.normal, (k, s.light_samples), rng);
-        }
-        direct /= s.light_samples.max(1) as f64;
+        let direct = direct_irradiance(view, x, p.normal, s, rng);
         return p.emission + view.albedo(&h) / PI * (direct + indirect);
     }
     let (direct, indirect) = irradiance_in_pixel(view, x, p.normal, s, pixel_sample, rng);
@@ -410,35 +414,6 @@ pub fn probe_irradiance(
     Some(irradiance(view, p, n, s, &mut rng))
 }
 
-/// Indirect irradiance at x (front normal n) gathered from the solution with side x side
-/// stratified cosine-distributed rays, and the harmonic mean distance of the surfaces hit
-/// (infinite when every ray escapes).
-pub(crate) fn gather_hemisphere(
-    view: &SceneView,
-    x: DVec3,
-    n: DVec3,
-    side: u32,
-    rng: &mut impl Rng,
-) -> (DVec3, f64) {
-    let o = x + n * view.epsilon();
-    let (mut sum, mut inv_t) = (DVec3::ZERO, 0.0);
-    for j in 0..side {
-        for i in 0..side {
-            let a = (i as f64 + rng.gen::<f64>()) / side as f64;
-            let b = (j as f64 + rng.gen::<f64>()) / side as f64;
-            let d = cosine_dir(n, a, b);
-            if let Some(h) = view.hit(o, d, 0.0, f64::INFINITY) {
-                inv_t += 1.0 / h.t.max(1e-300);
-                if h.front {
-                    sum += view.smooth_reflected(&h);
-                }
-            }
-        }
-    }
-    let count = (side * side) as f64;
-    (sum / count, count / inv_t)
-}
-
 /// Indirect irradiance gathered at every node of the mesh with `rays` stratified
 /// cosine-distributed rays (seeded per node, so independent of the thread count).
 pub fn node_indirect(view: &SceneView, rays: u32, seed: u64) -> Vec<DVec3> {
@@ -452,7 +427,7 @@ pub fn node_indirect(view: &SceneView, rays: u32, seed: u64) -> Vec<DVec3> {
                 crate::formfactor::raycast::pair_seed(seed, k, usize::MAX),
                 0x9e37_79b9_7f4a_7c15,
             );
-            gather_hemisphere(view, node.position, node.normal, side, &mut rng).0
+            super::cache::gather_record(view, node.position, node.normal, side, &mut rng).e
         })
         .collect()
 }
