@@ -490,7 +490,7 @@ fn compare(
 ) -> Result<()> {
     use radiosity::render::compare;
     let a = export::image::read_exr(image)?;
-    let mut b = export::image::read_exr(reference)?;
+    let b = export::image::read_exr(reference)?;
     let size_error = |p: &std::path::Path, b: &radiosity::render::Image| {
         anyhow::anyhow!(
             "{} is {}x{} but {} is {}x{}",
@@ -504,6 +504,12 @@ fn compare(
     };
     if let Some(n) = noise {
         let b2 = export::image::read_exr(n)?;
+        // Name the file whose size is off (compare_with_halves only says that one is).
+        for (p, img) in [(reference, &b), (n, &b2)] {
+            if (img.width, img.height) != (a.width, a.height) {
+                return Err(size_error(p, img));
+            }
+        }
         let m = compare::compare_with_halves(&a, &b, &b2).ok_or_else(|| size_error(n, &b2))?;
         say!(
             "relative RMSE {:.4} ({:.2} %, resolution {:.2} %), the reference's noise ({:.2} %) subtracted; {:.2} % against the mean of the halves",
@@ -515,11 +521,11 @@ fn compare(
         );
         say!("mean luminance bias {:+.3} %", 100.0 * m.mean_bias);
         say!("{}", serde_json::to_string(&m)?);
-        // The difference image is against the mean of the halves.
-        for (p, q) in b.pixels.iter_mut().zip(&b2.pixels) {
-            *p = [0, 1, 2].map(|c| 0.5 * (p[c] + q[c]));
-        }
-        return write_diff(&a, &b, diff, range);
+        // The difference image is against the mean of the halves (sizes checked above).
+        return match (diff, compare::mean_image(&b, &b2)) {
+            (Some(_), Some(mean)) => write_diff(&a, &mean, diff, range),
+            _ => Ok(()),
+        };
     }
     let m = compare::compare(&a, &b).ok_or_else(|| size_error(reference, &b))?;
     say!(

@@ -630,12 +630,18 @@ fn compare_measures_against_a_reference_and_its_noisy_halves() {
     for args in [
         vec!["compare", a.as_str(), small.as_str()],
         vec!["compare", a.as_str(), b.as_str(), "--noise", small.as_str()],
+        vec!["compare", a.as_str(), small.as_str(), "--noise", c.as_str()],
     ] {
         let o = run(&args);
         assert!(!o.status.success());
         assert!(
             stderr(&o).contains("24x24") && stderr(&o).contains("16x16"),
             "{}",
+            stderr(&o)
+        );
+        assert!(
+            stderr(&o).contains(small.as_str()),
+            "names the odd file: {}",
             stderr(&o)
         );
     }

@@ -66,23 +66,28 @@ pub struct NoisyMetrics {
     pub mean_bias: f64,
 }
 
-/// Compares `a` with the reference given as two independent halves `h1` and `h2` (see the
-/// module docs); None when the sizes differ.
-pub fn compare_with_halves(a: &Image, h1: &Image, h2: &Image) -> Option<NoisyMetrics> {
-    if (a.width, a.height) != (h1.width, h1.height) || (a.width, a.height) != (h2.width, h2.height)
-    {
+/// The pixel-wise mean of two images of the same size (the reference made of two halves);
+/// None when the sizes differ.
+pub fn mean_image(h1: &Image, h2: &Image) -> Option<Image> {
+    if (h1.width, h1.height) != (h2.width, h2.height) {
         return None;
     }
-    let mean = Image {
-        width: a.width,
-        height: a.height,
+    Some(Image {
+        width: h1.width,
+        height: h1.height,
         pixels: h1
             .pixels
             .iter()
             .zip(&h2.pixels)
             .map(|(p, q)| [0, 1, 2].map(|c| 0.5 * (p[c] + q[c])))
             .collect(),
-    };
+    })
+}
+
+/// Compares `a` with the reference given as two independent halves `h1` and `h2` (see the
+/// module docs); None when the sizes differ.
+pub fn compare_with_halves(a: &Image, h1: &Image, h2: &Image) -> Option<NoisyMetrics> {
+    let mean = mean_image(h1, h2)?;
     let raw = compare(a, &mean)?;
     let (mut se, mut sr, mut noise) = (0.0f64, 0.0f64, 0.0f64);
     // Sums of the per-sample difference d^2 - n^2 and of its square, for its spread.
