@@ -382,12 +382,10 @@ impl PatchMesh {
                 for k in 0..n {
                     c[k] = p.corners[n - 1 - k] + off;
                 }
-                let uv = p.uv.map(|t| {
-                    let mut r = t;
-                    for k in 0..n {
-                        r[k] = t[n - 1 - k];
-                    }
-                    r
+                // The same corners reversed: their texture coordinates follow.
+                let uv = p.uv.map(|mut t| {
+                    t[..n].reverse();
+                    t
                 });
                 Patch {
                     corners: c,

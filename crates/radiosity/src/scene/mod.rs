@@ -31,9 +31,9 @@ pub struct Texture {
 }
 
 impl Texture {
-    /// Bilinear-free lookup (nearest texel) with wrapping, `uv` in OBJ convention (v up).
-    /// Bilinear lookup (texel centres at half-integer positions, wrapping), as renderers
-    /// display textures; [`Texture::sample`] is the nearest texel.
+    /// Bilinear lookup (texel centres at half-integer positions, wrapping), `uv` in OBJ
+    /// convention (v up), as renderers display textures; [`Texture::sample`] is the nearest
+    /// texel.
     pub fn bilinear(&self, uv: DVec2) -> DVec3 {
         let (w, h) = (self.width as i64, self.height as i64);
         let x = (uv.x - uv.x.floor()) * w as f64 - 0.5;
@@ -49,7 +49,7 @@ impl Texture {
             + (at(i, j + 1) * (1.0 - fx) + at(i + 1, j + 1) * fx) * fy
     }
 
-    /// Nearest-texel lookup (wrapping).
+    /// Nearest-texel lookup with wrapping, `uv` in OBJ convention (v up).
     pub fn sample(&self, uv: DVec2) -> DVec3 {
         let u = uv.x - uv.x.floor();
         let v = uv.y - uv.y.floor();
