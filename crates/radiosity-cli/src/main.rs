@@ -169,6 +169,8 @@ struct RenderArgs {
     /// Gather display: per camera sample, also sample this many bright patches as secondary
     /// lights (multiple importance sampling with the gather rays): about half the variance of
     /// the indirect light at about twice the render time; for scenes lit mostly indirectly.
+    /// Applies to per-sample gathering only (with --cache-rays 0, or where no cache record
+    /// reaches).
     #[arg(long, default_value_t = 0)]
     secondary_samples: u32,
     /// Gather display: irradiance cache with this many gather rays per record (the indirect

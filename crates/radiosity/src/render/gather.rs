@@ -40,6 +40,7 @@ pub struct Sampling {
     /// Samples of bright patches as secondary lights per camera sample (0: off), combined
     /// with the gather rays by multiple importance sampling. Halves the variance of the
     /// indirect light on the Cornell box and the Veach door at about twice the render time.
+    /// Per-sample gathering only: the irradiance cache's records do not use it.
     #[serde(default)]
     pub secondary_samples: u32,
     /// Gather rays per irradiance-cache record (0: no cache). With a cache, the indirect
