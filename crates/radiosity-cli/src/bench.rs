@@ -5,10 +5,11 @@
 use anyhow::Result;
 use glam::Vec3;
 use radiosity::accel::Bvh;
-use radiosity::formfactor::{Context, FormFactorMatrix, Method};
+use radiosity::formfactor::{Context, Method};
 use radiosity::mesh::{self, Subdivision};
+use radiosity::pipeline::stages;
 use radiosity::scene::builtin;
-use radiosity::solve::{self, SolveSettings};
+use radiosity::solve::{Iterative, Shooting, Solver};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -73,8 +74,7 @@ fn reset_peak_rss() {
 fn run_hierarchical(a: &HierarchicalArgs) -> Result<()> {
     use radiosity::pipeline::{self, Source};
     use radiosity::settings::Settings;
-    use radiosity::solve::Solver;
-    let budget = crate::parse_size(&a.memory_budget)?;
+    let budget = crate::args::parse_size(&a.memory_budget)?;
     println!(
         "radiosity bench hierarchical: {} threads, memory budget {}\n",
         rayon::current_num_threads(),
@@ -91,20 +91,17 @@ fn run_hierarchical(a: &HierarchicalArgs) -> Result<()> {
         let parts: Vec<&str> = scenes.split('+').collect();
         let source = Source::parse_all(&parts);
         let (scene, _) = source.load()?;
-        let settings = Settings {
-            solver: Solver::Hierarchical,
-            render: false,
-            memory_budget_bytes: budget,
-            hierarchy: radiosity::solve::hierarchical::HierarchySettings {
+        let d = radiosity::solve::hierarchical::HierarchySettings::default();
+        let mut settings = Settings {
+            solver: Solver::Hierarchical(radiosity::solve::hierarchical::HierarchySettings {
                 tolerance,
-                ..Default::default()
-            },
-            solve: radiosity::solve::SolveSettings {
-                tolerance: tolerance.min(1e-4),
-                ..Default::default()
-            },
+                solve_tolerance: tolerance.min(d.solve_tolerance),
+                ..d
+            }),
+            memory_budget_bytes: budget,
             ..Settings::default()
         };
+        settings.render.enabled = false;
         reset_peak_rss();
         let t = Instant::now();
         let o = pipeline::run(scene, &settings, &|_| {})?;
@@ -322,12 +319,16 @@ pub fn run(args: BenchArgs) -> Result<()> {
 
     println!("\n| patches | method | form factors/s | matrix s | Jacobi s (sweeps) | Gauss-Seidel s (sweeps) | shooting s (shots) |");
     println!("|---:|---|---:|---:|---:|---:|---:|");
-    let occluders = Bvh::build(&input);
-    let settings = SolveSettings {
+    let occluders = stages::occluders(&scene);
+    let iterative = Iterative {
         tolerance: args.tolerance,
-        max_iterations: 0,
-        ambient: false,
+        max_sweeps: 0,
     };
+    let shooting = Solver::Shooting(Shooting {
+        tolerance: args.tolerance,
+        max_shots: 0,
+        ambient: false,
+    });
     for &n in &args.sizes {
         let mesh = mesh::discretize(&scene, Subdivision::Budget(n))?;
         let np = mesh.patches.len();
@@ -346,19 +347,31 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 continue;
             }
             let t = Instant::now();
-            let m = FormFactorMatrix::compute(method, &ctx, &|_| {});
+            let m = stages::form_factor_matrix(method, &ctx, u64::MAX, &|_| {})?;
             let ff_s = t.elapsed().as_secs_f64();
             let pairs = (np * np) as f64 / ff_s;
             let t = Instant::now();
-            let j = solve::gathering::solve(&mesh, &m, &settings, false, &|_, _| {});
+            let j = stages::solve_on_mesh(
+                &Solver::Jacobi(iterative),
+                method,
+                &ctx,
+                Some(&m),
+                &|_, _| {},
+            );
             let j_s = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let g = solve::gathering::solve(&mesh, &m, &settings, true, &|_, _| {});
+            let g = stages::solve_on_mesh(
+                &Solver::GaussSeidel(iterative),
+                method,
+                &ctx,
+                Some(&m),
+                &|_, _| {},
+            );
             let g_s = t.elapsed().as_secs_f64();
             drop(m);
             let shooting = if full {
                 let t = Instant::now();
-                let s = solve::shooting::solve(&mesh, method, &ctx, &settings, &|_, _| {});
+                let s = stages::solve_on_mesh(&shooting, method, &ctx, None, &|_, _| {});
                 format!("{:.2} ({})", t.elapsed().as_secs_f64(), s.iterations)
             } else {
                 "skipped".to_string()

@@ -394,6 +394,108 @@ fn probe_off_the_surfaces_is_refused() {
 }
 
 #[test]
+fn the_library_defaults_are_the_cli_defaults_in_the_report() {
+    // The report echoes the settings: a run with no flags but the image size must report
+    // `Settings::default()` with only those two fields changed.
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    let o = run(&[
+        "render",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--spp",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("cornell-box.json")).unwrap())
+            .unwrap();
+    let mut want = radiosity::settings::Settings::default();
+    want.render.width = Some(8);
+    want.render.height = Some(8);
+    want.render.spp = 1;
+    assert_eq!(report["settings"], serde_json::to_value(&want).unwrap());
+    assert_eq!(report["settings"]["solver"]["method"], "hierarchical");
+}
+
+#[test]
+fn a_converged_solver_does_not_warn_about_its_tolerance() {
+    // Gauss-Seidel at --tolerance 1e-3 stops below 1e-3; it used to be compared with the
+    // hierarchical solver's sweep tolerance (1e-4) and warned that it had not converged.
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    let o = run(&[
+        "render",
+        "--solver",
+        "gauss-seidel",
+        "--tolerance",
+        "1e-3",
+        "--patches",
+        "200",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        !stderr(&o).contains("above the tolerance"),
+        "{}",
+        stderr(&o)
+    );
+    // It still warns when a solver really stops early.
+    let o = run(&[
+        "render",
+        "--solver",
+        "gauss-seidel",
+        "--tolerance",
+        "1e-6",
+        "--max-iterations",
+        "2",
+        "--patches",
+        "200",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("above the tolerance 1.0e-6"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn library_messages_name_the_flags() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    let o = run(&[
+        "render",
+        "--two-sided",
+        "--solver",
+        "hierarchical",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_fails(
+        &o,
+        "--two-sided is not supported by the hierarchical --solver",
+        &out,
+    );
+    assert!(!stderr(&o).contains('`'), "{}", stderr(&o));
+}
+
+#[test]
 fn matrix_over_budget_names_the_solver_to_use() {
     let t = tempfile::tempdir().unwrap();
     let out = t.path().join("out");

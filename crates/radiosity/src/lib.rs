@@ -11,9 +11,11 @@
 //! [`solve`] -> [`render`] -> [`export`]. [`pipeline`] runs them in order.
 //!
 //! ```
-//! use radiosity::{pipeline, settings::Settings, scene::builtin};
+//! use radiosity::{pipeline, settings::Settings, scene::builtin, solve::Solver};
 //! let scene = builtin::cornell_box();
-//! let settings = Settings { patches: Some(60), width: Some(16), height: Some(16), ..Settings::default() };
+//! let mut settings = Settings { solver: Solver::GAUSS_SEIDEL, ..Settings::default() };
+//! settings.mesh.patches = Some(60);
+//! (settings.render.width, settings.render.height) = (Some(16), Some(16));
 //! let result = pipeline::run(scene, &settings, &|_| {}).unwrap();
 //! assert!(result.solution.radiosity.iter().all(|b| b.min_element() >= 0.0));
 //! ```

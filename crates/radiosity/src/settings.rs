@@ -1,11 +1,20 @@
-//! One settings struct for a whole run, validated once by [`Settings::validate`]; the CLI
-//! builds it from its arguments, the report echoes it.
+//! Everything that controls a run, grouped by the stage it controls: [`MeshSettings`] (the
+//! patches), the form-factor [`Method`], the [`Solver`] (an enum carrying its own settings),
+//! [`RenderSettings`] (the images), [`OutputSettings`] (tone mapping of the PNG and the glTF
+//! colours), probes, the seed and the memory budget.
+//!
+//! Invariants: [`Settings::default`] is exactly what the CLI runs with no flags (a CLI test
+//! compares the two reports); [`Settings::validate`] checks every range once, before any work,
+//! and its messages name settings fields in backticks (`` `mesh.patch_size` ``), never
+//! command-line flags: front ends map the fields to their own spelling (the CLI to its flags
+//! with [`FIELDS`]).
 
 use crate::error::{Error, Result};
 use crate::formfactor::Method;
+use crate::render::gather::Sampling;
 use crate::render::{tonemap::Curve, Display};
 use crate::scene::Camera;
-use crate::solve::{SolveSettings, Solver};
+use crate::solve::Solver;
 use serde::{Deserialize, Serialize};
 
 /// A probe request: a named surface point and its front normal.
@@ -20,166 +29,336 @@ pub struct ProbeSpec {
     pub n: [f64; 3],
 }
 
-/// Everything that controls a run.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Settings {
-    /// Patch budget (used when `patch_size` is None; default 1000).
+/// How the scene is split into patches (for the matrix and shooting solvers; the hierarchical
+/// solver makes its own elements and takes only `patch_size`, as their smallest edge, and
+/// `two_sided`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MeshSettings {
+    /// Patch budget (used when `patch_size` is None; None means 1000).
     pub patches: Option<usize>,
     /// Largest patch edge in scene units (wins over `patches`).
     pub patch_size: Option<f64>,
-    /// Form-factor technique.
-    pub form_factors: Method,
-    /// Solver.
-    pub solver: Solver,
-    /// Solver settings.
-    pub solve: SolveSettings,
+    /// Both sides of every polygon reflect (not supported by the hierarchical solver).
+    pub two_sided: bool,
+}
+
+/// How images are rendered from the solution.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RenderSettings {
+    /// Render an image (false: solve and report only).
+    pub enabled: bool,
     /// Display mode of the image.
     pub display: Display,
     /// Samples per pixel.
     pub spp: u32,
     /// Light samples and gather rays per camera sample (gather display).
-    pub sampling: crate::render::gather::Sampling,
+    pub sampling: Sampling,
     /// Image width override.
     pub width: Option<u32>,
     /// Image height override.
     pub height: Option<u32>,
     /// Camera override (None: the scene's camera, or a framing of its bounds).
     pub camera: Option<Camera>,
+    /// More cameras rendered from the same solution (view independence: no re-solve).
+    pub extra_cameras: Vec<Camera>,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            enabled: true,
+            display: Display::Gather,
+            spp: 16,
+            sampling: Sampling::default(),
+            width: None,
+            height: None,
+            camera: None,
+            extra_cameras: Vec::new(),
+        }
+    }
+}
+
+/// How linear radiance becomes display values (the PNG and the glTF vertex colours).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OutputSettings {
     /// Exposure adjustment in stops on top of the automatic exposure.
     pub exposure_ev: f64,
     /// Fixed exposure scale (replaces the automatic one).
     pub exposure_scale: Option<f64>,
     /// Tone curve of the PNG.
     pub curve: Curve,
-    /// Seed of every random choice.
-    pub seed: u64,
-    /// Both sides of every polygon reflect.
-    pub two_sided: bool,
-    /// Memory the form-factor matrix may use, bytes.
-    pub memory_budget_bytes: u64,
-    /// Render an image (false: solve and report only).
-    pub render: bool,
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self {
+        OutputSettings {
+            exposure_ev: 0.0,
+            exposure_scale: None,
+            curve: Curve::Linear,
+        }
+    }
+}
+
+/// Everything that controls a run. `Settings::default()` is what `radiosity render` runs with
+/// no flags: hierarchical radiosity at tolerance 1e-4, the final gather with an irradiance
+/// cache, 16 samples per pixel.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Settings {
+    /// The patches.
+    pub mesh: MeshSettings,
+    /// Form-factor technique (matrix and shooting solvers).
+    pub form_factors: Method,
+    /// Solver and its settings.
+    pub solver: Solver,
+    /// The images.
+    pub render: RenderSettings,
+    /// Tone mapping of the PNG and the glTF colours.
+    pub output: OutputSettings,
     /// Probe points.
     pub probes: Vec<ProbeSpec>,
-    /// More cameras rendered from the same solution (view independence: no re-solve).
-    #[serde(default)]
-    pub extra_cameras: Vec<Camera>,
-    /// Settings of the hierarchical solver.
-    #[serde(default)]
-    pub hierarchy: crate::solve::hierarchical::HierarchySettings,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// Memory the form-factor matrix, or the hierarchical solver's elements and links, may
+    /// use, bytes.
+    pub memory_budget_bytes: u64,
 }
 
 impl Default for Settings {
     fn default() -> Self {
         Settings {
-            patches: None,
-            patch_size: None,
+            mesh: MeshSettings::default(),
             form_factors: Method::RAYCAST,
-            solver: Solver::GaussSeidel,
-            solve: SolveSettings::default(),
-            display: Display::Gather,
-            spp: 16,
-            sampling: crate::render::gather::Sampling::default(),
-            width: None,
-            height: None,
-            camera: None,
-            exposure_ev: 0.0,
-            exposure_scale: None,
-            curve: Curve::Linear,
-            seed: 1,
-            two_sided: false,
-            memory_budget_bytes: 4 << 30,
-            render: true,
+            solver: Solver::default(),
+            render: RenderSettings::default(),
+            output: OutputSettings::default(),
             probes: Vec::new(),
-            extra_cameras: Vec::new(),
-            hierarchy: Default::default(),
+            seed: 1,
+            memory_budget_bytes: 4 << 30,
         }
     }
 }
 
+/// Every settings field that library messages name, as it is written in them (in backticks).
+/// Front ends map each to their own spelling; the CLI has a flag for every one (tested).
+pub const FIELDS: &[&str] = &[
+    "mesh.patches",
+    "mesh.patch_size",
+    "mesh.two_sided",
+    "form_factors.points",
+    "form_factors.resolution",
+    "form_factors.samples",
+    "solver",
+    "solver.tolerance",
+    "solver.solve_tolerance",
+    "solver.min_area",
+    "solver.max_sweeps",
+    "solver.passes",
+    "render.display",
+    "render.spp",
+    "render.sampling.light_samples",
+    "render.sampling.gather_rays",
+    "render.sampling.cache_rays",
+    "render.sampling.cache_accuracy",
+    "render.width",
+    "render.height",
+    "output.exposure_ev",
+    "output.exposure_scale",
+    "memory_budget_bytes",
+];
+
+fn setting(message: String) -> Error {
+    Error::Setting(message)
+}
+
 impl Settings {
-    /// Checks ranges once, before any work.
+    /// Checks ranges once, before any work. Messages name the fields (see [`FIELDS`]).
     pub fn validate(&self) -> Result<()> {
         self.form_factors.validate()?;
-        if let Some(h) = self.patch_size {
+        let m = &self.mesh;
+        if let Some(h) = m.patch_size {
             if !(h > 0.0 && h.is_finite()) {
-                return Err(Error::Setting(format!(
-                    "--patch-size {h} must be a positive number"
+                return Err(setting(format!(
+                    "`mesh.patch_size` {h} must be a positive number"
                 )));
             }
         }
-        if self.patches == Some(0) {
-            return Err(Error::Setting("--patches must be at least 1".into()));
+        if m.patches == Some(0) {
+            return Err(setting("`mesh.patches` must be at least 1".into()));
         }
-        if !(self.solve.tolerance > 0.0 && self.solve.tolerance < 1.0) {
-            return Err(Error::Setting(format!(
-                "tolerance {} must be in (0, 1)",
-                self.solve.tolerance
-            )));
-        }
-        let h = &self.hierarchy;
-        if !(h.tolerance > 0.0 && h.tolerance < 1.0) {
-            return Err(Error::Setting(format!(
-                "hierarchical tolerance {} must be in (0, 1)",
-                h.tolerance
-            )));
-        }
-        if !(h.min_area >= 0.0 && h.min_area.is_finite()) {
-            return Err(Error::Setting(
-                "the smallest element area must be a non-negative number".into(),
-            ));
-        }
-        if self.solver == crate::solve::Solver::Hierarchical && self.two_sided {
-            return Err(Error::Setting(
-                "--two-sided is not supported by --solver hierarchical yet; use --solver gauss-seidel or shooting".into(),
-            ));
-        }
-        if self.sampling.light_samples > 4096 || self.sampling.gather_rays > 4096 {
-            return Err(Error::Setting(
-                "--light-samples and --gather-rays must be at most 4096".into(),
-            ));
-        }
-        if self.sampling.cache_rays > 65536 {
-            return Err(Error::Setting("--cache-rays must be at most 65536".into()));
-        }
-        let a = self.sampling.cache_accuracy;
-        if !(a.is_finite() && a > 0.0 && a <= 1.0) {
-            return Err(Error::Setting(format!(
-                "--cache-accuracy must be in (0, 1] (got {a}); 0.2 is the default, smaller is denser"
-            )));
-        }
-        if self.spp == 0 || self.spp > 65536 {
-            return Err(Error::Setting("--spp must be between 1 and 65536".into()));
-        }
-        if !self.exposure_ev.is_finite() {
-            return Err(Error::Setting(
-                "--exposure must be a finite number of stops".into(),
-            ));
-        }
-        if let Some(s) = self.exposure_scale {
-            if !(s > 0.0 && s.is_finite()) {
-                return Err(Error::Setting("exposure scale must be positive".into()));
-            }
-        }
-        for (w, name) in [(self.width, "--width"), (self.height, "--height")] {
-            if let Some(w) = w {
-                if w == 0 || w > 16384 {
-                    return Err(Error::Setting(format!(
-                        "{name} must be between 1 and 16384"
+        let tolerance_ok = |t: f64| t > 0.0 && t < 1.0;
+        match &self.solver {
+            Solver::Jacobi(s) | Solver::GaussSeidel(s) => {
+                if !tolerance_ok(s.tolerance) {
+                    return Err(setting(format!(
+                        "`solver.tolerance` {} must be in (0, 1)",
+                        s.tolerance
                     )));
                 }
             }
+            Solver::Shooting(s) => {
+                if !tolerance_ok(s.tolerance) {
+                    return Err(setting(format!(
+                        "`solver.tolerance` {} must be in (0, 1)",
+                        s.tolerance
+                    )));
+                }
+            }
+            Solver::Hierarchical(h) => {
+                if !tolerance_ok(h.tolerance) {
+                    return Err(setting(format!(
+                        "`solver.tolerance` {} must be in (0, 1)",
+                        h.tolerance
+                    )));
+                }
+                if !tolerance_ok(h.solve_tolerance) {
+                    return Err(setting(format!(
+                        "`solver.solve_tolerance` {} must be in (0, 1)",
+                        h.solve_tolerance
+                    )));
+                }
+                if !(h.min_area >= 0.0 && h.min_area.is_finite()) {
+                    return Err(setting(format!(
+                        "`solver.min_area` {} must be a non-negative number",
+                        h.min_area
+                    )));
+                }
+                if h.max_sweeps == 0 {
+                    return Err(setting("`solver.max_sweeps` must be at least 1".into()));
+                }
+                if h.passes == 0 {
+                    return Err(setting("`solver.passes` must be at least 1".into()));
+                }
+                if m.two_sided {
+                    return Err(setting(
+                        "`mesh.two_sided` is not supported by the hierarchical `solver` yet; use gauss-seidel or shooting".into(),
+                    ));
+                }
+            }
+        }
+        let r = &self.render;
+        let s = &r.sampling;
+        if s.light_samples > 4096 || s.gather_rays > 4096 {
+            return Err(setting(
+                "`render.sampling.light_samples` and `render.sampling.gather_rays` must be at most 4096".into(),
+            ));
+        }
+        if s.cache_rays > 65536 {
+            return Err(setting(
+                "`render.sampling.cache_rays` must be at most 65536".into(),
+            ));
+        }
+        let a = s.cache_accuracy;
+        if !(a.is_finite() && a > 0.0 && a <= 1.0) {
+            return Err(setting(format!(
+                "`render.sampling.cache_accuracy` must be in (0, 1] (got {a}); 0.2 is the default, smaller is denser"
+            )));
+        }
+        if r.spp == 0 || r.spp > 65536 {
+            return Err(setting("`render.spp` must be between 1 and 65536".into()));
+        }
+        for (w, name) in [(r.width, "render.width"), (r.height, "render.height")] {
+            if let Some(w) = w {
+                if w == 0 || w > 16384 {
+                    return Err(setting(format!("`{name}` must be between 1 and 16384")));
+                }
+            }
+        }
+        let o = &self.output;
+        if !o.exposure_ev.is_finite() {
+            return Err(setting(
+                "`output.exposure_ev` must be a finite number of stops".into(),
+            ));
+        }
+        if let Some(s) = o.exposure_scale {
+            if !(s > 0.0 && s.is_finite()) {
+                return Err(setting("`output.exposure_scale` must be positive".into()));
+            }
+        }
+        if self.memory_budget_bytes == 0 {
+            return Err(setting("`memory_budget_bytes` must be positive".into()));
         }
         for p in &self.probes {
             if p.p.iter().chain(&p.n).any(|v| !v.is_finite())
                 || glam::DVec3::from(p.n).length() == 0.0
             {
-                return Err(Error::Setting(format!(
+                return Err(setting(format!(
                     "probe '{}' needs a finite point and a non-zero normal",
                     p.name
                 )));
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solve::Iterative;
+
+    #[test]
+    fn the_default_is_the_hierarchical_solver() {
+        assert_eq!(Settings::default().solver.name(), "hierarchical");
+        assert!(Settings::default().validate().is_ok());
+    }
+
+    #[test]
+    fn messages_name_fields_not_flags() {
+        let bad = [
+            Settings {
+                mesh: MeshSettings {
+                    patches: Some(0),
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+            Settings {
+                solver: Solver::GaussSeidel(Iterative {
+                    tolerance: 2.0,
+                    ..Default::default()
+                }),
+                ..Default::default()
+            },
+            Settings {
+                mesh: MeshSettings {
+                    two_sided: true,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+            Settings {
+                render: RenderSettings {
+                    spp: 0,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+        ];
+        for s in bad {
+            let m = s.validate().unwrap_err().to_string();
+            assert!(!m.contains("--"), "{m}");
+            let field = m.split('`').nth(1).unwrap_or_default();
+            assert!(FIELDS.contains(&field), "{m}: `{field}` is not in FIELDS");
+        }
+    }
+
+    #[test]
+    fn settings_round_trip_through_json() {
+        let s = Settings {
+            solver: Solver::SHOOTING,
+            ..Default::default()
+        };
+        let text = serde_json::to_string(&s).unwrap();
+        assert!(text.contains("\"method\":\"shooting\""), "{text}");
+        let back: Settings = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, s);
+        // A partial document takes the defaults for the rest.
+        let partial: Settings = serde_json::from_str(r#"{"seed": 7}"#).unwrap();
+        assert_eq!(partial.seed, 7);
+        assert_eq!(partial.solver, Solver::default());
     }
 }

@@ -228,12 +228,16 @@ fn two_sided_back_faces_receive_light() {
         p: [0.0, 0.0, 1.0],
         n: [0.0, 0.0, -1.0],
     };
-    let settings = |two_sided| Settings {
-        patch_size: Some(0.1),
-        two_sided,
-        render: false,
-        probes: vec![probe.clone()],
-        ..Settings::default()
+    let settings = |two_sided| {
+        let mut s = Settings {
+            solver: radiosity::solve::Solver::GAUSS_SEIDEL,
+            probes: vec![probe.clone()],
+            ..Settings::default()
+        };
+        s.mesh.patch_size = Some(0.1);
+        s.mesh.two_sided = two_sided;
+        s.render.enabled = false;
+        s
     };
     assert!(
         radiosity::pipeline::run(scene.clone(), &settings(false), &|_| {}).is_err(),

@@ -80,6 +80,30 @@ fn closed_box_rows_sum_to_one() {
     }
 }
 
+/// `solver` with the stopping tolerance `t` (and no ambient term for shooting).
+fn to_tolerance(solver: Solver, t: f64) -> Solver {
+    use radiosity::solve::{Iterative, Shooting};
+    let it = Iterative {
+        tolerance: t,
+        max_sweeps: 0,
+    };
+    match solver {
+        Solver::Jacobi(_) => Solver::Jacobi(it),
+        Solver::GaussSeidel(_) => Solver::GaussSeidel(it),
+        Solver::Shooting(_) => Solver::Shooting(Shooting {
+            tolerance: t,
+            max_shots: 0,
+            ambient: false,
+        }),
+        Solver::Hierarchical(h) => {
+            Solver::Hierarchical(radiosity::solve::hierarchical::HierarchySettings {
+                solve_tolerance: t,
+                ..h
+            })
+        }
+    }
+}
+
 fn furnace(rho: f64, method: Method, solver: Solver) {
     furnace_within(rho, method, solver, 0.005)
 }
@@ -87,18 +111,13 @@ fn furnace(rho: f64, method: Method, solver: Solver) {
 fn furnace_within(rho: f64, method: Method, solver: Solver, tol: f64) {
     let ke = 1.0;
     let scene = scene_of(closed_box(1.0, 0.7, 0.5), rho, ke);
-    let settings = Settings {
-        patch_size: Some(0.2),
+    let mut settings = Settings {
         form_factors: method,
-        solver,
-        solve: radiosity::solve::SolveSettings {
-            tolerance: 1e-7,
-            max_iterations: 0,
-            ambient: false,
-        },
-        render: false,
+        solver: to_tolerance(solver, 1e-7),
         ..Settings::default()
     };
+    settings.mesh.patch_size = Some(0.2);
+    settings.render.enabled = false;
     let o = pipeline::run(scene, &settings, &|_| {}).unwrap();
     let want = std::f64::consts::PI * ke / (1.0 - rho);
     let worst = o
@@ -113,17 +132,17 @@ fn furnace_within(rho: f64, method: Method, solver: Solver, tol: f64) {
 
 #[test]
 fn furnace_rho_half() {
-    furnace(0.5, Method::RAYCAST, Solver::GaussSeidel);
-    furnace(0.5, Method::HEMICUBE, Solver::Jacobi);
-    furnace(0.5, Method::RAYCAST, Solver::Shooting);
+    furnace(0.5, Method::RAYCAST, Solver::GAUSS_SEIDEL);
+    furnace(0.5, Method::HEMICUBE, Solver::JACOBI);
+    furnace(0.5, Method::RAYCAST, Solver::SHOOTING);
 }
 
 #[test]
 fn furnace_rho_point_nine() {
-    furnace(0.9, Method::RAYCAST, Solver::GaussSeidel);
-    furnace(0.9, Method::HEMICUBE, Solver::GaussSeidel);
-    furnace(0.9, Method::HEMICUBE, Solver::Jacobi);
-    furnace(0.9, Method::RAYCAST, Solver::Shooting);
+    furnace(0.9, Method::RAYCAST, Solver::GAUSS_SEIDEL);
+    furnace(0.9, Method::HEMICUBE, Solver::GAUSS_SEIDEL);
+    furnace(0.9, Method::HEMICUBE, Solver::JACOBI);
+    furnace(0.9, Method::RAYCAST, Solver::SHOOTING);
 }
 
 /// Hemicube shooting (Cohen et al. 1988) uses the shooter's row and reciprocity, so a
@@ -134,7 +153,7 @@ fn furnace_rho_point_nine() {
 /// furnace at rho = 0.9 above.
 #[test]
 fn furnace_hemicube_shooting() {
-    furnace_within(0.5, Method::HEMICUBE, Solver::Shooting, 0.04);
+    furnace_within(0.5, Method::HEMICUBE, Solver::SHOOTING, 0.04);
     // Hemicubes at 2 x 2 points per patch integrate over the shooter: measured 0.70 %.
     furnace_within(
         0.5,
@@ -142,31 +161,26 @@ fn furnace_hemicube_shooting() {
             resolution: 256,
             points: 2,
         },
-        Solver::Shooting,
+        Solver::SHOOTING,
         0.01,
     );
 }
 
 fn cornell(solver: Solver, method: Method, patches: usize) -> pipeline::Outcome {
-    let settings = Settings {
-        patches: Some(patches),
+    let mut settings = Settings {
         form_factors: method,
-        solver,
-        solve: radiosity::solve::SolveSettings {
-            tolerance: 1e-6,
-            max_iterations: 0,
-            ambient: false,
-        },
-        render: false,
+        solver: to_tolerance(solver, 1e-6),
         ..Settings::default()
     };
+    settings.mesh.patches = Some(patches);
+    settings.render.enabled = false;
     pipeline::run(builtin::cornell_box(), &settings, &|_| {}).unwrap()
 }
 
 #[test]
 fn energy_balance_and_solvers_agree() {
     for method in [Method::RAYCAST, Method::HEMICUBE] {
-        let runs: Vec<_> = [Solver::GaussSeidel, Solver::Jacobi, Solver::Shooting]
+        let runs: Vec<_> = [Solver::GAUSS_SEIDEL, Solver::JACOBI, Solver::SHOOTING]
             .iter()
             .map(|&s| (s, cornell(s, method, 400)))
             .collect();
@@ -186,7 +200,7 @@ fn energy_balance_and_solvers_agree() {
         }
         let reference = &runs[0].1.solution.radiosity;
         for (s, o) in &runs[1..] {
-            if matches!((method, s), (Method::Hemicube { .. }, Solver::Shooting)) {
+            if matches!((method, s), (Method::Hemicube { .. }, Solver::Shooting(_))) {
                 // Shooter-row factors (see furnace_hemicube_shooting): compare group means.
                 for (ga, gb) in runs[0].1.report.groups.iter().zip(&o.report.groups) {
                     for c in 0..3 {
@@ -223,8 +237,8 @@ fn energy_balance_and_solvers_agree() {
 
 #[test]
 fn raycast_and_hemicube_agree_on_the_cornell_box() {
-    let a = cornell(Solver::GaussSeidel, Method::RAYCAST, 600);
-    let b = cornell(Solver::GaussSeidel, Method::HEMICUBE, 600);
+    let a = cornell(Solver::GAUSS_SEIDEL, Method::RAYCAST, 600);
+    let b = cornell(Solver::GAUSS_SEIDEL, Method::HEMICUBE, 600);
     for (ga, gb) in a.report.groups.iter().zip(&b.report.groups) {
         for c in 0..3 {
             let err = (ga.radiosity[c] - gb.radiosity[c]).abs() / ga.radiosity[c];
@@ -251,22 +265,22 @@ fn thread_count_does_not_change_the_result() {
             .build()
             .unwrap();
         pool.install(|| {
-            let settings = Settings {
-                patches: Some(300),
+            let mut settings = Settings {
                 form_factors: method,
                 solver,
-                width: Some(48),
-                height: Some(48),
                 ..Settings::default()
             };
+            settings.mesh.patches = Some(300);
+            settings.render.width = Some(48);
+            settings.render.height = Some(48);
             pipeline::run(builtin::cornell_box(), &settings, &|_| {}).unwrap()
         })
     };
     for (solver, method) in [
-        (Solver::Jacobi, Method::RAYCAST),
-        (Solver::GaussSeidel, Method::HEMICUBE),
-        (Solver::Shooting, Method::RAYCAST),
-        (Solver::Hierarchical, Method::RAYCAST),
+        (Solver::JACOBI, Method::RAYCAST),
+        (Solver::GAUSS_SEIDEL, Method::HEMICUBE),
+        (Solver::SHOOTING, Method::RAYCAST),
+        (Solver::default(), Method::RAYCAST),
     ] {
         let a = run(1, solver, method);
         let b = run(3, solver, method);
@@ -287,12 +301,13 @@ fn same_seed_same_result_other_seed_other_noise() {
 }
 
 fn cornell_seeded(seed: u64) -> Vec<DVec3> {
-    let settings = Settings {
-        patches: Some(200),
+    let mut settings = Settings {
+        solver: Solver::GAUSS_SEIDEL,
         seed,
-        render: false,
         ..Settings::default()
     };
+    settings.mesh.patches = Some(200);
+    settings.render.enabled = false;
     pipeline::run(builtin::cornell_box(), &settings, &|_| {})
         .unwrap()
         .solution
@@ -305,21 +320,16 @@ fn cornell_seeded(seed: u64) -> Vec<DVec3> {
 fn hierarchical_furnace(rho: f64, tolerance: f64) -> f64 {
     let ke = 1.0;
     let scene = scene_of(closed_box(1.0, 0.7, 0.5), rho, ke);
-    let settings = Settings {
-        solver: Solver::Hierarchical,
-        solve: radiosity::solve::SolveSettings {
-            tolerance: 1e-7,
-            max_iterations: 0,
-            ambient: false,
-        },
-        hierarchy: radiosity::solve::hierarchical::HierarchySettings {
+    let mut settings = Settings {
+        solver: Solver::Hierarchical(radiosity::solve::hierarchical::HierarchySettings {
             tolerance,
+            solve_tolerance: 1e-7,
             max_sweeps: 1000,
             ..Default::default()
-        },
-        render: false,
+        }),
         ..Settings::default()
     };
+    settings.render.enabled = false;
     let o = pipeline::run(scene, &settings, &|_| {}).unwrap();
     let want = std::f64::consts::PI * ke / (1.0 - rho);
     let area: f64 = o.mesh.patches.iter().map(|p| p.area).sum();

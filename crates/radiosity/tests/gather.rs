@@ -10,7 +10,8 @@ use radiosity::pipeline;
 use radiosity::render::gather::{probe_irradiance, Sampling};
 use radiosity::render::{Display, Image, SceneView};
 use radiosity::scene::{builtin, Camera, Material, Scene};
-use radiosity::settings::Settings;
+use radiosity::settings::{RenderSettings, Settings};
+use radiosity::solve::Solver;
 use std::f64::consts::PI;
 
 #[test]
@@ -47,10 +48,14 @@ fn gather_direct_illuminance_matches_the_closed_form() {
     };
     let o = pipeline::run(
         scene,
-        &Settings {
-            patch_size: Some(0.25),
-            render: false,
-            ..Settings::default()
+        &{
+            let mut s = Settings {
+                solver: Solver::GAUSS_SEIDEL,
+                ..Settings::default()
+            };
+            s.mesh.patch_size = Some(0.25);
+            s.render.enabled = false;
+            s
         },
         &|_| {},
     )
@@ -118,13 +123,14 @@ fn path_tracer_passes_the_furnace() {
         width: 16,
         height: 16,
     };
-    let settings = Settings {
-        patch_size: Some(0.25),
-        display: Display::Pathtrace,
-        spp: 64,
-        camera: Some(camera),
+    let mut settings = Settings {
+        solver: Solver::GAUSS_SEIDEL,
         ..Settings::default()
     };
+    settings.mesh.patch_size = Some(0.25);
+    settings.render.display = Display::Pathtrace;
+    settings.render.spp = 64;
+    settings.render.camera = Some(camera);
     let o = pipeline::run(scene, &settings, &|_| {}).unwrap();
     let img = o.image.unwrap();
     let mean = img.pixels.iter().map(|p| p[0] as f64).sum::<f64>() / img.pixels.len() as f64;
@@ -192,14 +198,18 @@ fn cornell_with(display: Display, spp: u32, sampling: Sampling) -> Image {
 
 fn cornell_seeded(display: Display, spp: u32, sampling: Sampling, seed: u64) -> Image {
     let (camera, _) = reference();
-    let settings = Settings {
-        patches: Some(2000),
+    let mut settings = Settings {
+        solver: Solver::GAUSS_SEIDEL,
+        seed,
+        ..Settings::default()
+    };
+    settings.mesh.patches = Some(2000);
+    settings.render = RenderSettings {
         display,
         spp,
         sampling,
         camera: Some(camera),
-        seed,
-        ..Settings::default()
+        ..RenderSettings::default()
     };
     pipeline::run(builtin::cornell_box(), &settings, &|_| {})
         .unwrap()
@@ -403,12 +413,13 @@ fn textures_are_looked_up_per_pixel() {
         width: 64,
         height: 64,
     };
-    let settings = Settings {
-        patches: Some(1),
-        camera: Some(camera),
-        spp: 4,
+    let mut settings = Settings {
+        solver: Solver::GAUSS_SEIDEL,
         ..Settings::default()
     };
+    settings.mesh.patches = Some(1);
+    settings.render.camera = Some(camera);
+    settings.render.spp = 4;
     let o = pipeline::run(scene, &settings, &|_| {}).unwrap();
     assert_eq!(
         o.mesh

@@ -29,24 +29,21 @@ fn probes() -> Vec<ProbeSpec> {
 
 #[test]
 fn agrees_with_fine_gauss_seidel_on_the_cornell_box() {
-    let base = Settings {
-        render: false,
+    let mut base = Settings {
         probes: probes(),
         ..Settings::default()
     };
-    let gs = pipeline::run(
-        builtin::cornell_box(),
-        &Settings {
-            patches: Some(4000),
-            ..base.clone()
-        },
-        &|_| {},
-    )
-    .unwrap();
+    base.render.enabled = false;
+    let mut gs_settings = Settings {
+        solver: Solver::GAUSS_SEIDEL,
+        ..base.clone()
+    };
+    gs_settings.mesh.patches = Some(4000);
+    let gs = pipeline::run(builtin::cornell_box(), &gs_settings, &|_| {}).unwrap();
     let hr = pipeline::run(
         builtin::cornell_box(),
         &Settings {
-            solver: Solver::Hierarchical,
+            solver: Solver::Hierarchical(HierarchySettings::default()),
             ..base
         },
         &|_| {},
@@ -84,11 +81,8 @@ fn agrees_with_fine_gauss_seidel_on_the_cornell_box() {
 
 #[test]
 fn element_mesh_has_no_cracks() {
-    let settings = Settings {
-        solver: Solver::Hierarchical,
-        render: false,
-        ..Settings::default()
-    };
+    let mut settings = Settings::default();
+    settings.render.enabled = false;
     let o = pipeline::run(builtin::cornell_box(), &settings, &|_| {}).unwrap();
     let n = o.mesh.patches.len();
     assert!(
@@ -150,16 +144,15 @@ fn element_mesh_has_no_cracks() {
 
 #[test]
 fn memory_budget_coarsens_the_tolerance() {
-    let settings = Settings {
-        solver: Solver::Hierarchical,
-        render: false,
-        hierarchy: HierarchySettings {
+    let mut settings = Settings {
+        solver: Solver::Hierarchical(HierarchySettings {
             tolerance: 1e-6,
             ..Default::default()
-        },
+        }),
         memory_budget_bytes: 8 << 20,
         ..Settings::default()
     };
+    settings.render.enabled = false;
     let o = pipeline::run(builtin::cornell_box(), &settings, &|_| {}).unwrap();
     let h = o.report.hierarchy.as_ref().unwrap();
     eprintln!("tolerance {:e}, peak {} bytes", h.tolerance, h.peak_bytes);
@@ -171,15 +164,14 @@ fn memory_budget_coarsens_the_tolerance() {
 #[test]
 fn clustering_avoids_all_pairs_linking() {
     // 30,752 small triangles: all pairs would be 4.7e8 links.
-    let settings = Settings {
-        solver: Solver::Hierarchical,
-        render: false,
-        hierarchy: HierarchySettings {
+    let mut settings = Settings {
+        solver: Solver::Hierarchical(HierarchySettings {
             tolerance: 1e-3,
             ..Default::default()
-        },
+        }),
         ..Settings::default()
     };
+    settings.render.enabled = false;
     let o = pipeline::run(
         builtin::builtin("cornell-quads-split").unwrap(),
         &settings,
@@ -297,33 +289,30 @@ fn light_through_a_slot_matches_the_path_tracer() {
         let img = o.image.unwrap();
         img.pixels.iter().map(|p| p[1] as f64).sum::<f64>() / img.pixels.len() as f64
     };
-    let base = Settings {
-        camera: Some(camera),
-        ..Settings::default()
-    };
-    let pt = mean(Settings {
-        display: radiosity::render::Display::Pathtrace,
-        spp: 256,
-        solver: Solver::Hierarchical,
-        hierarchy: HierarchySettings {
-            tolerance: 1e-3,
-            ..HierarchySettings::default()
-        },
-        ..base.clone()
+    let mut base = Settings::default();
+    base.render.camera = Some(camera);
+    let mut pt = base.clone();
+    pt.render.display = radiosity::render::Display::Pathtrace;
+    pt.render.spp = 256;
+    pt.solver = Solver::Hierarchical(HierarchySettings {
+        tolerance: 1e-3,
+        ..HierarchySettings::default()
     });
+    let pt = mean(pt);
     let hr = mean(Settings {
-        solver: Solver::Hierarchical,
-        hierarchy: HierarchySettings {
+        solver: Solver::Hierarchical(HierarchySettings {
             tolerance: 1e-5,
             solve_tolerance: 1e-5,
             ..HierarchySettings::default()
-        },
+        }),
         ..base.clone()
     });
-    let gs = mean(Settings {
-        patches: Some(1500),
+    let mut gs = Settings {
+        solver: Solver::GAUSS_SEIDEL,
         ..base
-    });
+    };
+    gs.mesh.patches = Some(1500);
+    let gs = mean(gs);
     eprintln!(
         "room behind the slot, image mean: path tracer {pt:.4}, hierarchical 1e-5 {hr:.4} ({:+.2} %), uniform 1500 patches {gs:.4} ({:+.2} %)",
         100.0 * (hr / pt - 1.0),

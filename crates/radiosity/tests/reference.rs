@@ -55,14 +55,15 @@ fn load_reference() -> Reference {
 }
 
 fn run(patches: usize, r: &Reference) -> pipeline::Outcome {
-    let settings = Settings {
-        patches: Some(patches),
-        camera: Some(r.camera.clone()),
+    let mut settings = Settings {
+        solver: radiosity::solve::Solver::GAUSS_SEIDEL,
         probes: r.probes.clone(),
-        display: radiosity::render::Display::Smooth,
-        spp: 16,
         ..Settings::default()
     };
+    settings.mesh.patches = Some(patches);
+    settings.render.camera = Some(r.camera.clone());
+    settings.render.display = radiosity::render::Display::Smooth;
+    settings.render.spp = 16;
     pipeline::run(builtin::cornell_box(), &settings, &|_| {}).unwrap()
 }
 

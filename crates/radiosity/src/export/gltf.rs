@@ -203,12 +203,12 @@ pub fn glb_bytes(mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Vec<u8
             "units": "W/m^2",
             "photometric": false,
             "exposure_scale": exposure_scale,
-            "tone_curve": report.settings.curve,
+            "tone_curve": report.settings.output.curve,
             "camera": cam,
             "patches": mesh.patches.len(),
             "elements": mesh.patches.len(),
             "nodes": mesh.nodes.len(),
-            "solver": report.settings.solver,
+            "solver": report.settings.solver.name(),
             "image_display": report.display,
             "timings_s": t,
             "solve_s": t.form_factors + t.solve
@@ -272,11 +272,9 @@ mod tests {
     #[test]
     fn glb_carries_flat_and_smooth_values_and_the_camera() {
         // The hierarchical solver's adaptive elements meet at T-junctions.
-        let settings = Settings {
-            solver: crate::solve::Solver::Hierarchical,
-            render: false,
-            ..Settings::default()
-        };
+        // The default solver is the hierarchical one.
+        let mut settings = Settings::default();
+        settings.render.enabled = false;
         let o = run_source(&Source::Builtin("cornell-box".into()), &settings, &|_| {}).unwrap();
         let glb = glb_bytes(&o.mesh, &o.solution.radiosity, &o.report);
         let (doc, bin) = chunks(&glb);

@@ -1,5 +1,7 @@
 //! The JSON report: a public contract, documented in the README. Fields are only ever added,
-//! never renamed or removed; `format_version` changes if that promise is ever broken.
+//! never renamed or removed; `format_version` changes if that promise is ever broken (version
+//! 2: `settings` is grouped by role, `mesh`, `form_factors`, `solver` with its `method` tag and
+//! own settings, `render`, `output`, as [`Settings`] is).
 
 use super::write_atomic;
 use crate::error::Result;
@@ -8,6 +10,9 @@ use crate::scene::Camera;
 use crate::settings::Settings;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+/// The version of the report format written by this library.
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Wall-clock time per stage, seconds.
 #[derive(Clone, Debug, Serialize, Deserialize)]

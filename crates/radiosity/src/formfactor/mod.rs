@@ -139,15 +139,15 @@ impl Method {
     pub fn validate(&self) -> Result<()> {
         match *self {
             Method::Hemicube { points, .. } if !(1..=8).contains(&points) => Err(Error::Setting(
-                format!("hemicube points {points} must be between 1 and 8"),
+                format!("`form_factors.points` {points} (hemicubes per side) must be between 1 and 8"),
             )),
             Method::Hemicube { resolution, .. } if !(8..=4096).contains(&resolution) => {
                 Err(Error::Setting(format!(
-                    "hemicube resolution {resolution} must be between 8 and 4096"
+                    "`form_factors.resolution` {resolution} (hemicube pixels) must be between 8 and 4096"
                 )))
             }
             Method::Raycast { samples } if !(1..=16).contains(&samples) => Err(Error::Setting(
-                format!("ray-cast samples {samples} must be between 1 and 16"),
+                format!("`form_factors.samples` {samples} (ray-cast points per side) must be between 1 and 16"),
             )),
             _ => Ok(()),
         }

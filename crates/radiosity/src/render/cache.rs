@@ -348,11 +348,12 @@ mod tests {
     /// at a floor point near a wall of the Cornell box, where the indirect light changes fast.
     #[test]
     fn gradients_match_finite_differences() {
-        let settings = crate::settings::Settings {
-            render: false,
-            patches: Some(1500),
+        let mut settings = crate::settings::Settings {
+            solver: crate::solve::Solver::GAUSS_SEIDEL,
             ..crate::settings::Settings::default()
         };
+        settings.mesh.patches = Some(1500);
+        settings.render.enabled = false;
         let o =
             crate::pipeline::run(crate::scene::builtin::cornell_box(), &settings, &|_| {}).unwrap();
         let view = SceneView::new(&o.mesh, &o.solution, false, 0.8);

@@ -2,9 +2,9 @@
 //! previous sweep; rows in parallel) and Gauss-Seidel (patches gather in order, using the values
 //! already updated in this sweep; sequential, converges in about half the sweeps).
 //! Both stop when sum_i A_i |B_i^new - B_i^old| (summed over channels) falls below `tolerance`
-//! times the emitted power, or after `max_iterations` sweeps (0 = 1000).
+//! times the emitted power, or after `max_sweeps` sweeps (0 = 1000).
 
-use super::{emitted, emitted_power, Solution, SolveSettings};
+use super::{emitted, emitted_power, Iterative, Solution};
 use crate::formfactor::FormFactorMatrix;
 use crate::mesh::PatchMesh;
 use glam::DVec3;
@@ -24,7 +24,7 @@ fn gather(row: &[f32], b: &[DVec3]) -> DVec3 {
 pub fn solve(
     mesh: &PatchMesh,
     ff: &FormFactorMatrix,
-    settings: &SolveSettings,
+    settings: &Iterative,
     gauss_seidel: bool,
     progress: &(dyn Fn(usize, f64) + Sync),
 ) -> Solution {
@@ -32,10 +32,10 @@ pub fn solve(
     let e0 = emitted(mesh);
     let power = emitted_power(mesh).element_sum().max(1e-300);
     let mut b = e0.clone();
-    let max = if settings.max_iterations == 0 {
+    let max = if settings.max_sweeps == 0 {
         1000
     } else {
-        settings.max_iterations
+        settings.max_sweeps
     };
     let mut residual = f64::INFINITY;
     let mut sweeps = 0;

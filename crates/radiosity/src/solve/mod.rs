@@ -20,24 +20,112 @@ use crate::mesh::PatchMesh;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-/// Which solver.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+/// Which solver, with its own settings: one `match` in the pipeline dispatches on it.
+///
+/// Serialized with a `method` tag, e.g. `{"method": "gauss-seidel", "tolerance": 1e-4,
+/// "max_sweeps": 0}`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "method", rename_all = "kebab-case")]
 pub enum Solver {
     /// Jacobi iteration over the matrix.
-    Jacobi,
+    Jacobi(Iterative),
     /// Gauss-Seidel iteration over the matrix.
-    GaussSeidel,
+    GaussSeidel(Iterative),
     /// Progressive refinement (shooting), no matrix.
-    Shooting,
+    Shooting(Shooting),
     /// Hierarchical radiosity with clustering (adaptive elements, links, no matrix).
-    Hierarchical,
+    Hierarchical(hierarchical::HierarchySettings),
+}
+
+impl Default for Solver {
+    /// Hierarchical radiosity with its default settings (what the CLI runs with no flags).
+    fn default() -> Self {
+        Solver::Hierarchical(hierarchical::HierarchySettings::default())
+    }
 }
 
 impl Solver {
+    /// Gauss-Seidel with the default [`Iterative`] settings.
+    pub const GAUSS_SEIDEL: Solver = Solver::GaussSeidel(Iterative::DEFAULT);
+    /// Jacobi with the default [`Iterative`] settings.
+    pub const JACOBI: Solver = Solver::Jacobi(Iterative::DEFAULT);
+    /// Shooting with the default [`Shooting`] settings.
+    pub const SHOOTING: Solver = Solver::Shooting(Shooting::DEFAULT);
+
     /// Whether the solver needs the full form-factor matrix.
-    pub fn needs_matrix(self) -> bool {
-        matches!(self, Solver::Jacobi | Solver::GaussSeidel)
+    pub fn needs_matrix(&self) -> bool {
+        matches!(self, Solver::Jacobi(_) | Solver::GaussSeidel(_))
+    }
+
+    /// The solver's name as the report and the CLI spell it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Solver::Jacobi(_) => "jacobi",
+            Solver::GaussSeidel(_) => "gauss-seidel",
+            Solver::Shooting(_) => "shooting",
+            Solver::Hierarchical(_) => "hierarchical",
+        }
+    }
+
+    /// The residual below which the solver stops (the share of the emitted power changed by
+    /// the last sweep, or still unshot): a solution above it did not converge.
+    pub fn stopping_tolerance(&self) -> f64 {
+        match self {
+            Solver::Jacobi(s) | Solver::GaussSeidel(s) => s.tolerance,
+            Solver::Shooting(s) => s.tolerance,
+            Solver::Hierarchical(h) => h.solve_tolerance,
+        }
+    }
+}
+
+/// Settings of the matrix solvers (Jacobi, Gauss-Seidel).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Iterative {
+    /// Stop when the power changed by a sweep is below this share of the emitted power.
+    pub tolerance: f64,
+    /// Upper bound on sweeps (0 = 1000).
+    pub max_sweeps: usize,
+}
+
+impl Iterative {
+    /// Tolerance 1e-4, at most 1000 sweeps.
+    pub const DEFAULT: Iterative = Iterative {
+        tolerance: 1e-4,
+        max_sweeps: 0,
+    };
+}
+
+impl Default for Iterative {
+    fn default() -> Self {
+        Iterative::DEFAULT
+    }
+}
+
+/// Settings of progressive refinement.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Shooting {
+    /// Stop when the unshot power is below this share of the emitted power.
+    pub tolerance: f64,
+    /// Upper bound on shots (0 = 50 x patches).
+    pub max_shots: usize,
+    /// Add the ambient term to the displayed radiosity.
+    pub ambient: bool,
+}
+
+impl Shooting {
+    /// Tolerance 1e-4, at most 50 shots per patch, ambient term on.
+    pub const DEFAULT: Shooting = Shooting {
+        tolerance: 1e-4,
+        max_shots: 0,
+        ambient: true,
+    };
+}
+
+impl Default for Shooting {
+    fn default() -> Self {
+        Shooting::DEFAULT
     }
 }
 
@@ -85,25 +173,4 @@ pub fn absorbed_front(mesh: &PatchMesh, irradiance: &[DVec3]) -> DVec3 {
         .zip(irradiance)
         .map(|(p, e)| (DVec3::ONE - p.rho) * *e * p.area)
         .sum()
-}
-
-/// Settings shared by the solvers.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SolveSettings {
-    /// Stop when the residual power is below this share of the emitted power.
-    pub tolerance: f64,
-    /// Upper bound on sweeps (gathering) or shots (shooting, 0 = 50 x patches).
-    pub max_iterations: usize,
-    /// Add the ambient term to the displayed radiosity (shooting only).
-    pub ambient: bool,
-}
-
-impl Default for SolveSettings {
-    fn default() -> Self {
-        SolveSettings {
-            tolerance: 1e-4,
-            max_iterations: 0,
-            ambient: true,
-        }
-    }
 }

@@ -9,7 +9,7 @@
 //! gives a plausible early display; it is reported and added only when `ambient` is set.
 //! Ties in the shooter choice go to the lower index, so the result is deterministic.
 
-use super::{emitted, emitted_power, Solution, SolveSettings};
+use super::{emitted, emitted_power, Shooting, Solution};
 use crate::formfactor::{Context, Method};
 use crate::mesh::PatchMesh;
 use glam::DVec3;
@@ -19,7 +19,7 @@ pub fn solve(
     mesh: &PatchMesh,
     method: Method,
     ctx: &Context,
-    settings: &SolveSettings,
+    settings: &Shooting,
     progress: &(dyn Fn(usize, f64) + Sync),
 ) -> Solution {
     let n = mesh.patches.len();
@@ -34,10 +34,10 @@ pub fn solve(
     let mut column = vec![0f32; n];
     let mut back_cache: Vec<Option<f64>> = vec![None; n];
     let mut scratch = method.scratch();
-    let max = if settings.max_iterations == 0 {
+    let max = if settings.max_shots == 0 {
         50 * n.max(1)
     } else {
-        settings.max_iterations
+        settings.max_shots
     };
     let mut shots = 0;
     let unshot_power = |u: &[DVec3]| -> f64 {

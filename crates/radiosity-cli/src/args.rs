@@ -1,0 +1,469 @@
+//! Command-line arguments (clap) and their mapping to the library's validated [`Settings`];
+//! also the other way: library messages name settings fields in backticks, and
+//! [`cli_message`] rewrites them as the flags that set them, so users read their own words.
+
+use anyhow::{bail, Context as _, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use radiosity::formfactor::Method;
+use radiosity::render::{gather::Sampling, tonemap::Curve, Display};
+use radiosity::scene::Camera;
+use radiosity::settings::{MeshSettings, OutputSettings, ProbeSpec, RenderSettings, Settings};
+use radiosity::solve::hierarchical::HierarchySettings;
+use radiosity::solve::{Iterative, Shooting, Solver};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "radiosity",
+    version,
+    about = "Radiosity global illumination: solve a diffuse scene, render it, bake it"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Solve a scene and write NAME.png, NAME.exr, NAME.glb and NAME.json into the output folder.
+    Render(RenderArgs),
+    /// Write a built-in scene (or a loaded file) as OBJ + MTL + camera JSON.
+    Scene {
+        /// Built-in scene name or OBJ file.
+        #[arg(default_value = "cornell-box")]
+        scene: String,
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Walk through a baked scene in the browser: serves a viewer for NAME.glb on 127.0.0.1.
+    View {
+        /// The baked scene (`radiosity render` writes NAME.glb).
+        glb: PathBuf,
+        /// Port on 127.0.0.1 (0: any free port).
+        #[arg(long, default_value_t = 0)]
+        port: u16,
+    },
+    /// Benchmarks: BVH rays/s, form factors/s per method, solve time per solver.
+    Bench(crate::bench::BenchArgs),
+    /// Compare an image with a reference: relative RMSE, max error, false-colour difference.
+    Compare {
+        /// The image to check (OpenEXR, linear radiance).
+        image: PathBuf,
+        /// The reference (OpenEXR).
+        reference: PathBuf,
+        /// A second, independent half of a noisy reference (same spp, another seed): the
+        /// reference becomes the mean of the two, and its own noise, measured from their
+        /// difference, is subtracted from the error (for path-traced references that cannot
+        /// converge, such as the Veach door's).
+        #[arg(long)]
+        noise: Option<PathBuf>,
+        /// Write a false-colour difference PNG here (red: brighter, blue: darker).
+        #[arg(long)]
+        diff: Option<PathBuf>,
+        /// Relative difference at which the false colour saturates.
+        #[arg(long, default_value_t = 0.2)]
+        range: f64,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum FormFactorArg {
+    Hemicube,
+    Raycast,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum SolverArg {
+    /// Hierarchical, or Gauss-Seidel with --two-sided (which hierarchical does not support yet).
+    Auto,
+    Jacobi,
+    GaussSeidel,
+    Shooting,
+    Hierarchical,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum DisplayArg {
+    Smooth,
+    Flat,
+    Gather,
+    Pathtrace,
+}
+
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    /// Built-in scene name (cornell-box) or Wavefront .obj files; several are merged into one
+    /// scene (a data set plus a file with the lights you add, say).
+    #[arg(default_value = "cornell-box", num_args = 1..)]
+    pub scene: Vec<String>,
+    /// Output folder.
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+    /// Approximate number of patches (default 1000 when --patch-size is not given).
+    #[arg(long)]
+    pub patches: Option<usize>,
+    /// Largest patch edge in scene units.
+    #[arg(long)]
+    pub patch_size: Option<f64>,
+    /// Form-factor method.
+    #[arg(long, value_enum, default_value = "raycast")]
+    pub form_factors: FormFactorArg,
+    /// Hemicube resolution (pixels across the top face).
+    #[arg(long, default_value_t = 256)]
+    pub hemicube_resolution: u32,
+    /// Hemicubes per side on each patch (points^2 hemicubes averaged; 1 = one at the centroid).
+    #[arg(long, default_value_t = 1)]
+    pub hemicube_points: u32,
+    /// Ray-cast points per side on each receiving patch (s*s points and shadow rays per pair).
+    #[arg(long, default_value_t = 2)]
+    pub raycast_samples: u32,
+    /// Solver: hierarchical radiosity with clustering, full-matrix gathering, or progressive
+    /// refinement; auto (the default) is hierarchical, or gauss-seidel with --two-sided.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub solver: SolverArg,
+    /// Stop when the residual power is below this share of the emitted power; for
+    /// `--solver hierarchical` also the refinement oracle's: the most power one link may carry,
+    /// as a share of the emitted power (smaller: more elements, a more accurate answer).
+    #[arg(long, default_value_t = 1e-4)]
+    pub tolerance: f64,
+    /// Hierarchical solver: elements are not split below this area (scene units^2; default
+    /// the total area x 1e-6).
+    #[arg(long, default_value_t = 0.0)]
+    pub min_element_area: f64,
+    /// Most sweeps (gathering) or shots (shooting); 0 = automatic.
+    #[arg(long, default_value_t = 0)]
+    pub max_iterations: usize,
+    /// Do not add progressive refinement's ambient term to the displayed result.
+    #[arg(long)]
+    pub no_ambient: bool,
+    /// Display mode of the image: interpolated radiosity (smooth), per patch (flat), final
+    /// gather over the solution (gather), or the reference path tracer (pathtrace).
+    #[arg(long, value_enum, default_value = "gather")]
+    pub display: DisplayArg,
+    /// Gather display: light samples per camera sample.
+    #[arg(long, default_value_t = 4)]
+    pub light_samples: u32,
+    /// Gather display: rays gathering the solution per camera sample (with --node-gather-rays 0).
+    #[arg(long, default_value_t = 4)]
+    pub gather_rays: u32,
+    /// Gather display: gather the indirect light at the mesh nodes with this many rays and
+    /// interpolate it (faster, slightly biased in corners); 0: gather per camera sample.
+    #[arg(long, default_value_t = 0)]
+    pub node_gather_rays: u32,
+    /// Gather display: per camera sample, also sample this many bright patches as secondary
+    /// lights (multiple importance sampling with the gather rays): about half the variance of
+    /// the indirect light at about twice the render time; for scenes lit mostly indirectly.
+    /// Applies to per-sample gathering only (with --cache-rays 0, or where no cache record
+    /// reaches).
+    #[arg(long, default_value_t = 0)]
+    pub secondary_samples: u32,
+    /// Gather display: irradiance cache with this many gather rays per record (the indirect
+    /// light is gathered at sparse records and interpolated: no grain on indirectly lit
+    /// surfaces); 0: gather per camera sample.
+    #[arg(long, default_value_t = 512)]
+    pub cache_rays: u32,
+    /// Gather display: accuracy of the irradiance cache (Ward's a; smaller places records more
+    /// densely and blurs less).
+    #[arg(long, default_value_t = 0.2)]
+    pub cache_accuracy: f64,
+    /// Samples per pixel (stratified).
+    #[arg(long, default_value_t = 16)]
+    pub spp: u32,
+    /// Camera JSON file.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+    /// Another camera JSON rendered from the same solution (repeatable): NAME-view2.png, ...
+    #[arg(long)]
+    pub extra_camera: Vec<PathBuf>,
+    /// Image width (overrides the camera's).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height (overrides the camera's).
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Exposure adjustment in stops (on top of the automatic exposure).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub exposure: f64,
+    /// Fixed exposure scale instead of the automatic one (displayed = scale x radiance): the
+    /// `exposure_scale` of an earlier report, so that stills of other cameras match it.
+    #[arg(long)]
+    pub exposure_scale: Option<f64>,
+    /// Filmic tone curve (ACES fit) instead of clipping.
+    #[arg(long)]
+    pub filmic: bool,
+    /// Both sides of every polygon reflect.
+    #[arg(long)]
+    pub two_sided: bool,
+    /// Probe points JSON: `[{"name": "...", "p": [x,y,z], "n": [x,y,z]}]`.
+    #[arg(long)]
+    pub probes: Option<PathBuf>,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// After writing, serve the browser viewer for NAME.glb (as `radiosity view` does).
+    #[arg(long)]
+    pub view: bool,
+    /// Port of the viewer on 127.0.0.1 with --view (0: any free port).
+    #[arg(long, default_value_t = 0)]
+    pub port: u16,
+    /// Memory the form-factor matrix may use, e.g. 4G or 512M.
+    #[arg(long, default_value = "4G")]
+    pub memory_budget: String,
+}
+
+pub fn parse_size(s: &str) -> Result<u64> {
+    let t = s.trim();
+    let (num, mult) = match t.chars().last().map(|c| c.to_ascii_uppercase()) {
+        Some('G') => (&t[..t.len() - 1], 1u64 << 30),
+        Some('M') => (&t[..t.len() - 1], 1u64 << 20),
+        Some('K') => (&t[..t.len() - 1], 1u64 << 10),
+        _ => (t, 1),
+    };
+    let v: f64 = num
+        .parse()
+        .with_context(|| format!("--memory-budget '{s}' is not a size like 4G or 512M"))?;
+    if !(v > 0.0 && v.is_finite()) {
+        bail!("--memory-budget '{s}' must be positive");
+    }
+    Ok((v * mult as f64) as u64)
+}
+
+fn read_text(path: &std::path::Path) -> Result<String> {
+    std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
+}
+
+pub fn settings_from(a: &RenderArgs) -> Result<Settings> {
+    let camera = match &a.camera {
+        Some(p) => Some(Camera::from_json(&read_text(p)?, &p.display().to_string())?),
+        None => None,
+    };
+    let probes: Vec<ProbeSpec> = match &a.probes {
+        Some(p) => serde_json::from_str(&read_text(p)?).with_context(|| {
+            format!(
+                "{}: expected a JSON list [{{\"name\": \"...\", \"p\": [x,y,z], \"n\": [x,y,z]}}]",
+                p.display()
+            )
+        })?,
+        None => Vec::new(),
+    };
+    let mut extra_cameras = Vec::new();
+    for p in &a.extra_camera {
+        let mut cam = Camera::from_json(&read_text(p)?, &p.display().to_string())?;
+        if let Some(w) = a.width {
+            cam.width = w;
+        }
+        if let Some(h) = a.height {
+            cam.height = h;
+        }
+        extra_cameras.push(cam);
+    }
+    let t = a.tolerance;
+    let solver = match a.solver {
+        SolverArg::Auto if a.two_sided => SolverArg::GaussSeidel,
+        SolverArg::Auto => SolverArg::Hierarchical,
+        s => s,
+    };
+    let iterative = Iterative {
+        tolerance: t,
+        max_sweeps: a.max_iterations,
+    };
+    let solver = match solver {
+        SolverArg::Jacobi => Solver::Jacobi(iterative),
+        SolverArg::GaussSeidel | SolverArg::Auto => Solver::GaussSeidel(iterative),
+        SolverArg::Shooting => Solver::Shooting(Shooting {
+            tolerance: t,
+            max_shots: a.max_iterations,
+            ambient: !a.no_ambient,
+        }),
+        SolverArg::Hierarchical => {
+            let d = HierarchySettings::default();
+            Solver::Hierarchical(HierarchySettings {
+                // --tolerance is the oracle's; the sweeps stop at it too, but never later
+                // than at the default sweep tolerance.
+                tolerance: t,
+                solve_tolerance: t.min(d.solve_tolerance),
+                min_area: a.min_element_area,
+                max_sweeps: if a.max_iterations > 0 {
+                    a.max_iterations
+                } else {
+                    d.max_sweeps
+                },
+                ..d
+            })
+        }
+    };
+    Ok(Settings {
+        mesh: MeshSettings {
+            patches: a.patches,
+            patch_size: a.patch_size,
+            two_sided: a.two_sided,
+        },
+        form_factors: match a.form_factors {
+            FormFactorArg::Hemicube => Method::Hemicube {
+                resolution: a.hemicube_resolution,
+                points: a.hemicube_points,
+            },
+            FormFactorArg::Raycast => Method::Raycast {
+                samples: a.raycast_samples,
+            },
+        },
+        solver,
+        render: RenderSettings {
+            enabled: true,
+            display: match a.display {
+                DisplayArg::Smooth => Display::Smooth,
+                DisplayArg::Flat => Display::Flat,
+                DisplayArg::Gather => Display::Gather,
+                DisplayArg::Pathtrace => Display::Pathtrace,
+            },
+            spp: a.spp,
+            sampling: Sampling {
+                light_samples: a.light_samples,
+                gather_rays: a.gather_rays,
+                node_gather_rays: a.node_gather_rays,
+                secondary_samples: a.secondary_samples,
+                cache_rays: a.cache_rays,
+                cache_accuracy: a.cache_accuracy,
+            },
+            width: a.width,
+            height: a.height,
+            camera,
+            extra_cameras,
+        },
+        output: OutputSettings {
+            exposure_ev: a.exposure,
+            exposure_scale: a.exposure_scale,
+            curve: if a.filmic {
+                Curve::Filmic
+            } else {
+                Curve::Linear
+            },
+        },
+        probes,
+        seed: a.seed,
+        memory_budget_bytes: parse_size(&a.memory_budget)?,
+    })
+}
+
+/// The flag that sets a settings field (as library messages name it), or None for fields the
+/// CLI does not expose.
+pub fn flag_for(field: &str) -> Option<&'static str> {
+    Some(match field {
+        "mesh.patches" => "--patches",
+        "mesh.patch_size" => "--patch-size",
+        "mesh.two_sided" => "--two-sided",
+        "form_factors.points" => "--hemicube-points",
+        "form_factors.resolution" => "--hemicube-resolution",
+        "form_factors.samples" => "--raycast-samples",
+        "solver" => "--solver",
+        "solver.tolerance" | "solver.solve_tolerance" => "--tolerance",
+        "solver.min_area" => "--min-element-area",
+        "solver.max_sweeps" => "--max-iterations",
+        "render.display" => "--display",
+        "render.spp" => "--spp",
+        "render.sampling.light_samples" => "--light-samples",
+        "render.sampling.gather_rays" => "--gather-rays",
+        "render.sampling.cache_rays" => "--cache-rays",
+        "render.sampling.cache_accuracy" => "--cache-accuracy",
+        "render.width" => "--width",
+        "render.height" => "--height",
+        "output.exposure_ev" => "--exposure",
+        "output.exposure_scale" => "--exposure-scale",
+        "memory_budget_bytes" => "--memory-budget",
+        _ => return None,
+    })
+}
+
+/// Fields the library may name that no flag sets (they keep their library name).
+#[cfg(test)]
+pub const LIBRARY_ONLY: &[&str] = &["solver.passes"];
+
+/// A library message in the CLI's words: every `` `field` `` it names becomes the flag that
+/// sets it (fields without a flag keep their name, in backticks).
+pub fn cli_message(message: &str) -> String {
+    let mut out = String::with_capacity(message.len());
+    let mut rest = message;
+    while let Some(i) = rest.find('`') {
+        let Some(j) = rest[i + 1..].find('`') else {
+            break;
+        };
+        let field = &rest[i + 1..i + 1 + j];
+        out.push_str(&rest[..i]);
+        match flag_for(field) {
+            Some(flag) => out.push_str(flag),
+            None => out.push_str(&rest[i..i + j + 2]),
+        }
+        rest = &rest[i + j + 2..];
+    }
+    out.push_str(rest);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings(args: &[&str]) -> Settings {
+        let cli = Cli::try_parse_from(args).unwrap();
+        match cli.command {
+            Command::Render(a) => settings_from(&a).unwrap(),
+            _ => unreachable!(),
+        }
+    }
+
+    #[test]
+    fn the_cli_defaults_are_the_library_defaults() {
+        assert_eq!(settings(&["radiosity", "render"]), Settings::default());
+    }
+
+    #[test]
+    fn every_field_the_library_names_has_a_flag() {
+        for f in radiosity::settings::FIELDS {
+            assert!(
+                flag_for(f).is_some() || LIBRARY_ONLY.contains(f),
+                "no flag for `{f}`"
+            );
+        }
+    }
+
+    #[test]
+    fn messages_are_rewritten_with_flags() {
+        assert_eq!(
+            cli_message("`mesh.two_sided` is not supported by the hierarchical `solver` yet"),
+            "--two-sided is not supported by the hierarchical --solver yet"
+        );
+        assert_eq!(
+            cli_message("`solver.passes` must be at least 1"),
+            "`solver.passes` must be at least 1"
+        );
+        assert_eq!(
+            cli_message("no fields, one ` tick"),
+            "no fields, one ` tick"
+        );
+    }
+
+    #[test]
+    fn tolerance_goes_to_the_chosen_solver_only() {
+        let s = settings(&[
+            "radiosity",
+            "render",
+            "--solver",
+            "gauss-seidel",
+            "--tolerance",
+            "1e-3",
+        ]);
+        assert_eq!(
+            s.solver,
+            Solver::GaussSeidel(Iterative {
+                tolerance: 1e-3,
+                max_sweeps: 0
+            })
+        );
+        let s = settings(&["radiosity", "render", "--two-sided"]);
+        assert_eq!(s.solver.name(), "gauss-seidel");
+    }
+}

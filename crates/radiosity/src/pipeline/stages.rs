@@ -1,0 +1,593 @@
+//! The stages of a run as plain functions with named results, so that the pipeline, the
+//! benchmarks and embedders chain the same code:
+//!
+//! - [`prepare`]: validated settings and scene ([`Prepared`]);
+//! - [`solve()`]: patches and their solution ([`Solved`]), dispatching on [`Solver`] in one
+//!   `match`; its parts [`discretize`], [`occluders`], [`form_factor_matrix`] and
+//!   [`solve_on_mesh`] are public for callers that time or reuse them (the bench);
+//! - [`render()`]: the images, probe values and exposure ([`Rendered`]);
+//! - [`report()`]: the JSON report of a run.
+//!
+//! Nothing here reads or writes files; progress and warnings go through the `progress`
+//! callback, and every warning is also returned so the report can list it.
+
+use super::Event;
+use crate::accel::Bvh;
+use crate::error::{Error, Result};
+use crate::export::report::{
+    Energy, ExtraView, GroupReport, ProbeReport, Report, SolverReport, Timings,
+};
+use crate::formfactor::{Context, FormFactorMatrix, Method};
+use crate::mesh::{self, PatchMesh, Subdivision};
+use crate::render::{self, CacheStats, Image, SceneView};
+use crate::scene::{Camera, Scene};
+use crate::settings::{MeshSettings, Settings};
+use crate::solve::hierarchical::HierarchyStats;
+use crate::solve::{self, Solution, Solver};
+use glam::DVec3;
+use std::time::Instant;
+
+/// Progress callback of every stage.
+pub type Progress<'a> = &'a (dyn Fn(Event) + Sync);
+
+fn warn(progress: Progress, warnings: &mut Vec<String>, w: String) {
+    progress(Event::Warning(w.clone()));
+    warnings.push(w);
+}
+
+/// A validated scene, ready to solve.
+pub struct Prepared {
+    /// The scene after [`Scene::validate`].
+    pub scene: Scene,
+    /// What validation dropped or changed.
+    pub warnings: Vec<String>,
+    /// Seconds spent validating.
+    pub validate_s: f64,
+}
+
+/// Validates the settings, then the scene (the one boundary: later stages see valid data).
+pub fn prepare(scene: Scene, settings: &Settings, progress: Progress) -> Result<Prepared> {
+    settings.validate()?;
+    let t = Instant::now();
+    let (scene, warnings) = scene.validate()?;
+    let warnings: Vec<String> = warnings.into_iter().map(|w| w.0).collect();
+    for w in &warnings {
+        progress(Event::Warning(w.clone()));
+    }
+    Ok(Prepared {
+        scene,
+        warnings,
+        validate_s: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// The solved scene: patches and their radiosity.
+pub struct Solved {
+    /// The patches (for the hierarchical solver: its leaf elements).
+    pub mesh: PatchMesh,
+    /// B and E per patch, and the power bookkeeping.
+    pub solution: Solution,
+    /// Seconds: subdivision and BVH build.
+    pub mesh_s: f64,
+    /// Seconds: the form-factor matrix (the hierarchical solver: link refinement).
+    pub form_factors_s: f64,
+    /// Seconds: the solver (the hierarchical solver: its sweeps).
+    pub solve_s: f64,
+    /// The hierarchical solver's statistics.
+    pub hierarchy: Option<HierarchyStats>,
+    /// Warnings of this stage (also sent through `progress`).
+    pub warnings: Vec<String>,
+}
+
+/// The scene's diagonal: the length scale of ray offsets.
+pub fn scale(scene: &Scene) -> f64 {
+    let (lo, hi) = scene.bounds();
+    (hi - lo).length()
+}
+
+/// Solves a prepared scene with `settings.solver`.
+pub fn solve(scene: &Scene, settings: &Settings, progress: Progress) -> Result<Solved> {
+    let mut solved = match &settings.solver {
+        Solver::Hierarchical(h) => solve_hierarchical(scene, settings, h, progress)?,
+        _ => solve_on_patches(scene, settings, progress)?,
+    };
+    let solution = &solved.solution;
+    let tolerance = settings.solver.stopping_tolerance();
+    if solution.residual > tolerance {
+        let w = format!(
+            "the solver stopped after {} iterations at residual {:.3e}, above the tolerance {:.1e}",
+            solution.iterations, solution.residual, tolerance
+        );
+        warn(progress, &mut solved.warnings, w);
+    }
+    Ok(solved)
+}
+
+/// Subdivides the scene into patches as `settings` say (two-sided twins included); warns
+/// when the budget is below one patch per polygon.
+pub fn discretize(
+    scene: &Scene,
+    settings: &MeshSettings,
+    progress: Progress,
+    warnings: &mut Vec<String>,
+) -> Result<PatchMesh> {
+    let target = match (settings.patch_size, settings.patches) {
+        (Some(h), _) => Subdivision::PatchSize(h),
+        (None, Some(n)) => Subdivision::Budget(n),
+        (None, None) => Subdivision::Budget(1000),
+    };
+    let mut mesh = mesh::discretize(scene, target)?;
+    if let Subdivision::Budget(b) = target {
+        if mesh.patches.len() > b + b / 2 {
+            warn(
+                progress,
+                warnings,
+                format!(
+                    "the patch budget {b} is below what the input needs (at least one patch per polygon): {} patches; set `mesh.patches` to at least that",
+                    mesh.patches.len()
+                ),
+            );
+        }
+    }
+    if settings.two_sided {
+        mesh.make_two_sided();
+    }
+    Ok(mesh)
+}
+
+/// The occluders every visibility test uses: a BVH over the scene's input triangles.
+pub fn occluders(scene: &Scene) -> Bvh {
+    Bvh::build(&mesh::triangulate(scene))
+}
+
+/// The full form-factor matrix, refused when it would exceed `memory_budget_bytes`.
+pub fn form_factor_matrix(
+    method: Method,
+    ctx: &Context,
+    memory_budget_bytes: u64,
+    progress: Progress,
+) -> Result<FormFactorMatrix> {
+    let n = ctx.mesh.patches.len();
+    let need = FormFactorMatrix::bytes_for(n);
+    if need > memory_budget_bytes as u128 {
+        return Err(Error::Budget(format!(
+            "the form-factor matrix for {n} patches needs {:.2} GiB, more than the memory budget of {:.2} GiB; \
+             use `solver` shooting (progressive refinement stores no matrix), fewer patches (`mesh.patches`), or a larger `memory_budget_bytes`",
+            need as f64 / (1u64 << 30) as f64,
+            memory_budget_bytes as f64 / (1u64 << 30) as f64
+        )));
+    }
+    progress(Event::Stage {
+        name: "form factors",
+        total: n as u64,
+    });
+    Ok(FormFactorMatrix::compute(method, ctx, &|d| {
+        progress(Event::Advance(d as u64))
+    }))
+}
+
+/// Runs a patch solver on `ctx.mesh`: Jacobi or Gauss-Seidel over `matrix` (which they need),
+/// or shooting with `method` (which needs none). `progress(iteration, residual)`.
+///
+/// # Panics
+/// If a matrix solver gets no matrix, or `solver` is hierarchical (callers dispatch with
+/// [`Solver::needs_matrix`]; [`solve()`] does).
+pub fn solve_on_mesh(
+    solver: &Solver,
+    method: Method,
+    ctx: &Context,
+    matrix: Option<&FormFactorMatrix>,
+    progress: &(dyn Fn(usize, f64) + Sync),
+) -> Solution {
+    match (solver, matrix) {
+        (Solver::Jacobi(s), Some(m)) => solve::gathering::solve(ctx.mesh, m, s, false, progress),
+        (Solver::GaussSeidel(s), Some(m)) => {
+            solve::gathering::solve(ctx.mesh, m, s, true, progress)
+        }
+        (Solver::Shooting(s), _) => solve::shooting::solve(ctx.mesh, method, ctx, s, progress),
+        (Solver::Jacobi(_) | Solver::GaussSeidel(_), None) => {
+            panic!("the matrix solvers need the form-factor matrix")
+        }
+        (Solver::Hierarchical(_), _) => {
+            panic!("the hierarchical solver makes its own elements: use pipeline::stages::solve")
+        }
+    }
+}
+
+/// The patch-based solvers: subdivide, then matrix gathering or shooting.
+fn solve_on_patches(scene: &Scene, settings: &Settings, progress: Progress) -> Result<Solved> {
+    let mut warnings = Vec::new();
+    let t = Instant::now();
+    progress(Event::Stage {
+        name: "mesh",
+        total: 0,
+    });
+    let mesh = discretize(scene, &settings.mesh, progress, &mut warnings)?;
+    let occluders = occluders(scene);
+    let mesh_s = t.elapsed().as_secs_f64();
+
+    let ctx = Context {
+        mesh: &mesh,
+        occluders: &occluders,
+        scale: scale(scene),
+        seed: settings.seed,
+        two_sided: settings.mesh.two_sided,
+    };
+    let t = Instant::now();
+    let matrix = if settings.solver.needs_matrix() {
+        Some(form_factor_matrix(
+            settings.form_factors,
+            &ctx,
+            settings.memory_budget_bytes,
+            progress,
+        )?)
+    } else {
+        None
+    };
+    let form_factors_s = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    progress(Event::Stage {
+        name: "solve",
+        total: 0,
+    });
+    let solution = solve_on_mesh(
+        &settings.solver,
+        settings.form_factors,
+        &ctx,
+        matrix.as_ref(),
+        &|it, r| progress(Event::Residual(it, r)),
+    );
+    drop(matrix);
+    let solve_s = t.elapsed().as_secs_f64();
+    Ok(Solved {
+        mesh,
+        solution,
+        mesh_s,
+        form_factors_s,
+        solve_s,
+        hierarchy: None,
+        warnings,
+    })
+}
+
+/// The hierarchical solver: it makes the patches (its leaf elements) while it solves.
+fn solve_hierarchical(
+    scene: &Scene,
+    settings: &Settings,
+    hierarchy: &crate::solve::hierarchical::HierarchySettings,
+    progress: Progress,
+) -> Result<Solved> {
+    use crate::solve::hierarchical::{self, HierarchyError, HierarchyEvent};
+    let mut warnings = Vec::new();
+    let t = Instant::now();
+    progress(Event::Stage {
+        name: "mesh",
+        total: 0,
+    });
+    let occluders = occluders(scene);
+    let mesh_s = t.elapsed().as_secs_f64();
+    progress(Event::Stage {
+        name: "refine links",
+        total: 0,
+    });
+    let stage = std::sync::Mutex::new(0u8);
+    let on_event = |e: HierarchyEvent| match e {
+        HierarchyEvent::Refine {
+            pass,
+            pending,
+            links,
+            elements,
+        } => {
+            let mut s = stage.lock().unwrap_or_else(|p| p.into_inner());
+            if *s != 1 {
+                *s = 1;
+                progress(Event::Stage {
+                    name: "refine links",
+                    total: 0,
+                });
+            }
+            progress(Event::Status(format!(
+                "pass {pass}: {pending} pairs to decide, {links} links, {elements} elements"
+            )));
+        }
+        HierarchyEvent::Sweep(it, r) => {
+            let mut s = stage.lock().unwrap_or_else(|p| p.into_inner());
+            if *s != 2 {
+                *s = 2;
+                progress(Event::Stage {
+                    name: "sweeps",
+                    total: 0,
+                });
+            }
+            progress(Event::Residual(it, r));
+        }
+        HierarchyEvent::Coarsen(tol) => progress(Event::Warning(format!(
+            "the element tree and links exceed the memory budget: restarting at tolerance {tol:.1e}"
+        ))),
+    };
+    let mut hs = *hierarchy;
+    // The oracle decides the elements; a patch size still bounds how small they get.
+    if let (Some(h), true) = (settings.mesh.patch_size, hs.min_area == 0.0) {
+        hs.min_area = h * h;
+    }
+    if settings.mesh.patches.is_some() {
+        warn(
+            progress,
+            &mut warnings,
+            "the patch budget (`mesh.patches`) is ignored by the hierarchical solver: the tolerance decides the elements (`solver.tolerance`, `solver.min_area`, `mesh.patch_size` as the smallest edge)".to_string(),
+        );
+    }
+    let sol = hierarchical::solve(
+        scene,
+        &occluders,
+        &hs,
+        settings.seed,
+        settings.memory_budget_bytes,
+        &on_event,
+    )
+    .map_err(|e| match e {
+        HierarchyError::Memory(m) => Error::Budget(m),
+    })?;
+    if sol.stats.tolerance > hierarchy.tolerance {
+        warnings.push(format!(
+            "the memory budget forced the hierarchical tolerance from {:.1e} to {:.1e}",
+            hierarchy.tolerance, sol.stats.tolerance
+        ));
+    }
+    let t = Instant::now();
+    let leaves = sol.leaves.len();
+    let mesh = mesh::from_patches(scene, sol.leaves, sol.typical_edge);
+    if mesh.patches.len() != leaves {
+        return Err(Error::Setting(format!(
+            "internal: {} of {leaves} leaf elements were degenerate",
+            leaves - mesh.patches.len()
+        )));
+    }
+    let mesh_s = mesh_s + t.elapsed().as_secs_f64();
+    let solution = Solution {
+        radiosity: sol.radiosity,
+        irradiance: sol.irradiance,
+        iterations: sol.stats.sweeps,
+        residual: sol.residual,
+        escaped_w: sol.lost_w,
+        back_absorbed_w: DVec3::ZERO,
+        unshot_w: DVec3::ZERO,
+        ambient: DVec3::ZERO,
+    };
+    Ok(Solved {
+        mesh,
+        solution,
+        mesh_s,
+        form_factors_s: sol.stats.refine_s,
+        solve_s: sol.stats.sweep_s,
+        hierarchy: Some(sol.stats),
+        warnings,
+    })
+}
+
+/// What rendering produced.
+pub struct Rendered {
+    /// The image (None when `settings.render.enabled` is false).
+    pub image: Option<Image>,
+    /// Its camera.
+    pub camera: Camera,
+    /// Exposure scale of the PNG and the glTF vertex colours.
+    pub exposure_scale: f64,
+    /// The first image's irradiance cache, when it had one.
+    pub cache_stats: Option<CacheStats>,
+    /// Images of `settings.render.extra_cameras`, from the same solution.
+    pub extra_images: Vec<Image>,
+    /// Their cameras and times.
+    pub extra_views: Vec<ExtraView>,
+    /// Values at `settings.probes`.
+    pub probes: Vec<ProbeReport>,
+    /// Seconds for all of it.
+    pub render_s: f64,
+}
+
+/// The view rendering samples: a BVH over the patches, the materials for per-pixel textures,
+/// the node gather when the settings ask for it.
+pub fn scene_view<'a>(
+    scene: &'a Scene,
+    mesh: &'a PatchMesh,
+    solution: &Solution,
+    settings: &Settings,
+) -> SceneView<'a> {
+    let r = &settings.render;
+    let mut view = SceneView::new(mesh, solution, settings.mesh.two_sided, scale(scene))
+        .with_materials(&scene.materials);
+    if r.display == render::Display::Gather && r.sampling.node_gather_rays > 0 {
+        view.node_indirect = Some(render::gather::node_indirect(
+            &view,
+            r.sampling.node_gather_rays,
+            settings.seed,
+        ));
+    }
+    view
+}
+
+/// The camera of the image: the settings' (or the scene's, or a framing of its bounds), with
+/// the width and height overrides.
+pub fn camera(scene: &Scene, settings: &Settings) -> Result<Camera> {
+    let (lo, hi) = scene.bounds();
+    let r = &settings.render;
+    let mut camera = r
+        .camera
+        .clone()
+        .or_else(|| scene.camera.clone())
+        .unwrap_or_else(|| Camera::framing(lo, hi, 512, 512));
+    if let Some(w) = r.width {
+        camera.width = w;
+    }
+    if let Some(h) = r.height {
+        camera.height = h;
+    }
+    camera.validate("camera")?;
+    Ok(camera)
+}
+
+/// Renders the images and probes of a solved scene.
+pub fn render(
+    scene: &Scene,
+    solved: &Solved,
+    settings: &Settings,
+    progress: Progress,
+) -> Result<Rendered> {
+    let t = Instant::now();
+    let r = &settings.render;
+    let view = scene_view(scene, &solved.mesh, &solved.solution, settings);
+    let camera = camera(scene, settings)?;
+    let (image, cache_stats) = if r.enabled {
+        progress(Event::Stage {
+            name: "render",
+            total: camera.height as u64,
+        });
+        let (image, stats) = render::render_image_with_stats(
+            &view,
+            &camera,
+            r.display,
+            r.spp,
+            &r.sampling,
+            settings.seed,
+            &|d| progress(Event::Advance(d as u64)),
+        );
+        (Some(image), stats)
+    } else {
+        (None, None)
+    };
+    let exposure_scale = match (settings.output.exposure_scale, &image) {
+        (Some(s), _) => s,
+        (None, Some(img)) => render::tonemap::auto_exposure(img, settings.output.exposure_ev),
+        (None, None) => 1.0,
+    };
+    let mut extra_images = Vec::new();
+    let mut extra_views = Vec::new();
+    for (k, cam) in r.extra_cameras.iter().enumerate() {
+        cam.validate(&format!("extra camera {}", k + 1))?;
+        let t = Instant::now();
+        progress(Event::Stage {
+            name: "render view",
+            total: cam.height as u64,
+        });
+        extra_images.push(render::render_image(
+            &view,
+            cam,
+            r.display,
+            r.spp,
+            &r.sampling,
+            settings.seed,
+            &|d| progress(Event::Advance(d as u64)),
+        ));
+        extra_views.push(ExtraView {
+            camera: cam.clone(),
+            render_s: t.elapsed().as_secs_f64(),
+        });
+    }
+    let mut probes = Vec::new();
+    for p in &settings.probes {
+        let v = view
+            .probe(DVec3::from(p.p), DVec3::from(p.n))
+            .ok_or_else(|| {
+                Error::Setting(format!(
+                "probe '{}' at {:?} with normal {:?} is not on a front-facing surface of the scene",
+                p.name, p.p, p.n
+            ))
+            })?;
+        probes.push(ProbeReport {
+            name: p.name.clone(),
+            p: p.p,
+            n: p.n,
+            irradiance: v.irradiance.to_array(),
+            radiosity: v.radiosity.to_array(),
+        });
+    }
+    Ok(Rendered {
+        image,
+        camera,
+        exposure_scale,
+        cache_stats,
+        extra_images,
+        extra_views,
+        probes,
+        render_s: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// The report of a run.
+pub fn report(
+    scene: &Scene,
+    solved: &Solved,
+    rendered: &Rendered,
+    settings: &Settings,
+    load_s: f64,
+    warnings: Vec<String>,
+) -> Report {
+    let (mesh, solution) = (&solved.mesh, &solved.solution);
+    let emitted = solve::emitted_power(mesh);
+    let absorbed = solve::absorbed_front(mesh, &solution.irradiance) + solution.back_absorbed_w;
+    Report {
+        format_version: crate::export::report::FORMAT_VERSION,
+        scene: scene.name.clone(),
+        patches: mesh.patches.len(),
+        settings: settings.clone(),
+        timings_s: Timings {
+            load: load_s,
+            mesh: solved.mesh_s,
+            form_factors: solved.form_factors_s,
+            solve: solved.solve_s,
+            render: rendered.render_s,
+        },
+        energy: Energy {
+            emitted_w: emitted.to_array(),
+            absorbed_w: absorbed.to_array(),
+            escaped_w: solution.escaped_w.to_array(),
+            unshot_w: solution.unshot_w.to_array(),
+        },
+        solver: SolverReport {
+            iterations: solution.iterations,
+            residual: solution.residual,
+            ambient: solution.ambient.to_array(),
+        },
+        display: settings.render.display,
+        exposure_scale: rendered.exposure_scale,
+        camera: rendered.camera.clone(),
+        groups: group_report(scene, mesh, solution),
+        probes: rendered.probes.clone(),
+        warnings,
+        extra_views: rendered.extra_views.clone(),
+        hierarchy: solved.hierarchy.clone(),
+        irradiance_cache: rendered.cache_stats,
+    }
+}
+
+/// Area-weighted means of B and E per group over the front patches.
+pub fn group_report(scene: &Scene, mesh: &PatchMesh, solution: &Solution) -> Vec<GroupReport> {
+    let g = scene.groups.len();
+    let mut area = vec![0.0; g];
+    let mut b = vec![DVec3::ZERO; g];
+    let mut e = vec![DVec3::ZERO; g];
+    let mut mat_area: Vec<Vec<f64>> = vec![vec![0.0; scene.materials.len()]; g];
+    for (i, p) in mesh.patches.iter().enumerate().take(mesh.front_patches) {
+        let k = p.group as usize;
+        area[k] += p.area;
+        b[k] += solution.radiosity[i] * p.area;
+        e[k] += solution.irradiance[i] * p.area;
+        mat_area[k][p.material as usize] += p.area;
+    }
+    (0..g)
+        .filter(|&k| area[k] > 0.0)
+        .map(|k| {
+            let m = (0..scene.materials.len())
+                .max_by(|&x, &y| mat_area[k][x].total_cmp(&mat_area[k][y]))
+                .unwrap_or(0);
+            GroupReport {
+                name: scene.groups[k].clone(),
+                material: scene.materials[m].name.clone(),
+                area_m2: area[k],
+                radiosity: (b[k] / area[k]).to_array(),
+                irradiance: (e[k] / area[k]).to_array(),
+            }
+        })
+        .collect()
+}
