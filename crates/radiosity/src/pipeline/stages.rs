@@ -2,7 +2,7 @@
 //! benchmarks and embedders chain the same code:
 //!
 //! - [`prepare`]: validated settings and scene ([`Prepared`]);
-//! - [`solve()`]: patches and their solution ([`Solved`]), dispatching on [`Solver`] in one
+//! - [`solve()`]: patches and their solution ([`SolvedPatches`]), dispatching on [`Solver`] in one
 //!   `match`; its parts [`discretize`], [`occluders`], [`form_factor_matrix`] and
 //!   [`solve_on_mesh`] are public for callers that time or reuse them (the bench);
 //! - [`render()`]: the images, probe values and exposure ([`Rendered`]);
@@ -62,7 +62,7 @@ pub fn prepare(scene: Scene, settings: &Settings, progress: Progress) -> Result<
 }
 
 /// The solved scene: patches and their radiosity.
-pub struct Solved {
+pub struct SolvedPatches {
     /// The patches (for the hierarchical solver: its leaf elements).
     pub mesh: PatchMesh,
     /// B and E per patch, and the power bookkeeping.
@@ -86,7 +86,7 @@ pub fn scale(scene: &Scene) -> f64 {
 }
 
 /// Solves a prepared scene with `settings.solver`.
-pub fn solve(scene: &Scene, settings: &Settings, progress: Progress) -> Result<Solved> {
+pub fn solve(scene: &Scene, settings: &Settings, progress: Progress) -> Result<SolvedPatches> {
     let mut solved = match &settings.solver {
         Solver::Hierarchical(h) => solve_hierarchical(scene, settings, h, progress)?,
         _ => solve_on_patches(scene, settings, progress)?,
@@ -195,7 +195,11 @@ pub fn solve_on_mesh(
 }
 
 /// The patch-based solvers: subdivide, then matrix gathering or shooting.
-fn solve_on_patches(scene: &Scene, settings: &Settings, progress: Progress) -> Result<Solved> {
+fn solve_on_patches(
+    scene: &Scene,
+    settings: &Settings,
+    progress: Progress,
+) -> Result<SolvedPatches> {
     let mut warnings = Vec::new();
     let t = Instant::now();
     progress(Event::Stage {
@@ -240,7 +244,7 @@ fn solve_on_patches(scene: &Scene, settings: &Settings, progress: Progress) -> R
     );
     drop(matrix);
     let solve_s = t.elapsed().as_secs_f64();
-    Ok(Solved {
+    Ok(SolvedPatches {
         mesh,
         solution,
         mesh_s,
@@ -257,7 +261,7 @@ fn solve_hierarchical(
     settings: &Settings,
     hierarchy: &crate::solve::hierarchical::HierarchySettings,
     progress: Progress,
-) -> Result<Solved> {
+) -> Result<SolvedPatches> {
     use crate::solve::hierarchical::{self, HierarchyError, HierarchyEvent};
     let mut warnings = Vec::new();
     let t = Instant::now();
@@ -355,7 +359,7 @@ fn solve_hierarchical(
         unshot_w: DVec3::ZERO,
         ambient: DVec3::ZERO,
     };
-    Ok(Solved {
+    Ok(SolvedPatches {
         mesh,
         solution,
         mesh_s,
@@ -430,7 +434,7 @@ pub fn camera(scene: &Scene, settings: &Settings) -> Result<Camera> {
 /// Renders the images and probes of a solved scene.
 pub fn render(
     scene: &Scene,
-    solved: &Solved,
+    solved: &SolvedPatches,
     settings: &Settings,
     progress: Progress,
 ) -> Result<Rendered> {
@@ -517,7 +521,7 @@ pub fn render(
 /// The report of a run.
 pub fn report(
     scene: &Scene,
-    solved: &Solved,
+    solved: &SolvedPatches,
     rendered: &Rendered,
     settings: &Settings,
     load_s: f64,
