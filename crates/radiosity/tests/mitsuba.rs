@@ -65,7 +65,7 @@ fn reads_shapes_materials_emitters_and_the_camera() {
     // Rotated 180 degrees about x and lifted to y = 3: it faces down and emits.
     let lamp = &scene.polygons[1];
     assert!(lamp.vertices.iter().all(|v| (v.y - 3.0).abs() < 1e-9));
-    let n = radiosity::scene::polygon_area_vector(&lamp.vertices);
+    let n = radiosity::geom::polygon_area_vector(&lamp.vertices);
     assert!(n.y < 0.0, "the lamp faces down");
     assert_eq!(
         scene.materials[lamp.material].emission.to_array(),

@@ -1,6 +1,7 @@
 //! Closed-form point-to-polygon form factor (Lambert's contour formula, as used for radiosity by
 //! Baum, Rushmeier & Winget 1989, "Improving radiosity solutions through the use of
-//! analytically determined form-factors"), and polygon clipping against a plane.
+//! analytically determined form-factors"). Polygon clipping against a plane, which its callers
+//! apply first, is [`crate::geom::clip_to_plane`].
 //!
 //! F(dA_x -> A) = 1/(2 pi) * sum_e theta_e * n_x . (R_e x R_{e+1}) / |R_e x R_{e+1}|,
 //! with R_e = v_e - x. The polygon must lie in the half-space in front of x (clip it first).
@@ -25,25 +26,6 @@ pub fn point_to_polygon(x: DVec3, n: DVec3, poly: &[DVec3]) -> f64 {
         sum += theta * n.dot(c) / len;
     }
     (sum / (2.0 * std::f64::consts::PI)).abs()
-}
-
-/// Clips `poly` to the half-space `(p - origin) . n >= 0` (Sutherland-Hodgman), into `out`.
-pub fn clip_to_plane(poly: &[DVec3], origin: DVec3, n: DVec3, out: &mut Vec<DVec3>) {
-    out.clear();
-    let m = poly.len();
-    for k in 0..m {
-        let a = poly[k];
-        let b = poly[(k + 1) % m];
-        let da = (a - origin).dot(n);
-        let db = (b - origin).dot(n);
-        if da >= 0.0 {
-            out.push(a);
-        }
-        if (da >= 0.0) != (db >= 0.0) {
-            let t = da / (da - db);
-            out.push(a + (b - a) * t);
-        }
-    }
 }
 
 #[cfg(test)]
@@ -73,19 +55,5 @@ mod tests {
             let want = howell_b3(a, b, c);
             assert!((f - want).abs() < 1e-12, "{f} vs {want}");
         }
-    }
-
-    #[test]
-    fn clipping_keeps_the_front_part() {
-        let sq = [
-            DVec3::new(-1.0, -1.0, 0.0),
-            DVec3::new(1.0, -1.0, 0.0),
-            DVec3::new(1.0, 1.0, 0.0),
-            DVec3::new(-1.0, 1.0, 0.0),
-        ];
-        let mut out = Vec::new();
-        clip_to_plane(&sq, DVec3::ZERO, DVec3::X, &mut out);
-        let area = crate::scene::polygon_area_vector(&out).length();
-        assert!((area - 2.0).abs() < 1e-12);
     }
 }

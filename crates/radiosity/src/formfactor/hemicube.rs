@@ -14,6 +14,8 @@
 //! that are large or close compared to their distance.
 
 use super::Context;
+use crate::geom::{clip_to_plane, polygon_area_vector};
+use crate::sample;
 use glam::DVec3;
 use std::f64::consts::PI;
 
@@ -93,7 +95,8 @@ pub fn row(ctx: &Context, i: usize, points: u32, out: &mut [f32], buf: &mut Buff
         return row_at(ctx, i, ctx.mesh.patches[i].centroid, 1.0, out, buf);
     }
     let mut pts = Vec::new();
-    super::raycast::sample_points(ctx.mesh, &ctx.mesh.patches[i], points, &mut pts);
+    let v: Vec<DVec3> = ctx.mesh.patches[i].vertices(ctx.mesh).collect();
+    sample::cell_centres(&v, points, &mut pts);
     pts.iter()
         .map(|&(x, w)| row_at(ctx, i, x, w, out, buf))
         .sum()
@@ -151,7 +154,7 @@ fn row_at(ctx: &Context, i: usize, x: DVec3, w: f64, out: &mut [f32], buf: &mut 
             if !facing && ctx.two_sided {
                 continue;
             }
-            super::analytic::clip_to_plane(
+            clip_to_plane(
                 &buf.clip_a,
                 DVec3::new(0.0, 0.0, near),
                 DVec3::Z,
@@ -233,7 +236,7 @@ fn raster(poly: &[DVec3], id: u32, res: usize, rows: usize, depth: &mut [f64], i
     let sign = area2.signum();
     // Plane of the polygon in face coordinates: depth along the pixel ray (a, b, 1) is
     // c / (nf . (a, b, 1)).
-    let nf = crate::scene::polygon_area_vector(&poly[..m]);
+    let nf = polygon_area_vector(&poly[..m]);
     let c = nf.dot(poly[0]);
     for y in y0..=y1 {
         let py = y as f64 + 0.5;

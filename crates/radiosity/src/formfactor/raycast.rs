@@ -10,70 +10,21 @@
 //! Settings: `samples` = s (default 2: 4 points and 4 shadow rays per pair). Unoccluded pairs
 //! are exact up to the quadrature over patch i; occluded ones carry the noise of s^2 rays.
 
-use super::analytic::{clip_to_plane, point_to_polygon};
+use super::analytic::point_to_polygon;
 use super::Context;
-use crate::mesh::{bilerp, Patch, PatchMesh};
-
+use crate::geom::clip_to_plane;
+use crate::mesh::PatchMesh;
+use crate::sample::{self, stream};
 use glam::DVec3;
 use rand::Rng;
 
-/// Sample points with weights (summing to 1) on a patch: cell centres of an s x s grid.
-pub fn sample_points(mesh: &PatchMesh, p: &Patch, s: u32, out: &mut Vec<(DVec3, f64)>) {
-    out.clear();
-    let v: Vec<DVec3> = p.vertices(mesh).collect();
-    let s = s as usize;
-    if p.n == 4 {
-        let at = |a: f64, b: f64| bilerp(&v, a, b);
-        let mut total = 0.0;
-        for j in 0..s {
-            for i in 0..s {
-                let (a0, a1) = (i as f64 / s as f64, (i + 1) as f64 / s as f64);
-                let (b0, b1) = (j as f64 / s as f64, (j + 1) as f64 / s as f64);
-                let cell = [at(a0, b0), at(a1, b0), at(a1, b1), at(a0, b1)];
-                let w = crate::scene::polygon_area_vector(&cell).length();
-                total += w;
-                out.push((at(0.5 * (a0 + a1), 0.5 * (b0 + b1)), w));
-            }
-        }
-        out.iter_mut().for_each(|(_, w)| *w /= total);
-    } else {
-        // s^2 congruent sub-triangles; their centroids.
-        let w = 1.0 / (s * s) as f64;
-        let pt = |a: f64, b: f64| v[0] * (1.0 - a - b) + v[1] * a + v[2] * b;
-        for j in 0..s {
-            for i in 0..s - j {
-                let (a, b, sf) = (i as f64, j as f64, s as f64);
-                out.push((pt((a + 1.0 / 3.0) / sf, (b + 1.0 / 3.0) / sf), w));
-                if i + j + 1 < s {
-                    out.push((pt((a + 2.0 / 3.0) / sf, (b + 2.0 / 3.0) / sf), w));
-                }
-            }
-        }
-    }
-}
-
-/// A uniformly distributed point in stratum `k` of `s x s` on patch `p`.
+/// A uniformly distributed point in stratum `k` of `s x s` on the patch with corners `v`.
 fn stratified_point(v: &[DVec3], s: usize, k: usize, rng: &mut impl Rng) -> DVec3 {
     let (i, j) = (k % s, k / s);
-    let a = (i as f64 + rng.gen::<f64>()) / s as f64;
-    let b = (j as f64 + rng.gen::<f64>()) / s as f64;
-    if v.len() == 4 {
-        bilerp(v, a, b)
-    } else {
-        // Square -> triangle (Shirley's mapping), which keeps strata compact.
-        let r = a.sqrt();
-        v[0] * (1.0 - r) + v[1] * (r * (1.0 - b)) + v[2] * (r * b)
-    }
-}
-
-/// Seed of the shadow-ray jitter for the pair (i, j).
-pub fn pair_seed(seed: u64, i: usize, j: usize) -> u64 {
-    let mut z = seed
-        ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    let a = sample::stratum(i, s, rng);
+    let b = sample::stratum(j, s, rng);
+    // A triangle through Shirley's mapping, which keeps strata compact.
+    sample::square_to_patch(v, a, b)
 }
 
 /// Per-receiver state of a row computation: its sample points.
@@ -85,7 +36,8 @@ impl Receiver {
     /// Sample points of patch `i`.
     pub fn new(mesh: &PatchMesh, i: usize, samples: u32) -> Receiver {
         let mut pts = Vec::new();
-        sample_points(mesh, &mesh.patches[i], samples, &mut pts);
+        let v: Vec<DVec3> = mesh.patches[i].vertices(mesh).collect();
+        sample::cell_centres(&v, samples, &mut pts);
         Receiver { pts }
     }
 }
@@ -125,7 +77,7 @@ pub fn entry(
     }
     let s = samples as usize;
     let delta = 1e-5 * ctx.scale;
-    let mut rng = rand_pcg::Pcg32::new(pair_seed(ctx.seed, i, j), 0x0a02_bdbf_7bb3_c0a7);
+    let mut rng = sample::rng(ctx.seed, i, j, stream::FORM_FACTOR);
     let (mut front_sum, mut back_sum) = (0.0, 0.0);
     for (k, &(x, w)) in recv.pts.iter().enumerate() {
         let side = (x - pj.centroid).dot(pj.normal);

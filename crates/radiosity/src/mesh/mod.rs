@@ -15,7 +15,8 @@
 mod nodes;
 
 use crate::error::{Error, Result};
-use crate::scene::{polygon_area_vector, Scene};
+use crate::geom::{bilerp, polygon_area_vector};
+use crate::scene::Scene;
 use glam::{DVec2, DVec3};
 
 pub use nodes::Anchor;
@@ -296,17 +297,6 @@ pub fn triangulate(scene: &Scene) -> Vec<[glam::Vec3; 3]> {
         }
     }
     out
-}
-
-/// Bilinear interpolation of a quad's corners (s along 0->1, t along 0->3).
-pub(crate) fn bilerp<T>(c: &[T], s: f64, t: f64) -> T
-where
-    T: Copy + std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
-{
-    c[0] * ((1.0 - s) * (1.0 - t))
-        + c[1] * (s * (1.0 - t))
-        + c[2] * (s * t)
-        + c[3] * ((1.0 - s) * t)
 }
 
 fn grid_quad(prim: &Prim, nu: usize, nv: usize, polygon: usize, out: &mut Vec<RawPatch>) {

@@ -1,7 +1,8 @@
 //! Welding patch corners into shared nodes, and anchoring T-junction nodes.
 
-use super::{bilerp, Node, Patch, PatchMesh, RawPatch};
-use crate::scene::{polygon_area_vector, Scene};
+use super::{Node, Patch, PatchMesh, RawPatch};
+use crate::geom::{self, barycentric, bilerp, polygon_area_vector};
+use crate::scene::Scene;
 use glam::DVec3;
 use std::collections::HashMap;
 
@@ -44,7 +45,7 @@ pub(crate) fn texture_mean(tex: &crate::scene::Texture, uv: &[glam::DVec2]) -> D
                 } else {
                     (s, t)
                 };
-                uv[0] * (1.0 - s - t) + uv[1] * s + uv[2] * t
+                barycentric(uv, s, t)
             };
             sum += tex.sample(st);
         }
@@ -217,10 +218,7 @@ fn edge_hits(
 /// exporters that must close the cracks a T-junction leaves in a rasterized mesh:
 /// `(patch, edge k, t along the edge, node)`, sorted, one per position.
 pub(crate) fn t_vertices(mesh: &super::PatchMesh) -> Vec<(u32, u8, f64, u32)> {
-    let (lo, hi) = mesh.nodes.iter().fold(
-        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
-        |(lo, hi), n| (lo.min(n.position), hi.max(n.position)),
-    );
+    let (lo, hi) = geom::bounds(mesh.nodes.iter().map(|n| n.position));
     let eps = 1e-6 * (hi - lo).length().max(1e-30);
     let mut out = Vec::new();
     edge_hits(

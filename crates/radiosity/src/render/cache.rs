@@ -27,8 +27,8 @@
 //!
 //! Direct light is not cached: it is still sampled per camera sample (exact soft shadows).
 
-use super::gather::{basis, cosine_dir};
 use super::view::SceneView;
+use crate::sample::{self, basis, cosine_dir, stratum, stream};
 use crate::scene::Camera;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -128,13 +128,11 @@ impl IrradianceCache {
                 .par_iter()
                 .map(|&k| {
                     let (x, n) = gbuffer[k as usize].expect("candidates have a visible point");
-                    let mut rng = rand_pcg::Pcg32::new(
-                        crate::formfactor::raycast::pair_seed(
-                            seed ^ 0x1c4e_5a7f,
-                            k as usize,
-                            spacing as usize,
-                        ),
-                        0x2545_f491_4f6c_dd1d,
+                    let mut rng = sample::rng(
+                        seed ^ stream::CACHE_SALT,
+                        k as usize,
+                        spacing as usize,
+                        stream::CACHE_RECORD,
                     );
                     let g = gather_record(view, x, n, side, &mut rng);
                     let footprint = (x - eye).length() * pixel_angle;
@@ -286,8 +284,8 @@ pub(crate) fn gather_record(
     let mut inv_t = 0.0;
     for i in 0..m {
         for j in 0..m {
-            let a = (i as f64 + rng.gen::<f64>()) / m as f64;
-            let b = (j as f64 + rng.gen::<f64>()) / m as f64;
+            let a = stratum(i, m, rng);
+            let b = stratum(j, m, rng);
             let d = cosine_dir(n, a, b);
             tan[i * m + j] = a.sqrt() / (1.0 - a).max(0.0).sqrt().max(1e-6);
             if let Some(h) = view.hit(o, d, 0.0, f64::INFINITY) {

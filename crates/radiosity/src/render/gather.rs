@@ -17,6 +17,8 @@
 
 use super::cache::IrradianceCache;
 use super::view::{SceneView, SurfaceHit};
+use crate::geom::{barycentric, lerp_triangle};
+use crate::sample::{self, cosine_dir, stratum, stream};
 use glam::DVec3;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -70,21 +72,6 @@ impl Default for Sampling {
     }
 }
 
-/// An orthonormal basis around `n`.
-pub(crate) fn basis(n: DVec3) -> (DVec3, DVec3) {
-    let t = n.any_orthonormal_vector();
-    (t, n.cross(t))
-}
-
-/// Cosine-distributed direction around `n` from the unit square point (a, b):
-/// sin^2 theta = a, phi = 2 pi b, in the frame of [`basis`].
-pub(crate) fn cosine_dir(n: DVec3, a: f64, b: f64) -> DVec3 {
-    let (t, s) = basis(n);
-    let r = a.sqrt();
-    let phi = 2.0 * PI * b;
-    (t * (r * phi.cos()) + s * (r * phi.sin()) + n * (1.0 - a).max(0.0).sqrt()).normalize()
-}
-
 /// A uniform point on patch `i`: a triangle of it chosen by area (its corner nodes), then
 /// barycentric coordinates (s, t) uniform in it.
 fn sample_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> ([u32; 3], f64, f64) {
@@ -117,8 +104,7 @@ fn sample_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> ([u32; 3], f6
 /// The point at barycentric (s, t) of the triangle of nodes `tri`.
 fn node_point(view: &SceneView, tri: [u32; 3], s: f64, t: f64) -> DVec3 {
     let pos = |k: u32| view.mesh.nodes[k as usize].position;
-    let (a, b, c) = (pos(tri[0]), pos(tri[1]), pos(tri[2]));
-    a + (b - a) * s + (c - a) * t
+    lerp_triangle(&[pos(tri[0]), pos(tri[1]), pos(tri[2])], s, t)
 }
 
 /// A uniform point on patch `i`.
@@ -134,7 +120,7 @@ fn point_on_patch_reflected(view: &SceneView, i: usize, rng: &mut impl Rng) -> (
     let r = |k: usize| view.node_reflected[tri[k] as usize];
     (
         node_point(view, tri, s, t),
-        r(0) * (1.0 - s - t) + r(1) * s + r(2) * t,
+        barycentric(&[r(0), r(1), r(2)], s, t),
     )
 }
 
@@ -151,7 +137,7 @@ fn light_sample(
     if view.emitters.is_empty() {
         return DVec3::ZERO;
     }
-    let u: f64 = (stratum as f64 + rng.gen::<f64>()) / strata.max(1) as f64;
+    let u = sample::stratum(stratum as usize, strata.max(1) as usize, rng);
     let k = view
         .emitter_cdf
         .partition_point(|c| *c < u)
@@ -242,12 +228,13 @@ fn irradiance_in_pixel(
     for k in 0..m {
         let g = if joint { perm[(j * m + k) as usize] } else { k };
         let (a, b) = if side * side == total && side > 0 {
+            let side = side as usize;
             (
-                ((g % side) as f64 + rng.gen::<f64>()) / side as f64,
-                ((g / side) as f64 + rng.gen::<f64>()) / side as f64,
+                stratum(g as usize % side, side, rng),
+                stratum(g as usize / side, side, rng),
             )
         } else {
-            ((g as f64 + rng.gen::<f64>()) / total as f64, rng.gen())
+            (stratum(g as usize, total as usize, rng), rng.gen())
         };
         let d = cosine_dir(n, a, b);
         if let Some(h) = view.hit(x + n * eps, d, 0.0, f64::INFINITY) {
@@ -274,7 +261,7 @@ fn irradiance_in_pixel(
     indirect += cosine_part / mf.max(1.0);
     let mut patch_part = DVec3::ZERO;
     for k in 0..q {
-        let u: f64 = (k as f64 + rng.gen::<f64>()) / qf;
+        let u = stratum(k as usize, q as usize, rng);
         let idx = view
             .reflector_cdf
             .partition_point(|c| *c < u)
@@ -330,14 +317,7 @@ pub(crate) fn gather_radiance(
     let p = &view.mesh.patches[h.patch as usize];
     let x = o + d * h.t;
     let cached = match (&view.node_indirect, cache) {
-        (Some(node_e), _) => {
-            let c = h.corners;
-            Some(
-                node_e[c[0] as usize] * (1.0 - h.u - h.v)
-                    + node_e[c[1] as usize] * h.u
-                    + node_e[c[2] as usize] * h.v,
-            )
-        }
+        (Some(node_e), _) => Some(h.at_nodes(node_e)),
         (None, Some((cache, px, py))) => cache.lookup(px, py, x, p.normal),
         (None, None) => None,
     };
@@ -411,7 +391,7 @@ pub fn probe_irradiance(
 ) -> Option<(DVec3, DVec3)> {
     let n = n.try_normalize()?;
     view.probe(p, n)?;
-    let mut rng = rand_pcg::Pcg32::new(seed, 0xda3e_39cb_94b9_5bdb);
+    let mut rng = sample::rng_unpaired(seed, stream::PROBE);
     Some(irradiance(view, p, n, s, &mut rng))
 }
 
@@ -424,10 +404,7 @@ pub fn node_indirect(view: &SceneView, rays: u32, seed: u64) -> Vec<DVec3> {
         .into_par_iter()
         .map(|k| {
             let node = &view.mesh.nodes[k];
-            let mut rng = rand_pcg::Pcg32::new(
-                crate::formfactor::raycast::pair_seed(seed, k, usize::MAX),
-                0x9e37_79b9_7f4a_7c15,
-            );
+            let mut rng = sample::rng(seed, k, usize::MAX, stream::NODE_GATHER);
             super::cache::gather_record(view, node.position, node.normal, side, &mut rng).e
         })
         .collect()

@@ -13,9 +13,9 @@ pub mod gather;
 pub mod tonemap;
 pub mod view;
 
+use crate::sample::{self, stratum, stream};
 use crate::scene::Camera;
 use glam::DVec3;
-use rand::Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -118,10 +118,7 @@ pub fn render_image_with_stats(
         .map(|y| {
             let mut row = Vec::with_capacity(w as usize);
             for x in 0..w {
-                let mut rng = rand_pcg::Pcg32::new(
-                    crate::formfactor::raycast::pair_seed(seed, x as usize, y as usize),
-                    0x5851_f42d_4c95_7f2d,
-                );
+                let mut rng = sample::rng(seed, x as usize, y as usize, stream::PIXEL);
                 // The pixel's permutation of its gather cells (see gather::irradiance_in_pixel).
                 let cells = s * s * sampling.gather_rays;
                 let perm: Vec<u32> = if display == Display::Gather && (2..=4096).contains(&cells) {
@@ -135,8 +132,8 @@ pub fn render_image_with_stats(
                 let (mut on, mut off) = ((DVec3::ZERO, 0u32), (DVec3::ZERO, 0u32));
                 for j in 0..s {
                     for i in 0..s {
-                        let sx = x as f64 + (i as f64 + rng.gen::<f64>()) / s as f64;
-                        let sy = y as f64 + (j as f64 + rng.gen::<f64>()) / s as f64;
+                        let sx = x as f64 + stratum(i as usize, s as usize, &mut rng);
+                        let sy = y as f64 + stratum(j as usize, s as usize, &mut rng);
                         let d = camera.ray_direction(sx, sy);
                         // One primary ray serves the shading and the emitter test.
                         let hit = view.hit(eye, d, 0.0, f64::INFINITY);
@@ -175,8 +172,8 @@ pub fn render_image_with_stats(
                     let mut covered = 0u32;
                     for j in 0..k {
                         for i in 0..k {
-                            let sx = x as f64 + (i as f64 + rng.gen::<f64>()) / k as f64;
-                            let sy = y as f64 + (j as f64 + rng.gen::<f64>()) / k as f64;
+                            let sx = x as f64 + stratum(i as usize, k as usize, &mut rng);
+                            let sy = y as f64 + stratum(j as usize, k as usize, &mut rng);
                             covered += view.sees_emitter(eye, camera.ray_direction(sx, sy)) as u32;
                         }
                     }

@@ -3,6 +3,7 @@
 
 use super::Display;
 use crate::accel::Bvh;
+use crate::geom::barycentric;
 use crate::mesh::PatchMesh;
 use crate::solve::Solution;
 use glam::DVec3;
@@ -54,6 +55,13 @@ pub(crate) struct SurfaceHit {
     pub u: f64,
     pub v: f64,
     pub corners: [u32; 3],
+}
+
+impl SurfaceHit {
+    /// Per-node `values` interpolated at the hit (barycentric over its triangle's nodes).
+    pub(crate) fn at_nodes(&self, values: &[DVec3]) -> DVec3 {
+        barycentric(&self.corners.map(|k| values[k as usize]), self.u, self.v)
+    }
 }
 
 /// The solution at a surface point.
@@ -178,7 +186,7 @@ impl<'a> SceneView<'a> {
         } else {
             [0, 2, 3]
         };
-        let st = uv[slots[0]] * (1.0 - h.u - h.v) + uv[slots[1]] * h.u + uv[slots[2]] * h.v;
+        let st = barycentric(&slots.map(|k| uv[k]), h.u, h.v);
         (mat.rho * tex.bilinear(st)).min(DVec3::splat(0.999))
     }
 
@@ -228,10 +236,7 @@ impl<'a> SceneView<'a> {
 
     /// Smooth reflected radiosity (B - pi Ke) at a hit.
     pub(crate) fn smooth_reflected(&self, h: &SurfaceHit) -> DVec3 {
-        let c = h.corners;
-        self.node_reflected[c[0] as usize] * (1.0 - h.u - h.v)
-            + self.node_reflected[c[1] as usize] * h.u
-            + self.node_reflected[c[2] as usize] * h.v
+        h.at_nodes(&self.node_reflected)
     }
 
     /// Radiance seen along the ray `o + t d` in one of the direct display modes (flat,
@@ -246,13 +251,7 @@ impl<'a> SceneView<'a> {
         match hit {
             Some(h) if h.front => match display {
                 Display::Flat => self.patch_b[h.patch as usize] / PI,
-                _ => {
-                    let c = h.corners;
-                    (self.node_b[c[0] as usize] * (1.0 - h.u - h.v)
-                        + self.node_b[c[1] as usize] * h.u
-                        + self.node_b[c[2] as usize] * h.v)
-                        / PI
-                }
+                _ => h.at_nodes(&self.node_b) / PI,
             },
             _ => DVec3::ZERO,
         }

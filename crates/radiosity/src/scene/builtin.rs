@@ -90,7 +90,7 @@ pub fn cornell_box() -> Scene {
                    toward: Option<DVec3>,
                    away: Option<DVec3>| {
         let mut v: Vec<DVec3> = quad.iter().map(|p| mm(*p)).collect();
-        let n = super::polygon_area_vector(&v);
+        let n = crate::geom::polygon_area_vector(&v);
         let c = v.iter().copied().sum::<DVec3>() / 4.0;
         let flip = match (toward, away) {
             (Some(t), _) => n.dot(t - c) < 0.0,
@@ -295,7 +295,7 @@ pub fn split_quads(mut scene: Scene, k: usize, name: &str) -> Scene {
                 out.push(p.clone());
                 continue;
             }
-            for q in super::split_quad(v, k) {
+            for q in crate::geom::split_quad(v, k) {
                 out.push(Polygon {
                     vertices: q.to_vec(),
                     uvs: None,

@@ -15,6 +15,7 @@ pub mod procedural;
 pub use camera::Camera;
 
 use crate::error::{Error, Result};
+use crate::geom::{self, polygon_area_vector};
 use glam::{DVec2, DVec3};
 
 /// A texture decoded to linear RGB.
@@ -206,9 +207,9 @@ impl Scene {
                 }
             }
             let area = polygon_area_vector(&p.vertices).length();
-            let extent = bounds_of(&p.vertices)
-                .map(|(lo, hi)| (hi - lo).length())
-                .unwrap_or(0.0);
+            // (At least three vertices here, so the bounds are not empty.)
+            let (lo, hi) = geom::bounds(p.vertices.iter().copied());
+            let extent = (hi - lo).length();
             if !(area > 1e-12 * extent * extent) || area == 0.0 {
                 degenerate += 1;
                 if degenerate <= 5 {
@@ -246,15 +247,11 @@ impl Scene {
 
     /// Axis-aligned bounds of all polygons.
     pub fn bounds(&self) -> (DVec3, DVec3) {
-        let mut lo = DVec3::splat(f64::INFINITY);
-        let mut hi = DVec3::splat(f64::NEG_INFINITY);
-        for p in &self.polygons {
-            for v in &p.vertices {
-                lo = lo.min(*v);
-                hi = hi.max(*v);
-            }
-        }
-        (lo, hi)
+        geom::bounds(
+            self.polygons
+                .iter()
+                .flat_map(|p| p.vertices.iter().copied()),
+        )
     }
 
     /// Total input area.
@@ -264,34 +261,4 @@ impl Scene {
             .map(|p| polygon_area_vector(&p.vertices).length())
             .sum()
     }
-}
-
-/// The `k x k` quads of a bilinear split of quad `q` (row by row, same winding).
-pub(crate) fn split_quad(q: &[DVec3], k: usize) -> impl Iterator<Item = [DVec3; 4]> + '_ {
-    let k = k.max(1);
-    let at =
-        move |i: usize, j: usize| crate::mesh::bilerp(q, i as f64 / k as f64, j as f64 / k as f64);
-    (0..k * k).map(move |c| {
-        let (i, j) = (c % k, c / k);
-        [at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)]
-    })
-}
-
-/// Newell's area vector: direction is the front normal, length is the area.
-pub fn polygon_area_vector(v: &[DVec3]) -> DVec3 {
-    let mut n = DVec3::ZERO;
-    for i in 0..v.len() {
-        let a = v[i];
-        let b = v[(i + 1) % v.len()];
-        n += a.cross(b);
-    }
-    0.5 * n
-}
-
-fn bounds_of(v: &[DVec3]) -> Option<(DVec3, DVec3)> {
-    let first = *v.first()?;
-    Some(
-        v.iter()
-            .fold((first, first), |(lo, hi), p| (lo.min(*p), hi.max(*p))),
-    )
 }

@@ -35,7 +35,7 @@ fn box_faces(
         [v(x0, y0, z0), v(x0, y0, z1), v(x0, y1, z1), v(x0, y1, z0)], // -x
     ];
     for f in faces {
-        for q in super::split_quad(&f, k) {
+        for q in crate::geom::split_quad(&f, k) {
             out.push(quad(q, material, group, "box"));
         }
     }

@@ -45,10 +45,11 @@
 //! Output: the leaves (as patches for `mesh::from_patches`) with B and H, and statistics.
 
 use crate::accel::Bvh;
-use crate::formfactor::analytic::{clip_to_plane, point_to_polygon};
-use crate::formfactor::raycast::pair_seed;
-use crate::mesh::{bilerp, primitives, RawPatch};
-use crate::scene::{polygon_area_vector, Scene};
+use crate::formfactor::analytic::point_to_polygon;
+use crate::geom::{self, bilerp, clip_to_plane, lerp_triangle, polygon_area_vector};
+use crate::mesh::{primitives, RawPatch};
+use crate::sample::{self, point_in_polygon, stratum, stream};
+use crate::scene::Scene;
 use glam::{DVec2, DVec3};
 use rand::Rng;
 use rayon::prelude::*;
@@ -193,7 +194,7 @@ impl Prims {
             if t.len() == 4 {
                 bilerp(t, d.x, d.y)
             } else {
-                t[0] + (t[1] - t[0]) * d.x + (t[2] - t[0]) * d.y
+                lerp_triangle(t, d.x, d.y)
             }
         })
     }
@@ -203,7 +204,7 @@ impl Prims {
         if v.len() == 4 {
             bilerp(v, d.x, d.y)
         } else {
-            v[0] + (v[1] - v[0]) * d.x + (v[2] - v[0]) * d.y
+            lerp_triangle(v, d.x, d.y)
         }
     }
 }
@@ -399,15 +400,7 @@ impl Tree {
             (c.lo, c.hi)
         } else {
             let e = &self.elements[node as usize];
-            let pts = &e.p[..e.n as usize];
-            (
-                pts.iter()
-                    .copied()
-                    .fold(DVec3::splat(f64::INFINITY), DVec3::min),
-                pts.iter()
-                    .copied()
-                    .fold(DVec3::splat(f64::NEG_INFINITY), DVec3::max),
-            )
+            geom::bounds(e.p[..e.n as usize].iter().copied())
         }
     }
 
@@ -461,13 +454,7 @@ impl Tree {
 
     /// A point uniformly distributed (in the domain) on element `e`, from two uniforms.
     fn element_point(&self, e: &Element, a: f64, b: f64) -> DVec3 {
-        let d = &e.dom;
-        let dp = if e.n == 4 {
-            bilerp(d, a, b)
-        } else {
-            let r = a.sqrt();
-            d[0] * (1.0 - r) + d[1] * (r * (1.0 - b)) + d[2] * (r * b)
-        };
+        let dp = sample::square_to_patch(&e.dom[..e.n as usize], a, b);
         self.prims.at(e.prim, dp)
     }
 
@@ -488,28 +475,6 @@ impl Tree {
             (self.element_point(e, rng.gen(), rng.gen()), e.normal)
         }
     }
-}
-
-/// A point of the convex polygon `poly` from two uniforms: a fan triangle chosen by area
-/// with `u`, then a uniform point in it (`u` rescaled, `v`).
-fn point_in_polygon(poly: &[DVec3], u: f64, v: f64) -> DVec3 {
-    let m = poly.len();
-    let area = |k: usize| (poly[k] - poly[0]).cross(poly[k + 1] - poly[0]).length();
-    let total: f64 = (1..m - 1).map(area).sum();
-    let mut acc = 0.0;
-    let mut k = 1;
-    let mut uu = u;
-    while k < m - 1 {
-        let a = area(k) / total.max(1e-300);
-        if uu <= acc + a || k == m - 2 {
-            uu = ((uu - acc) / a.max(1e-300)).clamp(0.0, 1.0);
-            break;
-        }
-        acc += a;
-        k += 1;
-    }
-    let r = uu.sqrt();
-    poly[0] * (1.0 - r) + poly[k] * (r * (1.0 - v)) + poly[k + 1] * (r * v)
 }
 
 /// What refinement decided for a pair.
@@ -586,8 +551,7 @@ impl Ctx<'_> {
         if clip.len() < 3 {
             return (0.0, 0, true);
         }
-        let mut rng =
-            rand_pcg::Pcg32::new(pair_seed(self.seed, ri as usize, si as usize), 0x5851_f42d);
+        let mut rng = sample::rng(self.seed, ri as usize, si as usize, stream::LINK_FACTOR);
         let (mut f, mut rays, mut seen, mut blocked) = (0.0, 0, 0, 0);
         for k in 0..4 {
             let (a, b) = (0.25 + 0.5 * (k % 2) as f64, 0.25 + 0.5 * (k / 2) as f64);
@@ -602,10 +566,7 @@ impl Ctx<'_> {
             // of a large source count as much as they contribute to F.
             let (mut w_all, mut w_seen) = (0.0, 0.0);
             for j in 0..4 {
-                let (u, v) = (
-                    ((j % 2) as f64 + rng.gen::<f64>()) * 0.5,
-                    ((j / 2) as f64 + rng.gen::<f64>()) * 0.5,
-                );
+                let (u, v) = (stratum(j % 2, 2, &mut rng), stratum(j / 2, 2, &mut rng));
                 let y = point_in_polygon(clip, u, v);
                 let d = y - x;
                 let r2 = d.length_squared().max(1e-30);
@@ -640,16 +601,12 @@ impl Ctx<'_> {
         if clip.len() < 3 {
             return (0, true);
         }
-        let mut rng =
-            rand_pcg::Pcg32::new(pair_seed(self.seed, si as usize, ri as usize), 0x2545_f491);
+        let mut rng = sample::rng(self.seed, si as usize, ri as usize, stream::LINK_HIDDEN);
         let mut rays = 0;
         for k in 0..16 {
             let (a, b) = ((k % 4) as f64 * 0.25 + 0.125, (k / 4) as f64 * 0.25 + 0.125);
             let x = self.tree.element_point(r, a, b);
-            let (u, v) = (
-                ((k % 4) as f64 + rng.gen::<f64>()) * 0.25,
-                ((k / 4) as f64 + rng.gen::<f64>()) * 0.25,
-            );
+            let (u, v) = (stratum(k % 4, 4, &mut rng), stratum(k / 4, 4, &mut rng));
             let y = point_in_polygon(clip, u, v);
             if (x - y).dot(s.normal) <= 0.0 {
                 continue;
@@ -664,8 +621,7 @@ impl Ctx<'_> {
 
     /// Monte Carlo link factor with a cluster at either end: (F, rays, all rays agreed).
     fn mc_factor(&self, r: u32, s: u32) -> (f64, u32, bool) {
-        let mut rng =
-            rand_pcg::Pcg32::new(pair_seed(self.seed, r as usize, s as usize), 0x14057b7e);
+        let mut rng = sample::rng(self.seed, r as usize, s as usize, stream::CLUSTER_FACTOR);
         let a_s = self.tree.area(s);
         const K: usize = 4;
         let (mut f, mut rays, mut seen, mut blocked) = (0.0, 0, 0, 0);

@@ -1,0 +1,139 @@
+//! Ground floor: deterministic geometry shared by the stages (no randomness, no scene types).
+//!
+//! Role: the small formulas that several stages need, kept in one place so that no stage
+//! imports another only for a helper (`scene` and `mesh` both split quads, `mesh`,
+//! `formfactor` and `solve::hierarchical` all interpolate over quads and clip to planes).
+//! Random points and directions are in [`crate::sample`]; this module does not know them.
+//!
+//! Inputs and outputs are plain `glam` values and slices: polygon corners counter-clockwise
+//! seen from the front (the scene's convention), quad corners in the order 0 -> 1 -> 2 -> 3
+//! with the parameter `s` along 0 -> 1 and `t` along 0 -> 3, triangle corners 0, 1, 2 with the
+//! parameters of corners 1 and 2.
+//!
+//! Invariant: every function keeps the exact floating-point operations (and their order) of
+//! the code it replaced, so results are bit-identical wherever it is used; the two triangle
+//! interpolations below differ only in that order and are kept apart for that reason.
+//!
+//! References: Newell's method for the area vector of a polygon; Sutherland & Hodgman 1974,
+//! "Reentrant polygon clipping".
+
+use glam::DVec3;
+
+/// Newell's area vector: direction is the front normal, length is the area.
+pub fn polygon_area_vector(v: &[DVec3]) -> DVec3 {
+    let mut n = DVec3::ZERO;
+    for i in 0..v.len() {
+        let a = v[i];
+        let b = v[(i + 1) % v.len()];
+        n += a.cross(b);
+    }
+    0.5 * n
+}
+
+/// Axis-aligned bounds `(lo, hi)` of `points`, taken in the order given; no points give the
+/// empty box (+inf, -inf).
+pub fn bounds(points: impl IntoIterator<Item = DVec3>) -> (DVec3, DVec3) {
+    let mut lo = DVec3::splat(f64::INFINITY);
+    let mut hi = DVec3::splat(f64::NEG_INFINITY);
+    for p in points {
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    (lo, hi)
+}
+
+/// Bilinear interpolation of a quad's corners (s along 0->1, t along 0->3).
+pub fn bilerp<T>(c: &[T], s: f64, t: f64) -> T
+where
+    T: Copy + std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
+{
+    c[0] * ((1.0 - s) * (1.0 - t))
+        + c[1] * (s * (1.0 - t))
+        + c[2] * (s * t)
+        + c[3] * ((1.0 - s) * t)
+}
+
+/// Linear interpolation over a triangle along its edges: `c0 + (c1 - c0) s + (c2 - c0) t`
+/// (the element domains of the hierarchical solver, points on the render mesh's triangles).
+pub fn lerp_triangle<T>(c: &[T], s: f64, t: f64) -> T
+where
+    T: Copy
+        + std::ops::Mul<f64, Output = T>
+        + std::ops::Add<Output = T>
+        + std::ops::Sub<Output = T>,
+{
+    c[0] + (c[1] - c[0]) * s + (c[2] - c[0]) * t
+}
+
+/// Linear interpolation over a triangle by barycentric weights: `c0 (1 - s - t) + c1 s + c2 t`
+/// (values at the corners of a patch or a hit triangle).
+pub fn barycentric<T>(c: &[T], s: f64, t: f64) -> T
+where
+    T: Copy + std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
+{
+    c[0] * (1.0 - s - t) + c[1] * s + c[2] * t
+}
+
+/// The `k x k` quads of a bilinear split of quad `q` (row by row, same winding).
+pub fn split_quad(q: &[DVec3], k: usize) -> impl Iterator<Item = [DVec3; 4]> + '_ {
+    let k = k.max(1);
+    let at = move |i: usize, j: usize| bilerp(q, i as f64 / k as f64, j as f64 / k as f64);
+    (0..k * k).map(move |c| {
+        let (i, j) = (c % k, c / k);
+        [at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)]
+    })
+}
+
+/// Clips `poly` to the half-space `(p - origin) . n >= 0` (Sutherland-Hodgman), into `out`.
+pub fn clip_to_plane(poly: &[DVec3], origin: DVec3, n: DVec3, out: &mut Vec<DVec3>) {
+    out.clear();
+    let m = poly.len();
+    for k in 0..m {
+        let a = poly[k];
+        let b = poly[(k + 1) % m];
+        let da = (a - origin).dot(n);
+        let db = (b - origin).dot(n);
+        if da >= 0.0 {
+            out.push(a);
+        }
+        if (da >= 0.0) != (db >= 0.0) {
+            let t = da / (da - db);
+            out.push(a + (b - a) * t);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clipping_keeps_the_front_part() {
+        let sq = [
+            DVec3::new(-1.0, -1.0, 0.0),
+            DVec3::new(1.0, -1.0, 0.0),
+            DVec3::new(1.0, 1.0, 0.0),
+            DVec3::new(-1.0, 1.0, 0.0),
+        ];
+        let mut out = Vec::new();
+        clip_to_plane(&sq, DVec3::ZERO, DVec3::X, &mut out);
+        let area = polygon_area_vector(&out).length();
+        assert!((area - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn split_quads_tile_the_quad() {
+        let q = [
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(2.0, 0.0, 0.0),
+            DVec3::new(2.0, 1.0, 0.0),
+            DVec3::new(0.0, 1.0, 0.0),
+        ];
+        let parts: Vec<[DVec3; 4]> = split_quad(&q, 3).collect();
+        assert_eq!(parts.len(), 9);
+        let area: f64 = parts.iter().map(|p| polygon_area_vector(p).z).sum();
+        assert!((area - 2.0).abs() < 1e-12);
+        let (lo, hi) = bounds(parts.iter().flatten().copied());
+        assert_eq!((lo, hi), (q[0], q[2]));
+    }
+}
