@@ -1,0 +1,365 @@
+//! Hierarchical radiosity with clustering.
+//!
+//! Method: Hanrahan, Salzman & Aupperle 1991 ("A rapid hierarchical radiosity algorithm"):
+//! every input primitive (the quads and triangles of the scene's polygons) is the root of an
+//! element tree (quadtree in the quad's parameter square, 4-way midpoint split of triangles);
+//! energy moves along *links* between nodes of these trees, and a link is refined (its larger
+//! end split) until an error oracle accepts it. Clustering (Smits, Arvo & Greenberg 1994;
+//! Sillion 1995): the roots are leaves of a binary volume hierarchy of *clusters*, and linking
+//! starts from the root cluster's link to itself, so a scene of many small primitives never
+//! starts from n^2 links.
+//!
+//! - Oracle (BF refinement with a variation bound): a link from source s to receiver r is
+//!   refined while `A_r (B_s (F_max - F_min) + F_max dB_s) > eps`, `eps = tolerance x
+//!   P_emitted`: what pushing one irradiance to all of r, from one mean radiosity of s, can
+//!   get wrong. F_max and F_min are the unoccluded point-to-polygon factors at r's centroid and
+//!   near its corners (element pairs) or a bound from the boxes' closest distance (links with
+//!   a cluster); dB_s is the range of B over s's leaves (0 in the first pass). Visibility
+//!   variance: a link whose shadow rays disagree (a shadow boundary crosses it) is refined
+//!   while it carries more than `eps / 8`, splitting its larger end (the hidden part of a
+//!   source is usually its dark part). Contact: element pairs where one straddles the other's
+//!   plane (a box on a floor) likewise. Element pairs whose 4 + 16 shadow rays are all blocked
+//!   are dropped.
+//! - Link form factors: element to element, the analytic point-to-polygon factor (Baum et al.
+//!   1989) at 2 x 2 points of the receiver, each times its visibility from four shadow rays to
+//!   stratified points of the part of the source in front of the receiver, weighted by the
+//!   kernel cos cos / r^2 (a large source's near and far parts count as they contribute); with
+//!   a cluster at either end, a 4-sample Monte
+//!   Carlo estimate over area-uniform point pairs, each sample the disk form factor of its
+//!   share of the source, `(A_s / 4) cos cos / (pi r^2 + A_s / 4)`, with one shadow ray per
+//!   pair (the oracle keeps these links far-field, where the disk form is exact).
+//! - Solution: Jacobi sweeps of gather (H_r = sum over r's links of F B_s) and push-pull
+//!   (irradiance pushed down to the leaves, where B = E + rho H; B pulled up as area-weighted
+//!   means). A cluster receiver's irradiance goes to all its elements alike (the isotropic
+//!   cluster approximation; the oracle bounds the power such links carry).
+//! - Passes: the first refinement uses estimates (emission plus an ambient term
+//!   `rho P_emitted / (A_total (1 - rho_mean))`), the second re-checks every link with the
+//!   solved B; each is followed by sweeps to the solver tolerance.
+//!
+//! Settings: `tolerance` (oracle, share of the emitted power per link), `min_area` (elements
+//! are not split below it), the memory budget (exceeding it doubles the tolerance and
+//! restarts, with a warning), the seed of the stratified jitter. Deterministic and
+//! thread-count independent: decisions are pure functions of the node pair and the seed, and
+//! nodes are created sequentially in a fixed order.
+//!
+//! Output: the leaves (as patches for `mesh::from_patches`) with B and H, and statistics.
+//!
+//! Files, one role each: `tree.rs` (primitives, element trees, the cluster hierarchy, points
+//! on nodes), `oracle.rs` (form-factor estimates and refinement decisions), `refine.rs` (the
+//! candidates of a pass and the level-by-level link refinement), `sweep.rs` (gather and
+//! push-pull sweeps); this file holds the settings, statistics, events and errors, the
+//! per-node state, and `solve`, which runs the passes and collects the leaves.
+
+mod oracle;
+mod refine;
+mod sweep;
+mod tree;
+
+use crate::accel::Bvh;
+use crate::mesh::RawPatch;
+use crate::scene::Scene;
+use glam::{DVec2, DVec3};
+use refine::Limits;
+use serde::{Deserialize, Serialize};
+use tree::{memory, Tree, CLUSTER, NONE};
+
+/// Settings of the hierarchical solver.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HierarchySettings {
+    /// Oracle tolerance: largest power a link may carry, as a share of the emitted power.
+    pub tolerance: f64,
+    /// Smallest element area (scene units^2); 0 means total area x 1e-6.
+    pub min_area: f64,
+    /// Stop the sweeps when the changed power is below this share of the emitted power.
+    pub solve_tolerance: f64,
+    /// Most sweeps per pass.
+    pub max_sweeps: usize,
+    /// Refinement passes (the first uses estimated B, later ones the solved B).
+    pub passes: usize,
+}
+
+impl Default for HierarchySettings {
+    fn default() -> Self {
+        HierarchySettings {
+            tolerance: 1e-4,
+            min_area: 0.0,
+            solve_tolerance: 1e-4,
+            max_sweeps: 200,
+            passes: 6,
+        }
+    }
+}
+
+/// What the solver did.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct HierarchyStats {
+    /// Element tree nodes (roots included).
+    pub elements: usize,
+    /// Leaf elements (what the image and the glTF show).
+    pub leaves: usize,
+    /// Clusters.
+    pub clusters: usize,
+    /// Links in the final solution.
+    pub links: usize,
+    /// Shadow rays cast (refinement and link form factors).
+    pub shadow_rays: u64,
+    /// Peak memory of elements, clusters and links, bytes (estimated from their sizes).
+    pub peak_bytes: u64,
+    /// Oracle tolerance actually used (raised if the memory budget required it).
+    pub tolerance: f64,
+    /// Sweeps over all passes.
+    pub sweeps: usize,
+    /// Seconds spent linking and refining.
+    pub refine_s: f64,
+    /// Seconds spent in sweeps.
+    pub sweep_s: f64,
+}
+
+/// The solution on the leaves.
+pub struct HierarchySolution {
+    /// Leaf elements as patches, in output order.
+    pub(crate) leaves: Vec<RawPatch>,
+    /// Radiosity B per leaf, W/m^2.
+    pub radiosity: Vec<DVec3>,
+    /// Irradiance H per leaf, W/m^2.
+    pub irradiance: Vec<DVec3>,
+    /// Residual of the last sweep, share of the emitted power.
+    pub residual: f64,
+    /// Power leaving all leaves minus power arriving at their fronts: what escaped or reached
+    /// back sides, W.
+    pub lost_w: DVec3,
+    /// Statistics.
+    pub stats: HierarchyStats,
+    /// Typical leaf edge (for the node anchoring grid).
+    pub typical_edge: f64,
+}
+
+/// Progress of the hierarchical solver.
+pub enum HierarchyEvent {
+    /// Refinement pass `pass` processed a level: candidates left, links so far.
+    Refine {
+        /// Pass (1-based).
+        pass: usize,
+        /// Candidate pairs still to decide.
+        pending: usize,
+        /// Links accepted so far.
+        links: usize,
+        /// Elements so far.
+        elements: usize,
+    },
+    /// A sweep and its residual.
+    Sweep(usize, f64),
+    /// Not enough memory at this tolerance: restarting with the next.
+    Coarsen(f64),
+}
+
+/// Per-node state of the solution.
+struct State {
+    /// B per element and per cluster.
+    b_e: Vec<DVec3>,
+    b_c: Vec<DVec3>,
+    /// Range (max - min, largest channel) of B over the leaves below each element / cluster.
+    db_e: Vec<f64>,
+    db_c: Vec<f64>,
+    /// Links per receiving element / cluster: (source, F).
+    links_e: Vec<Vec<(u32, f32)>>,
+    links_c: Vec<Vec<(u32, f32)>>,
+}
+
+impl State {
+    fn b(&self, node: u32) -> DVec3 {
+        if node & CLUSTER != 0 {
+            self.b_c[(node & !CLUSTER) as usize]
+        } else {
+            self.b_e[node as usize]
+        }
+    }
+    fn db(&self, node: u32) -> f64 {
+        if node & CLUSTER != 0 {
+            self.db_c[(node & !CLUSTER) as usize]
+        } else {
+            self.db_e.get(node as usize).copied().unwrap_or(0.0)
+        }
+    }
+    fn link_count(&self) -> usize {
+        self.links_e.iter().map(Vec::len).sum::<usize>()
+            + self.links_c.iter().map(Vec::len).sum::<usize>()
+    }
+    fn push_link(&mut self, r: u32, s: u32, f: f32) {
+        if r & CLUSTER != 0 {
+            self.links_c[(r & !CLUSTER) as usize].push((s, f));
+        } else {
+            self.links_e[r as usize].push((s, f));
+        }
+    }
+}
+
+/// Why the solver gave up.
+pub enum HierarchyError {
+    /// Even the coarsest tolerance tried does not fit the budget.
+    Memory(String),
+}
+
+/// Solves `scene` (validated) hierarchically.
+pub fn solve(
+    scene: &Scene,
+    bvh: &Bvh,
+    settings: &HierarchySettings,
+    seed: u64,
+    memory_budget: u64,
+    progress: &(dyn Fn(HierarchyEvent) + Sync),
+) -> Result<HierarchySolution, HierarchyError> {
+    let mut tolerance = settings.tolerance;
+    loop {
+        match attempt(
+            scene,
+            bvh,
+            settings,
+            tolerance,
+            seed,
+            memory_budget,
+            progress,
+        ) {
+            Some(s) => return Ok(s),
+            None => {
+                tolerance *= 2.0;
+                if tolerance > 0.5 {
+                    return Err(HierarchyError::Memory(format!(
+                        "the scene does not fit the memory budget of {:.2} GiB even at tolerance 0.5; raise --memory-budget",
+                        memory_budget as f64 / (1u64 << 30) as f64
+                    )));
+                }
+                progress(HierarchyEvent::Coarsen(tolerance));
+            }
+        }
+    }
+}
+
+/// One solve at oracle `tolerance`: the passes of refinement and sweeps, then the leaves.
+/// None when the memory budget is exceeded.
+fn attempt(
+    scene: &Scene,
+    bvh: &Bvh,
+    settings: &HierarchySettings,
+    tolerance: f64,
+    seed: u64,
+    memory_budget: u64,
+    progress: &(dyn Fn(HierarchyEvent) + Sync),
+) -> Option<HierarchySolution> {
+    let mut tree = Tree::build(scene);
+    let (lo, hi) = scene.bounds();
+    let scale = (hi - lo).length();
+    let total_area: f64 = tree.elements.iter().map(|e| e.area).sum();
+    let emitted: DVec3 = tree
+        .elements
+        .iter()
+        .map(|e| tree.prims.emit[e.prim as usize] * e.area)
+        .sum();
+    let p_emit = emitted.max_element().max(1e-300);
+    let min_area = if settings.min_area > 0.0 {
+        settings.min_area
+    } else {
+        total_area * 1e-6
+    };
+    let eps = tolerance * p_emit;
+    // Ambient estimate of the irradiance for the first pass's oracle.
+    let rho_mean: DVec3 =
+        tree.elements.iter().map(|e| e.rho * e.area).sum::<DVec3>() / total_area.max(1e-300);
+    let ambient_h =
+        emitted / total_area.max(1e-300) / (DVec3::ONE - rho_mean).max(DVec3::splat(1e-3));
+
+    let mut state = State {
+        b_e: tree
+            .elements
+            .iter()
+            .map(|e| tree.prims.emit[e.prim as usize] + e.rho * ambient_h)
+            .collect(),
+        b_c: Vec::new(),
+        db_e: vec![0.0; tree.elements.len()],
+        db_c: Vec::new(),
+        links_e: vec![Vec::new(); tree.elements.len()],
+        links_c: Vec::new(),
+    };
+    state.b_c = vec![DVec3::ZERO; tree.clusters.len()];
+    state.db_c = vec![0.0; tree.clusters.len()];
+    state.links_c = vec![Vec::new(); tree.clusters.len()];
+    sweep::pull_clusters(&tree, &mut state);
+
+    let mut stats = HierarchyStats {
+        tolerance,
+        ..HierarchyStats::default()
+    };
+    let limits = Limits {
+        bvh,
+        scale,
+        seed,
+        eps,
+        min_area,
+        memory_budget,
+    };
+    let mut peak = 0u64;
+    let mut residual = 0.0;
+    let mut h_leaf = Vec::new();
+    for pass in 1..=settings.passes.max(1) {
+        let t = std::time::Instant::now();
+        let pending = refine::candidates(&tree, &mut state, pass, &limits);
+        // Converged: no link needs refining with the solved B.
+        if pass > 1 && pending.is_empty() {
+            break;
+        }
+        let pass_peak = refine::refine(
+            &mut tree, &mut state, pending, pass, &limits, &mut stats, progress,
+        )?;
+        peak = peak.max(pass_peak);
+        stats.refine_s += t.elapsed().as_secs_f64();
+
+        // Sweeps.
+        let t = std::time::Instant::now();
+        let (res, h, sweeps) =
+            sweep::sweeps(&tree, &mut state, settings, p_emit, stats.sweeps, progress);
+        residual = res;
+        h_leaf = h;
+        stats.sweeps += sweeps;
+        stats.sweep_s += t.elapsed().as_secs_f64();
+    }
+
+    // Leaves in element order.
+    let mut leaves = Vec::new();
+    let mut radiosity = Vec::new();
+    let mut irradiance = Vec::new();
+    let mut edges = Vec::new();
+    let (mut out_power, mut in_power) = (DVec3::ZERO, DVec3::ZERO);
+    for (i, e) in tree.elements.iter().enumerate() {
+        if e.first_child != NONE {
+            continue;
+        }
+        let n = e.n as usize;
+        let uv: Option<Vec<DVec2>> = (0..n).map(|k| tree.prims.uv_at(e.prim, e.dom[k])).collect();
+        leaves.push(RawPatch {
+            p: e.p[..n].to_vec(),
+            uv,
+            polygon: tree.prims.polygon[e.prim as usize],
+        });
+        radiosity.push(state.b_e[i]);
+        irradiance.push(h_leaf[i]);
+        out_power += state.b_e[i] * e.area;
+        in_power += h_leaf[i] * e.area;
+        edges.push(e.area.sqrt());
+    }
+    edges.sort_by(f64::total_cmp);
+    let typical_edge = edges.get(edges.len() / 2).copied().unwrap_or(scale * 0.01);
+    stats.elements = tree.elements.len();
+    stats.leaves = leaves.len();
+    stats.clusters = tree.clusters.len();
+    stats.links = state.link_count();
+    stats.peak_bytes = peak.max(memory(&tree, stats.links));
+    Some(HierarchySolution {
+        leaves,
+        radiosity,
+        irradiance,
+        residual,
+        lost_w: (out_power - in_power).max(DVec3::ZERO),
+        stats,
+        typical_edge,
+    })
+}

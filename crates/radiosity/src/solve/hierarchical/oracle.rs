@@ -1,0 +1,352 @@
+//! The hierarchical solver's error oracle: form-factor estimates of a link and the decision
+//! to keep, drop or refine it.
+//!
+//! Role: `Oracle::decide` is a pure function of a node pair (receiver r, source s), the
+//! source's current radiosity and its range over the source's leaves, and the seed; it runs in
+//! parallel over a refinement level. The tests, in order: a node's link to itself (split a
+//! cluster, drop an element), one end behind the other's plane (drop), the BF error bound
+//! `A_r (B_s (F_max - F_min) + F_max dB_s) > eps` (split the end it blames, or drop an element
+//! pair whose 4 + 16 shadow rays are all blocked), the visibility-variance term (shadow rays
+//! that disagree: split the larger end), the contact term (one element straddles the other's
+//! plane), and finally a link with the estimated factor.
+//!
+//! Estimates: element to element, the unoccluded point-to-polygon factor (Baum et al. 1989)
+//! at the receiver's centroid and near its corners gives F_min and F_max, and the link factor
+//! is that kernel at 2 x 2 receiver points times a visibility weighted by cos cos / r^2 over
+//! four stratified points of the source's front part; with a cluster at either end, F_max is
+//! the boxes' closest-distance bound and the factor a 4-sample Monte Carlo estimate with the
+//! disk form per sample. The generators are `sample::rng` on the streams `LINK_FACTOR`,
+//! `LINK_HIDDEN` and `CLUSTER_FACTOR` of `sample::stream`.
+//!
+//! Inputs: the tree, the occluder BVH, the scene scale, the seed, eps and the smallest element
+//! area. Outputs: a `Decision` and the shadow rays it cast.
+
+use super::tree::{Element, Tree, CLUSTER};
+use crate::accel::Bvh;
+use crate::formfactor::analytic::point_to_polygon;
+use crate::geom::clip_to_plane;
+use crate::sample::{self, point_in_polygon, stratum, stream};
+use glam::DVec3;
+use std::f64::consts::PI;
+
+/// What refinement decided for a pair.
+pub(super) enum Decision {
+    /// Nothing flows (hidden, behind, or the element's link to itself).
+    Drop,
+    /// Link with this form factor.
+    Link(f32),
+    /// Split the receiver and decide its children with the source.
+    SplitRecv,
+    /// Split the source.
+    SplitSrc,
+    /// A cluster's link to itself: all pairs of its children.
+    SplitSelf,
+}
+
+/// The oracle over one tree: form-factor estimates and refinement decisions.
+pub(super) struct Oracle<'a> {
+    pub(super) tree: &'a Tree,
+    pub(super) bvh: &'a Bvh,
+    pub(super) scale: f64,
+    pub(super) seed: u64,
+    pub(super) eps: f64,
+    pub(super) min_area: f64,
+}
+
+impl Oracle<'_> {
+    fn splittable(&self, node: u32) -> bool {
+        self.tree.splittable(node, self.min_area)
+    }
+
+    /// Size used to choose which end of a link to split.
+    fn size(&self, node: u32) -> f64 {
+        if node & CLUSTER != 0 {
+            let (lo, hi) = self.tree.bounds(node);
+            let r = 0.5 * (hi - lo).length();
+            self.tree.area(node).min(4.0 * r * r)
+        } else {
+            self.tree.elements[node as usize].area
+        }
+    }
+
+    fn visible(&self, x: DVec3, nx: DVec3, y: DVec3, ny: DVec3) -> bool {
+        let delta = 1e-5 * self.scale;
+        let o = x + nx * delta;
+        let t = y + ny * delta;
+        !self
+            .bvh
+            .occluded(o.as_vec3(), (t - o).as_vec3(), 1e-4, 1.0 - 1e-4)
+    }
+
+    /// Range of the unoccluded point-to-polygon factor over r's centroid and four points
+    /// near its corners: how much the factor varies across the receiver, which a link that
+    /// pushes one value to all of r's descendants gets wrong (a factor from the centroid alone
+    /// also misses a source next to one edge of a large receiver).
+    fn ee_range(&self, r: &Element, s: &Element, clip: &mut Vec<DVec3>) -> (f64, f64) {
+        clip_to_plane(&s.p[..s.n as usize], r.centroid, r.normal, clip);
+        if clip.len() < 3 {
+            return (0.0, 0.0);
+        }
+        let f = point_to_polygon(r.centroid, r.normal, clip);
+        let (mut lo, mut hi) = (f, f);
+        for k in 0..r.n as usize {
+            let x = r.p[k] + (r.centroid - r.p[k]) * 0.1;
+            let f = point_to_polygon(x, r.normal, clip);
+            lo = lo.min(f);
+            hi = hi.max(f);
+        }
+        (lo, hi)
+    }
+
+    /// Element-to-element link factor with visibility: 2 x 2 receiver points, one ray each.
+    /// Returns (F, rays, all rays agreed).
+    fn ee_factor(&self, ri: u32, si: u32, clip: &mut Vec<DVec3>) -> (f64, u32, bool) {
+        let (r, s) = (
+            &self.tree.elements[ri as usize],
+            &self.tree.elements[si as usize],
+        );
+        clip_to_plane(&s.p[..s.n as usize], r.centroid, r.normal, clip);
+        if clip.len() < 3 {
+            return (0.0, 0, true);
+        }
+        let mut rng = sample::rng(self.seed, ri as usize, si as usize, stream::LINK_FACTOR);
+        let (mut f, mut rays, mut seen, mut blocked) = (0.0, 0, 0, 0);
+        for k in 0..4 {
+            let (a, b) = (0.25 + 0.5 * (k % 2) as f64, 0.25 + 0.5 * (k / 2) as f64);
+            let x = self.tree.element_point(r, a, b);
+            let fx = point_to_polygon(x, r.normal, clip);
+            if fx <= 0.0 {
+                continue;
+            }
+            // Visibility of s from x: four stratified points on the part of s in front of r
+            // (points behind r's plane cannot be seen and would count as blocked), weighted
+            // by the kernel cos cos / r^2, so that a near visible part and a far hidden part
+            // of a large source count as much as they contribute to F.
+            let (mut w_all, mut w_seen) = (0.0, 0.0);
+            for j in 0..4 {
+                let (u, v) = (stratum(j % 2, 2, &mut rng), stratum(j / 2, 2, &mut rng));
+                let y = point_in_polygon(clip, u, v);
+                let d = y - x;
+                let r2 = d.length_squared().max(1e-30);
+                let w = (r.normal.dot(d) * -s.normal.dot(d)).max(0.0) / (r2 * r2);
+                if w <= 0.0 {
+                    continue;
+                }
+                rays += 1;
+                w_all += w;
+                if self.visible(x, r.normal, y, s.normal) {
+                    w_seen += w;
+                    seen += 1;
+                } else {
+                    blocked += 1;
+                }
+            }
+            if w_all > 0.0 {
+                f += 0.25 * fx * (w_seen / w_all);
+            }
+        }
+        (f, rays, seen == 0 || blocked == 0)
+    }
+
+    /// Whether 16 rays from a 4 x 4 grid of r's points to stratified points of s are all
+    /// blocked: (rays, all blocked).
+    /// `clip` is s clipped to r's plane, as `ee_factor` left it.
+    fn hidden_16(&self, ri: u32, si: u32, clip: &[DVec3]) -> (u32, bool) {
+        let (r, s) = (
+            &self.tree.elements[ri as usize],
+            &self.tree.elements[si as usize],
+        );
+        if clip.len() < 3 {
+            return (0, true);
+        }
+        let mut rng = sample::rng(self.seed, si as usize, ri as usize, stream::LINK_HIDDEN);
+        let mut rays = 0;
+        for k in 0..16 {
+            let (a, b) = ((k % 4) as f64 * 0.25 + 0.125, (k / 4) as f64 * 0.25 + 0.125);
+            let x = self.tree.element_point(r, a, b);
+            let (u, v) = (stratum(k % 4, 4, &mut rng), stratum(k / 4, 4, &mut rng));
+            let y = point_in_polygon(clip, u, v);
+            if (x - y).dot(s.normal) <= 0.0 {
+                continue;
+            }
+            rays += 1;
+            if self.visible(x, r.normal, y, s.normal) {
+                return (rays, false);
+            }
+        }
+        (rays, true)
+    }
+
+    /// Monte Carlo link factor with a cluster at either end: (F, rays, all rays agreed).
+    fn mc_factor(&self, r: u32, s: u32) -> (f64, u32, bool) {
+        let mut rng = sample::rng(self.seed, r as usize, s as usize, stream::CLUSTER_FACTOR);
+        let a_s = self.tree.area(s);
+        const K: usize = 4;
+        let (mut f, mut rays, mut seen, mut blocked) = (0.0, 0, 0, 0);
+        for _ in 0..K {
+            let (x, nx) = self.tree.sample(r, &mut rng);
+            let (y, ny) = self.tree.sample(s, &mut rng);
+            let d = y - x;
+            let r2 = d.length_squared();
+            if r2 <= 0.0 {
+                continue;
+            }
+            let dn = d / r2.sqrt();
+            let (cx, cy) = (nx.dot(dn), -ny.dot(dn));
+            if cx <= 0.0 || cy <= 0.0 {
+                continue;
+            }
+            rays += 1;
+            if self.visible(x, nx, y, ny) {
+                // Each sample stands for a_s / K of the source: the disk form of that share
+                // keeps a close pair bounded (F <= 1) instead of 1 / r^2.
+                let share = a_s / K as f64;
+                f += K as f64 * share * cx * cy / (PI * r2 + share);
+                seen += 1;
+            } else {
+                blocked += 1;
+            }
+        }
+        ((f / K as f64).min(1.0), rays, seen == 0 || blocked == 0)
+    }
+
+    /// Upper bound of F for a link with a cluster: source area over pi d^2 at the closest
+    /// distance of the bounding boxes (1 when they touch).
+    fn cluster_bound(&self, r: u32, s: u32) -> f64 {
+        let (rl, rh) = self.tree.bounds(r);
+        let (sl, sh) = self.tree.bounds(s);
+        let gap = (sl - rh).max(rl - sh).max(DVec3::ZERO);
+        let d2 = gap.length_squared();
+        if d2 <= 0.0 {
+            return 1.0;
+        }
+        (self.tree.area(s) / (PI * d2)).min(1.0)
+    }
+
+    /// Whether all of node `s`'s bounds lie behind the plane of element `e`.
+    fn behind(&self, e: &Element, s: u32) -> bool {
+        let eps = 1e-9 * self.scale;
+        if s & CLUSTER == 0 {
+            let o = &self.tree.elements[s as usize];
+            return o.p[..o.n as usize]
+                .iter()
+                .all(|p| (*p - e.centroid).dot(e.normal) <= eps);
+        }
+        let (lo, hi) = self.tree.bounds(s);
+        (0..8).all(|k| {
+            let c = DVec3::new(
+                if k & 1 == 0 { lo.x } else { hi.x },
+                if k & 2 == 0 { lo.y } else { hi.y },
+                if k & 4 == 0 { lo.z } else { hi.z },
+            );
+            (c - e.centroid).dot(e.normal) <= eps
+        })
+    }
+
+    /// Decides a pair; `b_src` is the source's B (largest channel) and `db_src` how much it
+    /// varies over the source's leaves. Returns the decision and the rays cast.
+    ///
+    /// Error of a link = A_r (B_s (F_max - F_min) + F_max dB_s): what pushing one irradiance
+    /// to all of r, from one mean radiosity of s, can get wrong (receiver and source side).
+    pub(super) fn decide(
+        &self,
+        r: u32,
+        s: u32,
+        b_src: f64,
+        db_src: f64,
+        clip: &mut Vec<DVec3>,
+    ) -> (Decision, u32) {
+        if r == s {
+            return (
+                if r & CLUSTER != 0 {
+                    Decision::SplitSelf
+                } else {
+                    Decision::Drop
+                },
+                0,
+            );
+        }
+        let t = self.tree;
+        if r & CLUSTER == 0 && self.behind(&t.elements[r as usize], s) {
+            return (Decision::Drop, 0);
+        }
+        if s & CLUSTER == 0 && self.behind(&t.elements[s as usize], r) {
+            return (Decision::Drop, 0);
+        }
+        let both_elements = (r | s) & CLUSTER == 0;
+        let (f_lo, f_hi) = if both_elements {
+            self.ee_range(&t.elements[r as usize], &t.elements[s as usize], clip)
+        } else {
+            (0.0, self.cluster_bound(r, s))
+        };
+        let a_r = t.area(r);
+        let err_recv = a_r * b_src * (f_hi - f_lo);
+        let err_src = a_r * f_hi * db_src;
+        let (can_r, can_s) = (self.splittable(r), self.splittable(s));
+        let split = |prefer_recv: bool| {
+            let recv = if both_elements {
+                can_r && (prefer_recv || !can_s)
+            } else {
+                can_r && (!can_s || self.size(r) >= self.size(s))
+            };
+            if recv {
+                Decision::SplitRecv
+            } else {
+                Decision::SplitSrc
+            }
+        };
+        if err_recv + err_src > self.eps && (can_r || can_s) {
+            if both_elements {
+                // Fully hidden pairs carry nothing: no need to refine them.
+                let (f, rays, agreed) = self.ee_factor(r, s, clip);
+                if f == 0.0 && agreed && rays > 0 {
+                    // Four blocked rays may all start in a shadowed corner of a large
+                    // receiver: drop only if a 4 x 4 grid of rays agrees.
+                    let more = self.hidden_16(r, s, clip);
+                    if more.1 {
+                        return (Decision::Drop, rays + more.0);
+                    }
+                    return (split(err_recv >= err_src), rays + more.0);
+                }
+                return (split(err_recv >= err_src), rays);
+            }
+            return (split(true), 0);
+        }
+        let (f, rays, agreed) = if both_elements {
+            self.ee_factor(r, s, clip)
+        } else {
+            self.mc_factor(r, s)
+        };
+        // Visibility-variance term: a shadow boundary crosses the link.
+        if !agreed && 8.0 * a_r * b_src * f_hi > self.eps && (can_r || can_s) {
+            // The hidden part of a source is usually its dark part (under a box, behind an
+            // edge): split the larger end, so that the source's mean B is of what is seen.
+            return (split(self.size(r) >= self.size(s)), rays);
+        }
+        // Contact term: one element straddles the other's plane (a box on a floor, walls that
+        // meet), so the part that sees the other end differs from the whole: the source's mean
+        // B, or the irradiance pushed to all of the receiver, is that of another region.
+        if both_elements {
+            let (re, se) = (&t.elements[r as usize], &t.elements[s as usize]);
+            let straddles = |a: &Element, b: &Element| {
+                let eps = 1e-9 * self.scale;
+                let d = |p: &DVec3| (*p - b.centroid).dot(b.normal);
+                let pts = &a.p[..a.n as usize];
+                pts.iter().any(|p| d(p) > eps) && pts.iter().any(|p| d(p) < -eps)
+            };
+            let (sr, ss) = (straddles(re, se), straddles(se, re));
+            if (sr || ss) && 8.0 * a_r * b_src * f_hi > self.eps {
+                if ss && can_s {
+                    return (Decision::SplitSrc, rays);
+                }
+                if sr && can_r {
+                    return (Decision::SplitRecv, rays);
+                }
+            }
+        }
+        if f <= 0.0 {
+            return (Decision::Drop, rays);
+        }
+        (Decision::Link(f.min(1.0) as f32), rays)
+    }
+}

@@ -1,0 +1,370 @@
+//! Element trees and the cluster hierarchy of the hierarchical solver.
+//!
+//! Role: the nodes that links connect. Every input primitive (a quad or triangle of a scene
+//! polygon, from `mesh::primitives`) is the root of an element tree: a quadtree in the quad's
+//! parameter square, or the 4-way midpoint split of a triangle in barycentric coordinates.
+//! Children are created on demand (`Tree::split_element`), four at a time, appended to one
+//! flat `Vec`. The roots are the leaves of a binary cluster hierarchy built once by a median
+//! split on the longest axis of the centroids' bounds (Smits, Arvo & Greenberg 1994; Sillion
+//! 1995). A node id is an element index, or a cluster index tagged with `CLUSTER`.
+//!
+//! Inputs: a validated `Scene`. Outputs: geometry per node (corners, area, centroid, normal,
+//! bounds), reflectance (the material's times the texture's mean over the element), emission
+//! per primitive, area-uniform points on nodes for the oracle's Monte Carlo estimates.
+//!
+//! Invariants: parents have lower indices than their children (elements) and clusters are
+//! created parents first, which the sweeps' push and pull rely on; zero-area roots are
+//! dropped; the build is deterministic (ties broken by index).
+
+use crate::geom::{self, bilerp, lerp_triangle, polygon_area_vector};
+use crate::mesh::{primitives, texture_mean};
+use crate::sample;
+use crate::scene::{Scene, Texture};
+use glam::{DVec2, DVec3};
+use rand::Rng;
+use std::f64::consts::PI;
+
+/// Tag of a cluster id in a node id (a node is an element index or a tagged cluster index).
+pub(super) const CLUSTER: u32 = 1 << 31;
+/// No node (no parent, no child, no root cluster).
+pub(super) const NONE: u32 = u32::MAX;
+
+#[derive(Clone)]
+pub(super) struct Element {
+    pub(super) prim: u32,
+    pub(super) n: u8,
+    /// Domain corners: (s, t) in the quad's parameter square or barycentric (u, v).
+    pub(super) dom: [DVec2; 4],
+    pub(super) p: [DVec3; 4],
+    pub(super) area: f64,
+    pub(super) centroid: DVec3,
+    pub(super) normal: DVec3,
+    pub(super) first_child: u32,
+    /// Parent element, or the cluster that holds a root (tagged with CLUSTER).
+    pub(super) parent: u32,
+    /// Reflectance: the material's times the texture's mean over the element.
+    pub(super) rho: DVec3,
+}
+
+pub(super) struct Cluster {
+    pub(super) lo: DVec3,
+    pub(super) hi: DVec3,
+    pub(super) area: f64,
+    pub(super) children: [u32; 2],
+    /// Range of `order` (root elements) below it.
+    pub(super) start: u32,
+    pub(super) end: u32,
+}
+
+pub(super) struct Prims {
+    pub(super) p: Vec<Vec<DVec3>>,
+    pub(super) uv: Vec<Option<Vec<DVec2>>>,
+    pub(super) polygon: Vec<usize>,
+    pub(super) rho: Vec<DVec3>,
+    pub(super) emit: Vec<DVec3>,
+    /// Texture index per primitive (into `textures`).
+    pub(super) tex: Vec<Option<u32>>,
+    pub(super) textures: Vec<Texture>,
+}
+
+impl Prims {
+    /// Texture coordinates at domain point `d` of primitive `prim`, if it has them.
+    pub(super) fn uv_at(&self, prim: u32, d: DVec2) -> Option<DVec2> {
+        self.uv[prim as usize].as_ref().map(|t| {
+            if t.len() == 4 {
+                bilerp(t, d.x, d.y)
+            } else {
+                lerp_triangle(t, d.x, d.y)
+            }
+        })
+    }
+
+    fn at(&self, prim: u32, d: DVec2) -> DVec3 {
+        let v = &self.p[prim as usize];
+        if v.len() == 4 {
+            bilerp(v, d.x, d.y)
+        } else {
+            lerp_triangle(v, d.x, d.y)
+        }
+    }
+}
+
+pub(super) struct Tree {
+    pub(super) prims: Prims,
+    pub(super) elements: Vec<Element>,
+    pub(super) clusters: Vec<Cluster>,
+    /// Root elements in cluster order, and prefix sums of their areas.
+    pub(super) order: Vec<u32>,
+    pub(super) prefix: Vec<f64>,
+    pub(super) root_cluster: u32,
+}
+
+fn make_element(prims: &Prims, prim: u32, n: u8, dom: [DVec2; 4], parent: u32) -> Element {
+    let mut p = [DVec3::ZERO; 4];
+    for k in 0..n as usize {
+        p[k] = prims.at(prim, dom[k]);
+    }
+    let av = polygon_area_vector(&p[..n as usize]);
+    let area = av.length();
+    let centroid = p[..n as usize].iter().copied().sum::<DVec3>() / n as f64;
+    let mut rho = prims.rho[prim as usize];
+    if let Some(t) = prims.tex[prim as usize] {
+        let uv: Option<Vec<DVec2>> = (0..n as usize).map(|k| prims.uv_at(prim, dom[k])).collect();
+        if let Some(uv) = uv {
+            rho *= texture_mean(&prims.textures[t as usize], &uv);
+        }
+    }
+    Element {
+        rho,
+        prim,
+        n,
+        dom,
+        p,
+        area,
+        centroid,
+        normal: av / area.max(1e-300),
+        first_child: NONE,
+        parent,
+    }
+}
+
+impl Tree {
+    pub(super) fn build(scene: &Scene) -> Tree {
+        let mut prims = Prims {
+            p: Vec::new(),
+            uv: Vec::new(),
+            polygon: Vec::new(),
+            rho: Vec::new(),
+            emit: Vec::new(),
+            tex: Vec::new(),
+            textures: Vec::new(),
+        };
+        let mut tex_of_material: Vec<Option<u32>> = Vec::new();
+        for m in &scene.materials {
+            tex_of_material.push(m.texture.as_ref().map(|t| {
+                prims.textures.push(t.clone());
+                prims.textures.len() as u32 - 1
+            }));
+        }
+        for (i, poly) in scene.polygons.iter().enumerate() {
+            let m = &scene.materials[poly.material];
+            for pr in primitives(poly) {
+                prims.tex.push(tex_of_material[poly.material]);
+                prims.p.push(pr.p);
+                prims.uv.push(pr.uv);
+                prims.polygon.push(i);
+                prims.rho.push(m.rho);
+                prims.emit.push(m.emission * PI);
+            }
+        }
+        let unit = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(1.0, 0.0),
+            DVec2::new(1.0, 1.0),
+            DVec2::new(0.0, 1.0),
+        ];
+        let tri = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(1.0, 0.0),
+            DVec2::new(0.0, 1.0),
+            DVec2::ZERO,
+        ];
+        let mut elements: Vec<Element> = (0..prims.p.len())
+            .map(|i| {
+                let n = prims.p[i].len() as u8;
+                make_element(&prims, i as u32, n, if n == 4 { unit } else { tri }, NONE)
+            })
+            .filter(|e| e.area > 0.0)
+            .collect();
+        // Binary cluster hierarchy over the roots: median split on the longest axis of the
+        // centroids' bounds (deterministic: ties broken by index).
+        let mut order: Vec<u32> = (0..elements.len() as u32).collect();
+        let mut clusters: Vec<Cluster> = Vec::new();
+        fn split(
+            elements: &mut [Element],
+            order: &mut [u32],
+            offset: u32,
+            clusters: &mut Vec<Cluster>,
+        ) -> u32 {
+            if order.len() == 1 {
+                return order[0];
+            }
+            let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+            let (mut clo, mut chi) = (lo, hi);
+            let mut area = 0.0;
+            for &e in order.iter() {
+                let el = &elements[e as usize];
+                for p in &el.p[..el.n as usize] {
+                    lo = lo.min(*p);
+                    hi = hi.max(*p);
+                }
+                clo = clo.min(el.centroid);
+                chi = chi.max(el.centroid);
+                area += el.area;
+            }
+            let ext = chi - clo;
+            let axis = if ext.x >= ext.y && ext.x >= ext.z {
+                0
+            } else if ext.y >= ext.z {
+                1
+            } else {
+                2
+            };
+            order.sort_by(|a, b| {
+                let (ca, cb) = (
+                    elements[*a as usize].centroid[axis],
+                    elements[*b as usize].centroid[axis],
+                );
+                ca.total_cmp(&cb).then(a.cmp(b))
+            });
+            let id = clusters.len() as u32;
+            clusters.push(Cluster {
+                lo,
+                hi,
+                area,
+                children: [NONE; 2],
+                start: offset,
+                end: offset + order.len() as u32,
+            });
+            let mid = order.len() / 2;
+            let (a, b) = order.split_at_mut(mid);
+            let ca = split(elements, a, offset, clusters);
+            let cb = split(elements, b, offset + mid as u32, clusters);
+            for (c, node) in [ca, cb].into_iter().enumerate() {
+                if node & CLUSTER == 0 && node != NONE {
+                    elements[node as usize].parent = id | CLUSTER;
+                }
+                clusters[id as usize].children[c] = node;
+            }
+            id | CLUSTER
+        }
+        let root_cluster = if order.is_empty() {
+            NONE
+        } else {
+            split(&mut elements, &mut order, 0, &mut clusters)
+        };
+        let mut prefix = Vec::with_capacity(order.len() + 1);
+        let mut acc = 0.0;
+        prefix.push(0.0);
+        for &e in &order {
+            acc += elements[e as usize].area;
+            prefix.push(acc);
+        }
+        Tree {
+            prims,
+            elements,
+            clusters,
+            order,
+            prefix,
+            root_cluster,
+        }
+    }
+
+    /// Whether `node` may be split: clusters always, elements down to 4 x `min_area`.
+    pub(super) fn splittable(&self, node: u32, min_area: f64) -> bool {
+        node & CLUSTER != 0 || self.elements[node as usize].area >= 4.0 * min_area
+    }
+
+    pub(super) fn area(&self, node: u32) -> f64 {
+        if node & CLUSTER != 0 {
+            self.clusters[(node & !CLUSTER) as usize].area
+        } else {
+            self.elements[node as usize].area
+        }
+    }
+
+    /// Bounding box.
+    pub(super) fn bounds(&self, node: u32) -> (DVec3, DVec3) {
+        if node & CLUSTER != 0 {
+            let c = &self.clusters[(node & !CLUSTER) as usize];
+            (c.lo, c.hi)
+        } else {
+            let e = &self.elements[node as usize];
+            geom::bounds(e.p[..e.n as usize].iter().copied())
+        }
+    }
+
+    /// Children of an element (4, created on demand by `split_element`).
+    pub(super) fn element_children(&self, e: u32) -> Option<[u32; 4]> {
+        let f = self.elements[e as usize].first_child;
+        (f != NONE).then(|| [f, f + 1, f + 2, f + 3])
+    }
+
+    pub(super) fn split_element(&mut self, e: u32) {
+        if self.elements[e as usize].first_child != NONE {
+            return;
+        }
+        let el = self.elements[e as usize].clone();
+        let d = el.dom;
+        let kids: [[DVec2; 4]; 4] = if el.n == 4 {
+            let (s0, t0, s1, t1) = (d[0].x, d[0].y, d[2].x, d[2].y);
+            let (sm, tm) = (0.5 * (s0 + s1), 0.5 * (t0 + t1));
+            let q = |a: f64, b: f64, c: f64, e: f64| {
+                [
+                    DVec2::new(a, b),
+                    DVec2::new(c, b),
+                    DVec2::new(c, e),
+                    DVec2::new(a, e),
+                ]
+            };
+            [
+                q(s0, t0, sm, tm),
+                q(sm, t0, s1, tm),
+                q(sm, tm, s1, t1),
+                q(s0, tm, sm, t1),
+            ]
+        } else {
+            let (a, b, c) = (d[0], d[1], d[2]);
+            let (ab, bc, ca) = ((a + b) * 0.5, (b + c) * 0.5, (c + a) * 0.5);
+            let z = DVec2::ZERO;
+            [
+                [a, ab, ca, z],
+                [ab, b, bc, z],
+                [ca, bc, c, z],
+                [ab, bc, ca, z],
+            ]
+        };
+        let first = self.elements.len() as u32;
+        for k in kids {
+            let child = make_element(&self.prims, el.prim, el.n, k, e);
+            self.elements.push(child);
+        }
+        self.elements[e as usize].first_child = first;
+    }
+
+    /// A point uniformly distributed (in the domain) on element `e`, from two uniforms.
+    pub(super) fn element_point(&self, e: &Element, a: f64, b: f64) -> DVec3 {
+        let dp = sample::square_to_patch(&e.dom[..e.n as usize], a, b);
+        self.prims.at(e.prim, dp)
+    }
+
+    /// An area-uniform point on node `node` and the normal there.
+    pub(super) fn sample(&self, node: u32, rng: &mut impl Rng) -> (DVec3, DVec3) {
+        if node & CLUSTER != 0 {
+            let c = &self.clusters[(node & !CLUSTER) as usize];
+            let (a0, a1) = (self.prefix[c.start as usize], self.prefix[c.end as usize]);
+            let u = a0 + rng.gen::<f64>() * (a1 - a0);
+            let k = self.prefix[c.start as usize..=c.end as usize]
+                .partition_point(|&x| x <= u)
+                .clamp(1, (c.end - c.start) as usize)
+                - 1;
+            let e = &self.elements[self.order[c.start as usize + k] as usize];
+            (self.element_point(e, rng.gen(), rng.gen()), e.normal)
+        } else {
+            let e = &self.elements[node as usize];
+            (self.element_point(e, rng.gen(), rng.gen()), e.normal)
+        }
+    }
+}
+
+/// Bytes per element: the struct, its B, dB and link list in the solver state.
+const ELEMENT_BYTES: u64 = std::mem::size_of::<Element>() as u64 + 48 + 24;
+/// Bytes per link: source and factor.
+const LINK_BYTES: u64 = 8;
+
+/// Estimated bytes of the tree and `links` links (the memory budget's measure).
+pub(super) fn memory(tree: &Tree, links: usize) -> u64 {
+    tree.elements.len() as u64 * ELEMENT_BYTES
+        + tree.clusters.len() as u64 * (std::mem::size_of::<Cluster>() as u64 + 48)
+        + links as u64 * LINK_BYTES
+}
