@@ -269,7 +269,7 @@ pub fn discretize(scene: &Scene, target: Subdivision) -> Result<PatchMesh> {
     const MAX_PATCHES: usize = 20_000_000;
     if total > MAX_PATCHES {
         return Err(Error::Budget(format!(
-            "patch size {h} would make {total} patches (more than {MAX_PATCHES}); use a larger --patch-size or a --patches budget"
+            "patch size {h} would make {total} patches (more than {MAX_PATCHES}); use a larger `mesh.patch_size` or a `mesh.patches` budget"
         )));
     }
     let mut raw = Vec::with_capacity(total);

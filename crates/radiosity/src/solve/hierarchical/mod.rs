@@ -65,6 +65,7 @@ use tree::{memory, Tree, CLUSTER, NONE};
 
 /// Settings of the hierarchical solver.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct HierarchySettings {
     /// Oracle tolerance: largest power a link may carry, as a share of the emitted power.
     pub tolerance: f64,
@@ -225,7 +226,7 @@ pub fn solve(
                 tolerance *= 2.0;
                 if tolerance > 0.5 {
                     return Err(HierarchyError::Memory(format!(
-                        "the scene does not fit the memory budget of {:.2} GiB even at tolerance 0.5; raise --memory-budget",
+                        "the scene does not fit the memory budget of {:.2} GiB even at tolerance 0.5; raise `memory_budget_bytes`",
                         memory_budget as f64 / (1u64 << 30) as f64
                     )));
                 }
