@@ -3,7 +3,7 @@
 //! Role: the small formulas that several stages need, kept in one place so that no stage
 //! imports another only for a helper (`scene` and `mesh` both split quads, `mesh`,
 //! `formfactor` and `solve::hierarchical` all interpolate over quads and clip to planes).
-//! Random points and directions are in [`crate::sample`]; this module does not know them.
+//! Random points and directions are in `sample` (crate-private); this module does not know them.
 //!
 //! Inputs and outputs are plain `glam` values and slices: polygon corners counter-clockwise
 //! seen from the front (the scene's convention), quad corners in the order 0 -> 1 -> 2 -> 3

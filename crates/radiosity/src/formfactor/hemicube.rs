@@ -20,7 +20,7 @@ use glam::DVec3;
 use std::f64::consts::PI;
 
 /// Per-thread buffers: depth and patch id per pixel, and the delta form factors.
-pub struct Buffers {
+pub(crate) struct Buffers {
     res: usize,
     depth: Vec<f64>,
     id: Vec<u32>,
@@ -90,7 +90,7 @@ const FACES: [fn(DVec3) -> DVec3; 5] = [
 /// With `points > 1`, one hemicube is placed at each of `points x points` stratified points of
 /// the patch (cell centres, weighted by cell area) and the rows are averaged: this integrates
 /// over patch i instead of treating it as a point, which matters for close neighbours.
-pub fn row(ctx: &Context, i: usize, points: u32, out: &mut [f32], buf: &mut Buffers) -> f64 {
+pub(crate) fn row(ctx: &Context, i: usize, points: u32, out: &mut [f32], buf: &mut Buffers) -> f64 {
     if points <= 1 {
         return row_at(ctx, i, ctx.mesh.patches[i].centroid, 1.0, out, buf);
     }

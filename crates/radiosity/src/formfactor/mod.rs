@@ -63,8 +63,11 @@ pub struct Context<'a> {
     pub two_sided: bool,
 }
 
-/// Scratch memory of one worker thread.
-pub enum Scratch {
+/// Scratch memory of one worker thread (opaque: [`Method::scratch`] makes it).
+pub struct Scratch(Kind);
+
+/// The buffers of each technique.
+enum Kind {
     /// Hemicube buffers.
     Hemicube(hemicube::Buffers),
     /// Ray-casting buffers: polygon clipping, and the receivers' sample points for columns.
@@ -76,9 +79,9 @@ impl Method {
     pub fn scratch(&self) -> Scratch {
         match *self {
             Method::Hemicube { resolution, .. } => {
-                Scratch::Hemicube(hemicube::Buffers::new(resolution))
+                Scratch(Kind::Hemicube(hemicube::Buffers::new(resolution)))
             }
-            Method::Raycast { .. } => Scratch::Raycast(Vec::new(), Vec::new()),
+            Method::Raycast { .. } => Scratch(Kind::Raycast(Vec::new(), Vec::new())),
         }
     }
 
@@ -86,16 +89,16 @@ impl Method {
     /// share that reaches back sides of patches.
     pub fn row(&self, ctx: &Context, i: usize, out: &mut [f32], scratch: &mut Scratch) -> f64 {
         out.iter_mut().for_each(|f| *f = 0.0);
-        match (*self, scratch) {
-            (Method::Hemicube { points, .. }, Scratch::Hemicube(buf)) => {
+        match (*self, &mut scratch.0) {
+            (Method::Hemicube { points, .. }, Kind::Hemicube(buf)) => {
                 hemicube::row(ctx, i, points, out, buf)
             }
-            (Method::Raycast { samples }, Scratch::Raycast(buf, _)) => {
+            (Method::Raycast { samples }, Kind::Raycast(buf, _)) => {
                 raycast::row(ctx, i, samples, out, buf)
             }
-            (m, s) => {
-                *s = m.scratch();
-                self.row(ctx, i, out, s)
+            (m, _) => {
+                *scratch = m.scratch();
+                self.row(ctx, i, out, scratch)
             }
         }
     }
@@ -122,11 +125,11 @@ impl Method {
                 Some(back)
             }
             Method::Raycast { samples } => {
-                let receivers = match scratch {
-                    Scratch::Raycast(_, r) => r,
-                    s => {
-                        *s = self.scratch();
-                        return self.column(ctx, i, out, s);
+                let receivers = match &mut scratch.0 {
+                    Kind::Raycast(_, r) => r,
+                    _ => {
+                        *scratch = self.scratch();
+                        return self.column(ctx, i, out, scratch);
                     }
                 };
                 raycast::column(ctx, i, samples, out, receivers);

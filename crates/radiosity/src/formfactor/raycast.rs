@@ -28,7 +28,7 @@ fn stratified_point(v: &[DVec3], s: usize, k: usize, rng: &mut impl Rng) -> DVec
 }
 
 /// Per-receiver state of a row computation: its sample points.
-pub struct Receiver {
+pub(crate) struct Receiver {
     pts: Vec<(DVec3, f64)>,
 }
 
@@ -44,7 +44,7 @@ impl Receiver {
 
 /// F_ij (to j's front) and the share of i's power reaching j's back side, from i's points.
 /// Deterministic per (seed, i, j): the row of i and the column of j give the same value.
-pub fn entry(
+pub(crate) fn entry(
     ctx: &Context,
     i: usize,
     j: usize,
@@ -107,7 +107,13 @@ pub fn entry(
 }
 
 /// Computes row `i` into `out`; returns the share reaching back sides.
-pub fn row(ctx: &Context, i: usize, samples: u32, out: &mut [f32], clip: &mut Vec<DVec3>) -> f64 {
+pub(crate) fn row(
+    ctx: &Context,
+    i: usize,
+    samples: u32,
+    out: &mut [f32],
+    clip: &mut Vec<DVec3>,
+) -> f64 {
     let recv = Receiver::new(ctx.mesh, i, samples);
     let mut back = 0.0;
     for (j, o) in out.iter_mut().enumerate() {
@@ -121,7 +127,7 @@ pub fn row(ctx: &Context, i: usize, samples: u32, out: &mut [f32], clip: &mut Ve
 /// Computes column `i` into `out`: `out[j] = F_ji`, each entry exactly as row `j` has it.
 /// `receivers` caches every patch's sample points (filled on first use). Entries are
 /// independent, so they are computed in parallel without changing the result.
-pub fn column(
+pub(crate) fn column(
     ctx: &Context,
     i: usize,
     samples: u32,

@@ -340,32 +340,16 @@ fn solve_hierarchical(
         ));
     }
     let t = Instant::now();
-    let leaves = sol.leaves.len();
-    let mesh = mesh::from_patches(scene, sol.leaves, sol.typical_edge);
-    if mesh.patches.len() != leaves {
-        return Err(Error::Setting(format!(
-            "internal: {} of {leaves} leaf elements were degenerate",
-            leaves - mesh.patches.len()
-        )));
-    }
+    let (form_factors_s, solve_s) = (sol.stats.refine_s, sol.stats.sweep_s);
+    let (mesh, solution, stats) = sol.into_mesh(scene)?;
     let mesh_s = mesh_s + t.elapsed().as_secs_f64();
-    let solution = Solution {
-        radiosity: sol.radiosity,
-        irradiance: sol.irradiance,
-        iterations: sol.stats.sweeps,
-        residual: sol.residual,
-        escaped_w: sol.lost_w,
-        back_absorbed_w: DVec3::ZERO,
-        unshot_w: DVec3::ZERO,
-        ambient: DVec3::ZERO,
-    };
     Ok(SolvedPatches {
         mesh,
         solution,
         mesh_s,
-        form_factors_s: sol.stats.refine_s,
-        solve_s: sol.stats.sweep_s,
-        hierarchy: Some(sol.stats),
+        form_factors_s,
+        solve_s,
+        hierarchy: Some(stats),
         warnings,
     })
 }

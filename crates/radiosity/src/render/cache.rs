@@ -62,7 +62,7 @@ struct Record {
 
 /// The records of one image and a screen-space grid to find them.
 #[derive(Clone, Debug)]
-pub struct IrradianceCache {
+pub(crate) struct IrradianceCache {
     records: Vec<Record>,
     accuracy: f64,
     tiles_x: u32,
@@ -175,11 +175,6 @@ impl IrradianceCache {
     /// Number of records.
     pub fn len(&self) -> usize {
         self.records.len()
-    }
-
-    /// True when there are no records.
-    pub fn is_empty(&self) -> bool {
-        self.records.is_empty()
     }
 
     /// Adds a record made at pixel (px, py) to the bins of every tile it may reach.

@@ -11,8 +11,10 @@ pub mod camera;
 pub mod mitsuba;
 pub mod obj;
 pub mod procedural;
+mod source;
 
 pub use camera::Camera;
+pub use source::{load, Source};
 
 use crate::error::{Error, Result};
 use crate::geom::{self, polygon_area_vector};

@@ -56,8 +56,9 @@ mod sweep;
 mod tree;
 
 use crate::accel::Bvh;
-use crate::mesh::RawPatch;
+use crate::mesh::{PatchMesh, RawPatch};
 use crate::scene::Scene;
+use crate::solve::Solution;
 use glam::{DVec2, DVec3};
 use refine::Limits;
 use serde::{Deserialize, Serialize};
@@ -133,6 +134,34 @@ pub struct HierarchySolution {
     pub stats: HierarchyStats,
     /// Typical leaf edge (for the node anchoring grid).
     pub typical_edge: f64,
+}
+
+impl HierarchySolution {
+    /// The leaves as an ordinary patch mesh (welded, T-junctions anchored, as
+    /// `mesh::discretize` makes them) and the solution on it, so everything downstream
+    /// (rendering, probes, export) works on the hierarchical solution as on any other.
+    /// `scene` is the scene that was solved.
+    pub fn into_mesh(self, scene: &Scene) -> crate::Result<(PatchMesh, Solution, HierarchyStats)> {
+        let leaves = self.leaves.len();
+        let mesh = crate::mesh::from_patches(scene, self.leaves, self.typical_edge);
+        if mesh.patches.len() != leaves {
+            return Err(crate::Error::Setting(format!(
+                "internal: {} of {leaves} leaf elements were degenerate",
+                leaves - mesh.patches.len()
+            )));
+        }
+        let solution = Solution {
+            radiosity: self.radiosity,
+            irradiance: self.irradiance,
+            iterations: self.stats.sweeps,
+            residual: self.residual,
+            escaped_w: self.lost_w,
+            back_absorbed_w: DVec3::ZERO,
+            unshot_w: DVec3::ZERO,
+            ambient: DVec3::ZERO,
+        };
+        Ok((mesh, solution, self.stats))
+    }
 }
 
 /// Progress of the hierarchical solver.

@@ -1,0 +1,93 @@
+//! Where a scene comes from: a built-in name, a scene file (Wavefront OBJ + MTL, Mitsuba XML),
+//! or several of them merged (a data set plus a file with the lights a user adds). [`load`]
+//! reads them into one [`Scene`], not yet validated (the pipeline validates it once).
+
+use super::{builtin, obj, Scene, Warning};
+use crate::error::{Error, Result};
+use std::path::PathBuf;
+
+/// Loads the scenes named by `names` (built-in names or files; several are merged), as the
+/// CLI's `render SCENE...` does. The scene is not yet validated: the pipeline does that.
+pub fn load<S: AsRef<str>>(names: &[S]) -> Result<(Scene, Vec<Warning>)> {
+    Source::parse_all(names).load()
+}
+
+/// Where the scene comes from.
+#[derive(Clone, Debug)]
+pub enum Source {
+    /// A built-in scene by name.
+    Builtin(String),
+    /// An OBJ file.
+    Obj(PathBuf),
+    /// Several OBJ files (or built-ins) merged into one scene: a data set plus the lights
+    /// a user adds in a file of their own, without editing the data.
+    Many(Vec<Source>),
+}
+
+impl Source {
+    /// A built-in name if it is one, else a file path.
+    pub fn parse(s: &str) -> Source {
+        if builtin::NAMES.contains(&s) {
+            Source::Builtin(s.to_string())
+        } else {
+            Source::Obj(PathBuf::from(s))
+        }
+    }
+
+    /// One source per argument; several are merged.
+    pub fn parse_all<S: AsRef<str>>(args: &[S]) -> Source {
+        match args {
+            [one] => Source::parse(one.as_ref()),
+            many => Source::Many(many.iter().map(|s| Source::parse(s.as_ref())).collect()),
+        }
+    }
+
+    /// Loads the scene (not yet validated).
+    pub fn load(&self) -> Result<(Scene, Vec<Warning>)> {
+        match self {
+            Source::Many(list) => {
+                let mut scene: Option<Scene> = None;
+                let mut warnings = Vec::new();
+                for s in list {
+                    let (next, w) = s.load()?;
+                    warnings.extend(w);
+                    scene = Some(match scene {
+                        None => next,
+                        Some(acc) => acc.merge(next),
+                    });
+                }
+                let mut scene = scene.ok_or_else(|| Error::Setting("no scene given".into()))?;
+                // Several files of one data set: name the run after their folder.
+                if let Some(Source::Obj(first)) = list.first() {
+                    if let Some(dir) = first.canonicalize().ok().and_then(|p| {
+                        p.parent()
+                            .and_then(|d| d.file_name())
+                            .map(|n| n.to_string_lossy().to_string())
+                    }) {
+                        scene.name = dir;
+                    }
+                }
+                Ok((scene, warnings))
+            }
+            Source::Builtin(name) => Ok((builtin::builtin(name)?, Vec::new())),
+            Source::Obj(p) => {
+                let ext = p.extension().map(|e| e.to_string_lossy().to_lowercase());
+                match ext.as_deref() {
+                    Some("obj") => obj::load_obj(p),
+                    Some("xml") => crate::scene::mitsuba::load_mitsuba(p),
+                    _ if !p.exists() => Err(Error::input(
+                        p.display().to_string(),
+                        format!(
+                            "no such file, and not a built-in scene (built-in: {})",
+                            builtin::NAMES.join(", ")
+                        ),
+                    )),
+                    _ => Err(Error::input(
+                        p.display().to_string(),
+                        "unsupported scene format; use a Wavefront .obj file (with its .mtl) or a Mitsuba scene .xml",
+                    )),
+                }
+            }
+        }
+    }
+}
