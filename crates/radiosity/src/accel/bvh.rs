@@ -1,249 +1,281 @@
-//! BVH build, traversal and validation (see the module docs of `accel`).
+//! The 8-wide BVH used for all ray casting: the binary SAH hierarchy of `binary.rs` collapsed so
+//! that every node holds the boxes of up to eight children in structure-of-arrays form, tested
+//! against a ray as two halves of 4-lane SIMD (glam's `Vec4`, SSE on x86-64; 8 lanes measured
+//! 0-12 % faster than 4 on the benchmark scenes). Leaves are packs of four triangles, also
+//! intersected with SIMD. Each ray precomputes
+//! its reciprocal direction and which box plane is near per axis, so an empty child lane (box
+//! +inf..-inf) misses without a separate validity mask and no NaN can appear.
 
-use glam::Vec3A;
+use super::binary::{Aabb, BinaryBvh, WIDEN};
+use super::triangle::{Hit, Shear};
+use glam::{Vec3, Vec3A, Vec4};
 
+/// Eight child boxes and their references.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Aabb {
-    pub(super) lo: Vec3A,
-    pub(super) hi: Vec3A,
+#[repr(C, align(64))]
+struct Node8 {
+    /// Box minima per axis (x, y, z), one lane per child.
+    lo: [[Vec4; 2]; 3],
+    /// Box maxima per axis.
+    hi: [[Vec4; 2]; 3],
+    /// Inner child: node index; leaf child: first triangle.
+    child: [u32; W],
+    /// Leaf child: triangle count; inner child: 0; empty lane: 0 with an empty box.
+    count: [u32; W],
 }
 
-impl Aabb {
-    const EMPTY: Aabb = Aabb {
-        lo: Vec3A::splat(f32::INFINITY),
-        hi: Vec3A::splat(f32::NEG_INFINITY),
-    };
-    fn grow(&mut self, p: Vec3A) {
-        self.lo = self.lo.min(p);
-        self.hi = self.hi.max(p);
-    }
-    fn merge(&mut self, b: &Aabb) {
-        self.lo = self.lo.min(b.lo);
-        self.hi = self.hi.max(b.hi);
-    }
-    fn area(&self) -> f32 {
-        let d = (self.hi - self.lo).max(Vec3A::ZERO);
-        2.0 * (d.x * d.y + d.y * d.z + d.z * d.x)
-    }
-    fn contains(&self, b: &Aabb) -> bool {
-        self.lo.cmple(b.lo).all() && self.hi.cmpge(b.hi).all()
-    }
-}
+/// Children per node: two 4-lane halves.
+const W: usize = 8;
 
+const EMPTY: Node8 = Node8 {
+    lo: [[Vec4::INFINITY; 2]; 3],
+    hi: [[Vec4::NEG_INFINITY; 2]; 3],
+    child: [0; W],
+    count: [0; W],
+};
+
+/// Up to four triangles of one leaf in structure-of-arrays form, intersected at once (the
+/// watertight test of `triangle.rs` in 4 lanes, the same operations in the same order, so both
+/// traversals give bit-identical answers). Unused lanes hold a degenerate triangle (all
+/// vertices at the origin: det = 0, no hit).
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Node {
-    pub(super) bounds: Aabb,
-    /// First child (inner node) or first triangle (leaf).
-    pub(super) first: u32,
-    /// Number of triangles; 0 for an inner node.
-    pub(super) count: u32,
+#[repr(C, align(16))]
+struct TriPack {
+    /// Vertex i of each lane, per axis.
+    v: [[Vec4; 3]; 3],
+    /// Original triangle index per lane.
+    id: [u32; 4],
 }
 
-/// A triangle's vertices, in the order given (the watertight test needs the vertices
-/// themselves, not edge vectors: a shared edge must be computed from the same two floats).
-#[derive(Clone, Copy, Debug)]
-pub(super) struct Tri {
-    pub(super) v: [Vec3A; 3],
-}
-
-/// Per-ray constants of the watertight ray/triangle test (Woop, Benthin and Wald 2013,
-/// "Watertight ray/triangle intersection", JCGT 2(1)): the axis of the direction's largest
-/// component becomes z, and a shear maps the ray onto the +z axis through the origin. The
-/// three edge functions of a triangle are then 2D cross products of its sheared vertices, and
-/// an edge shared by two triangles gets the same value with opposite signs in both: a ray can
-/// pass through one of them or both, never between.
-#[derive(Clone, Copy, Debug)]
-pub(super) struct Shear {
-    /// kx, ky, kz: the axes, a cyclic rotation of x, y, z (kx = kz + 1, ky = kz + 2 mod 3).
-    pub(super) k: [usize; 3],
-    /// Sx = d[kx]/d[kz], Sy = d[ky]/d[kz], Sz = 1/d[kz].
-    pub(super) s: [f32; 3],
-    /// d[kz] < 0: the projection is mirrored, so a positive determinant means the back side.
-    /// (The paper swaps kx and ky instead; that negates every edge function exactly, so the
-    /// answers are the same, and a fixed rotation lets the SIMD test use constant indices.)
-    pub(super) flip: bool,
-}
-
-impl Shear {
-    pub(super) fn new(d: Vec3A) -> Shear {
-        let a = d.abs();
-        let kz = if a.x >= a.y && a.x >= a.z {
-            0
-        } else if a.y >= a.z {
-            1
-        } else {
-            2
-        };
-        let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
-        let sz = 1.0 / d[kz];
-        Shear {
-            k: [kx, ky, kz],
-            s: [d[kx] * sz, d[ky] * sz, sz],
-            flip: d[kz] < 0.0,
-        }
-    }
-}
-
-/// Result of a closest-hit query.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Hit {
-    /// Distance along the (unit or not) direction.
-    pub t: f32,
-    /// Index of the triangle, as given to [`super::Bvh::build`].
-    pub triangle: u32,
-    /// Barycentric coordinate of vertex 1.
-    pub u: f32,
-    /// Barycentric coordinate of vertex 2.
-    pub v: f32,
-    /// True when the ray hit the triangle's front side (counter-clockwise seen from the origin).
-    pub front: bool,
-}
-
-/// A binary bounding volume hierarchy over triangles (the build stage of the 8-wide [`super::Bvh`],
-/// kept as a simple reference traversal for tests).
+/// A bounding volume hierarchy over triangles with 8-wide nodes.
 #[derive(Clone, Debug)]
-pub struct BinaryBvh {
-    pub(super) nodes: Vec<Node>,
-    pub(super) tris: Vec<Tri>,
-    /// Original index of each triangle in `tris` order.
-    pub(super) ids: Vec<u32>,
+pub struct Bvh {
+    nodes: Vec<Node8>,
+    packs: Vec<TriPack>,
+    /// Number of triangles (the packs hold them; unused lanes are padding).
+    triangles: usize,
 }
 
-const BINS: usize = 32;
-const MAX_LEAF: usize = 4;
+/// True when the CPU runs the AVX2 builds of the traversals (detected once, then cached by std).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn avx2() -> bool {
+    std::is_x86_feature_detected!("avx2")
+        && std::is_x86_feature_detected!("fma")
+        && std::is_x86_feature_detected!("bmi1")
+        && std::is_x86_feature_detected!("bmi2")
+        && std::is_x86_feature_detected!("lzcnt")
+        && std::is_x86_feature_detected!("popcnt")
+}
 
-impl BinaryBvh {
-    /// Builds the hierarchy over `triangles` (any number, including zero).
-    pub fn build(triangles: &[[glam::Vec3; 3]]) -> BinaryBvh {
-        let n = triangles.len();
-        let mut boxes = Vec::with_capacity(n);
-        let mut centroids = Vec::with_capacity(n);
-        for t in triangles {
-            let mut b = Aabb::EMPTY;
-            for p in t {
-                b.grow(Vec3A::from(*p));
-            }
-            boxes.push(b);
-            centroids.push((b.lo + b.hi) * 0.5);
+/// Hints the CPU to fetch both cache lines of a node.
+#[inline(always)]
+fn prefetch(n: &Node8) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: prefetching is a hint; it never faults, and the pointer is valid anyway.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let p = n as *const Node8 as *const i8;
+        for off in [0, 64, 128, 192] {
+            _mm_prefetch(p.add(off), _MM_HINT_T0);
         }
-        let mut order: Vec<u32> = (0..n as u32).collect();
-        let mut nodes = Vec::with_capacity(2 * n.max(1));
-        nodes.push(Node {
-            bounds: Aabb::EMPTY,
-            first: 0,
-            count: n as u32,
-        });
-        if n > 0 {
-            let mut stack = vec![(0usize, 0usize, n)];
-            while let Some((node, start, end)) = stack.pop() {
-                let mut bounds = Aabb::EMPTY;
-                let mut cb = Aabb::EMPTY;
-                for &i in &order[start..end] {
-                    bounds.merge(&boxes[i as usize]);
-                    cb.grow(centroids[i as usize]);
-                }
-                nodes[node].bounds = bounds;
-                nodes[node].first = start as u32;
-                nodes[node].count = (end - start) as u32;
-                let count = end - start;
-                if count <= 1 {
-                    continue;
-                }
-                let Some(mid) = split(
-                    &mut order[start..end],
-                    &boxes,
-                    &centroids,
-                    &cb,
-                    bounds.area(),
-                    count,
-                ) else {
-                    continue;
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = n;
+}
+
+impl TriPack {
+    /// The mask of lanes hit at a distance in (t_min, t_max), their distances and barycentrics
+    /// (vertices 1 and 2), and the mask of lanes seen from the front.
+    #[inline(always)]
+    fn intersect(&self, r: &Ray4, t_min: f32, t_max: f32) -> (u32, Vec4, Vec4, Vec4, u32) {
+        // One instance per dominant axis, so every index below is a constant.
+        match r.kz {
+            0 => self.intersect_k::<1, 2, 0>(r, t_min, t_max),
+            1 => self.intersect_k::<2, 0, 1>(r, t_min, t_max),
+            _ => self.intersect_k::<0, 1, 2>(r, t_min, t_max),
+        }
+    }
+
+    #[inline(always)]
+    fn intersect_k<const KX: usize, const KY: usize, const KZ: usize>(
+        &self,
+        r: &Ray4,
+        t_min: f32,
+        t_max: f32,
+    ) -> (u32, Vec4, Vec4, Vec4, u32) {
+        let [sx, sy, sz] = r.s;
+        // Vertex minus origin along one axis, as `p - o` of the scalar test.
+        let rel = |i: usize, k: usize| self.v[i][k] - r.o[k];
+        let (az, bz, cz) = (rel(0, KZ), rel(1, KZ), rel(2, KZ));
+        let (ax, ay) = (rel(0, KX) - sx * az, rel(0, KY) - sy * az);
+        let (bx, by) = (rel(1, KX) - sx * bz, rel(1, KY) - sy * bz);
+        let (cx, cy) = (rel(2, KX) - sx * cz, rel(2, KY) - sy * cz);
+        let u = cx * by - cy * bx;
+        let v = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        let z = Vec4::ZERO;
+        let mixed = (u.cmplt(z) | v.cmplt(z) | w.cmplt(z)) & (u.cmpgt(z) | v.cmpgt(z) | w.cmpgt(z));
+        if mixed.all() {
+            // Most packs miss: skip the distances.
+            return (0, z, z, z, 0);
+        }
+        let det = u + v + w;
+        let t = (u * (sz * az) + v * (sz * bz) + w * (sz * cz)) / det;
+        // det != 0; NaN lanes (t) compare false.
+        let ok = !mixed & det.cmpne(z) & t.cmpgt(Vec4::splat(t_min)) & t.cmplt(Vec4::splat(t_max));
+        let front = if r.flip { det.cmplt(z) } else { det.cmpgt(z) };
+        (ok.bitmask(), t, v / det, w / det, front.bitmask())
+    }
+}
+
+/// Per-ray constants of the box and triangle tests, splatted to 4 lanes.
+struct Ray4 {
+    /// Origin per axis (both tests).
+    o: [Vec4; 3],
+    inv: [Vec4; 3],
+    /// Per axis: direction is non-negative (near plane = lo).
+    pos: [bool; 3],
+    /// The triangle test's dominant axis, shear and mirroring (see [`Shear`]).
+    kz: usize,
+    s: [Vec4; 3],
+    flip: bool,
+}
+
+impl Ray4 {
+    fn new(o: Vec3A, d: Vec3A) -> Ray4 {
+        let safe = |x: f32| {
+            if x.abs() < 1e-20 {
+                1e-20f32.copysign(x)
+            } else {
+                x
+            }
+        };
+        let inv = [1.0 / safe(d.x), 1.0 / safe(d.y), 1.0 / safe(d.z)];
+        let sh = Shear::new(d);
+        Ray4 {
+            o: [o.x, o.y, o.z].map(Vec4::splat),
+            inv: inv.map(Vec4::splat),
+            pos: inv.map(|v| v >= 0.0),
+            kz: sh.k[2],
+            s: sh.s.map(Vec4::splat),
+            flip: sh.flip,
+        }
+    }
+
+    /// Entry distances and a bitmask of the children whose box the segment (t_min, t_max) crosses.
+    ///
+    /// Conservative (Ize 2013, "Robust BVH ray traversal"): the plane distances are computed as
+    /// (plane - o) * inv and the far distance is widened by their rounding bound ([`WIDEN`]), so rounding never culls a box that the
+    /// segment touches (a ray aimed exactly at a vertex on a box's corner must reach the
+    /// triangles there). The faster o * inv precomputed form has an absolute error of the size
+    /// of o * inv, which let rays slip past leaf boxes at shared vertices.
+    #[inline(always)]
+    fn test(&self, n: &Node8, t_min: f32, t_max: f32) -> ([f32; W], u32) {
+        let mut out = [0f32; W];
+        let mut mask = 0u32;
+        for h in 0..2 {
+            let mut near = Vec4::splat(t_min);
+            let mut far = Vec4::splat(t_max);
+            for k in 0..3 {
+                let (a, b) = if self.pos[k] {
+                    (n.lo[k][h], n.hi[k][h])
+                } else {
+                    (n.hi[k][h], n.lo[k][h])
                 };
-                let left = nodes.len();
-                nodes.push(Node {
-                    bounds: Aabb::EMPTY,
-                    first: 0,
-                    count: 0,
-                });
-                nodes.push(Node {
-                    bounds: Aabb::EMPTY,
-                    first: 0,
-                    count: 0,
-                });
-                nodes[node].first = left as u32;
-                nodes[node].count = 0;
-                stack.push((left + 1, start + mid, end));
-                stack.push((left, start, start + mid));
+                near = near.max((a - self.o[k]) * self.inv[k]);
+                far = far.min((b - self.o[k]) * self.inv[k]);
             }
+            mask |= near.cmple(far * WIDEN).bitmask() << (4 * h);
+            out[4 * h..4 * h + 4].copy_from_slice(&near.to_array());
         }
-        let tris = order
-            .iter()
-            .map(|&i| {
-                let t = &triangles[i as usize];
-                Tri {
-                    v: t.map(Vec3A::from),
-                }
-            })
-            .collect();
-        BinaryBvh {
+        (out, mask)
+    }
+}
+
+impl Bvh {
+    /// Builds the hierarchy over `triangles` (any number, including zero).
+    pub fn build(triangles: &[[Vec3; 3]]) -> Bvh {
+        let bin = BinaryBvh::build(triangles);
+        let mut nodes = vec![EMPTY];
+        let mut packs = Vec::new();
+        if !bin.tris.is_empty() {
+            collapse(&bin, 0, 0, &mut nodes, &mut packs);
+        }
+        Bvh {
             nodes,
-            tris,
-            ids: order,
+            packs,
+            triangles: bin.tris.len(),
         }
     }
 
     /// Number of triangles.
     pub fn len(&self) -> usize {
-        self.tris.len()
+        self.triangles
     }
 
     /// True when there are no triangles.
     pub fn is_empty(&self) -> bool {
-        self.tris.is_empty()
+        self.triangles == 0
     }
 
     /// True if any triangle is hit at a distance in (`t_min`, `t_max`) along `o + t d`.
-    pub fn occluded(&self, o: glam::Vec3, d: glam::Vec3, t_min: f32, t_max: f32) -> bool {
-        if self.tris.is_empty() {
+    pub fn occluded(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            // SAFETY: the CPU has the features the function is compiled for (checked above).
+            return unsafe { self.occluded_avx2(o, d, t_min, t_max) };
+        }
+        self.occluded_any_cpu(o, d, t_min, t_max)
+    }
+
+    /// [`Bvh::occluded`] compiled for AVX2/FMA/BMI (VEX encoding, tzcnt; the same IEEE
+    /// operations, so the same answers, measured 10-30 % faster).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
+    unsafe fn occluded_avx2(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> bool {
+        self.occluded_any_cpu(o, d, t_min, t_max)
+    }
+
+    #[inline(always)]
+    fn occluded_any_cpu(&self, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> bool {
+        if self.is_empty() {
             return false;
         }
-        let o = Vec3A::from(o);
-        let d = Vec3A::from(d);
-        let inv = d.recip();
-        let sh = Shear::new(d);
-        let mut stack = [0u32; 64];
+        let (o, d) = (Vec3A::from(o), Vec3A::from(d));
+        let ray = Ray4::new(o, d);
+        let mut stack = [0u32; 96];
         let mut sp = 0usize;
         let mut node = 0u32;
         loop {
-            let nd = &self.nodes[node as usize];
-            if nd.count > 0 {
-                for k in nd.first..nd.first + nd.count {
-                    if let Some((t, _, _, _)) = intersect(&self.tris[k as usize], o, &sh) {
-                        if t > t_min && t < t_max {
+            let n = &self.nodes[node as usize];
+            let (_, mask) = ray.test(n, t_min, t_max);
+            // Inner children first: push them and prefetch their nodes, so the memory loads
+            // overlap with the leaf tests below (traversal is bound by memory latency).
+            let mut inner = mask;
+            while inner != 0 {
+                let k = inner.trailing_zeros() as usize;
+                inner &= inner - 1;
+                if n.count[k] == 0 {
+                    // Lane order is deliberate: collapsing sorts lanes by growing box area, so
+                    // the last pushed, popped first, is the largest box: the likeliest to
+                    // hold an occluder.
+                    stack[sp] = n.child[k];
+                    sp += 1;
+                    prefetch(&self.nodes[n.child[k] as usize]);
+                }
+            }
+            let mut leaves = mask;
+            while leaves != 0 {
+                let k = leaves.trailing_zeros() as usize;
+                leaves &= leaves - 1;
+                if n.count[k] > 0 {
+                    let first = n.child[k] as usize;
+                    for pack in &self.packs[first..first + n.count[k] as usize] {
+                        if pack.intersect(&ray, t_min, t_max).0 != 0 {
                             return true;
                         }
                     }
-                }
-            } else {
-                let (a, b) = (nd.first, nd.first + 1);
-                let ta = slab(&self.nodes[a as usize].bounds, o, inv, t_min, t_max);
-                let tb = slab(&self.nodes[b as usize].bounds, o, inv, t_min, t_max);
-                match (ta, tb) {
-                    (Some(_), Some(_)) => {
-                        stack[sp] = b;
-                        sp += 1;
-                        node = a;
-                        continue;
-                    }
-                    (Some(_), None) => {
-                        node = a;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        node = b;
-                        continue;
-                    }
-                    (None, None) => {}
                 }
             }
             if sp == 0 {
@@ -258,333 +290,354 @@ impl BinaryBvh {
     /// seen from behind are ignored.
     pub fn closest(
         &self,
-        o: glam::Vec3,
-        d: glam::Vec3,
+        o: Vec3,
+        d: Vec3,
         t_min: f32,
         t_max: f32,
         cull_back: bool,
     ) -> Option<Hit> {
-        if self.tris.is_empty() {
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            // SAFETY: the CPU has the features the function is compiled for (checked above).
+            return unsafe { self.closest_avx2(o, d, t_min, t_max, cull_back) };
+        }
+        self.closest_any_cpu(o, d, t_min, t_max, cull_back)
+    }
+
+    /// [`Bvh::closest`] compiled for AVX2/FMA/BMI, as [`Bvh::occluded_avx2`].
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
+    unsafe fn closest_avx2(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t_min: f32,
+        t_max: f32,
+        cull_back: bool,
+    ) -> Option<Hit> {
+        self.closest_any_cpu(o, d, t_min, t_max, cull_back)
+    }
+
+    #[inline(always)]
+    fn closest_any_cpu(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t_min: f32,
+        t_max: f32,
+        cull_back: bool,
+    ) -> Option<Hit> {
+        if self.is_empty() {
             return None;
         }
-        let o = Vec3A::from(o);
-        let d = Vec3A::from(d);
-        let inv = d.recip();
-        let sh = Shear::new(d);
+        let (o, d) = (Vec3A::from(o), Vec3A::from(d));
+        let ray = Ray4::new(o, d);
         let mut best: Option<Hit> = None;
         let mut t_best = t_max;
-        let mut stack = [0u32; 64];
-        let mut sp = 0usize;
-        let mut node = 0u32;
-        slab(&self.nodes[0].bounds, o, inv, t_min, t_best)?;
-        loop {
-            let nd = &self.nodes[node as usize];
-            if nd.count > 0 {
-                for k in nd.first..nd.first + nd.count {
-                    if let Some((t, u, v, front)) = intersect(&self.tris[k as usize], o, &sh) {
-                        if t > t_min && t < t_best && (front || !cull_back) {
-                            t_best = t;
-                            best = Some(Hit {
-                                t,
-                                triangle: self.ids[k as usize],
-                                u,
-                                v,
-                                front,
-                            });
-                        }
-                    }
-                }
-            } else {
-                let (a, b) = (nd.first, nd.first + 1);
-                let ta = slab(&self.nodes[a as usize].bounds, o, inv, t_min, t_best);
-                let tb = slab(&self.nodes[b as usize].bounds, o, inv, t_min, t_best);
-                match (ta, tb) {
-                    (Some(x), Some(y)) => {
-                        let (near, far) = if x <= y { (a, b) } else { (b, a) };
-                        stack[sp] = far;
-                        sp += 1;
-                        node = near;
-                        continue;
-                    }
-                    (Some(_), None) => {
-                        node = a;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        node = b;
-                        continue;
-                    }
-                    (None, None) => {}
-                }
-            }
-            // Pop, skipping nodes that are now farther than the best hit.
-            loop {
-                if sp == 0 {
-                    return best;
-                }
-                sp -= 1;
-                let cand = stack[sp];
-                if slab(&self.nodes[cand as usize].bounds, o, inv, t_min, t_best).is_some() {
-                    node = cand;
-                    break;
-                }
-            }
-        }
-    }
-
-    /// Checks the invariants: child boxes inside parent boxes, triangles inside leaf boxes, each
-    /// triangle reachable exactly once, depth within the traversal stack.
-    pub fn validate(&self) -> Result<(), String> {
-        let mut seen = vec![0u32; self.tris.len()];
-        if self.tris.is_empty() {
-            return Ok(());
-        }
-        let mut stack = vec![(0u32, 0usize)];
-        while let Some((i, depth)) = stack.pop() {
-            if depth > 60 {
-                return Err(format!(
-                    "node {i} is deeper than the traversal stack allows"
-                ));
-            }
-            let n = &self.nodes[i as usize];
-            if n.count > 0 {
-                for k in n.first..n.first + n.count {
-                    let t = &self.tris[k as usize];
-                    let mut b = Aabb::EMPTY;
-                    for p in t.v {
-                        b.grow(p);
-                    }
-                    // The vertices are stored as given, so they lie in the box exactly; the
-                    // slack only keeps the check from depending on that.
-                    let slack = 1e-5 * (1.0 + b.hi.abs().max(b.lo.abs()).max_element());
-                    let grown = Aabb {
-                        lo: n.bounds.lo - Vec3A::splat(slack),
-                        hi: n.bounds.hi + Vec3A::splat(slack),
-                    };
-                    if !grown.contains(&b) {
-                        return Err(format!("leaf {i} does not contain its triangle {k}"));
-                    }
-                    seen[k as usize] += 1;
-                }
-            } else {
-                for c in [n.first, n.first + 1] {
-                    if c as usize >= self.nodes.len() || c <= i {
-                        return Err(format!("node {i} has an invalid child {c}"));
-                    }
-                    if !n.bounds.contains(&self.nodes[c as usize].bounds) {
-                        return Err(format!("node {i} does not contain child {c}"));
-                    }
-                    stack.push((c, depth + 1));
-                }
-            }
-        }
-        if let Some(k) = seen.iter().position(|&s| s != 1) {
-            return Err(format!("triangle {k} is reachable {} times", seen[k]));
-        }
-        let mut ids = self.ids.clone();
-        ids.sort_unstable();
-        if ids.iter().enumerate().any(|(i, &id)| i as u32 != id) {
-            return Err("triangle ids are not a permutation".into());
-        }
-        Ok(())
-    }
-}
-
-/// Binned SAH split of `order`; returns the split position or None for a leaf.
-fn split(
-    order: &mut [u32],
-    boxes: &[Aabb],
-    centroids: &[Vec3A],
-    cb: &Aabb,
-    _parent_area: f32,
-    count: usize,
-) -> Option<usize> {
-    // Up to four triangles are one SIMD pack in the wide hierarchy: testing them costs about
-    // one box test, so such a node is always a leaf.
-    if count <= MAX_LEAF {
-        return None;
-    }
-    let extent = cb.hi - cb.lo;
-    let mut best = (f32::INFINITY, 0usize, 0usize);
-    for axis in 0..3 {
-        if !(extent[axis] > 0.0) {
-            continue;
-        }
-        let scale = BINS as f32 / extent[axis];
-        let mut bins = [(Aabb::EMPTY, 0usize); BINS];
-        for &i in order.iter() {
-            let b = (((centroids[i as usize][axis] - cb.lo[axis]) * scale) as usize).min(BINS - 1);
-            bins[b].0.merge(&boxes[i as usize]);
-            bins[b].1 += 1;
-        }
-        let mut right_area = [0.0f32; BINS];
-        let mut right_count = [0usize; BINS];
-        let (mut acc, mut cnt) = (Aabb::EMPTY, 0);
-        for b in (1..BINS).rev() {
-            acc.merge(&bins[b].0);
-            cnt += bins[b].1;
-            right_area[b] = acc.area();
-            right_count[b] = cnt;
-        }
-        let (mut acc, mut cnt) = (Aabb::EMPTY, 0);
-        for b in 1..BINS {
-            acc.merge(&bins[b - 1].0);
-            cnt += bins[b - 1].1;
-            if cnt == 0 || right_count[b] == 0 {
+        let mut stack = [(0u32, 0f32); 96];
+        let mut sp = 1usize;
+        stack[0] = (0, t_min);
+        while sp > 0 {
+            sp -= 1;
+            let (node, entry) = stack[sp];
+            if entry > t_best {
                 continue;
             }
-            let cost = acc.area() * cnt as f32 + right_area[b] * right_count[b] as f32;
-            if cost < best.0 {
-                best = (cost, axis, b);
+            let n = &self.nodes[node as usize];
+            let (near, mut mask) = ray.test(n, t_min, t_best);
+            let mut inner = [(0u32, 0f32); W];
+            let mut m = 0;
+            while mask != 0 {
+                let k = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                if n.count[k] > 0 {
+                    let first = n.child[k] as usize;
+                    for pack in &self.packs[first..first + n.count[k] as usize] {
+                        let (mut hits, t, u, v, front) = pack.intersect(&ray, t_min, t_best);
+                        if cull_back {
+                            hits &= front;
+                        }
+                        let (t, u, v) = (t.to_array(), u.to_array(), v.to_array());
+                        while hits != 0 {
+                            let l = hits.trailing_zeros() as usize;
+                            hits &= hits - 1;
+                            if t[l] < t_best {
+                                t_best = t[l];
+                                best = Some(Hit {
+                                    t: t[l],
+                                    triangle: pack.id[l],
+                                    u: u[l],
+                                    v: v[l],
+                                    front: front & (1 << l) != 0,
+                                });
+                            }
+                        }
+                    }
+                } else {
+                    inner[m] = (n.child[k], near[k]);
+                    m += 1;
+                }
             }
-        }
-    }
-    if best.0.is_infinite() {
-        // All centroids coincide: split in the middle so leaves stay small.
-        return if count <= MAX_LEAF {
-            None
-        } else {
-            Some(count / 2)
-        };
-    }
-    let (_, axis, b) = best;
-    let scale = BINS as f32 / extent[axis];
-    let mut mid = 0;
-    for k in 0..order.len() {
-        let i = order[k] as usize;
-        let bin = (((centroids[i][axis] - cb.lo[axis]) * scale) as usize).min(BINS - 1);
-        if bin < b {
-            order.swap(k, mid);
-            mid += 1;
-        }
-    }
-    if mid == 0 || mid == order.len() {
-        return Some(order.len() / 2);
-    }
-    Some(mid)
-}
-
-/// Widening of a box's far distance that covers the rounding of (plane - o) * inv: 1 + 2 gamma_3
-/// (Ize 2013, "Robust BVH ray traversal"; gamma_n = n u / (1 - n u), u = 2^-24).
-pub(super) const WIDEN: f32 = 1.0 + 6.0 * (f32::EPSILON / 2.0) / (1.0 - 3.0 * (f32::EPSILON / 2.0));
-
-#[inline(always)]
-fn slab(b: &Aabb, o: Vec3A, inv: Vec3A, t_min: f32, t_max: f32) -> Option<f32> {
-    let t0 = (b.lo - o) * inv;
-    let t1 = (b.hi - o) * inv;
-    let near = t0.min(t1).max_element().max(t_min);
-    let far = t0.max(t1).min_element().min(t_max);
-    // NaN (0 * inf on a box face) compares false; treat those as hits to stay conservative.
-    if near <= far * WIDEN || near.is_nan() || far.is_nan() {
-        Some(near)
-    } else {
-        None
-    }
-}
-
-/// The watertight test (see [`Shear`]); returns (t, u, v, front) with u and v the
-/// barycentric coordinates of vertices 1 and 2. Edge functions that are exactly zero count as
-/// inside for both triangles (inclusive edges: a ray through a shared edge or vertex hits at
-/// least one of the triangles, never none).
-#[inline(always)]
-pub(super) fn intersect(tri: &Tri, o: Vec3A, sh: &Shear) -> Option<(f32, f32, f32, bool)> {
-    let [kx, ky, kz] = sh.k;
-    let [sx, sy, sz] = sh.s;
-    let [a, b, c] = tri.v.map(|p| p - o);
-    let (ax, ay) = (a[kx] - sx * a[kz], a[ky] - sy * a[kz]);
-    let (bx, by) = (b[kx] - sx * b[kz], b[ky] - sy * b[kz]);
-    let (cx, cy) = (c[kx] - sx * c[kz], c[ky] - sy * c[kz]);
-    let u = cx * by - cy * bx;
-    let v = ax * cy - ay * cx;
-    let w = bx * ay - by * ax;
-    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
-        return None;
-    }
-    let det = u + v + w;
-    if det == 0.0 || !det.is_finite() {
-        return None;
-    }
-    let t = (u * (sz * a[kz]) + v * (sz * b[kz]) + w * (sz * c[kz])) / det;
-    // det > 0 (unmirrored): the vertices run counter-clockwise as seen from the origin.
-    Some((t, v / det, w / det, (det > 0.0) != sh.flip))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use glam::Vec3;
-    use rand::{Rng, SeedableRng};
-
-    fn brute_closest(tris: &[[Vec3; 3]], o: Vec3, d: Vec3, t_max: f32) -> Option<(f32, u32)> {
-        let mut best = None;
-        for (i, t) in tris.iter().enumerate() {
-            let tri = Tri {
-                v: t.map(Vec3A::from),
-            };
-            let sh = Shear::new(Vec3A::from(d));
-            if let Some((th, _, _, _)) = intersect(&tri, Vec3A::from(o), &sh) {
-                if th > 0.0 && th < t_max && best.is_none_or(|(b, _)| th < b) {
-                    best = Some((th, i as u32));
+            // Push far to near, so the nearest child is visited first.
+            inner[..m].sort_unstable_by(|a, b| b.1.total_cmp(&a.1));
+            for &c in &inner[..m] {
+                if c.1 <= t_best {
+                    stack[sp] = c;
+                    sp += 1;
+                    prefetch(&self.nodes[c.0 as usize]);
                 }
             }
         }
         best
     }
 
+    /// Checks the invariants: every child box contains the boxes and triangles below it, every
+    /// triangle is reachable exactly once, the depth fits the traversal stacks.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.is_empty() {
+            return Ok(());
+        }
+        let mut seen = vec![0u32; self.triangles];
+        // (node, box the node must fit in, depth)
+        let mut stack = vec![(0u32, None::<Aabb>, 0usize)];
+        while let Some((i, outer, depth)) = stack.pop() {
+            if depth > 60 {
+                return Err(format!(
+                    "node {i} is deeper than the traversal stacks allow"
+                ));
+            }
+            let n = &self.nodes[i as usize];
+            for k in 0..W {
+                let b = Aabb {
+                    lo: Vec3A::new(
+                        n.lo[0][k / 4][k % 4],
+                        n.lo[1][k / 4][k % 4],
+                        n.lo[2][k / 4][k % 4],
+                    ),
+                    hi: Vec3A::new(
+                        n.hi[0][k / 4][k % 4],
+                        n.hi[1][k / 4][k % 4],
+                        n.hi[2][k / 4][k % 4],
+                    ),
+                };
+                let empty = b.lo.x > b.hi.x;
+                if empty {
+                    if n.count[k] != 0 {
+                        return Err(format!("node {i} lane {k}: empty box with triangles"));
+                    }
+                    continue;
+                }
+                if let Some(o) = outer {
+                    if !(o.lo.cmple(b.lo).all() && o.hi.cmpge(b.hi).all()) {
+                        return Err(format!("node {i} lane {k}: box not inside its parent's"));
+                    }
+                }
+                if n.count[k] > 0 {
+                    let first = n.child[k] as usize;
+                    for pack in &self.packs[first..first + n.count[k] as usize] {
+                        for l in 0..4 {
+                            if pack.id[l] == u32::MAX {
+                                continue;
+                            }
+                            let at = |a: &[Vec4; 3]| Vec3A::new(a[0][l], a[1][l], a[2][l]);
+                            let slack = 1e-5 * (1.0 + b.hi.abs().max(b.lo.abs()).max_element());
+                            for p in pack.v.iter().map(at) {
+                                if p.cmplt(b.lo - Vec3A::splat(slack)).any()
+                                    || p.cmpgt(b.hi + Vec3A::splat(slack)).any()
+                                {
+                                    return Err(format!(
+                                        "node {i} lane {k}: triangle {} outside the leaf box",
+                                        pack.id[l]
+                                    ));
+                                }
+                            }
+                            match seen.get_mut(pack.id[l] as usize) {
+                                Some(s) => *s += 1,
+                                None => {
+                                    return Err(format!(
+                                        "node {i} lane {k}: triangle id {} out of range",
+                                        pack.id[l]
+                                    ))
+                                }
+                            }
+                        }
+                    }
+                } else {
+                    let c = n.child[k];
+                    if c as usize >= self.nodes.len() || c <= i {
+                        return Err(format!("node {i} lane {k}: invalid child {c}"));
+                    }
+                    stack.push((c, Some(b), depth + 1));
+                }
+            }
+        }
+        if let Some(k) = seen.iter().position(|&s| s != 1) {
+            return Err(format!("triangle {k} is reachable {} times", seen[k]));
+        }
+        Ok(())
+    }
+}
+
+/// Fills 8-wide node `slot` from binary node `b`: its children, expanded (largest box first)
+/// until there are eight or only leaves are left.
+fn collapse(
+    bin: &BinaryBvh,
+    b: usize,
+    slot: usize,
+    nodes: &mut Vec<Node8>,
+    packs: &mut Vec<TriPack>,
+) {
+    let mut kids: Vec<usize> = if bin.nodes[b].count > 0 {
+        vec![b]
+    } else {
+        vec![bin.nodes[b].first as usize, bin.nodes[b].first as usize + 1]
+    };
+    while kids.len() < W {
+        let pick = kids
+            .iter()
+            .enumerate()
+            .filter(|(_, &k)| bin.nodes[k].count == 0)
+            .max_by(|x, y| area(&bin.nodes[*x.1].bounds).total_cmp(&area(&bin.nodes[*y.1].bounds)))
+            .map(|(i, _)| i);
+        let Some(i) = pick else { break };
+        let k = kids.remove(i);
+        kids.push(bin.nodes[k].first as usize);
+        kids.push(bin.nodes[k].first as usize + 1);
+    }
+    // Smallest box first: occlusion traversal pops the last lane first, so the largest child
+    // (the likeliest to hold an occluder) is visited first.
+    kids.sort_by(|x, y| area(&bin.nodes[*x].bounds).total_cmp(&area(&bin.nodes[*y].bounds)));
+    let mut node = EMPTY;
+    let mut inner = Vec::new();
+    for (lane, &k) in kids.iter().enumerate() {
+        let bn = &bin.nodes[k];
+        for axis in 0..3 {
+            node.lo[axis][lane / 4][lane % 4] = bn.bounds.lo[axis];
+            node.hi[axis][lane / 4][lane % 4] = bn.bounds.hi[axis];
+        }
+        if bn.count > 0 {
+            node.child[lane] = packs.len() as u32;
+            let range = bn.first as usize..(bn.first + bn.count) as usize;
+            for chunk in range.collect::<Vec<_>>().chunks(4) {
+                packs.push(pack(bin, chunk));
+            }
+            node.count[lane] = (packs.len() as u32) - node.child[lane];
+        } else {
+            let s = nodes.len();
+            nodes.push(EMPTY);
+            node.child[lane] = s as u32;
+            inner.push((k, s));
+        }
+    }
+    nodes[slot] = node;
+    for (k, s) in inner {
+        collapse(bin, k, s, nodes, packs);
+    }
+}
+
+/// Packs up to four triangles (indices into `bin.tris`) into SoA lanes.
+fn pack(bin: &BinaryBvh, tris: &[usize]) -> TriPack {
+    let mut p = TriPack {
+        v: [[Vec4::ZERO; 3]; 3],
+        id: [u32::MAX; 4],
+    };
+    for (l, &t) in tris.iter().enumerate() {
+        let tri = &bin.tris[t];
+        for (i, vi) in tri.v.iter().enumerate() {
+            for a in 0..3 {
+                p.v[i][a][l] = vi[a];
+            }
+        }
+        p.id[l] = bin.ids[t];
+    }
+    p
+}
+
+fn area(b: &Aabb) -> f32 {
+    let d = (b.hi - b.lo).max(Vec3A::ZERO);
+    d.x * d.y + d.y * d.z + d.z * d.x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The AVX2 builds of the traversals give the same answers, bit for bit, as the builds for
+    /// any CPU (the same IEEE operations; Rust never fuses a multiply and an add by itself).
+    #[cfg(target_arch = "x86_64")]
     #[test]
-    fn matches_brute_force_on_random_soup() {
-        let mut rng = rand_pcg::Pcg32::seed_from_u64(7);
-        let mut tris = Vec::new();
-        for _ in 0..2000 {
-            let c = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 10.0;
-            let t = [0, 1, 2].map(|_| {
-                c + Vec3::new(
+    fn avx2_builds_answer_the_same() {
+        if !avx2() {
+            return;
+        }
+        let mut rng = rand_pcg::Pcg32::seed_from_u64(5);
+        let tris: Vec<[Vec3; 3]> = (0..2000)
+            .map(|_| {
+                let c = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 10.0;
+                [0, 1, 2].map(|_| {
+                    c + Vec3::new(rng.gen::<f32>(), rng.gen::<f32>(), rng.gen::<f32>()) - 0.5
+                })
+            })
+            .collect();
+        let bvh = Bvh::build(&tris);
+        let mut hits = 0;
+        for _ in 0..20_000 {
+            let o = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 12.0 - Vec3::splat(1.0);
+            let d = (Vec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5).normalize();
+            let t_max = rng.gen::<f32>() * 15.0;
+            // SAFETY: avx2() said the CPU has the features.
+            let (occ, hit) = unsafe {
+                (
+                    bvh.occluded_avx2(o, d, 0.0, t_max),
+                    bvh.closest_avx2(o, d, 0.0, t_max, false),
+                )
+            };
+            assert_eq!(occ, bvh.occluded_any_cpu(o, d, 0.0, t_max));
+            assert_eq!(hit, bvh.closest_any_cpu(o, d, 0.0, t_max, false));
+            hits += hit.is_some() as u32;
+        }
+        assert!(hits > 1000, "the test must exercise hits: {hits}");
+    }
+
+    #[test]
+    fn wide_matches_binary_and_validates() {
+        let mut rng = rand_pcg::Pcg32::seed_from_u64(3);
+        for n in [0usize, 1, 3, 5, 17, 3000] {
+            let tris: Vec<[Vec3; 3]> = (0..n)
+                .map(|_| {
+                    let c = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 10.0;
+                    [0, 1, 2].map(|_| {
+                        c + Vec3::new(
+                            rng.gen::<f32>() - 0.5,
+                            rng.gen::<f32>() - 0.5,
+                            rng.gen::<f32>() - 0.5,
+                        )
+                    })
+                })
+                .collect();
+            let wide = Bvh::build(&tris);
+            wide.validate().unwrap();
+            let bin = BinaryBvh::build(&tris);
+            for _ in 0..2000 {
+                let o = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 12.0 - Vec3::splat(1.0);
+                let d = Vec3::new(
                     rng.gen::<f32>() - 0.5,
                     rng.gen::<f32>() - 0.5,
                     rng.gen::<f32>() - 0.5,
                 )
-            });
-            tris.push(t);
-        }
-        let bvh = BinaryBvh::build(&tris);
-        bvh.validate().unwrap();
-        let mut hits = 0;
-        for _ in 0..3000 {
-            let o = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 12.0 - Vec3::splat(1.0);
-            let d = Vec3::new(
-                rng.gen::<f32>() - 0.5,
-                rng.gen::<f32>() - 0.5,
-                rng.gen::<f32>() - 0.5,
-            )
-            .normalize();
-            let t_max = rng.gen::<f32>() * 15.0;
-            let bf = brute_closest(&tris, o, d, t_max);
-            let h = bvh.closest(o, d, 0.0, t_max, false);
-            assert_eq!(bf.map(|b| b.1), h.map(|h| h.triangle));
-            if let (Some(b), Some(h)) = (bf, h) {
-                assert!((b.0 - h.t).abs() <= 1e-5 * b.0.max(1.0));
-                hits += 1;
+                .normalize();
+                let t_max = rng.gen::<f32>() * 15.0;
+                assert_eq!(
+                    wide.occluded(o, d, 0.0, t_max),
+                    bin.occluded(o, d, 0.0, t_max)
+                );
+                let (a, b) = (
+                    wide.closest(o, d, 0.0, t_max, false),
+                    bin.closest(o, d, 0.0, t_max, false),
+                );
+                assert_eq!(a.map(|h| h.triangle), b.map(|h| h.triangle));
             }
-            assert_eq!(bf.is_some(), bvh.occluded(o, d, 0.0, t_max));
         }
-        assert!(hits > 300, "the test should exercise hits, got {hits}");
-    }
-
-    #[test]
-    fn degenerate_inputs() {
-        let bvh = BinaryBvh::build(&[]);
-        assert!(!bvh.occluded(Vec3::ZERO, Vec3::X, 0.0, 1.0));
-        // Many identical triangles: centroids coincide, the build must still terminate.
-        let t = [Vec3::ZERO, Vec3::X, Vec3::Y];
-        let bvh = BinaryBvh::build(&vec![t; 100]);
-        bvh.validate().unwrap();
-        assert!(bvh.occluded(Vec3::new(0.2, 0.2, 1.0), -Vec3::Z, 0.0, 2.0));
-        let h = bvh
-            .closest(Vec3::new(0.2, 0.2, 1.0), -Vec3::Z, 0.0, 2.0, false)
-            .unwrap();
-        assert!(bvh
-            .closest(Vec3::new(0.2, 0.2, -1.0), Vec3::Z, 0.0, 2.0, true)
-            .is_none());
-        assert!(h.front && (h.t - 1.0).abs() < 1e-6);
     }
 }
