@@ -491,8 +491,8 @@ fn compare(
     range: f64,
 ) -> Result<()> {
     use radiosity::render::compare;
-    let a = export::image::read_exr(image)?;
-    let b = export::image::read_exr(reference)?;
+    let a = radiosity::scene::image::read_exr(image)?;
+    let b = radiosity::scene::image::read_exr(reference)?;
     let size_error = |p: &std::path::Path, b: &radiosity::render::Image| {
         anyhow::anyhow!(
             "{} is {}x{} but {} is {}x{}",
@@ -505,7 +505,7 @@ fn compare(
         )
     };
     if let Some(n) = noise {
-        let b2 = export::image::read_exr(n)?;
+        let b2 = radiosity::scene::image::read_exr(n)?;
         // Name the file whose size is off (compare_with_halves only says that one is).
         for (p, img) in [(reference, &b), (n, &b2)] {
             if (img.width, img.height) != (a.width, a.height) {

@@ -20,6 +20,14 @@ pub enum Error {
     /// The requested work would not fit the memory budget.
     #[error("{0}")]
     Budget(String),
+    /// An output could not be encoded (PNG, EXR, GLB); no file was written.
+    #[error("{path}: {message}")]
+    Output {
+        /// The file that was to be written.
+        path: String,
+        /// What failed.
+        message: String,
+    },
     /// Reading or writing a file failed.
     #[error("{path}: {source}")]
     Io {

@@ -5,10 +5,10 @@
 mod common;
 use common::*;
 use glam::DVec3;
-use radiosity::export::image::read_exr;
 use radiosity::pipeline;
 use radiosity::render::gather::{probe_irradiance, Sampling};
 use radiosity::render::{Display, Image, SceneView};
+use radiosity::scene::image::read_exr;
 use radiosity::scene::{builtin, Camera, Material, Scene};
 use radiosity::settings::Settings;
 use std::f64::consts::PI;

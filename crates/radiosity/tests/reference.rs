@@ -12,8 +12,8 @@
 //!   checked to converge (smaller error at 4000 patches than at 2000).
 
 use glam::DVec3;
-use radiosity::export::image::read_exr;
 use radiosity::pipeline;
+use radiosity::scene::image::read_exr;
 use radiosity::scene::{builtin, Camera};
 use radiosity::settings::{ProbeSpec, Settings};
 use std::path::PathBuf;

@@ -18,7 +18,7 @@
 //!   counts and timings (documented in the README).
 
 use super::write_atomic;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::export::report::Report;
 use crate::mesh::PatchMesh;
 use glam::{DMat3, DQuat, DVec3};
@@ -26,8 +26,13 @@ use serde_json::json;
 use std::path::Path;
 
 /// Builds the `.glb` bytes for `mesh` with per-patch radiosity `patch_b`; `report` is the run's
-/// report (exposure, tone curve, camera, timings).
-pub fn glb_bytes(mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Vec<u8> {
+/// report (exposure, tone curve, camera, timings). Err says why the mesh cannot be encoded
+/// (a binary glTF's lengths are 32-bit, so a file holds at most 4 GiB).
+pub fn glb_bytes(
+    mesh: &PatchMesh,
+    patch_b: &[DVec3],
+    report: &Report,
+) -> std::result::Result<Vec<u8>, String> {
     let node_b = mesh.node_values(patch_b);
     let exposure_scale = report.exposure_scale;
     // Vertices: (position, normal, smooth B, patch). Every patch gets its own.
@@ -214,7 +219,8 @@ pub fn glb_bytes(mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Vec<u8
             "solve_s": t.form_factors + t.solve
         }}
     });
-    let mut json_bytes = serde_json::to_vec(&doc).expect("plain data");
+    let mut json_bytes =
+        serde_json::to_vec(&doc).map_err(|e| format!("GLB encoding failed: {e}"))?;
     while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
@@ -222,6 +228,12 @@ pub fn glb_bytes(mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Vec<u8
         bin.push(0);
     }
     let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
+    if u32::try_from(total).is_err() {
+        return Err(format!(
+            "GLB encoding failed: {total} bytes are more than the 4 GiB a binary glTF can hold; \
+             use fewer patches"
+        ));
+    }
     let mut out = Vec::with_capacity(total);
     out.extend_from_slice(b"glTF");
     out.extend_from_slice(&2u32.to_le_bytes());
@@ -232,12 +244,16 @@ pub fn glb_bytes(mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Vec<u8
     out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
     out.extend_from_slice(b"BIN\0");
     out.extend_from_slice(&bin);
-    out
+    Ok(out)
 }
 
 /// Writes the baked mesh.
 pub fn write_glb(path: &Path, mesh: &PatchMesh, patch_b: &[DVec3], report: &Report) -> Result<()> {
-    write_atomic(path, &glb_bytes(mesh, patch_b, report))
+    let bytes = glb_bytes(mesh, patch_b, report).map_err(|message| Error::Output {
+        path: path.display().to_string(),
+        message,
+    })?;
+    write_atomic(path, &bytes)
 }
 
 #[cfg(test)]
@@ -278,7 +294,7 @@ mod tests {
             ..Settings::default()
         };
         let o = run_source(&Source::Builtin("cornell-box".into()), &settings, &|_| {}).unwrap();
-        let glb = glb_bytes(&o.mesh, &o.solution.radiosity, &o.report);
+        let glb = glb_bytes(&o.mesh, &o.solution.radiosity, &o.report).unwrap();
         let (doc, bin) = chunks(&glb);
         let attrs = &doc["meshes"][0]["primitives"][0]["attributes"];
         let at_attr = |name: &str| attrs[name].as_u64().unwrap() as usize;

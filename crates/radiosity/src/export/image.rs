@@ -1,4 +1,5 @@
-//! PNG (tone-mapped 8-bit sRGB) and OpenEXR (linear float radiance) writers.
+//! PNG (tone-mapped 8-bit sRGB) and OpenEXR (linear float radiance) writers; the EXR reader
+//! is on the loader side, `scene::image::read_exr`.
 
 use super::write_atomic;
 use crate::error::{Error, Result};
@@ -25,11 +26,9 @@ pub fn write_png_rgb8(path: &Path, bytes: &[u8], width: u32, height: u32) -> Res
         height,
         ::image::ExtendedColorType::Rgb8,
     )
-    .map_err(|e| {
-        Error::input(
-            path.display().to_string(),
-            format!("PNG encoding failed: {e}"),
-        )
+    .map_err(|e| Error::Output {
+        path: path.display().to_string(),
+        message: format!("PNG encoding failed: {e}"),
     })?;
     write_atomic(path, &out)
 }
@@ -50,36 +49,9 @@ pub fn write_exr(path: &Path, img: &Image) -> Result<()> {
         .write()
         .non_parallel()
         .to_buffered(&mut buf)
-        .map_err(|e| {
-            Error::input(
-                path.display().to_string(),
-                format!("EXR encoding failed: {e}"),
-            )
+        .map_err(|e| Error::Output {
+            path: path.display().to_string(),
+            message: format!("EXR encoding failed: {e}"),
         })?;
     write_atomic(path, buf.get_ref())
-}
-
-/// Reads a linear RGB OpenEXR file (for comparisons and tests).
-pub fn read_exr(path: &Path) -> Result<Image> {
-    type Px = (usize, usize, Vec<[f32; 3]>);
-    let img = exr::prelude::read_first_rgba_layer_from_file(
-        path,
-        |res, _| -> Px {
-            (
-                res.width(),
-                res.height(),
-                vec![[0f32; 3]; res.width() * res.height()],
-            )
-        },
-        |px: &mut Px, pos, (r, g, b, _a): (f32, f32, f32, f32)| {
-            px.2[pos.y() * px.0 + pos.x()] = [r, g, b];
-        },
-    )
-    .map_err(|e| Error::input(path.display().to_string(), format!("cannot read EXR: {e}")))?;
-    let (w, h, pixels) = img.layer_data.channel_data.pixels;
-    Ok(Image {
-        width: w as u32,
-        height: h as u32,
-        pixels,
-    })
 }

@@ -16,7 +16,8 @@
 //!   file is a warning (the rest of the scene loads), a malformed XML file is an error naming
 //!   the line.
 
-use super::obj::{load_obj, load_texture};
+use super::image::load_texture;
+use super::obj::load_obj;
 use super::{Camera, Material, Scene, Warning};
 use crate::error::{Error, Result};
 use glam::{DMat4, DVec3};

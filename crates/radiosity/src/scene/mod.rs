@@ -8,6 +8,7 @@
 
 pub mod builtin;
 pub mod camera;
+pub mod image;
 pub mod mitsuba;
 pub mod obj;
 pub mod procedural;

@@ -8,7 +8,8 @@
 //! `tobj` does not report line numbers, so a cheap pre-scan checks every `v`/`vt`/`f` line first
 //! and reports the first malformed one as `file:line`.
 
-use super::{Material, Polygon, Scene, Texture, Warning};
+use super::image::load_texture;
+use super::{Material, Polygon, Scene, Warning};
 use crate::error::{Error, Result};
 use glam::{DVec2, DVec3};
 use std::path::Path;
@@ -255,39 +256,4 @@ fn prescan(text: &str, file: &str) -> Result<()> {
         ));
     }
     Ok(())
-}
-
-/// Loads an 8-bit sRGB texture and converts it to linear RGB.
-pub fn load_texture(path: &Path) -> Result<Texture> {
-    let img = image::open(path)
-        .map_err(|e| {
-            Error::input(
-                path.display().to_string(),
-                format!("cannot read texture: {e}"),
-            )
-        })?
-        .to_rgb8();
-    let (width, height) = img.dimensions();
-    if width == 0 || height == 0 {
-        return Err(Error::input(path.display().to_string(), "texture is empty"));
-    }
-    let lut: Vec<f32> = (0..256).map(|i| srgb_to_linear(i as f32 / 255.0)).collect();
-    let texels = img
-        .pixels()
-        .map(|p| [lut[p[0] as usize], lut[p[1] as usize], lut[p[2] as usize]])
-        .collect();
-    Ok(Texture {
-        path: path.display().to_string(),
-        width,
-        height,
-        texels,
-    })
-}
-
-fn srgb_to_linear(c: f32) -> f32 {
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
 }
