@@ -19,8 +19,8 @@ use crate::geom::{bilerp, polygon_area_vector};
 use crate::scene::Scene;
 use glam::{DVec2, DVec3};
 
+pub(crate) use nodes::t_vertices;
 pub use nodes::Anchor;
-pub(crate) use nodes::{t_vertices, texture_mean};
 
 /// How finely to subdivide.
 #[derive(Clone, Copy, Debug, PartialEq)]

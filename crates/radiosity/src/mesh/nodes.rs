@@ -1,7 +1,7 @@
 //! Welding patch corners into shared nodes, and anchoring T-junction nodes.
 
 use super::{Node, Patch, PatchMesh, RawPatch};
-use crate::geom::{self, barycentric, bilerp, polygon_area_vector};
+use crate::geom::{self, polygon_area_vector};
 use crate::scene::Scene;
 use glam::DVec3;
 use std::collections::HashMap;
@@ -30,29 +30,6 @@ fn cell(p: DVec3, size: f64) -> Cell {
     (q.x as i64, q.y as i64, q.z as i64)
 }
 
-/// Mean of `tex` over the patch with texture coordinates `uv` (3 or 4 corners): 4 x 4
-/// stratified samples.
-pub(crate) fn texture_mean(tex: &crate::scene::Texture, uv: &[glam::DVec2]) -> DVec3 {
-    let mut sum = DVec3::ZERO;
-    for j in 0..4 {
-        for i in 0..4 {
-            let (s, t) = ((i as f64 + 0.5) / 4.0, (j as f64 + 0.5) / 4.0);
-            let st = if uv.len() == 4 {
-                bilerp(uv, s, t)
-            } else {
-                let (s, t) = if s + t > 1.0 {
-                    (1.0 - s, 1.0 - t)
-                } else {
-                    (s, t)
-                };
-                barycentric(uv, s, t)
-            };
-            sum += tex.sample(st);
-        }
-    }
-    sum / 16.0
-}
-
 pub(super) fn weld(scene: &Scene, raw: Vec<RawPatch>, h: f64, diag: f64) -> PatchMesh {
     let eps = 1e-6 * diag.max(1e-30);
     let mut nodes: Vec<Node> = Vec::new();
@@ -70,7 +47,7 @@ pub(super) fn weld(scene: &Scene, raw: Vec<RawPatch>, h: f64, diag: f64) -> Patc
         let mut rho = mat.rho;
         if let (Some(tex), Some(uv)) = (&mat.texture, &r.uv) {
             // The product stays below 1 because both factors are.
-            rho *= texture_mean(tex, uv);
+            rho *= tex.mean_over(uv);
         }
         let mut corners = [0u32; 4];
         for (k, p) in r.p.iter().enumerate() {

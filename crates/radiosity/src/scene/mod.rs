@@ -16,7 +16,7 @@ pub mod procedural;
 pub use camera::Camera;
 
 use crate::error::{Error, Result};
-use crate::geom::{self, polygon_area_vector};
+use crate::geom::{self, barycentric, bilerp, polygon_area_vector};
 use glam::{DVec2, DVec3};
 
 /// A texture decoded to linear RGB.
@@ -49,6 +49,29 @@ impl Texture {
         let (i, j) = (x0 as i64, y0 as i64);
         (at(i, j) * (1.0 - fx) + at(i + 1, j) * fx) * (1.0 - fy)
             + (at(i, j + 1) * (1.0 - fx) + at(i + 1, j + 1) * fx) * fy
+    }
+
+    /// Mean over the patch (or element) with texture coordinates `uv` (3 or 4 corners): 4 x 4
+    /// stratified nearest-texel samples.
+    pub fn mean_over(&self, uv: &[DVec2]) -> DVec3 {
+        let mut sum = DVec3::ZERO;
+        for j in 0..4 {
+            for i in 0..4 {
+                let (s, t) = ((i as f64 + 0.5) / 4.0, (j as f64 + 0.5) / 4.0);
+                let st = if uv.len() == 4 {
+                    bilerp(uv, s, t)
+                } else {
+                    let (s, t) = if s + t > 1.0 {
+                        (1.0 - s, 1.0 - t)
+                    } else {
+                        (s, t)
+                    };
+                    barycentric(uv, s, t)
+                };
+                sum += self.sample(st);
+            }
+        }
+        sum / 16.0
     }
 
     /// Nearest-texel lookup with wrapping, `uv` in OBJ convention (v up).

@@ -17,7 +17,7 @@
 //! dropped; the build is deterministic (ties broken by index).
 
 use crate::geom::{self, bilerp, lerp_triangle, polygon_area_vector};
-use crate::mesh::{primitives, texture_mean};
+use crate::mesh::primitives;
 use crate::sample;
 use crate::scene::{Scene, Texture};
 use glam::{DVec2, DVec3};
@@ -111,7 +111,7 @@ fn make_element(prims: &Prims, prim: u32, n: u8, dom: [DVec2; 4], parent: u32) -
     if let Some(t) = prims.tex[prim as usize] {
         let uv: Option<Vec<DVec2>> = (0..n as usize).map(|k| prims.uv_at(prim, dom[k])).collect();
         if let Some(uv) = uv {
-            rho *= texture_mean(&prims.textures[t as usize], &uv);
+            rho *= prims.textures[t as usize].mean_over(&uv);
         }
     }
     Element {
