@@ -20,6 +20,13 @@
 //!
 //! Inputs: the tree, the occluder BVH, the scene scale, the seed, eps and the smallest element
 //! area. Outputs: a `Decision` and the shadow rays it cast.
+//!
+//! Invariants: a decision reads the tree and the source's B, never writes, and seeds its
+//! generators from the pair alone, so the parallel level gives the same decisions for any
+//! thread count; a kept link's factor is at most 1.
+//!
+//! References: Hanrahan, Salzman & Aupperle 1991 (BF refinement); Baum, Rushmeier & Winget
+//! 1989 (the point-to-polygon kernel); Smits, Arvo & Greenberg 1994 (links with clusters).
 
 use super::tree::{Element, Tree, CLUSTER};
 use crate::accel::Bvh;

@@ -17,6 +17,9 @@
 //! Invariants: deterministic and independent of the thread count (decisions are pure and
 //! collected in pair order before any node is created; nodes are created in that order); a
 //! new element inherits its parent's B, with no links, before the next level is decided.
+//!
+//! References: Hanrahan, Salzman & Aupperle 1991 (link refinement); Smits, Arvo & Greenberg
+//! 1994 (starting from the root cluster's self-link).
 
 use super::oracle::{Decision, Oracle};
 use super::tree::{memory, Tree, CLUSTER, NONE};

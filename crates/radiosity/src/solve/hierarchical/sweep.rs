@@ -14,6 +14,9 @@
 //! changed by more than `RELATIVE_SWEEP_TOLERANCE` of itself, after `max_sweeps`, or when the
 //! residual grows without bound (noisy cluster factors adding up to more than the hemisphere);
 //! reductions run in a fixed order, so results do not depend on the thread count.
+//!
+//! References: Hanrahan, Salzman & Aupperle 1991 (gather and push-pull); Sillion 1995 (the
+//! isotropic cluster approximation).
 
 use super::tree::{Tree, CLUSTER, NONE};
 use super::{HierarchyEvent, HierarchySettings, State};
