@@ -48,6 +48,7 @@ pub mod error;
 pub mod export;
 pub mod formfactor;
 pub mod geom;
+pub mod image;
 pub mod mesh;
 pub mod pipeline;
 pub mod render;

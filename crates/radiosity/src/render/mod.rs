@@ -19,6 +19,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+pub use crate::image::Image;
 pub use view::SceneView;
 
 /// Coverage rays per side for pixels on an emitter's edge (32 x 32 = 1024 primary rays).
@@ -36,25 +37,6 @@ pub enum Display {
     Gather,
     /// Reference path tracing (ignores the solution).
     Pathtrace,
-}
-
-/// A linear RGB float image, row-major, top row first; values are radiance W/(sr m^2).
-#[derive(Clone, Debug)]
-pub struct Image {
-    /// Width in pixels.
-    pub width: u32,
-    /// Height in pixels.
-    pub height: u32,
-    /// Pixels.
-    pub pixels: Vec<[f32; 3]>,
-}
-
-impl Image {
-    /// Pixel at (x, y).
-    pub fn at(&self, x: u32, y: u32) -> DVec3 {
-        let p = self.pixels[(y * self.width + x) as usize];
-        DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
-    }
 }
 
 /// What an image's irradiance cache held (see [`cache`]).

@@ -10,7 +10,7 @@
 
 use super::Texture;
 use crate::error::{Error, Result};
-use crate::render::Image;
+use crate::image::Image;
 use std::path::Path;
 
 /// Reads a linear RGB OpenEXR file (for comparisons and tests).
