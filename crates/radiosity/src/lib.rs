@@ -32,5 +32,6 @@ pub mod render;
 pub mod scene;
 pub mod settings;
 pub mod solve;
+pub mod solved;
 
 pub use error::{Error, Result};

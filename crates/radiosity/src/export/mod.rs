@@ -7,6 +7,7 @@ pub mod gltf;
 pub mod image;
 pub mod report;
 pub mod scene_obj;
+pub mod solved;
 
 use crate::error::{Error, Result};
 use std::io::Write;

@@ -31,7 +31,7 @@ pub enum Subdivision {
 }
 
 /// One patch: a planar quad or triangle on one input polygon.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Patch {
     /// Corner node indices (counter-clockwise from the front); only the first `n` are used.
     pub corners: [u32; 4],
@@ -75,7 +75,7 @@ impl Patch {
 }
 
 /// A shared corner of patches, where interpolated values live.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Node {
     /// Position.
     pub position: DVec3,
@@ -86,7 +86,7 @@ pub struct Node {
 }
 
 /// The discretized scene.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct PatchMesh {
     /// Patches.
     pub patches: Vec<Patch>,

@@ -10,7 +10,7 @@ use std::collections::HashMap;
 const CREASE_COS: f64 = 0.94;
 
 /// A T-junction node whose value is interpolated along the coarse edge `a`-`b` at `t`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Anchor {
     /// The T-node.
     pub node: u32,

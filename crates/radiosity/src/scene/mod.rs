@@ -6,11 +6,13 @@
 //! emitted radiosity is `pi * Ke`. A polygon emits and reflects on its front side only
 //! (counter-clockwise seen from the front) unless the scene is two-sided.
 
+pub mod arrays;
 pub mod builtin;
 pub mod camera;
 pub mod mitsuba;
 pub mod obj;
 pub mod procedural;
+pub mod solved_file;
 
 pub use camera::Camera;
 
@@ -18,7 +20,7 @@ use crate::error::{Error, Result};
 use glam::{DVec2, DVec3};
 
 /// A texture decoded to linear RGB.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Texture {
     /// File the texture came from (for messages).
     pub path: String,
@@ -61,7 +63,7 @@ impl Texture {
 }
 
 /// A Lambertian material.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Material {
     /// Name from the MTL file or the built-in scene.
     pub name: String,
@@ -86,7 +88,7 @@ impl Material {
 }
 
 /// One planar polygon of the input (any vertex count >= 3).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Polygon {
     /// Vertices, counter-clockwise seen from the front.
     pub vertices: Vec<DVec3>,
@@ -101,7 +103,7 @@ pub struct Polygon {
 }
 
 /// A whole scene: polygons, materials, named groups and an optional camera.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Scene {
     /// Scene name (built-in name or file stem); names the output files.
     pub name: String,

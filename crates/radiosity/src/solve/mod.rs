@@ -42,7 +42,7 @@ impl Solver {
 }
 
 /// A solved scene.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Solution {
     /// Radiosity B per patch, W/m^2 (light leaving, emission included).
     pub radiosity: Vec<DVec3>,

@@ -1,0 +1,39 @@
+//! Writers for a solved scene ([`crate::solved::Solved`]): the solved-scene file (its bytes
+//! come from [`Solved::to_bytes`], which documents the format), and the run's usual outputs
+//! (EXR, PNG, GLB, JSON report) for an image rendered from it, named as the CLI names them.
+
+use super::write_atomic;
+use crate::error::Result;
+use crate::solved::{Rendered, Solved};
+use std::path::{Path, PathBuf};
+
+/// Writes `solved` to `path` through a temporary file and a rename.
+pub fn write_solved(path: &Path, solved: &Solved) -> Result<()> {
+    write_atomic(path, &solved.to_bytes())
+}
+
+/// Writes `dir/NAME.exr`, `NAME.png`, `NAME.glb` and `NAME.json` (NAME: the scene's name) for
+/// `rendered` (from [`Solved::render_report`]), creating `dir`; returns the paths in that
+/// order. The PNG and the glTF vertex colours use the rendered exposure and the tone curve of
+/// its settings.
+pub fn write_outputs(dir: &Path, solved: &Solved, rendered: &Rendered) -> Result<Vec<PathBuf>> {
+    super::create_dir(dir)?;
+    let name = &solved.scene().name;
+    let path = |ext: &str| dir.join(format!("{name}.{ext}"));
+    let (exr, png, glb, json) = (path("exr"), path("png"), path("glb"), path("json"));
+    super::image::write_exr(&exr, &rendered.image)?;
+    super::image::write_png(
+        &png,
+        &rendered.image,
+        rendered.exposure_scale,
+        rendered.report.settings.curve,
+    )?;
+    super::gltf::write_glb(
+        &glb,
+        solved.mesh(),
+        &solved.solution().radiosity,
+        &rendered.report,
+    )?;
+    super::report::write_report(&json, &rendered.report)?;
+    Ok(vec![exr, png, glb, json])
+}
