@@ -29,7 +29,8 @@ use radiosity::render::Display;
 use radiosity::scene::arrays::IndexedMesh;
 use radiosity::scene::{Camera, Material};
 use radiosity::settings::Settings;
-use radiosity::solve::Solver;
+use radiosity::solve::hierarchical::HierarchySettings;
+use radiosity::solve::{Iterative, Shooting, Solver};
 use std::path::PathBuf;
 use std::sync::Mutex;
 
@@ -46,9 +47,46 @@ create_exception!(
     "A warning of the radiosity library (dropped degenerate faces, no emitter, a solver that stopped above its tolerance, ...)."
 );
 
-/// The library's error as a Python exception.
+/// The library's error as a Python exception; the settings fields its messages name (in
+/// backticks, `settings::FIELDS`) become the keywords that set them.
 fn lib_err(e: radiosity::Error) -> PyErr {
-    RadiosityError::new_err(e.to_string())
+    RadiosityError::new_err(keyword_message(&e.to_string()))
+}
+
+/// Settings fields as library messages name them, and the keyword that sets each here.
+const FIELD_KEYWORDS: &[(&str, &str)] = &[
+    ("mesh.patches", "patches"),
+    ("mesh.patch_size", "patch_size"),
+    ("mesh.two_sided", "two_sided"),
+    ("form_factors.points", "hemicube_points"),
+    ("form_factors.resolution", "hemicube_resolution"),
+    ("form_factors.samples", "raycast_samples"),
+    ("solver.tolerance", "tolerance"),
+    ("solver.solve_tolerance", "tolerance"),
+    ("solver.min_area", "min_element_area"),
+    ("solver.max_sweeps", "max_iterations"),
+    ("solver", "solver"),
+    ("render.display", "display"),
+    ("render.spp", "spp"),
+    ("render.sampling.light_samples", "light_samples"),
+    ("render.sampling.gather_rays", "gather_rays"),
+    ("render.sampling.cache_rays", "cache_rays"),
+    ("render.sampling.cache_accuracy", "cache_accuracy"),
+    ("render.width", "width"),
+    ("render.height", "height"),
+    ("output.exposure_ev", "exposure"),
+    ("output.exposure_scale", "exposure_scale"),
+    ("memory_budget_bytes", "memory_budget"),
+];
+
+/// `message` with each backticked settings field replaced by its keyword (fields without
+/// one, such as `solver.passes`, stay as they are).
+fn keyword_message(message: &str) -> String {
+    let mut out = message.to_string();
+    for (field, keyword) in FIELD_KEYWORDS {
+        out = out.replace(&format!("`{field}`"), &format!("`{keyword}`"));
+    }
+    out
 }
 
 /// Issues each message as a `RadiosityWarning`.
@@ -119,19 +157,10 @@ struct Options {
     threads: Option<usize>,
 }
 
-/// The settings a Python `solve()` starts from: the CLI's defaults (hierarchical radiosity,
-/// tolerance 1e-4 for the solve and the oracle, final gather with the irradiance cache).
-fn python_defaults() -> Settings {
-    let mut s = Settings {
-        solver: Solver::Hierarchical,
-        ..Settings::default()
-    };
-    s.hierarchy.tolerance = s.solve.tolerance;
-    s
-}
-
-/// Applies `kwargs` to `base`: the one place where keyword arguments become `Settings`.
-/// `func` names the Python function in messages; `scope` limits the keywords.
+/// Applies `kwargs` to `base`: the one place where keyword arguments become `Settings`
+/// (with the CLI's meaning of each: `tolerance` is the solver's, for the hierarchical solver
+/// its oracle's and, at most 1e-4, its sweeps'). `func` names the Python function in
+/// messages; `scope` limits the keywords.
 fn options(
     base: &Settings,
     kwargs: Option<&Bound<'_, PyDict>>,
@@ -170,51 +199,48 @@ fn options(
         Method::Hemicube { resolution, points } => (resolution, points, 2),
         Method::Raycast { samples } => (256, 1, samples),
     };
+    // The solver's own settings, from the base solver where not given.
+    let (mut tolerance, mut max_iterations, mut min_area, mut ambient) = match &s.solver {
+        Solver::Jacobi(i) | Solver::GaussSeidel(i) => (i.tolerance, i.max_sweeps, 0.0, true),
+        Solver::Shooting(sh) => (sh.tolerance, sh.max_shots, 0.0, sh.ambient),
+        Solver::Hierarchical(h) => (h.tolerance, 0, h.min_area, true),
+    };
     let mut solver_name: Option<String> = None;
     let mut camera: Option<Bound<'_, PyAny>> = None;
     for (k, v) in kwargs.iter() {
         let key: String = k.extract()?;
-        if v.is_none()
-            && !matches!(
-                key.as_str(),
-                "patches"
-                    | "patch_size"
-                    | "width"
-                    | "height"
-                    | "camera"
-                    | "exposure_scale"
-                    | "threads"
-            )
-        {
+        let nullable = [
+            "patches",
+            "patch_size",
+            "width",
+            "height",
+            "camera",
+            "exposure_scale",
+            "threads",
+        ];
+        if v.is_none() && !nullable.contains(&key.as_str()) {
             continue;
         }
         let key = key.as_str();
+        let r = &mut s.render;
         match key {
             "solver" => solver_name = Some(get(&v, key, func)?),
-            "tolerance" => {
-                let t: f64 = get(&v, key, func)?;
-                s.solve.tolerance = t;
-                s.hierarchy.tolerance = t;
-            }
-            "patches" => s.patches = get(&v, key, func)?,
-            "patch_size" => s.patch_size = get(&v, key, func)?,
+            "tolerance" => tolerance = get(&v, key, func)?,
+            "patches" => s.mesh.patches = get(&v, key, func)?,
+            "patch_size" => s.mesh.patch_size = get(&v, key, func)?,
+            "two_sided" => s.mesh.two_sided = get(&v, key, func)?,
             "form_factors" => method_kind = Some(get(&v, key, func)?),
             "hemicube_resolution" => hemi_res = get(&v, key, func)?,
             "hemicube_points" => hemi_points = get(&v, key, func)?,
             "raycast_samples" => ray_samples = get(&v, key, func)?,
-            "max_iterations" => {
-                let n: usize = get(&v, key, func)?;
-                s.solve.max_iterations = n;
-                s.hierarchy.max_sweeps = if n > 0 { n } else { 200 };
-            }
-            "min_element_area" => s.hierarchy.min_area = get(&v, key, func)?,
-            "ambient" => s.solve.ambient = get(&v, key, func)?,
-            "two_sided" => s.two_sided = get(&v, key, func)?,
+            "max_iterations" => max_iterations = get(&v, key, func)?,
+            "min_element_area" => min_area = get(&v, key, func)?,
+            "ambient" => ambient = get(&v, key, func)?,
             "memory_budget" => s.memory_budget_bytes = memory_budget(&v, func)?,
             "seed" => s.seed = get(&v, key, func)?,
             "display" => {
                 let d: String = get(&v, key, func)?;
-                s.display = match d.as_str() {
+                r.display = match d.as_str() {
                     "gather" => Display::Gather,
                     "smooth" => Display::Smooth,
                     "flat" => Display::Flat,
@@ -226,22 +252,22 @@ fn options(
                     }
                 };
             }
-            "spp" => s.spp = get(&v, key, func)?,
-            "width" => s.width = get(&v, key, func)?,
-            "height" => s.height = get(&v, key, func)?,
-            "camera" if v.is_none() => s.camera = None,
+            "spp" => r.spp = get(&v, key, func)?,
+            "width" => r.width = get(&v, key, func)?,
+            "height" => r.height = get(&v, key, func)?,
+            "camera" if v.is_none() => r.camera = None,
             "camera" => camera = Some(v.clone()),
-            "light_samples" => s.sampling.light_samples = get(&v, key, func)?,
-            "gather_rays" => s.sampling.gather_rays = get(&v, key, func)?,
-            "node_gather_rays" => s.sampling.node_gather_rays = get(&v, key, func)?,
-            "secondary_samples" => s.sampling.secondary_samples = get(&v, key, func)?,
-            "cache_rays" => s.sampling.cache_rays = get(&v, key, func)?,
-            "cache_accuracy" => s.sampling.cache_accuracy = get(&v, key, func)?,
-            "exposure" => s.exposure_ev = get(&v, key, func)?,
-            "exposure_scale" => s.exposure_scale = get(&v, key, func)?,
+            "light_samples" => r.sampling.light_samples = get(&v, key, func)?,
+            "gather_rays" => r.sampling.gather_rays = get(&v, key, func)?,
+            "node_gather_rays" => r.sampling.node_gather_rays = get(&v, key, func)?,
+            "secondary_samples" => r.sampling.secondary_samples = get(&v, key, func)?,
+            "cache_rays" => r.sampling.cache_rays = get(&v, key, func)?,
+            "cache_accuracy" => r.sampling.cache_accuracy = get(&v, key, func)?,
+            "exposure" => s.output.exposure_ev = get(&v, key, func)?,
+            "exposure_scale" => s.output.exposure_scale = get(&v, key, func)?,
             "filmic" => {
                 let f: bool = get(&v, key, func)?;
-                s.curve = if f { Curve::Filmic } else { Curve::Linear };
+                s.output.curve = if f { Curve::Filmic } else { Curve::Linear };
             }
             "threads" => threads = get(&v, key, func)?,
             _ => unreachable!("every known keyword is matched"),
@@ -249,13 +275,14 @@ fn options(
     }
     // A camera given here brings its own size, unless width or height come with it; a size
     // it leaves out is the one in force (512 without one).
-    if let Some(c) = camera.filter(|c| !c.is_none()) {
-        s.camera = camera_from(&c, func, s.width.unwrap_or(512), s.height.unwrap_or(512))?;
+    if let Some(c) = camera {
+        let r = &mut s.render;
+        r.camera = camera_from(&c, func, r.width.unwrap_or(512), r.height.unwrap_or(512))?;
         if !kwargs.contains("width")? {
-            s.width = None;
+            r.width = None;
         }
         if !kwargs.contains("height")? {
-            s.height = None;
+            r.height = None;
         }
     }
     let method_kind = method_kind.unwrap_or_else(|| match s.form_factors {
@@ -276,13 +303,35 @@ fn options(
             )))
         }
     };
-    if let Some(name) = solver_name {
+    if scope == Scope::Solve {
+        let name = solver_name.unwrap_or_else(|| s.solver.name().to_string());
+        let iterative = Iterative {
+            tolerance,
+            max_sweeps: max_iterations,
+        };
         s.solver = match name.as_str() {
-            "auto" if s.two_sided => Solver::GaussSeidel,
-            "auto" | "hierarchical" => Solver::Hierarchical,
-            "gauss-seidel" | "gauss_seidel" => Solver::GaussSeidel,
-            "jacobi" => Solver::Jacobi,
-            "shooting" => Solver::Shooting,
+            "auto" if s.mesh.two_sided => Solver::GaussSeidel(iterative),
+            "auto" | "hierarchical" => {
+                let d = HierarchySettings::default();
+                Solver::Hierarchical(HierarchySettings {
+                    tolerance,
+                    solve_tolerance: tolerance.min(d.solve_tolerance),
+                    min_area,
+                    max_sweeps: if max_iterations > 0 {
+                        max_iterations
+                    } else {
+                        d.max_sweeps
+                    },
+                    ..d
+                })
+            }
+            "gauss-seidel" | "gauss_seidel" => Solver::GaussSeidel(iterative),
+            "jacobi" => Solver::Jacobi(iterative),
+            "shooting" => Solver::Shooting(Shooting {
+                tolerance,
+                max_shots: max_iterations,
+                ambient,
+            }),
             other => {
                 let known = "auto, hierarchical, gauss-seidel, jacobi, shooting";
                 return Err(RadiosityError::new_err(format!(
@@ -745,7 +794,7 @@ fn solve(
     if let Some(m) = more {
         kwargs.update(m.as_mapping())?;
     }
-    let o = options(&python_defaults(), Some(&kwargs), Scope::Solve, "solve")?;
+    let o = options(&Settings::default(), Some(&kwargs), Scope::Solve, "solve")?;
     let p = Progress::new(progress);
     let result = py.detach(|| {
         in_pool(o.threads, || match &scene.indexed {
@@ -770,7 +819,7 @@ impl PySolved {
         func: &str,
     ) -> PyResult<(Options, Camera)> {
         let o = options(self.solved.settings(), kwargs, Scope::Render, func)?;
-        let camera = self.solved.camera(&o.settings);
+        let camera = self.solved.camera(&o.settings).map_err(lib_err)?;
         Ok((o, camera))
     }
 
@@ -973,8 +1022,11 @@ impl PySolved {
     fn __repr__(&self) -> String {
         let r = self.solved.report();
         format!(
-            "<radiosity.Solved '{}': {} patches, solver {:?}, residual {:.2e}>",
-            r.scene, r.patches, r.settings.solver, r.solver.residual
+            "<radiosity.Solved '{}': {} patches, solver {}, residual {:.2e}>",
+            r.scene,
+            r.patches,
+            r.settings.solver.name(),
+            r.solver.residual
         )
     }
 }

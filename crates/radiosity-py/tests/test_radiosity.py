@@ -84,7 +84,7 @@ def test_solve_and_render_to_numpy(cornell):
     report = cornell.report
     assert report["scene"] == "cornell-box"
     assert report["patches"] == cornell.patch_count
-    assert report["settings"]["solver"] == "hierarchical"
+    assert report["settings"]["solver"]["method"] == "hierarchical"
     assert report["solver"]["residual"] < 1e-3
 
 
@@ -139,8 +139,12 @@ def test_keywords_are_validated(cornell):
         radiosity.solve(scene, tolerence=1e-3)
     with pytest.raises(TypeError, match="'spp' must be a non-negative integer, not float"):
         radiosity.solve(scene, spp=2.5)
-    with pytest.raises(radiosity.RadiosityError, match="spp must be between 1 and 65536"):
+    # The library names settings fields; the messages here name the keywords instead.
+    with pytest.raises(radiosity.RadiosityError, match="`spp` must be between 1 and 65536"):
         radiosity.solve(scene, spp=0)
+    with pytest.raises(radiosity.RadiosityError, match="`two_sided` is not supported by the hierarchical `solver`"):
+        radiosity.solve(scene, two_sided=True)
+    assert radiosity.solve(scene, two_sided=True, solver="auto", patches=50).settings["solver"]["method"] == "gauss-seidel"
     with pytest.raises(radiosity.RadiosityError, match="solver 'magic' is not one of"):
         radiosity.solve(scene, solver="magic")
     with pytest.raises(TypeError, match="solve setting 'tolerance'"):

@@ -33,7 +33,7 @@
 use crate::error::{Error, Result};
 use crate::export::report::Report;
 use crate::mesh::PatchMesh;
-use crate::pipeline::{self, Event};
+use crate::pipeline::{self, stages, Event};
 use crate::render::{self, CacheStats, Image, SceneView};
 use crate::scene::arrays::{IndexedInput, IndexedMesh};
 use crate::scene::{Camera, Scene};
@@ -89,16 +89,16 @@ pub struct Rendered {
 impl Solved {
     /// Validates `scene` and `settings` and solves, without rendering an image: the
     /// pipeline's stages up to the solution, then the probes of `settings.probes` and the
-    /// report. `settings.render` and `settings.extra_cameras` are not used here (render with
-    /// [`Solved::render`]).
+    /// report. `settings.render.enabled` and `settings.render.extra_cameras` are not used here
+    /// (render with [`Solved::render`]).
     pub fn solve(
         scene: Scene,
         settings: &Settings,
         progress: &(dyn Fn(Event) + Sync),
     ) -> Result<Solved> {
         let mut run = settings.clone();
-        run.render = false;
-        run.extra_cameras.clear();
+        run.render.enabled = false;
+        run.render.extra_cameras.clear();
         let out = pipeline::run(scene, &run, progress)?;
         Ok(Solved {
             scene: out.scene,
@@ -142,7 +142,7 @@ impl Solved {
         &self.settings
     }
 
-    /// The solve's report (no image: `settings.render` is false in it).
+    /// The solve's report (no image: `settings.render.enabled` is false in it).
     pub fn report(&self) -> &Report {
         &self.report
     }
@@ -152,45 +152,33 @@ impl Solved {
         self.input.as_ref()
     }
 
-    /// The camera a run with `settings` renders from, as [`pipeline::run`] chooses it:
-    /// `settings.camera`, else the scene's own, else a framing of the scene's bounds (512 x
-    /// 512), with `settings.width` and `settings.height` replacing its size.
-    pub fn camera(&self, settings: &Settings) -> Camera {
-        let (lo, hi) = self.scene.bounds();
-        let mut camera = settings
-            .camera
-            .clone()
-            .or_else(|| self.scene.camera.clone())
-            .unwrap_or_else(|| Camera::framing(lo, hi, 512, 512));
-        if let Some(w) = settings.width {
-            camera.width = w;
-        }
-        if let Some(h) = settings.height {
-            camera.height = h;
-        }
-        camera
+    /// The camera a run with `settings` renders from, as [`pipeline::run`] chooses it
+    /// ([`stages::camera`]): `settings.render.camera`, else the scene's own, else a framing
+    /// of the scene's bounds (512 x 512), with `settings.render.width` and `.height` replacing
+    /// its size; checked.
+    pub fn camera(&self, settings: &Settings) -> Result<Camera> {
+        stages::camera(&self.scene, settings)
     }
 
-    /// The solved scene prepared for rays, as the pipeline prepares it for its image: the
-    /// solve's two-sidedness, per-pixel textures, and the node gather of
-    /// `settings.sampling.node_gather_rays` when the display is the final gather. Build it
-    /// once for many [`SceneView::probe`] queries or renders.
+    /// The solved scene prepared for rays as the pipeline prepares it for its image
+    /// ([`stages::scene_view`]): per-pixel textures, and the node gather of
+    /// `settings.render.sampling.node_gather_rays` when the display is the final gather;
+    /// two-sidedness is the solve's whatever `settings` say. Build it once for many
+    /// [`SceneView::probe`] queries or renders.
     pub fn view(&self, settings: &Settings) -> SceneView<'_> {
-        let mut view = SceneView::new(
+        stages::scene_view(
+            &self.scene,
             &self.mesh,
             &self.solution,
-            self.settings.two_sided,
-            self.scale(),
+            &self.with_solve_mesh(settings),
         )
-        .with_materials(&self.scene.materials);
-        if settings.display == render::Display::Gather && settings.sampling.node_gather_rays > 0 {
-            view.node_indirect = Some(render::gather::node_indirect(
-                &view,
-                settings.sampling.node_gather_rays,
-                settings.seed,
-            ));
-        }
-        view
+    }
+
+    /// `settings` with the solve's mesh settings (a render cannot change the patches).
+    fn with_solve_mesh(&self, settings: &Settings) -> Settings {
+        let mut s = settings.clone();
+        s.mesh = self.settings.mesh;
+        s
     }
 
     /// Renders `camera`'s view with the display, samples, seed and sampling of `settings`
@@ -216,6 +204,7 @@ impl Solved {
         settings.validate()?;
         camera.validate("camera")?;
         let view = self.view(settings);
+        let r = &settings.render;
         progress(Event::Stage {
             name: "render",
             total: camera.height as u64,
@@ -223,9 +212,9 @@ impl Solved {
         Ok(render::render_image_with_stats(
             &view,
             camera,
-            settings.display,
-            settings.spp,
-            &settings.sampling,
+            r.display,
+            r.spp,
+            &r.sampling,
             settings.seed,
             &|d| progress(Event::Advance(d as u64)),
         ))
@@ -233,8 +222,9 @@ impl Solved {
 
     /// Renders as [`Solved::render`] and completes the report for the exporters
     /// ([`crate::export::solved::write_outputs`]): the exposure as the pipeline picks it
-    /// (`settings.exposure_scale`, else automatic with `settings.exposure_ev`), the image's
-    /// camera, display, settings, render time and cache statistics.
+    /// (`settings.output.exposure_scale`, else automatic with `.exposure_ev`), the image's
+    /// camera, display, settings (with the solve's mesh settings), render time and cache
+    /// statistics.
     pub fn render_report(
         &self,
         camera: &Camera,
@@ -243,13 +233,14 @@ impl Solved {
     ) -> Result<Rendered> {
         let t = Instant::now();
         let (image, cache) = self.render_with_stats(camera, settings, progress)?;
-        let exposure_scale = settings
+        let o = &settings.output;
+        let exposure_scale = o
             .exposure_scale
-            .unwrap_or_else(|| render::tonemap::auto_exposure(&image, settings.exposure_ev));
+            .unwrap_or_else(|| render::tonemap::auto_exposure(&image, o.exposure_ev));
         let mut report = self.report.clone();
-        report.settings = settings.clone();
-        report.settings.render = true;
-        report.display = settings.display;
+        report.settings = self.with_solve_mesh(settings);
+        report.settings.render.enabled = true;
+        report.display = settings.render.display;
         report.exposure_scale = exposure_scale;
         report.camera = camera.clone();
         report.timings_s.render = t.elapsed().as_secs_f64();
@@ -276,8 +267,8 @@ impl Solved {
         let view = SceneView::new(
             &self.mesh,
             &self.solution,
-            self.settings.two_sided,
-            self.scale(),
+            self.settings.mesh.two_sided,
+            stages::scale(&self.scene),
         );
         queries
             .par_iter()
@@ -480,12 +471,6 @@ impl Solved {
         Ok(())
     }
 
-    /// Scene bounding-box diagonal (the pipeline's ray-offset scale).
-    fn scale(&self) -> f64 {
-        let (lo, hi) = self.scene.bounds();
-        (hi - lo).length()
-    }
-
     /// The value of `node_values` at every polygon corner (see
     /// [`Solved::vertex_irradiance`]).
     fn corner_values(&self, node_values: &[DVec3]) -> Vec<DVec3> {
@@ -508,11 +493,11 @@ impl Solved {
         }
         // A polygon's corner is a corner of one of its patches, welded within 1e-6 of the
         // scene's size; far beyond that something else is going on, so probe instead.
-        let tol = 1e-4 * self.scale().max(1e-300);
+        let tol = 1e-4 * stages::scale(&self.scene).max(1e-300);
         let mut fallback: Option<SceneView> = None;
         let mut out = Vec::new();
         for (i, poly) in polys.iter().enumerate() {
-            let normal = crate::scene::polygon_area_vector(&poly.vertices).normalize_or_zero();
+            let normal = crate::geom::polygon_area_vector(&poly.vertices).normalize_or_zero();
             for &v in &poly.vertices {
                 let mut best = (f64::INFINITY, u32::MAX);
                 for &k in &order[start[i]..start[i + 1]] {
@@ -532,8 +517,8 @@ impl Solved {
                     SceneView::new(
                         &self.mesh,
                         &self.solution,
-                        self.settings.two_sided,
-                        self.scale(),
+                        self.settings.mesh.two_sided,
+                        stages::scale(&self.scene),
                     )
                 });
                 out.push(

@@ -10,7 +10,7 @@ use radiosity::pipeline;
 use radiosity::render::Display;
 use radiosity::scene::arrays::IndexedMesh;
 use radiosity::scene::{builtin, Material};
-use radiosity::settings::{ProbeSpec, Settings};
+use radiosity::settings::{MeshSettings, ProbeSpec, RenderSettings, Settings};
 use radiosity::solve::Solver;
 use radiosity::solved::Solved;
 use std::f64::consts::PI;
@@ -18,11 +18,13 @@ use std::f64::consts::PI;
 /// A small Cornell box run: hierarchical, final gather with the irradiance cache.
 fn small(display: Display) -> Settings {
     Settings {
-        solver: Solver::Hierarchical,
-        width: Some(24),
-        height: Some(20),
-        spp: 4,
-        display,
+        render: RenderSettings {
+            width: Some(24),
+            height: Some(20),
+            spp: 4,
+            display,
+            ..RenderSettings::default()
+        },
         probes: vec![ProbeSpec {
             name: "floor".into(),
             p: [0.278, 0.0, 0.28],
@@ -40,21 +42,21 @@ fn pixels_bits(img: &radiosity::render::Image) -> Vec<[u32; 3]> {
 fn rerender_equals_the_pipeline_bit_for_bit_also_after_save_and_load() {
     let dir = tempfile::tempdir().unwrap();
     let mut node_gather = small(Display::Gather);
-    node_gather.sampling.node_gather_rays = 16;
-    node_gather.solver = Solver::GaussSeidel;
-    node_gather.patches = Some(150);
+    node_gather.render.sampling.node_gather_rays = 16;
+    node_gather.solver = Solver::GAUSS_SEIDEL;
+    node_gather.mesh.patches = Some(150);
     for settings in [small(Display::Gather), small(Display::Smooth), node_gather] {
         let run = pipeline::run(builtin::cornell_box(), &settings, &|_| {}).unwrap();
         let want = run.image.as_ref().unwrap();
         let solved = Solved::solve(builtin::cornell_box(), &settings, &|_| {}).unwrap();
-        let camera = solved.camera(&settings);
+        let camera = solved.camera(&settings).unwrap();
         assert_eq!(camera, run.camera);
         let got = solved.render(&camera, &settings, &|_| {}).unwrap();
         assert_eq!(
             pixels_bits(&got),
             pixels_bits(want),
             "{:?}",
-            settings.display
+            settings.render.display
         );
         // The probe of the settings, and the same point asked directly.
         let p = &run.report.probes[0];
@@ -166,8 +168,11 @@ fn vertex_irradiance_matches_the_point_to_rectangle_form_factor() {
         materials: vec![Material::diffuse("floor", [0.0; 3]), emitter],
     };
     let settings = Settings {
-        solver: Solver::GaussSeidel,
-        patch_size: Some(0.1),
+        solver: Solver::GAUSS_SEIDEL,
+        mesh: MeshSettings {
+            patch_size: Some(0.1),
+            ..MeshSettings::default()
+        },
         ..Settings::default()
     };
     let solved = Solved::solve_indexed(&mesh, &settings, &|_| {}).unwrap();
@@ -259,8 +264,11 @@ fn indexed_mesh_errors_name_the_triangle() {
 #[test]
 fn damaged_files_are_errors_naming_the_file() {
     let settings = Settings {
-        solver: Solver::GaussSeidel,
-        patches: Some(40),
+        solver: Solver::GAUSS_SEIDEL,
+        mesh: MeshSettings {
+            patches: Some(40),
+            ..MeshSettings::default()
+        },
         ..Settings::default()
     };
     let solved = Solved::solve(builtin::cornell_box(), &settings, &|_| {}).unwrap();

@@ -26,7 +26,7 @@ pub fn write_outputs(dir: &Path, solved: &Solved, rendered: &Rendered) -> Result
         &png,
         &rendered.image,
         rendered.exposure_scale,
-        rendered.report.settings.curve,
+        rendered.report.settings.output.curve,
     )?;
     super::gltf::write_glb(
         &glb,
