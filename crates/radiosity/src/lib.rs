@@ -39,3 +39,4 @@ pub mod solve;
 pub mod solved;
 
 pub use error::{Error, Result};
+pub use solved::{ProbeValue, Solved};

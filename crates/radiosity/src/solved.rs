@@ -24,6 +24,27 @@
 //! exactly). Mesh settings (two-sidedness) always come from the solve; a render's settings
 //! choose only the display, sampling, seed and exposure.
 //!
+//! ```
+//! use radiosity::{scene::builtin, settings::Settings, solve::Solver, solved::Solved};
+//! use glam::DVec3;
+//! let mut settings = Settings { solver: Solver::GAUSS_SEIDEL, ..Settings::default() };
+//! settings.mesh.patches = Some(60);
+//! let solved = Solved::solve(builtin::cornell_box(), &settings, &|_| {})?;
+//! // Images from any camera, without solving again.
+//! (settings.render.width, settings.render.height, settings.render.spp) = (Some(16), Some(12), 1);
+//! let image = solved.render(&solved.camera(&settings)?, &settings, &|_| {})?;
+//! assert_eq!(image.pixels.len(), 16 * 12);
+//! // Irradiance at a floor point, and at every input vertex.
+//! let floor = solved.probe(DVec3::new(0.278, 0.0, 0.28), DVec3::Y).expect("the floor");
+//! assert!(floor.irradiance.x > 0.0);
+//! assert_eq!(solved.vertex_irradiance().len(),
+//!            solved.scene().polygons.iter().map(|p| p.vertices.len()).sum::<usize>());
+//! // Saved exactly: the same bytes again after a round trip.
+//! let back = Solved::from_bytes(&solved.to_bytes(), "in memory")?;
+//! assert_eq!(back.to_bytes(), solved.to_bytes());
+//! # Ok::<(), radiosity::Error>(())
+//! ```
+//!
 //! **File format** (version [`FORMAT_VERSION`]): the 16 bytes [`MAGIC`], the version as a
 //! little-endian `u32`, then MessagePack values back to back: the scene, the mesh, the solution
 //! (structs as arrays: compact), the settings and the report (structs as maps: these carry the
@@ -399,7 +420,9 @@ impl Solved {
             )));
         }
         s.check().map_err(bad)?;
-        s.settings.validate()?;
+        s.settings
+            .validate()
+            .map_err(|e| bad(format!("the stored settings are not valid: {e}")))?;
         Ok(s)
     }
 
