@@ -56,6 +56,7 @@ pub(crate) mod sample;
 pub mod scene;
 pub mod settings;
 pub mod solve;
+pub mod solved;
 
 pub use error::{Error, Result};
 pub use export::report::Report;
@@ -66,3 +67,4 @@ pub use scene::{load, Camera, Material, Polygon, Scene, Source};
 pub use settings::{MeshSettings, OutputSettings, ProbeSpec, RenderSettings, Settings};
 pub use solve::hierarchical::HierarchySettings;
 pub use solve::{Iterative, Shooting, Solution, Solver};
+pub use solved::{ProbeValue, Solved};

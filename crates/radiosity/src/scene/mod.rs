@@ -6,12 +6,14 @@
 //! emitted radiosity is `pi * Ke`. A polygon emits and reflects on its front side only
 //! (counter-clockwise seen from the front) unless the scene is two-sided.
 
+pub mod arrays;
 pub mod builtin;
 pub mod camera;
 pub mod image;
 pub mod mitsuba;
 pub mod obj;
 pub mod procedural;
+pub mod solved_file;
 mod source;
 
 pub use camera::Camera;
@@ -22,7 +24,7 @@ use crate::geom::{self, barycentric, bilerp, polygon_area_vector};
 use glam::{DVec2, DVec3};
 
 /// A texture decoded to linear RGB.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Texture {
     /// File the texture came from (for messages).
     pub path: String,
@@ -88,7 +90,7 @@ impl Texture {
 }
 
 /// A Lambertian material.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Material {
     /// Name from the MTL file or the built-in scene.
     pub name: String,
@@ -113,7 +115,7 @@ impl Material {
 }
 
 /// One planar polygon of the input (any vertex count >= 3).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Polygon {
     /// Vertices, counter-clockwise seen from the front.
     pub vertices: Vec<DVec3>,
@@ -128,7 +130,7 @@ pub struct Polygon {
 }
 
 /// A whole scene: polygons, materials, named groups and an optional camera.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Scene {
     /// Scene name (built-in name or file stem); names the output files.
     pub name: String,
