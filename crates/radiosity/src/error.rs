@@ -20,6 +20,16 @@ pub enum Error {
     /// The requested work would not fit the memory budget.
     #[error("{0}")]
     Budget(String),
+    /// A stage produced a value it must never produce (a NaN or infinite radiosity, node value
+    /// or pixel): a bug in the library, not a problem of the input. It is refused rather than
+    /// written out as a black pixel or a broken .glb.
+    #[error("internal error in the {stage} stage: {message}; this is a bug, please report it with the scene")]
+    Internal {
+        /// The stage whose result was checked (`solve`, `render`, ...).
+        stage: &'static str,
+        /// What was wrong and how much of it.
+        message: String,
+    },
     /// Reading or writing a file failed.
     #[error("{path}: {source}")]
     Io {
@@ -35,6 +45,14 @@ impl Error {
     pub fn input(location: impl Into<String>, message: impl Into<String>) -> Self {
         Error::Input {
             location: location.into(),
+            message: message.into(),
+        }
+    }
+
+    /// An internal error found after `stage` (see [`Error::Internal`]).
+    pub fn internal(stage: &'static str, message: impl Into<String>) -> Self {
+        Error::Internal {
+            stage,
             message: message.into(),
         }
     }

@@ -176,6 +176,13 @@ fn edge_hits(
             let (pa, pb) = (nodes[a as usize].position, nodes[b as usize].position);
             let d = pb - pa;
             let len2 = d.length_squared();
+            // A zero-length edge has no inside. It occurs where a sliver thinner than the weld
+            // distance has two corners welded into one node (Sibenik has one); t below would be
+            // 0 / 0 = NaN, which passes every test after it, and the NaN anchor made that
+            // node's interpolated value NaN: black blotches in the gather's image.
+            if !(len2 > 0.0) {
+                continue;
+            }
             let (lo, hi) = (
                 cell(pa.min(pb) - DVec3::splat(eps), size),
                 cell(pa.max(pb) + DVec3::splat(eps), size),
@@ -199,7 +206,8 @@ fn edge_hits(
                                 continue;
                             }
                             let t = (node.position - pa).dot(d) / len2;
-                            if t <= 1e-9 || t >= 1.0 - 1e-9 {
+                            // Written so that a NaN t is refused too.
+                            if !(t > 1e-9 && t < 1.0 - 1e-9) {
                                 continue;
                             }
                             if (pa + d * t - node.position).length() > eps {

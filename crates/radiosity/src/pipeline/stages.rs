@@ -91,6 +91,7 @@ pub fn solve(scene: &Scene, settings: &Settings, progress: Progress) -> Result<S
         Solver::Hierarchical(h) => solve_hierarchical(scene, settings, h, progress)?,
         _ => solve_on_patches(scene, settings, progress)?,
     };
+    check_solution(&solved.solution, &settings.solver)?;
     let solution = &solved.solution;
     let tolerance = settings.solver.stopping_tolerance();
     if solution.residual > tolerance {
@@ -101,6 +102,43 @@ pub fn solve(scene: &Scene, settings: &Settings, progress: Progress) -> Result<S
         warn(progress, &mut solved.warnings, w);
     }
     Ok(solved)
+}
+
+/// The guard after the solve: every B and E, and the power bookkeeping, finite. A NaN here
+/// would spread silently through the node interpolation into every image, the .glb and the
+/// report, so it is an internal error naming how much is affected (one pass: cheap).
+fn check_solution(solution: &Solution, solver: &Solver) -> Result<()> {
+    let (what, one) = if matches!(solver, Solver::Hierarchical(_)) {
+        ("leaf elements", "element")
+    } else {
+        ("patches", "patch")
+    };
+    let bad =
+        |i: &usize| !(solution.radiosity[*i].is_finite() && solution.irradiance[*i].is_finite());
+    let n = solution.radiosity.len().min(solution.irradiance.len());
+    let count = (0..n).filter(bad).count();
+    if let Some(i) = (0..n).find(bad) {
+        return Err(Error::internal(
+            "solve",
+            format!(
+                "{count} of {n} {what} have a non-finite radiosity B or irradiance E (first: {one} {i}, B = {}, E = {})",
+                solution.radiosity[i], solution.irradiance[i]
+            ),
+        ));
+    }
+    let power = [
+        ("escaped power", solution.escaped_w),
+        ("back-absorbed power", solution.back_absorbed_w),
+        ("unshot power", solution.unshot_w),
+        ("ambient radiosity", solution.ambient),
+    ];
+    if let Some((name, v)) = power.iter().find(|(_, v)| !v.is_finite()) {
+        return Err(Error::internal(
+            "solve",
+            format!("the {name} of the solution is not finite ({v})"),
+        ));
+    }
+    Ok(())
 }
 
 /// Subdivides the scene into patches as `settings` say (two-sided twins included); warns
@@ -425,6 +463,7 @@ pub fn render(
     let t = Instant::now();
     let r = &settings.render;
     let view = scene_view(scene, &solved.mesh, &solved.solution, settings);
+    check_nodes(&view)?;
     let camera = camera(scene, settings)?;
     let (image, cache_stats) = if r.enabled {
         progress(Event::Stage {
@@ -440,6 +479,7 @@ pub fn render(
             settings.seed,
             &|d| progress(Event::Advance(d as u64)),
         );
+        check_image(&image, "the image")?;
         (Some(image), stats)
     } else {
         (None, None)
@@ -458,7 +498,7 @@ pub fn render(
             name: "render view",
             total: cam.height as u64,
         });
-        extra_images.push(render::render_image(
+        let image = render::render_image(
             &view,
             cam,
             r.display,
@@ -466,7 +506,9 @@ pub fn render(
             &r.sampling,
             settings.seed,
             &|d| progress(Event::Advance(d as u64)),
-        ));
+        );
+        check_image(&image, &format!("extra view {}", k + 2))?;
+        extra_images.push(image);
         extra_views.push(ExtraView {
             camera: cam.clone(),
             render_s: t.elapsed().as_secs_f64(),
@@ -500,6 +542,54 @@ pub fn render(
         probes,
         render_s: t.elapsed().as_secs_f64(),
     })
+}
+
+/// The guard on the solution at the mesh nodes, which the smooth display, the gather's
+/// lookups, the probes and the .glb interpolate: B, E, the reflected B and the node gather
+/// finite at every node. The solution may be finite while a node is not (a NaN T-junction
+/// anchor once did that, on Sibenik), so this is checked apart from the solve's guard; it runs
+/// even when no image is rendered, since the probes and the .glb still read the nodes.
+fn check_nodes(view: &SceneView) -> Result<()> {
+    let bad = |k: &usize| {
+        !(view.node_b[*k].is_finite()
+            && view.node_e[*k].is_finite()
+            && view.node_reflected[*k].is_finite()
+            && view
+                .node_indirect
+                .as_ref()
+                .is_none_or(|v| v[*k].is_finite()))
+    };
+    let n = view.node_b.len();
+    let count = (0..n).filter(bad).count();
+    match (0..n).find(bad) {
+        Some(k) => Err(Error::internal(
+            "render",
+            format!(
+                "the solution interpolated to the mesh nodes is not finite at {count} of {n} nodes (first: node {k} at {})",
+                view.mesh.nodes[k].position
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The guard after rendering: a non-finite pixel is an internal error, never a black pixel in
+/// the PNG (one pass over the pixels: cheap).
+fn check_image(image: &Image, which: &str) -> Result<()> {
+    let bad = |k: &usize| !image.pixels[*k].iter().all(|c| c.is_finite());
+    let n = image.pixels.len();
+    let count = (0..n).filter(bad).count();
+    match (0..n).find(bad) {
+        Some(k) => Err(Error::internal(
+            "render",
+            format!(
+                "{count} of {n} pixels of {which} are not finite (NaN or infinite; first at pixel ({}, {}))",
+                k % image.width.max(1) as usize,
+                k / image.width.max(1) as usize
+            ),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// The report of a run.
@@ -578,4 +668,68 @@ pub fn group_report(scene: &Scene, mesh: &PatchMesh, solution: &Solution) -> Vec
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn solution(radiosity: Vec<DVec3>) -> Solution {
+        Solution {
+            irradiance: vec![DVec3::ONE; radiosity.len()],
+            radiosity,
+            iterations: 1,
+            residual: 0.0,
+            escaped_w: DVec3::ZERO,
+            back_absorbed_w: DVec3::ZERO,
+            unshot_w: DVec3::ZERO,
+            ambient: DVec3::ZERO,
+        }
+    }
+
+    /// A non-finite B is an internal error of the solve stage that counts the elements.
+    #[test]
+    fn a_non_finite_solution_is_an_internal_error() {
+        let b = vec![DVec3::ONE, DVec3::new(1.0, f64::NAN, 0.0), DVec3::INFINITY];
+        let e = check_solution(&solution(b), &Solver::default()).unwrap_err();
+        let msg = e.to_string();
+        assert!(matches!(e, Error::Internal { stage: "solve", .. }), "{msg}");
+        assert!(msg.contains("2 of 3 leaf elements"), "{msg}");
+        let mut s = solution(vec![DVec3::ONE]);
+        s.escaped_w.x = f64::NAN;
+        let msg = check_solution(&s, &Solver::GAUSS_SEIDEL)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("escaped power"), "{msg}");
+        assert!(check_solution(&solution(vec![DVec3::ONE; 4]), &Solver::default()).is_ok());
+    }
+
+    /// A non-finite pixel is an internal error of the render stage that counts the pixels.
+    #[test]
+    fn a_non_finite_pixel_is_an_internal_error() {
+        let mut image = Image {
+            width: 4,
+            height: 2,
+            pixels: vec![[0.5; 3]; 8],
+        };
+        assert!(check_image(&image, "the image").is_ok());
+        image.pixels[6] = [0.0, f32::NAN, 0.0];
+        image.pixels[7] = [f32::INFINITY, 0.0, 0.0];
+        let e = check_image(&image, "the image").unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            matches!(
+                e,
+                Error::Internal {
+                    stage: "render",
+                    ..
+                }
+            ),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("2 of 8 pixels of the image") && msg.contains("pixel (2, 1)"),
+            "{msg}"
+        );
+    }
 }
