@@ -27,34 +27,42 @@ fn render(a: RenderArgs) -> Result<()> {
     let settings = settings_from(&a)?;
     let source = Source::parse_all(&a.scene);
     let progress = progress::Progress::new();
+    // The folder is checked (and locked against a concurrent run) before any work starts.
+    let mut set = export::OutputSet::begin(&a.out)?;
     let outcome = pipeline::run_source(&source, &settings, &|e| progress.event(e));
     progress.finish();
     let o = outcome?;
-    export::create_dir(&a.out)?;
+    // Every file is staged first and renamed only when all were written: a failure (disk
+    // full, a target blocked by a folder) leaves the previous run's files as they were.
     let name = &o.scene.name;
-    let mut written = Vec::new();
+    let curve = settings.output.curve;
     if let Some(img) = &o.image {
-        let p = a.out.join(format!("{name}.exr"));
-        export::image::write_exr(&p, img)?;
-        written.push(p);
-        let p = a.out.join(format!("{name}.png"));
-        export::image::write_png(&p, img, o.exposure_scale, settings.output.curve)?;
-        written.push(p);
+        export::image::write_exr(&set.stage(&format!("{name}.exr")), img)?;
+        export::image::write_png(
+            &set.stage(&format!("{name}.png")),
+            img,
+            o.exposure_scale,
+            curve,
+        )?;
     }
     for (k, img) in o.extra_images.iter().enumerate() {
-        let p = a.out.join(format!("{name}-view{}.exr", k + 2));
-        export::image::write_exr(&p, img)?;
-        written.push(p);
-        let p = a.out.join(format!("{name}-view{}.png", k + 2));
-        export::image::write_png(&p, img, o.exposure_scale, settings.output.curve)?;
-        written.push(p);
+        let view = format!("{name}-view{}", k + 2);
+        export::image::write_exr(&set.stage(&format!("{view}.exr")), img)?;
+        export::image::write_png(
+            &set.stage(&format!("{view}.png")),
+            img,
+            o.exposure_scale,
+            curve,
+        )?;
     }
-    let p = a.out.join(format!("{name}.glb"));
-    export::gltf::write_glb(&p, &o.mesh, &o.solution.radiosity, &o.report)?;
-    written.push(p);
-    let p = a.out.join(format!("{name}.json"));
-    export::report::write_report(&p, &o.report)?;
-    written.push(p);
+    export::gltf::write_glb(
+        &set.stage(&format!("{name}.glb")),
+        &o.mesh,
+        &o.solution.radiosity,
+        &o.report,
+    )?;
+    export::report::write_report(&set.stage(&format!("{name}.json")), &o.report)?;
+    let written = set.commit()?;
     let t = &o.report.timings_s;
     eprintln!(
         "{} patches, {} {} in {:.2}s (load {:.2}, mesh {:.2}, form factors {:.2}, solve {:.2}, render {:.2})",
@@ -117,7 +125,16 @@ fn main() -> ExitCode {
         }
     }
     let result = match cli.command {
-        Command::Render(a) => render(a),
+        Command::Render(a) => {
+            // SIGINT/SIGTERM while writing: remove this run's staged files and lock (the
+            // OutputSet's Drop does not run when the process is killed by a signal).
+            let out = a.out.clone();
+            let _ = ctrlc::set_handler(move || {
+                export::remove_partial_outputs(&out);
+                std::process::exit(130);
+            });
+            render(a)
+        }
         Command::Scene { scene, out } => scene_cmd(&scene, &out),
         Command::Bench(b) => bench::run(b),
         Command::View { glb, port } => view::serve(&glb, port),

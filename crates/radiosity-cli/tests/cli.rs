@@ -754,3 +754,134 @@ fn compare_measures_against_a_reference_and_its_noisy_halves() {
         stderr(&o)
     );
 }
+
+/// The outputs of a run are a set: when one cannot be written (NAME.glb blocked by a folder),
+/// none is replaced, and no staging file or lock is left behind.
+#[test]
+fn a_failed_write_replaces_no_output() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    let args = |out: &Path| {
+        let mut v: Vec<String> = ["render", "--solver", "gauss-seidel", "--out"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        v.push(out.to_str().unwrap().to_string());
+        v.extend(QUICK.iter().map(|s| s.to_string()));
+        v
+    };
+    let first = bin().args(args(&out)).output().unwrap();
+    assert!(first.status.success(), "{}", stderr(&first));
+    let png = std::fs::read(out.join("cornell-box.png")).unwrap();
+    std::fs::remove_file(out.join("cornell-box.glb")).unwrap();
+    std::fs::create_dir(out.join("cornell-box.glb")).unwrap();
+    // Another seed: different pixels, so a replaced PNG would show.
+    let mut a = args(&out);
+    a.extend(["--seed".to_string(), "7".to_string()]);
+    let second = bin().args(&a).output().unwrap();
+    assert!(
+        !second.status.success(),
+        "the blocked .glb must fail the run"
+    );
+    assert!(
+        stderr(&second).contains("cornell-box.glb"),
+        "{}",
+        stderr(&second)
+    );
+    assert_eq!(
+        std::fs::read(out.join("cornell-box.png")).unwrap(),
+        png,
+        "PNG was replaced"
+    );
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "cornell-box.exr",
+            "cornell-box.glb",
+            "cornell-box.json",
+            "cornell-box.png"
+        ],
+        "staging files or the lock were left behind"
+    );
+}
+
+/// A folder another run is writing into, and one that cannot be written, are refused before
+/// any work starts.
+#[test]
+fn the_output_folder_is_checked_before_any_work() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    // This test process is alive: its id in the lock means a run in progress.
+    std::fs::write(out.join(".radiosity.lock"), std::process::id().to_string()).unwrap();
+    let o = run(&[&["render", "--out", out.to_str().unwrap()], QUICK].concat());
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("another run"), "{}", stderr(&o));
+    assert!(
+        !stderr(&o).contains("patches,"),
+        "it solved first: {}",
+        stderr(&o)
+    );
+    std::fs::remove_file(out.join(".radiosity.lock")).unwrap();
+    let file = t.path().join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let o = run(&[&["render", "--out", file.to_str().unwrap()], QUICK].concat());
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("a-file"), "{}", stderr(&o));
+    assert!(
+        !stderr(&o).contains("patches,"),
+        "it solved first: {}",
+        stderr(&o)
+    );
+}
+
+/// SIGTERM while the run is busy: no staging file or lock stays in the folder.
+#[cfg(unix)]
+#[test]
+fn an_interrupted_run_leaves_no_partial_files() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    let mut child = bin()
+        .args([
+            "render",
+            "--out",
+            out.to_str().unwrap(),
+            "--width",
+            "400",
+            "--height",
+            "400",
+            "--spp",
+            "64",
+        ])
+        .stderr(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until the run holds its lock (it takes it before solving), then interrupt it.
+    let lock = out.join(".radiosity.lock");
+    let start = std::time::Instant::now();
+    while !lock.exists() && start.elapsed().as_secs() < 30 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(lock.exists(), "the run never took its lock");
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let kill = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    assert!(!status.success());
+    let left: Vec<String> = std::fs::read_dir(&out)
+        .map(|d| {
+            d.map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+                .collect()
+        })
+        .unwrap_or_default();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

@@ -17,9 +17,9 @@ pub fn write_solved(path: &Path, solved: &Solved) -> Result<()> {
 /// order. The PNG and the glTF vertex colours use the rendered exposure and the tone curve of
 /// its settings.
 pub fn write_outputs(dir: &Path, solved: &Solved, rendered: &Rendered) -> Result<Vec<PathBuf>> {
-    super::create_dir(dir)?;
-    let name = &solved.scene().name;
-    let path = |ext: &str| dir.join(format!("{name}.{ext}"));
+    let mut set = super::OutputSet::begin(dir)?;
+    let name = solved.scene().name.clone();
+    let mut path = |ext: &str| set.stage(&format!("{name}.{ext}"));
     let (exr, png, glb, json) = (path("exr"), path("png"), path("glb"), path("json"));
     super::image::write_exr(&exr, &rendered.image)?;
     super::image::write_png(
@@ -35,5 +35,5 @@ pub fn write_outputs(dir: &Path, solved: &Solved, rendered: &Rendered) -> Result
         &rendered.report,
     )?;
     super::report::write_report(&json, &rendered.report)?;
-    Ok(vec![exr, png, glb, json])
+    set.commit()
 }
