@@ -68,7 +68,10 @@ impl Camera {
         if dir.length() == 0.0 {
             return Err(Error::input(location, "eye and look_at are the same point"));
         }
-        if dir.cross(DVec3::from(self.up)).length() < 1e-9 * dir.length() {
+        // Relative to both lengths, so that a camera in a scene of any scale passes; `!(>)`
+        // also refuses a zero `up` (and lengths that overflow).
+        let up = DVec3::from(self.up);
+        if !(dir.cross(up).length() > 1e-9 * dir.length() * up.length()) {
             return Err(Error::input(
                 location,
                 "up is parallel to the view direction",
@@ -81,7 +84,10 @@ impl Camera {
     /// away that the bounding sphere fits the vertical field of view.
     pub fn framing(lo: DVec3, hi: DVec3, width: u32, height: u32) -> Camera {
         let c = 0.5 * (lo + hi);
-        let r = 0.5 * (hi - lo).length().max(1e-6);
+        // A scene that is a single point still gets a camera; any other keeps its own size
+        // (an absolute floor would leave a scene smaller than it as a dot).
+        let r = 0.5 * (hi - lo).length();
+        let r = if r > 0.0 { r } else { 1.0 };
         let fov_y_deg: f64 = 40.0;
         let dist = r / (0.5 * fov_y_deg.to_radians()).sin();
         let eye = c + DVec3::new(0.0, 0.0, dist) + DVec3::new(0.0, 0.15 * r, 0.0);

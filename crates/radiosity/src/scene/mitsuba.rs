@@ -20,6 +20,7 @@ use super::image::load_texture;
 use super::obj::load_obj;
 use super::{Camera, Material, Scene, Warning};
 use crate::error::{Error, Result};
+use crate::geom::polygon_area_vector;
 use glam::{DMat4, DVec3};
 use std::collections::HashMap;
 use std::path::Path;
@@ -29,11 +30,234 @@ fn loc(path: &Path, doc: &roxmltree::Document, node: roxmltree::Node) -> String 
     format!("{}:{}", path.display(), pos.row)
 }
 
-fn floats(s: &str) -> Vec<f64> {
-    s.split(|c: char| c == ',' || c.is_whitespace())
-        .filter(|t| !t.is_empty())
-        .filter_map(|t| t.parse().ok())
-        .collect()
+/// How deep BSDFs may nest (`twosided` around `twosided` ...). Real scenes nest two or three
+/// levels; the bound keeps a hostile file from overflowing the stack.
+const MAX_BSDF_DEPTH: usize = 32;
+
+/// The file being read, for messages that name `file:line`.
+struct Doc<'a, 'input> {
+    path: &'a Path,
+    doc: &'a roxmltree::Document<'input>,
+}
+
+impl Doc<'_, '_> {
+    fn at(&self, node: roxmltree::Node) -> String {
+        loc(self.path, self.doc, node)
+    }
+
+    /// The numbers of attribute `key` of `node` (separated by commas or white space); a token
+    /// that is not a number is an error naming the element's line, never silently dropped.
+    fn floats(&self, node: roxmltree::Node, key: &str) -> Result<Option<Vec<f64>>> {
+        let Some(text) = node.attribute(key) else {
+            return Ok(None);
+        };
+        let mut out = Vec::new();
+        for t in text
+            .split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|t| !t.is_empty())
+        {
+            match t.parse::<f64>() {
+                Ok(v) => out.push(v),
+                Err(_) => {
+                    return Err(Error::input(
+                        self.at(node),
+                        format!(
+                            "<{} {key}=\"{text}\">: '{t}' is not a number",
+                            node.tag_name().name()
+                        ),
+                    ))
+                }
+            }
+        }
+        Ok(Some(out))
+    }
+
+    /// Attribute `key` as `n` numbers (or one number repeated, where `splat` allows it).
+    fn numbers(
+        &self,
+        node: roxmltree::Node,
+        key: &str,
+        n: usize,
+        splat: bool,
+    ) -> Result<Option<Vec<f64>>> {
+        let Some(v) = self.floats(node, key)? else {
+            return Ok(None);
+        };
+        match v.len() {
+            len if len == n => Ok(Some(v)),
+            1 if splat => Ok(Some(vec![v[0]; n])),
+            len => Err(Error::input(
+                self.at(node),
+                format!(
+                    "<{} {key}=\"{}\"> has {len} number(s); it needs {n}{}",
+                    node.tag_name().name(),
+                    node.attribute(key).unwrap_or(""),
+                    if splat { " (or one for all)" } else { "" }
+                ),
+            )),
+        }
+    }
+
+    /// Attribute `key` as a 3-vector (exactly three numbers).
+    fn vec3(&self, node: roxmltree::Node, key: &str) -> Result<Option<DVec3>> {
+        Ok(self
+            .numbers(node, key, 3, false)?
+            .map(|v| DVec3::new(v[0], v[1], v[2])))
+    }
+
+    /// Attribute `key` as one number, `default` if absent.
+    fn number(&self, node: roxmltree::Node, key: &str, default: f64) -> Result<f64> {
+        Ok(self
+            .numbers(node, key, 1, false)?
+            .map(|v| v[0])
+            .unwrap_or(default))
+    }
+
+    /// The `value` of a property element (`<integer name="width" value="..."/>`) as a number.
+    fn value(&self, node: roxmltree::Node) -> Result<Option<f64>> {
+        Ok(self.numbers(node, "value", 1, false)?.map(|v| v[0]))
+    }
+
+    /// An RGB colour from an `rgb`, `spectrum` (a single value) or `float` property.
+    fn colour(&self, node: roxmltree::Node) -> Result<Option<DVec3>> {
+        Ok(self
+            .numbers(node, "value", 3, true)?
+            .map(|v| DVec3::new(v[0], v[1], v[2])))
+    }
+
+    /// The `to_world` (Mitsuba 2/3) or `toWorld` (0.x) transform of `node`, identity if none.
+    fn to_world(&self, node: roxmltree::Node, warnings: &mut Vec<Warning>) -> Result<DMat4> {
+        match elements(node, "transform")
+            .find(|c| matches!(c.attribute("name"), Some("to_world" | "toWorld")))
+        {
+            Some(t) => self.transform(t, warnings),
+            None => Ok(DMat4::IDENTITY),
+        }
+    }
+
+    /// The transform of a `<transform>` element, applied in document order. Every step and
+    /// their product must be finite: a NaN or an overflow is blamed on the element that made
+    /// it, not on the geometry it moves.
+    fn transform(&self, node: roxmltree::Node, warnings: &mut Vec<Warning>) -> Result<DMat4> {
+        let mut m = DMat4::IDENTITY;
+        for c in node.children().filter(|c| c.is_element()) {
+            let tag = c.tag_name().name();
+            let step = match tag {
+                "matrix" => {
+                    let Some(v) = self.floats(c, "value")? else {
+                        return Err(Error::input(
+                            self.at(c),
+                            "<matrix> needs a value with 16 numbers (row by row)",
+                        ));
+                    };
+                    match v.len() {
+                        16 => DMat4::from_cols_array(&[
+                            v[0], v[4], v[8], v[12], v[1], v[5], v[9], v[13], v[2], v[6], v[10],
+                            v[14], v[3], v[7], v[11], v[15],
+                        ]),
+                        // Mitsuba also accepts a 3 x 3 linear part.
+                        9 => DMat4::from_cols_array(&[
+                            v[0], v[3], v[6], 0.0, v[1], v[4], v[7], 0.0, v[2], v[5], v[8], 0.0,
+                            0.0, 0.0, 0.0, 1.0,
+                        ]),
+                        n => {
+                            return Err(Error::input(
+                                self.at(c),
+                                format!("<matrix> has {n} numbers; it needs 16 (or 9)"),
+                            ))
+                        }
+                    }
+                }
+                "translate" => {
+                    let d = match self.vec3(c, "value")? {
+                        Some(v) => v,
+                        None => DVec3::new(
+                            self.number(c, "x", 0.0)?,
+                            self.number(c, "y", 0.0)?,
+                            self.number(c, "z", 0.0)?,
+                        ),
+                    };
+                    DMat4::from_translation(d)
+                }
+                "scale" => {
+                    let s = match self.numbers(c, "value", 3, true)? {
+                        Some(v) => DVec3::new(v[0], v[1], v[2]),
+                        None => DVec3::new(
+                            self.number(c, "x", 1.0)?,
+                            self.number(c, "y", 1.0)?,
+                            self.number(c, "z", 1.0)?,
+                        ),
+                    };
+                    DMat4::from_scale(s)
+                }
+                "lookat" => {
+                    let need = |k: &str| -> Result<DVec3> {
+                        self.vec3(c, k)?.ok_or_else(|| {
+                            Error::input(self.at(c), format!("<lookat> needs {k}=\"x, y, z\""))
+                        })
+                    };
+                    let (o, t) = (need("origin")?, need("target")?);
+                    let up = self.vec3(c, "up")?.unwrap_or(DVec3::Y);
+                    // Mitsuba's look-at frame: z to the target, x = up x z, y = z x x.
+                    let z = (t - o).normalize_or_zero();
+                    let x = up.cross(z).normalize_or_zero();
+                    if x == DVec3::ZERO {
+                        return Err(Error::input(
+                            self.at(c),
+                            "<lookat>: origin and target are the same point, or up is parallel to the view direction",
+                        ));
+                    }
+                    let y = z.cross(x);
+                    DMat4::from_cols(x.extend(0.0), y.extend(0.0), z.extend(0.0), o.extend(1.0))
+                }
+                "rotate" => {
+                    let axis = match self.vec3(c, "value")? {
+                        Some(a) => a,
+                        None => DVec3::new(
+                            self.number(c, "x", 0.0)?,
+                            self.number(c, "y", 0.0)?,
+                            self.number(c, "z", 0.0)?,
+                        ),
+                    };
+                    let angle = self.number(c, "angle", 0.0)?;
+                    match axis.try_normalize() {
+                        Some(a) => DMat4::from_axis_angle(a, angle.to_radians()),
+                        None if angle == 0.0 => DMat4::IDENTITY,
+                        None => {
+                            return Err(Error::input(
+                                self.at(c),
+                                "<rotate> needs a non-zero axis (x, y, z)",
+                            ))
+                        }
+                    }
+                }
+                other => {
+                    warn_once(
+                        warnings,
+                        format!(
+                            "{}: transform step <{other}> is not supported; ignored",
+                            self.at(c)
+                        ),
+                    );
+                    DMat4::IDENTITY
+                }
+            };
+            if !step.is_finite() {
+                return Err(Error::input(
+                    self.at(c),
+                    format!("<{tag}> gives a transform that is not finite (NaN or infinite values); fix its numbers"),
+                ));
+            }
+            m = step * m;
+            if !m.is_finite() {
+                return Err(Error::input(
+                    self.at(c),
+                    format!("<{tag}> makes the transform overflow (its values exceed the range of f64); use smaller factors"),
+                ));
+            }
+        }
+        Ok(m)
+    }
 }
 
 /// Child elements of `node` with tag `tag`.
@@ -43,14 +267,6 @@ fn elements<'a>(
 ) -> impl Iterator<Item = roxmltree::Node<'a, 'a>> {
     node.children()
         .filter(move |c| c.is_element() && c.tag_name().name() == tag)
-}
-
-/// The `to_world` (Mitsuba 2/3) or `toWorld` (0.x) transform of `node`, identity if none.
-fn to_world(node: roxmltree::Node) -> DMat4 {
-    elements(node, "transform")
-        .find(|c| matches!(c.attribute("name"), Some("to_world" | "toWorld")))
-        .map(transform)
-        .unwrap_or(DMat4::IDENTITY)
 }
 
 /// `file` relative to the scene folder `base`; data sets are often copied without the scene's
@@ -79,95 +295,28 @@ fn prop<'a>(node: roxmltree::Node<'a, 'a>, name: &str) -> Option<roxmltree::Node
         .find(|c| c.is_element() && c.attribute("name") == Some(name))
 }
 
-/// An RGB colour from an `rgb`, `spectrum` (a single value) or `float` property.
-fn colour(node: roxmltree::Node) -> Option<DVec3> {
-    let v = floats(node.attribute("value")?);
-    match v.len() {
-        1 => Some(DVec3::splat(v[0])),
-        3 => Some(DVec3::new(v[0], v[1], v[2])),
-        _ => None,
-    }
-}
-
-/// The transform of a `<transform>` element, applied in document order.
-fn transform(node: roxmltree::Node) -> DMat4 {
-    let mut m = DMat4::IDENTITY;
-    for c in node.children().filter(|c| c.is_element()) {
-        let get = |k: &str, d: f64| c.attribute(k).and_then(|v| v.parse().ok()).unwrap_or(d);
-        let step = match c.tag_name().name() {
-            "matrix" => {
-                let v = floats(c.attribute("value").unwrap_or(""));
-                if v.len() == 16 {
-                    DMat4::from_cols_array(&[
-                        v[0], v[4], v[8], v[12], v[1], v[5], v[9], v[13], v[2], v[6], v[10], v[14],
-                        v[3], v[7], v[11], v[15],
-                    ])
-                } else {
-                    DMat4::IDENTITY
-                }
-            }
-            "translate" => {
-                if let Some(v) = c.attribute("value") {
-                    let v = floats(v);
-                    DMat4::from_translation(DVec3::new(v[0], v[1], v[2]))
-                } else {
-                    DMat4::from_translation(DVec3::new(get("x", 0.0), get("y", 0.0), get("z", 0.0)))
-                }
-            }
-            "scale" => {
-                if let Some(v) = c.attribute("value") {
-                    let v = floats(v);
-                    if v.len() == 1 {
-                        DMat4::from_scale(DVec3::splat(v[0]))
-                    } else {
-                        DMat4::from_scale(DVec3::new(v[0], v[1], v[2]))
-                    }
-                } else {
-                    DMat4::from_scale(DVec3::new(get("x", 1.0), get("y", 1.0), get("z", 1.0)))
-                }
-            }
-            "lookat" => {
-                let v = |k: &str| {
-                    let f = floats(c.attribute(k).unwrap_or(""));
-                    (f.len() == 3).then(|| DVec3::new(f[0], f[1], f[2]))
-                };
-                match (v("origin"), v("target"), v("up").or(Some(DVec3::Y))) {
-                    (Some(o), Some(t), Some(up)) => {
-                        // Mitsuba's look-at frame: z to the target, x = up x z, y = z x x.
-                        let z = (t - o).normalize_or_zero();
-                        let x = up.cross(z).normalize_or_zero();
-                        let y = z.cross(x);
-                        DMat4::from_cols(x.extend(0.0), y.extend(0.0), z.extend(0.0), o.extend(1.0))
-                    }
-                    _ => DMat4::IDENTITY,
-                }
-            }
-            "rotate" => {
-                let axis = DVec3::new(get("x", 0.0), get("y", 0.0), get("z", 0.0));
-                match axis.try_normalize() {
-                    Some(a) => DMat4::from_axis_angle(a, get("angle", 0.0).to_radians()),
-                    None => DMat4::IDENTITY,
-                }
-            }
-            _ => DMat4::IDENTITY,
-        };
-        m = step * m;
-    }
-    m
-}
-
-/// A diffuse material from a BSDF element (following `twosided` and refs).
+/// A diffuse material from a BSDF element (following `twosided` and refs). `chain` holds the
+/// ids (or `<bsdf>` lines) of the BSDFs this one is nested in, so that a reference cycle is
+/// reported with its ids and nesting stays within [`MAX_BSDF_DEPTH`] instead of recursing
+/// until the stack overflows.
 fn material(
-    path: &Path,
-    doc: &roxmltree::Document,
+    d: &Doc,
     node: roxmltree::Node,
     bsdfs: &HashMap<String, roxmltree::Node>,
     warnings: &mut Vec<Warning>,
     name: &str,
+    chain: &mut Vec<String>,
 ) -> Result<Option<Material>> {
+    let path = d.path;
     let base = path.parent().unwrap_or(Path::new("."));
     let kind = node.attribute("type").unwrap_or("");
-    let here = loc(path, doc, node);
+    let here = d.at(node);
+    if chain.len() >= MAX_BSDF_DEPTH {
+        return Err(Error::input(
+            here,
+            format!("BSDF '{name}' nests more than {MAX_BSDF_DEPTH} BSDFs inside each other; flatten it"),
+        ));
+    }
     match kind {
         "twosided" => {
             warn_once(
@@ -177,17 +326,56 @@ fn material(
             let inner = node
                 .children()
                 .find(|c| c.is_element() && matches!(c.tag_name().name(), "bsdf" | "ref"));
-            match inner {
+            let me = node
+                .attribute("id")
+                .map(str::to_string)
+                .unwrap_or_else(|| here.clone());
+            chain.push(me);
+            let m = match inner {
                 Some(i) if i.tag_name().name() == "ref" => {
                     let id = i.attribute("id").unwrap_or("");
+                    if chain.iter().any(|c| c == id) {
+                        let start = chain.iter().position(|c| c == id).unwrap_or(0);
+                        let cycle: Vec<&str> = chain[start..]
+                            .iter()
+                            .map(String::as_str)
+                            .chain([id])
+                            .collect();
+                        return Err(Error::input(
+                            d.at(i),
+                            format!(
+                                "BSDF reference cycle: {}; a BSDF cannot contain itself",
+                                cycle.join(" -> ")
+                            ),
+                        ));
+                    }
                     match bsdfs.get(id) {
-                        Some(b) => material(path, doc, *b, bsdfs, warnings, name),
-                        None => Ok(None),
+                        Some(b) => material(d, *b, bsdfs, warnings, name, chain),
+                        None => {
+                            warn_once(
+                                warnings,
+                                format!(
+                                    "{}: unknown BSDF reference '{id}' in '{name}'; grey 0.5 instead",
+                                    d.at(i)
+                                ),
+                            );
+                            Ok(Some(Material::diffuse(name, [0.5; 3])))
+                        }
                     }
                 }
-                Some(i) => material(path, doc, i, bsdfs, warnings, name),
-                None => Ok(None),
-            }
+                Some(i) => material(d, i, bsdfs, warnings, name, chain),
+                None => {
+                    warn_once(
+                        warnings,
+                        format!(
+                            "{here}: two-sided BSDF '{name}' has no inner BSDF; grey 0.5 instead"
+                        ),
+                    );
+                    Ok(Some(Material::diffuse(name, [0.5; 3])))
+                }
+            };
+            chain.pop();
+            m
         }
         "diffuse" | "plastic" | "roughplastic" => {
             let key = if kind == "diffuse" {
@@ -213,7 +401,7 @@ fn material(
                             ),
                         }
                     }
-                } else if let Some(c) = colour(p) {
+                } else if let Some(c) = d.colour(p)? {
                     m.rho = c;
                 }
             }
@@ -267,6 +455,7 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
             format!("malformed XML: {e}"),
         )
     })?;
+    let d = Doc { path, doc: &doc };
     let root = doc.root_element();
     if root.tag_name().name() != "scene" {
         return Err(Error::input(
@@ -282,6 +471,24 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
     let emitters: HashMap<String, roxmltree::Node> = elements(root, "emitter")
         .filter_map(|c| c.attribute("id").map(|id| (id.to_string(), c)))
         .collect();
+    // What this reader does not follow is named once each, never dropped silently.
+    for c in root.children().filter(|c| c.is_element()) {
+        match c.tag_name().name() {
+            "include" => warnings.push(Warning(format!(
+                "{}: <include filename=\"{}\"> is not followed; what it holds is not loaded (paste it into this file)",
+                d.at(c),
+                c.attribute("filename").unwrap_or("")
+            ))),
+            "emitter" if c.attribute("type") != Some("area") => {
+                warnings.push(Warning(format!(
+                    "{}: emitter of type '{}' is not supported (only area emitters on obj shapes light the scene); ignored",
+                    d.at(c),
+                    c.attribute("type").unwrap_or("")
+                )))
+            }
+            _ => {}
+        }
+    }
     let stem = path
         .parent()
         .and_then(|d| d.file_name())
@@ -292,7 +499,7 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         ..Scene::default()
     };
     for shape in elements(root, "shape") {
-        let here = loc(path, &doc, shape);
+        let here = d.at(shape);
         let kind = shape.attribute("type").unwrap_or("");
         if kind != "obj" {
             warnings.push(Warning(format!(
@@ -314,7 +521,7 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
             )));
             continue;
         }
-        let to_world = to_world(shape);
+        let to_world = d.to_world(shape, &mut warnings)?;
         // The shape's BSDF and emitter, inline or by reference.
         let (mut bsdf, mut emitter) = (None, None);
         for c in shape.children().filter(|c| c.is_element()) {
@@ -339,17 +546,34 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default();
         let mut mat = match bsdf {
-            Some((b, name)) => match material(path, &doc, b, &bsdfs, &mut warnings, &name)? {
-                Some(m) => m,
-                None => continue,
-            },
+            Some((b, name)) => {
+                match material(&d, b, &bsdfs, &mut warnings, &name, &mut Vec::new())? {
+                    Some(m) => m,
+                    None => continue,
+                }
+            }
             None => Material::diffuse(&file_name, [0.5; 3]),
         };
         if let Some(e) = emitter {
-            if let Some(c) = prop(e, "radiance").and_then(colour) {
+            if e.attribute("type") != Some("area") {
+                warn_once(
+                    &mut warnings,
+                    format!(
+                        "{}: emitter of type '{}' on a shape is not supported (only area); the shape does not emit",
+                        d.at(e),
+                        e.attribute("type").unwrap_or("")
+                    ),
+                );
+            } else if let Some(p) = prop(e, "radiance") {
+                let Some(c) = d.colour(p)? else {
+                    return Err(Error::input(
+                        d.at(p),
+                        "emitter radiance needs value=\"r, g, b\" (or one number)",
+                    ));
+                };
                 if !(c.is_finite() && c.min_element() >= 0.0) {
                     return Err(Error::input(
-                        loc(path, &doc, e),
+                        d.at(e),
                         "emitter radiance must be finite and non-negative",
                     ));
                 }
@@ -366,51 +590,38 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         for mut p in part.polygons {
             for v in &mut p.vertices {
                 *v = to_world.transform_point3(*v);
+                if !v.is_finite() {
+                    // A finite transform can still carry a finite vertex past f64's range.
+                    return Err(Error::input(
+                        here,
+                        format!(
+                            "the to_world transform takes {} out of the range of f64 (a vertex becomes infinite); use a smaller scale",
+                            p.origin
+                        ),
+                    ));
+                }
+            }
+            if !polygon_area_vector(&p.vertices).length().is_finite() {
+                // Scene::validate would refuse it too, but only this reader knows that the
+                // transform, not the OBJ, is to blame.
+                return Err(Error::input(
+                    here,
+                    format!(
+                        "the to_world transform makes {} so large that its area overflows f64; use a smaller scale",
+                        p.origin
+                    ),
+                ));
             }
             p.material = m;
             p.group = g;
             scene.polygons.push(p);
         }
     }
-    // The camera: Mitsuba's looks down +z of its to_world with +y up.
+    // The camera: Mitsuba's looks down +z of its to_world with +y up. A sensor that is there
+    // but cannot form an image is an error naming its line: quietly framing the scene with the
+    // automatic camera instead would render a different view than the file asks for.
     if let Some(sensor) = elements(root, "sensor").next() {
-        let m = to_world(sensor);
-        let film = elements(sensor, "film").next();
-        let int = |n: &str, d: u32| {
-            film.and_then(|f| prop(f, n))
-                .and_then(|p| p.attribute("value"))
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(d)
-        };
-        let (w, h) = (int("width", 512), int("height", 512));
-        let fov = prop(sensor, "fov")
-            .and_then(|p| p.attribute("value"))
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(40.0);
-        let axis = prop(sensor, "fov_axis")
-            .and_then(|p| p.attribute("value"))
-            .unwrap_or("x");
-        let aspect = w as f64 / h as f64;
-        let fov_y = match axis {
-            "y" => fov,
-            _ => {
-                2.0 * ((0.5 * fov.to_radians()).tan() / aspect)
-                    .atan()
-                    .to_degrees()
-            }
-        };
-        let eye = m.transform_point3(DVec3::ZERO);
-        let cam = Camera {
-            eye: eye.to_array(),
-            look_at: m.transform_point3(DVec3::Z).to_array(),
-            up: m.transform_vector3(DVec3::Y).to_array(),
-            fov_y_deg: fov_y,
-            width: w,
-            height: h,
-        };
-        if cam.validate("camera").is_ok() {
-            scene.camera = Some(cam);
-        }
+        scene.camera = Some(sensor_camera(&d, sensor, &mut warnings)?);
     }
     if scene.polygons.is_empty() {
         return Err(Error::input(
@@ -419,4 +630,64 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         ));
     }
     Ok((scene, warnings))
+}
+
+/// The camera of a `<sensor>` element (perspective), every value checked.
+fn sensor_camera(d: &Doc, sensor: roxmltree::Node, warnings: &mut Vec<Warning>) -> Result<Camera> {
+    let here = d.at(sensor);
+    if let Some(kind) = sensor.attribute("type").filter(|k| *k != "perspective") {
+        warnings.push(Warning(format!(
+            "{here}: sensor type '{kind}' is read as a perspective camera"
+        )));
+    }
+    let m = d.to_world(sensor, warnings)?;
+    let film = elements(sensor, "film").next();
+    let size = |n: &str, default: u32| -> Result<u32> {
+        let Some(p) = film.and_then(|f| prop(f, n)) else {
+            return Ok(default);
+        };
+        match d.value(p)? {
+            None => Ok(default),
+            Some(v) if v.fract() == 0.0 && (1.0..=16384.0).contains(&v) => Ok(v as u32),
+            Some(v) => Err(Error::input(
+                d.at(p),
+                format!("film {n} is {v}; it must be a whole number of pixels from 1 to 16384"),
+            )),
+        }
+    };
+    let (w, h) = (size("width", 512)?, size("height", 512)?);
+    let fov = match prop(sensor, "fov") {
+        Some(p) => d.value(p)?.unwrap_or(40.0),
+        None => 40.0,
+    };
+    if !(fov > 0.0 && fov < 180.0) {
+        let at = prop(sensor, "fov").map(|p| d.at(p)).unwrap_or(here);
+        return Err(Error::input(
+            at,
+            format!("sensor fov is {fov} degrees; it must be in (0, 180)"),
+        ));
+    }
+    let axis = prop(sensor, "fov_axis")
+        .and_then(|p| p.attribute("value"))
+        .unwrap_or("x");
+    let aspect = w as f64 / h as f64;
+    let fov_y = match axis {
+        "y" => fov,
+        _ => {
+            2.0 * ((0.5 * fov.to_radians()).tan() / aspect)
+                .atan()
+                .to_degrees()
+        }
+    };
+    let eye = m.transform_point3(DVec3::ZERO);
+    let cam = Camera {
+        eye: eye.to_array(),
+        look_at: m.transform_point3(DVec3::Z).to_array(),
+        up: m.transform_vector3(DVec3::Y).to_array(),
+        fov_y_deg: fov_y,
+        width: w,
+        height: h,
+    };
+    cam.validate(&format!("{here}: sensor"))?;
+    Ok(cam)
 }

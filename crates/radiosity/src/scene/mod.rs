@@ -20,6 +20,7 @@ pub use source::{load, Source};
 use crate::error::{Error, Result};
 use crate::geom::{self, barycentric, bilerp, polygon_area_vector};
 use glam::{DVec2, DVec3};
+use std::collections::hash_map::{Entry, HashMap};
 
 /// A texture decoded to linear RGB.
 #[derive(Clone, Debug)]
@@ -146,6 +147,24 @@ pub struct Scene {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Warning(pub String);
 
+/// A polygon's corners as exact bit patterns, rotated to start at the smallest, so that the
+/// same face listed from another corner (same winding) gets the same key. A reversed winding
+/// is a different face (the back-to-back pair of a thin sheet), so it is not folded in.
+fn face_key(vertices: &[DVec3]) -> Vec<[u64; 3]> {
+    // +0.0 and -0.0 are the same coordinate.
+    let bits = |x: f64| if x == 0.0 { 0 } else { x.to_bits() };
+    let corners: Vec<[u64; 3]> = vertices
+        .iter()
+        .map(|v| [bits(v.x), bits(v.y), bits(v.z)])
+        .collect();
+    let start = (0..corners.len()).min_by_key(|&i| corners[i]).unwrap_or(0);
+    corners[start..]
+        .iter()
+        .chain(&corners[..start])
+        .copied()
+        .collect()
+}
+
 impl Scene {
     /// This scene with `other`'s polygons, materials and groups added (indices shifted); the
     /// name and camera are this scene's (the other's camera if this has none).
@@ -167,8 +186,9 @@ impl Scene {
 
     /// Checks every value once at the boundary and removes degenerate polygons.
     ///
-    /// Errors: NaN/inf coordinates, reflectance outside [0, 1), negative or non-finite emission,
-    /// an empty scene. Warnings: zero-area or collinear polygons (dropped), no emitter.
+    /// Errors: NaN/inf coordinates, coordinates so large that areas overflow, reflectance
+    /// outside [0, 1), negative or non-finite emission, an empty scene. Warnings: zero-area or
+    /// collinear polygons (dropped), coincident duplicate faces (dropped), no emitter.
     pub fn validate(mut self) -> Result<(Scene, Vec<Warning>)> {
         let mut warnings = Vec::new();
         for m in &self.materials {
@@ -201,9 +221,13 @@ impl Scene {
                 }
             }
         }
-        let mut kept = Vec::with_capacity(self.polygons.len());
+        let mut kept: Vec<Polygon> = Vec::with_capacity(self.polygons.len());
         let mut degenerate = 0usize;
-        for p in self.polygons.drain(..) {
+        let mut seen: HashMap<Vec<[u64; 3]>, usize> = HashMap::with_capacity(self.polygons.len());
+        let (mut duplicates, mut first_duplicate) = (Vec::new(), String::new());
+        let mut duplicate_count = 0usize;
+        let polygons = std::mem::take(&mut self.polygons);
+        for p in polygons {
             if p.material >= self.materials.len() || p.group >= self.groups.len() {
                 return Err(Error::input(
                     &p.origin,
@@ -236,6 +260,20 @@ impl Scene {
             // (At least three vertices here, so the bounds are not empty.)
             let (lo, hi) = geom::bounds(p.vertices.iter().copied());
             let extent = (hi - lo).length();
+            if !(area.is_finite() && (extent * extent).is_finite()) {
+                // Finite coordinates whose products (areas, squared lengths) overflow f64:
+                // nothing downstream could compute with them, so this is refused rather than
+                // dropped as "degenerate", which it is not.
+                return Err(Error::input(
+                    &p.origin,
+                    format!(
+                        "coordinates up to {:e} are too large: the face's area (or its square, which lengths need) overflows f64; scale the scene down (coordinates below about 1e75)",
+                        lo.abs().max(hi.abs()).max_element()
+                    ),
+                ));
+            }
+            // Relative to the face's own size, so that a face is degenerate at any scale or
+            // none (1e-12: a sliver whose width is 1e-12 of its length).
             if !(area > 1e-12 * extent * extent) || area == 0.0 {
                 degenerate += 1;
                 if degenerate <= 5 {
@@ -246,7 +284,43 @@ impl Scene {
                 }
                 continue;
             }
+            // Coincident copies (same corners, same winding) would each receive the full
+            // light again: energy would not balance. The first copy stays; an emitting copy
+            // of a non-emitting face takes its place, so that no light is switched off.
+            match seen.entry(face_key(&p.vertices)) {
+                Entry::Occupied(e) => {
+                    let first = &mut kept[*e.get()];
+                    if duplicates.is_empty() {
+                        first_duplicate = format!("{} repeats {}", p.origin, first.origin);
+                    }
+                    duplicates.push(p.group);
+                    duplicate_count += 1;
+                    let emission = |q: &Polygon| self.materials[q.material].emission.max_element();
+                    if emission(&p) > emission(first) {
+                        *first = p;
+                    }
+                    continue;
+                }
+                Entry::Vacant(e) => {
+                    e.insert(kept.len());
+                }
+            }
             kept.push(p);
+        }
+        if !duplicates.is_empty() {
+            duplicates.sort_unstable();
+            duplicates.dedup();
+            let groups: Vec<&str> = duplicates
+                .iter()
+                .take(5)
+                .map(|&g| self.groups[g].as_str())
+                .collect();
+            warnings.push(Warning(format!(
+                "{} coincident duplicate face(s) dropped (same corners and winding as an earlier face; each copy would receive the light again), in object(s) {}{}; first: {first_duplicate}",
+                duplicate_count,
+                groups.join(", "),
+                if duplicates.len() > 5 { ", ..." } else { "" },
+            )));
         }
         if degenerate > 5 {
             warnings.push(Warning(format!(

@@ -17,7 +17,7 @@ use std::path::Path;
 /// Loads `path` (OBJ, with its MTL files next to it).
 pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
     let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let text = String::from_utf8_lossy(&text);
+    let text = decode(&text);
     prescan(&text, &path.display().to_string())?;
     let options = tobj::LoadOptions {
         triangulate: false,
@@ -25,14 +25,21 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         ignore_points: true,
         ignore_lines: true,
     };
-    let (models, materials) = tobj::load_obj(path, &options).map_err(|e| {
+    // tobj is handed the decoded text (not the file), so that a byte-order mark is gone
+    // before it reads the first line, which is often the `mtllib`.
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut reader = text.as_bytes();
+    let parsed = tobj::load_obj_buf(&mut reader, &options, |mtl| {
+        let bytes = std::fs::read(dir.join(mtl)).map_err(|_| tobj::LoadError::OpenFileFailed)?;
+        tobj::load_mtl_buf(&mut decode(&bytes).as_bytes())
+    });
+    let (models, materials) = parsed.map_err(|e| {
         Error::input(
             path.display().to_string(),
             format!("could not parse OBJ: {e}"),
         )
     })?;
     let mut warnings = Vec::new();
-    let dir = path.parent().unwrap_or(Path::new("."));
     let tobj_materials = match materials {
         Ok(m) => m,
         Err(e) => {
@@ -178,6 +185,13 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         },
         warnings,
     ))
+}
+
+/// The text of an OBJ or MTL file: UTF-8 (invalid bytes replaced) without a leading byte-order
+/// mark, which editors on Windows add and which would otherwise hide the first keyword.
+fn decode(bytes: &[u8]) -> std::borrow::Cow<'_, str> {
+    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
+    String::from_utf8_lossy(bytes)
 }
 
 /// Checks the numeric fields of `v`, `vt` and `f` lines and reports the first bad one.

@@ -1,0 +1,322 @@
+//! Issue 15, the loaders' part: inputs that crashed, were silently misread or gave wrong
+//! results. Each case runs the loader in-process; refusals must name the file and line.
+
+use radiosity::scene::mitsuba::load_mitsuba;
+use radiosity::scene::obj::load_obj;
+use radiosity::scene::{Scene, Warning};
+use std::path::{Path, PathBuf};
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const QUAD: &str = "v 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nf 1 4 3 2\n";
+
+/// A Mitsuba scene with one quad shape whose body (BSDFs, transform ...) is `shape` and
+/// `top` at the top level. The shape starts on line 3.
+fn mitsuba(top: &str, shape: &str) -> (tempfile::TempDir, PathBuf) {
+    let t = tempfile::tempdir().unwrap();
+    write(t.path(), "quad.obj", QUAD);
+    let xml = format!(
+        "<scene version=\"3.0.0\">\n{top}\n<shape type=\"obj\"><string name=\"filename\" value=\"quad.obj\"/>\n{shape}\n</shape>\n</scene>\n"
+    );
+    let p = write(t.path(), "scene.xml", &xml);
+    (t, p)
+}
+
+fn mitsuba_err(top: &str, shape: &str) -> String {
+    let (_t, p) = mitsuba(top, shape);
+    match load_mitsuba(&p) {
+        Ok(_) => panic!("expected an error for {top} {shape}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+fn mitsuba_ok(top: &str, shape: &str) -> (Scene, Vec<Warning>) {
+    let (_t, p) = mitsuba(top, shape);
+    load_mitsuba(&p).unwrap()
+}
+
+/// `e` names `scene.xml:line`.
+fn names_line(e: &str, line: usize) {
+    assert!(
+        e.contains(&format!("scene.xml:{line}:")),
+        "should name scene.xml:{line}: {e}"
+    );
+}
+
+#[test]
+fn a_two_sided_bsdf_referring_to_itself_is_a_cycle_naming_its_id() {
+    let e = mitsuba_err(
+        r#"<bsdf type="twosided" id="a"><ref id="a"/></bsdf>"#,
+        r#"<ref id="a"/>"#,
+    );
+    names_line(&e, 2);
+    assert!(e.contains("cycle") && e.contains("a -> a"), "{e}");
+    let e = mitsuba_err(
+        "<bsdf type=\"twosided\" id=\"a\"><ref id=\"b\"/></bsdf>\n<bsdf type=\"twosided\" id=\"b\"><ref id=\"a\"/></bsdf>",
+        r#"<ref id="b"/>"#,
+    );
+    assert!(e.contains("b -> a -> b"), "{e}");
+}
+
+#[test]
+fn deeply_nested_bsdfs_are_refused_without_overflowing_the_stack() {
+    let n = 100_000;
+    let inner = format!(
+        "{}<bsdf type=\"diffuse\"/>{}",
+        "<bsdf type=\"twosided\">".repeat(n),
+        "</bsdf>".repeat(n)
+    );
+    let e = mitsuba_err("", &inner);
+    assert!(e.contains("nests more than"), "{e}");
+    assert!(e.contains("scene.xml:4:"), "{e}");
+    // A few levels are fine.
+    let (s, _) = mitsuba_ok(
+        "",
+        r#"<bsdf type="twosided"><bsdf type="twosided"><bsdf type="diffuse"><rgb name="reflectance" value="0.2"/></bsdf></bsdf></bsdf>"#,
+    );
+    assert_eq!(s.materials[0].rho.x, 0.2);
+}
+
+#[test]
+fn every_malformed_transform_attribute_names_the_line() {
+    for step in [
+        r#"<translate value="1 2"/>"#,
+        r#"<scale value=""/>"#,
+        r#"<scale value="1 2"/>"#,
+        r#"<scale value="a b c"/>"#,
+        r#"<translate x="one"/>"#,
+        r#"<rotate y="1" angle="ninety"/>"#,
+        r#"<rotate angle="90"/>"#,
+        r#"<matrix value="1 0 0"/>"#,
+        r#"<matrix/>"#,
+        r#"<lookat origin="0 0 0"/>"#,
+        r#"<lookat origin="0 0 0" target="0 0 0"/>"#,
+        r#"<lookat origin="0 0 0" target="0 1 0" up="0 1 0"/>"#,
+    ] {
+        let e = mitsuba_err(
+            "",
+            &format!("<transform name=\"to_world\">\n{step}\n</transform>"),
+        );
+        names_line(&e, 5);
+    }
+}
+
+#[test]
+fn non_finite_transforms_are_blamed_on_the_xml_element() {
+    for step in [
+        r#"<scale value="nan"/>"#,
+        r#"<translate x="inf"/>"#,
+        r#"<matrix value="1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 NaN"/>"#,
+        // Finite steps whose product overflows.
+        "<scale value=\"1e200\"/><scale value=\"1e200\"/>",
+    ] {
+        let e = mitsuba_err(
+            "",
+            &format!("<transform name=\"to_world\">\n{step}\n</transform>"),
+        );
+        names_line(&e, 5);
+        assert!(!e.contains("quad.obj"), "not the OBJ's fault: {e}");
+    }
+}
+
+#[test]
+fn a_huge_scale_is_refused_clearly_instead_of_dropping_faces() {
+    // Each vertex stays finite, but the face's area overflows f64: a clear refusal naming the
+    // shape whose transform did it, not a "degenerate polygon dropped".
+    let e = mitsuba_err(
+        "",
+        "<transform name=\"to_world\"><scale value=\"1e200\"/></transform>",
+    );
+    names_line(&e, 3);
+    assert!(
+        e.contains("overflows") && e.contains("smaller scale"),
+        "{e}"
+    );
+    // A large but representable scene keeps its faces.
+    let (scene, _) = mitsuba_ok(
+        "",
+        "<transform name=\"to_world\"><scale value=\"1e60\"/></transform>",
+    );
+    let (scene, w) = scene.validate().unwrap();
+    assert_eq!(scene.polygons.len(), 1, "{w:?}");
+}
+
+#[test]
+fn faces_at_extreme_scales_are_not_degenerate() {
+    let t = tempfile::tempdir().unwrap();
+    let p = t.path().join("q.obj");
+    for s in ["3e38", "1e15", "1e-7", "1e-30"] {
+        std::fs::write(
+            &p,
+            format!("v 0 0 0\nv {s} 0 0\nv {s} 0 {s}\nv 0 0 {s}\nf 1 4 3 2\n"),
+        )
+        .unwrap();
+        let (scene, _) = load_obj(&p).unwrap();
+        let (scene, w) = scene.validate().unwrap();
+        assert_eq!(scene.polygons.len(), 1, "scale {s}: {w:?}");
+    }
+    // Areas that overflow are refused with what to do, not dropped.
+    let mut scene = load_obj(&p).unwrap().0;
+    for v in &mut scene.polygons[0].vertices {
+        *v *= 1e200;
+    }
+    let e = scene.validate().err().expect("refused").to_string();
+    assert!(e.contains("too large") && e.contains("q.obj"), "{e}");
+}
+
+#[test]
+fn an_invalid_sensor_is_an_error_naming_its_line() {
+    let film = |w: &str, h: &str| {
+        format!(
+            "<sensor type=\"perspective\"><float name=\"fov\" value=\"45\"/>\n<film type=\"hdrfilm\"><integer name=\"width\" value=\"{w}\"/><integer name=\"height\" value=\"{h}\"/></film></sensor>"
+        )
+    };
+    for (w, h) in [
+        ("100000", "100000"),
+        ("0", "100"),
+        ("-5", "100"),
+        ("12.5", "10"),
+        ("x", "10"),
+    ] {
+        let e = mitsuba_err(&film(w, h), "");
+        names_line(&e, 3);
+    }
+    for fov in ["180", "0", "-10", "400", "nan"] {
+        let e = mitsuba_err(
+            &format!(
+                "<sensor type=\"perspective\">\n<float name=\"fov\" value=\"{fov}\"/></sensor>"
+            ),
+            "",
+        );
+        names_line(&e, 3);
+        assert!(e.contains("fov"), "{e}");
+    }
+    // A valid one is kept.
+    let (s, _) = mitsuba_ok(&film("64", "32"), "");
+    let cam = s.camera.unwrap();
+    assert_eq!((cam.width, cam.height), (64, 32));
+}
+
+#[test]
+fn includes_and_unsupported_emitters_give_one_warning_each() {
+    let (_, w) = mitsuba_ok(
+        "<include filename=\"more.xml\"/>\n<emitter type=\"point\"/><emitter type=\"envmap\"/>",
+        "",
+    );
+    let w: Vec<&str> = w.iter().map(|w| w.0.as_str()).collect();
+    for needle in ["<include filename=\"more.xml\">", "'point'", "'envmap'"] {
+        assert_eq!(
+            w.iter().filter(|w| w.contains(needle)).count(),
+            1,
+            "{needle}: {w:#?}"
+        );
+    }
+}
+
+#[test]
+fn malformed_colours_name_the_line() {
+    let e = mitsuba_err(
+        "",
+        "<bsdf type=\"diffuse\">\n<rgb name=\"reflectance\" value=\"0.5 0.5\"/></bsdf>",
+    );
+    names_line(&e, 5);
+    let e = mitsuba_err(
+        "",
+        "<emitter type=\"area\">\n<rgb name=\"radiance\" value=\"1 x 1\"/></emitter>",
+    );
+    names_line(&e, 5);
+}
+
+const LIT_MTL: &str = "newmtl white\nKd 0.5 0.5 0.5\nnewmtl light\nKd 0.5 0.5 0.5\nKe 1 1 1\n";
+const LIT_OBJ: &str =
+    "mtllib s.mtl\no floor\nusemtl white\nv 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nf 1 4 3 2\n\
+     o lamp\nusemtl light\nv 0.3 1 0.3\nv 0.7 1 0.3\nv 0.7 1 0.7\nv 0.3 1 0.7\nf 5 6 7 8\n";
+
+#[test]
+fn a_byte_order_mark_does_not_hide_the_first_line() {
+    for (obj_bom, mtl_bom) in [(true, false), (false, true), (true, true)] {
+        let t = tempfile::tempdir().unwrap();
+        let bom = |on: bool, s: &str| {
+            if on {
+                format!("\u{feff}{s}")
+            } else {
+                s.to_string()
+            }
+        };
+        write(t.path(), "s.mtl", &bom(mtl_bom, LIT_MTL));
+        let p = write(t.path(), "s.obj", &bom(obj_bom, LIT_OBJ));
+        let (scene, w) = load_obj(&p).unwrap();
+        assert!(w.is_empty(), "{w:?}");
+        let (scene, _) = scene.validate().unwrap();
+        let lamp = &scene.materials[scene.polygons[1].material];
+        assert_eq!(
+            lamp.emission.x, 1.0,
+            "the lamp emits (BOM in obj {obj_bom}, mtl {mtl_bom})"
+        );
+        assert_eq!(scene.materials[scene.polygons[0].material].name, "white");
+    }
+}
+
+#[test]
+fn coincident_duplicate_faces_are_dropped_with_one_warning() {
+    let t = tempfile::tempdir().unwrap();
+    write(t.path(), "s.mtl", LIT_MTL);
+    // The floor twice more: once exactly, once from another corner (same winding); and once
+    // reversed, which is a different face (its back-to-back twin) and stays.
+    let obj = format!("{LIT_OBJ}o floor\nusemtl white\nf 1 4 3 2\nf 4 3 2 1\nf 1 2 3 4\n");
+    let p = write(t.path(), "s.obj", &obj);
+    let (scene, _) = load_obj(&p).unwrap();
+    assert_eq!(scene.polygons.len(), 5);
+    let (scene, w) = scene.validate().unwrap();
+    assert_eq!(scene.polygons.len(), 3, "{w:?}");
+    let dup: Vec<&Warning> = w.iter().filter(|w| w.0.contains("duplicate")).collect();
+    assert_eq!(dup.len(), 1, "{w:?}");
+    assert!(
+        dup[0].0.contains("2 coincident") && dup[0].0.contains("floor"),
+        "{dup:?}"
+    );
+    // A copy that emits keeps the light on.
+    let obj = format!("{LIT_OBJ}o lamp2\nusemtl white\nf 5 6 7 8\n");
+    let obj = obj.replacen("o lamp\nusemtl light", "o lamp\nusemtl white", 1);
+    let obj = obj.replacen("o lamp2\nusemtl white", "o lamp2\nusemtl light", 1);
+    let p = write(t.path(), "s.obj", &obj);
+    let (scene, _) = load_obj(&p).unwrap();
+    let (scene, _) = scene.validate().unwrap();
+    assert_eq!(scene.polygons.len(), 2);
+    assert!(scene
+        .polygons
+        .iter()
+        .any(|p| scene.materials[p.material].emission.x > 0.0));
+}
+
+#[test]
+fn a_doubled_face_no_longer_breaks_the_energy_balance() {
+    use radiosity::settings::Settings;
+    let t = tempfile::tempdir().unwrap();
+    write(t.path(), "s.mtl", LIT_MTL);
+    let p = write(
+        t.path(),
+        "s.obj",
+        &format!("{LIT_OBJ}o floor\nusemtl white\nf 1 4 3 2\n"),
+    );
+    let mut settings = Settings::default();
+    settings.render.enabled = false;
+    let o =
+        radiosity::pipeline::run_source(&radiosity::pipeline::Source::Obj(p), &settings, &|_| {})
+            .unwrap();
+    let e = &o.report.energy;
+    for c in 0..3 {
+        let out = e.absorbed_w[c] + e.escaped_w[c] + e.unshot_w[c];
+        assert!(
+            (out - e.emitted_w[c]).abs() < 0.01 * e.emitted_w[c],
+            "emitted {:?}, absorbed {:?}, escaped {:?}",
+            e.emitted_w,
+            e.absorbed_w,
+            e.escaped_w
+        );
+    }
+}
