@@ -104,7 +104,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub patches: Option<usize>,
     /// Largest patch edge in scene units.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub patch_size: Option<f64>,
     /// Form-factor method.
     #[arg(long, value_enum, default_value = "raycast")]
@@ -125,11 +125,11 @@ pub struct RenderArgs {
     /// Stop when the residual power is below this share of the emitted power; for
     /// `--solver hierarchical` also the refinement oracle's: the most power one link may carry,
     /// as a share of the emitted power (smaller: more elements, a more accurate answer).
-    #[arg(long, default_value_t = 1e-4)]
+    #[arg(long, default_value_t = 1e-4, allow_negative_numbers = true)]
     pub tolerance: f64,
     /// Hierarchical solver: elements are not split below this area (scene units^2; default
     /// the total area x 1e-6).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub min_element_area: f64,
     /// Most sweeps (gathering) or shots (shooting); 0 = automatic.
     #[arg(long, default_value_t = 0)]
@@ -165,7 +165,7 @@ pub struct RenderArgs {
     pub cache_rays: u32,
     /// Gather display: accuracy of the irradiance cache (Ward's a; smaller places records more
     /// densely and blurs less).
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = 0.2, allow_negative_numbers = true)]
     pub cache_accuracy: f64,
     /// Samples per pixel (stratified).
     #[arg(long, default_value_t = 16)]
@@ -187,7 +187,7 @@ pub struct RenderArgs {
     pub exposure: f64,
     /// Fixed exposure scale instead of the automatic one (displayed = scale x radiance): the
     /// `exposure_scale` of an earlier report, so that stills of other cameras match it.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub exposure_scale: Option<f64>,
     /// Filmic tone curve (ACES fit) instead of clipping.
     #[arg(long)]
@@ -201,8 +201,8 @@ pub struct RenderArgs {
     /// Seed of every random choice.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Worker threads (default: all cores). Results do not depend on it.
-    #[arg(long)]
+    /// Worker threads (default: all cores; at most 64 per core). Results do not depend on it.
+    #[arg(long, value_parser = parse_threads)]
     pub threads: Option<usize>,
     /// After writing, serve the browser viewer for NAME.glb (as `radiosity view` does).
     #[arg(long)]
@@ -213,6 +213,27 @@ pub struct RenderArgs {
     /// Memory the form-factor matrix may use, e.g. 4G or 512M.
     #[arg(long, default_value = "4G")]
     pub memory_budget: String,
+}
+
+/// Most worker threads `--threads` may ask for: 64 per core (at least 64). More only adds
+/// scheduling overhead, and asking the OS for 100,000 threads takes a minute before it fails.
+pub fn max_threads() -> usize {
+    64 * std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// `--threads N`: refused at once outside 1 ..= [`max_threads`].
+pub fn parse_threads(s: &str) -> std::result::Result<usize, String> {
+    let n: usize = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a whole number of threads"))?;
+    let max = max_threads();
+    if n == 0 || n > max {
+        return Err(format!(
+            "{n} threads: it must be from 1 to {max} (64 per core on this machine)"
+        ));
+    }
+    Ok(n)
 }
 
 pub fn parse_size(s: &str) -> Result<u64> {

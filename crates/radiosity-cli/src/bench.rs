@@ -24,7 +24,7 @@ pub struct BenchArgs {
     #[arg(long, value_delimiter = ',', default_value = "1000,4000,16000")]
     pub sizes: Vec<usize>,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::args::parse_threads)]
     pub threads: Option<usize>,
     /// Hemicube matrices and shooting are timed only up to this many patches.
     #[arg(long, default_value_t = 5000)]

@@ -29,12 +29,16 @@ pub enum Error {
         message: String,
     },
     /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
+    ///
+    /// The message already holds the operating system's error, so it is deliberately not
+    /// also this error's `source()`: a front end that prints the whole chain (anyhow's
+    /// `{:#}`) would say it twice ("No such file ... (os error 2): No such file ...").
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: String,
         /// The operating system's error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
 }
 
@@ -51,7 +55,7 @@ impl Error {
     pub fn io(path: &Path, source: std::io::Error) -> Self {
         Error::Io {
             path: path.display().to_string(),
-            source,
+            error: source,
         }
     }
 }
