@@ -320,3 +320,21 @@ fn a_doubled_face_no_longer_breaks_the_energy_balance() {
         );
     }
 }
+
+#[test]
+fn the_automatic_camera_frames_tiny_and_huge_scenes_alike() {
+    use glam::DVec3;
+    use radiosity::scene::Camera;
+    let unit = Camera::framing(DVec3::ZERO, DVec3::ONE, 64, 64);
+    for s in [1e-9, 1e-7, 1e15] {
+        let c = Camera::framing(DVec3::ZERO, DVec3::ONE * s, 64, 64);
+        c.validate("framing").unwrap();
+        for k in 0..3 {
+            // The same view, scaled: no absolute floor on the scene's size.
+            assert!(
+                (c.eye[k] - unit.eye[k] * s).abs() <= 1e-12 * s,
+                "{s}: {c:?}"
+            );
+        }
+    }
+}

@@ -65,6 +65,12 @@ impl Camera {
             ));
         }
         let dir = DVec3::from(self.look_at) - DVec3::from(self.eye);
+        if !dir.length().is_finite() {
+            return Err(Error::input(
+                location,
+                "the view direction overflows (eye and look_at are too far apart); move them closer",
+            ));
+        }
         if dir.length() == 0.0 {
             return Err(Error::input(location, "eye and look_at are the same point"));
         }

@@ -29,10 +29,23 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
     // before it reads the first line, which is often the `mtllib`.
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut reader = text.as_bytes();
+    // tobj's callback can only say "failed"; a malformed MTL line is kept here to be reported
+    // with its file and line.
+    let mtl_error = std::cell::RefCell::new(None);
     let parsed = tobj::load_obj_buf(&mut reader, &options, |mtl| {
-        let bytes = std::fs::read(dir.join(mtl)).map_err(|_| tobj::LoadError::OpenFileFailed)?;
-        tobj::load_mtl_buf(&mut decode(&bytes).as_bytes())
+        let file = dir.join(mtl);
+        let bytes = std::fs::read(&file).map_err(|_| tobj::LoadError::OpenFileFailed)?;
+        match prescan_mtl(&decode(&bytes), &file.display().to_string()) {
+            Ok(text) => tobj::load_mtl_buf(&mut text.as_bytes()),
+            Err(e) => {
+                mtl_error.borrow_mut().get_or_insert(e);
+                Err(tobj::LoadError::MaterialParseError)
+            }
+        }
     });
+    if let Some(e) = mtl_error.into_inner() {
+        return Err(e);
+    }
     let (models, materials) = parsed.map_err(|e| {
         Error::input(
             path.display().to_string(),
@@ -192,6 +205,38 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
 fn decode(bytes: &[u8]) -> std::borrow::Cow<'_, str> {
     let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
     String::from_utf8_lossy(bytes)
+}
+
+/// Checks the colour lines of an MTL file (`Ka`, `Kd`, `Ks`, `Ke`): tobj panics on fewer than
+/// three numbers, so two are refused here with the line, and one (which the MTL format allows:
+/// grey) is written out as three.
+fn prescan_mtl(text: &str, file: &str) -> Result<String> {
+    let mut out = String::with_capacity(text.len() + 16);
+    for (n, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        let key = words.next();
+        let rest: Vec<&str> = words.collect();
+        match key {
+            Some(k @ ("Ka" | "Kd" | "Ks" | "Ke")) if rest.len() < 3 => {
+                if let [one] = rest[..] {
+                    out.push_str(&format!("{k} {one} {one} {one}\n"));
+                    continue;
+                }
+                return Err(Error::input(
+                    format!("{file}:{}", n + 1),
+                    format!(
+                        "'{k}' needs three numbers (r g b) or one (grey), not {}",
+                        rest.len()
+                    ),
+                ));
+            }
+            _ => {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// Checks the numeric fields of `v`, `vt` and `f` lines and reports the first bad one.

@@ -1,0 +1,7 @@
+<scene version="3.0.0">
+<sensor type="perspective">
+<film type="hdrfilm"><integer name="width" value="100000"/><integer name="height" value="100000"/></film></sensor>
+<shape type="obj"><string name="filename" value="quad.obj"/>
+
+</shape>
+</scene>
