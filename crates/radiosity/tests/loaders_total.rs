@@ -164,7 +164,7 @@ fn faces_at_extreme_scales_are_not_degenerate() {
     for v in &mut scene.polygons[0].vertices {
         *v *= 1e200;
     }
-    let e = scene.validate().err().expect("refused").to_string();
+    let e = scene.validate().expect_err("refused").to_string();
     assert!(e.contains("too large") && e.contains("q.obj"), "{e}");
 }
 
