@@ -296,29 +296,32 @@ fn coincident_duplicate_faces_are_dropped_with_one_warning() {
 #[test]
 fn a_doubled_face_no_longer_breaks_the_energy_balance() {
     use radiosity::settings::Settings;
-    let t = tempfile::tempdir().unwrap();
-    write(t.path(), "s.mtl", LIT_MTL);
-    let p = write(
-        t.path(),
-        "s.obj",
-        &format!("{LIT_OBJ}o floor\nusemtl white\nf 1 4 3 2\n"),
-    );
+    use radiosity::solve::{Iterative, Solver};
+    // The Cornell box with its floor listed twice: with the matrix solver each copy received
+    // the full light (4 % more power out than in before the fix).
+    let scene = radiosity::scene::builtin::builtin("cornell-box").unwrap();
+    let mut doubled = scene.clone();
+    doubled.polygons.push(scene.polygons[0].clone());
     let mut settings = Settings::default();
     settings.render.enabled = false;
-    let o =
-        radiosity::pipeline::run_source(&radiosity::pipeline::Source::Obj(p), &settings, &|_| {})
-            .unwrap();
-    let e = &o.report.energy;
-    for c in 0..3 {
-        let out = e.absorbed_w[c] + e.escaped_w[c] + e.unshot_w[c];
-        assert!(
-            (out - e.emitted_w[c]).abs() < 0.01 * e.emitted_w[c],
-            "emitted {:?}, absorbed {:?}, escaped {:?}",
-            e.emitted_w,
-            e.absorbed_w,
-            e.escaped_w
-        );
-    }
+    settings.mesh.patches = Some(200);
+    settings.solver = Solver::GaussSeidel(Iterative {
+        tolerance: 1e-6,
+        max_sweeps: 0,
+    });
+    let once = radiosity::pipeline::run(scene, &settings, &|_| {}).unwrap();
+    let twice = radiosity::pipeline::run(doubled, &settings, &|_| {}).unwrap();
+    let (a, b) = (&once.report.energy, &twice.report.energy);
+    // The copy is dropped, so the solution is the one without it.
+    assert_eq!(
+        (a.emitted_w, a.absorbed_w, a.escaped_w),
+        (b.emitted_w, b.absorbed_w, b.escaped_w)
+    );
+    assert!(twice
+        .report
+        .warnings
+        .iter()
+        .any(|w| w.contains("duplicate")));
 }
 
 #[test]
