@@ -225,12 +225,13 @@ impl Solved {
         settings.validate()?;
         camera.validate("camera")?;
         let view = self.view(settings);
+        stages::check_nodes(&view)?;
         let r = &settings.render;
         progress(Event::Stage {
             name: "render",
             total: camera.height as u64,
         });
-        Ok(render::render_image_with_stats(
+        let (image, stats) = render::render_image_with_stats(
             &view,
             camera,
             r.display,
@@ -238,7 +239,9 @@ impl Solved {
             &r.sampling,
             settings.seed,
             &|d| progress(Event::Advance(d as u64)),
-        ))
+        );
+        stages::check_image(&image, "the image")?;
+        Ok((image, stats))
     }
 
     /// Renders as [`Solved::render`] and completes the report for the exporters
