@@ -69,7 +69,10 @@ use std::time::Instant;
 pub const MAGIC: [u8; 16] = *b"radiosity-solved";
 
 /// Version of the solved-scene file format written by [`Solved::save`]; files of other
-/// versions are refused with a message naming both.
+/// versions are refused with a message naming both. The scene, mesh and solution are stored
+/// positionally (structs as arrays): adding, removing or reordering a field of `Scene`,
+/// `Polygon`, `Material`, `Texture`, `PatchMesh`, `Patch`, `Node`, `Anchor`, `Solution` or
+/// `IndexedInput` changes the format, so bump this with it.
 pub const FORMAT_VERSION: u32 = 1;
 
 /// A solved scene, ready to render, probe, bake and save.
