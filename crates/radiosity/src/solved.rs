@@ -372,7 +372,8 @@ impl Solved {
     /// Reads a solved scene written by [`Solved::save`]; a file that is not one, of another
     /// format version, truncated or inconsistent is an [`Error::Input`] naming `path`.
     pub fn load(path: &Path) -> Result<Solved> {
-        crate::scene::solved_file::read_solved(path)
+        let bytes = crate::scene::solved_file::read_solved_bytes(path)?;
+        Solved::from_bytes(&bytes, &path.display().to_string())
     }
 
     /// The solved-scene file's bytes (see the module documentation for the format).

@@ -1,13 +1,12 @@
 //! The reader of solved-scene files (written by [`crate::export::solved::write_solved`]; the
 //! format is documented in [`crate::solved`]): the one place a solved scene is read from disk,
-//! so that only `scene` reads files.
+//! so that only `scene` reads files. It hands back the bytes; `Solved::load` decodes and checks
+//! them, so this loader does not depend on the front door above it.
 
 use crate::error::{Error, Result};
-use crate::solved::Solved;
 use std::path::Path;
 
-/// Reads and checks the solved scene at `path`; errors name the path.
-pub fn read_solved(path: &Path) -> Result<Solved> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    Solved::from_bytes(&bytes, &path.display().to_string())
+/// Reads the bytes of the solved-scene file at `path`; errors name the path.
+pub fn read_solved_bytes(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| Error::io(path, e))
 }
