@@ -170,3 +170,39 @@ fn warnings_inside_two_sided_bsdfs_are_reported_once() {
         .count();
     assert_eq!(lowered, 1, "{warnings:?}");
 }
+
+/// A mirror in an MTL (McGuire's mirror Cornell box: Kd 0.01, Ks 0.95, illum 5) renders near
+/// black under diffuse transport: the loader says so, once, naming the material; purely diffuse
+/// materials get no such warning.
+#[test]
+fn mtl_materials_diffuse_transport_cannot_represent_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = write(
+        dir.path(),
+        "m.obj",
+        "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nusemtl mirror\nf 1 2 3\nusemtl glass\nf 1 3 4\nusemtl matte\nf 1 2 4\n",
+    );
+    write(
+        dir.path(),
+        "m.mtl",
+        "newmtl mirror\nKd 0.01 0.01 0.01\nKs 0.95 0.95 0.95\nillum 5\nnewmtl glass\nKd 0.1 0.1 0.1\nd 0.2\nillum 7\nnewmtl matte\nKd 0.5 0.5 0.5\nKs 0 0 0\nillum 2\n",
+    );
+    let (_, warnings) = radiosity::scene::obj::load_obj(&obj).unwrap();
+    let about = |name: &str| {
+        warnings
+            .iter()
+            .filter(|w| {
+                w.0.contains(&format!("material '{name}'")) && w.0.contains("cannot represent")
+            })
+            .count()
+    };
+    assert_eq!(about("mirror"), 1, "{warnings:?}");
+    assert_eq!(about("glass"), 1, "{warnings:?}");
+    assert_eq!(about("matte"), 0, "{warnings:?}");
+    assert!(warnings
+        .iter()
+        .any(|w| w.0.contains("Ks 0.95") && w.0.contains("illum 5")));
+    assert!(warnings
+        .iter()
+        .any(|w| w.0.contains("d 0.2") && w.0.contains("glass: reflection")));
+}

@@ -86,6 +86,9 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
             },
             _ => None,
         };
+        if let Some(w) = unrepresentable(m, rho) {
+            warnings.push(Warning(format!("{}: {w}", path.display())));
+        }
         scene_materials.push(Material {
             name: m.name.clone(),
             rho,
@@ -315,4 +318,56 @@ fn prescan(text: &str, file: &str) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// What of an MTL material diffuse transport cannot represent (specular `Ks`, mirror or glass
+/// illumination models, transparency), as one warning naming the material and what it became;
+/// None for a purely diffuse material. Without it a mirror (`Kd` near 0, `Ks` 0.95) silently
+/// renders black.
+fn unrepresentable(m: &tobj::Material, rho: DVec3) -> Option<String> {
+    let mut parts = Vec::new();
+    if let Some(ks) = m.specular.filter(|k| k.iter().any(|&c| c > 0.0)) {
+        parts.push(format!(
+            "specular reflectance Ks {} {} {}",
+            ks[0], ks[1], ks[2]
+        ));
+    }
+    let illum = m.illumination_model;
+    match illum {
+        Some(3) | Some(5) | Some(8) => {
+            parts.push(format!("illum {} (mirror reflection)", illum.unwrap_or(0)))
+        }
+        Some(4) | Some(6) | Some(7) | Some(9) => parts.push(format!(
+            "illum {} (glass: reflection and refraction)",
+            illum.unwrap_or(0)
+        )),
+        _ => {}
+    }
+    let tr = m
+        .unknown_param
+        .get("Tr")
+        .and_then(|t| t.split_whitespace().next()?.parse::<f64>().ok())
+        .unwrap_or(0.0);
+    let d = m.dissolve.map_or(1.0, |d| d as f64);
+    if d < 1.0 || tr > 0.0 {
+        parts.push(format!(
+            "transparency ({})",
+            if d < 1.0 {
+                format!("d {d}")
+            } else {
+                format!("Tr {tr}")
+            }
+        ));
+    }
+    if parts.is_empty() {
+        return None;
+    }
+    Some(format!(
+        "material '{}' has {}, which diffuse transport cannot represent; it is treated as opaque and diffuse with Kd {:.3} {:.3} {:.3} only (the specular or transmitted light is lost, so it looks darker than in a path tracer)",
+        m.name,
+        parts.join(", "),
+        rho.x,
+        rho.y,
+        rho.z
+    ))
 }
