@@ -510,3 +510,218 @@ fn viewer_in_headless_chromium_shows_the_solution() {
     eprintln!("moved view vs still from the printed camera: mean abs diff {d:.3}");
     assert!(d < 1.5, "the printed camera renders another view ({d})");
 }
+
+// ---- faults: hostile or careless clients (issue 15) ----
+
+/// Sends `bytes` to `addr` and reads the whole answer, all within `limit`: (status, body), or
+/// the I/O error (a timeout included) that stopped it. The deadline is what the fault tests
+/// assert: another client must not be able to make this one wait.
+fn exchange(addr: SocketAddr, bytes: &[u8], limit: Duration) -> std::io::Result<(u16, Vec<u8>)> {
+    let start = std::time::Instant::now();
+    let mut s = TcpStream::connect_timeout(&addr, limit)?;
+    s.set_write_timeout(Some(limit))?;
+    s.write_all(bytes)?;
+    let mut buf = Vec::new();
+    let mut chunk = [0u8; 64 * 1024];
+    loop {
+        let left = limit.saturating_sub(start.elapsed());
+        if left.is_zero() {
+            return Err(std::io::ErrorKind::TimedOut.into());
+        }
+        s.set_read_timeout(Some(left))?;
+        match s.read(&mut chunk)? {
+            0 => break,
+            n => buf.extend_from_slice(&chunk[..n]),
+        }
+    }
+    let end = buf
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .ok_or(std::io::ErrorKind::InvalidData)?;
+    let head = String::from_utf8_lossy(&buf[..end]).to_string();
+    let status = head
+        .split(' ')
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .ok_or(std::io::ErrorKind::InvalidData)?;
+    Ok((status, buf[end + 4..].to_vec()))
+}
+
+impl Server {
+    /// `GET target`, answered completely within one second (or the test fails).
+    fn get_within_a_second(&self, target: &str) -> (u16, Vec<u8>) {
+        let req = format!(
+            "GET {target} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n",
+            self.addr
+        );
+        let start = std::time::Instant::now();
+        let answer = exchange(self.addr, req.as_bytes(), Duration::from_secs(1))
+            .unwrap_or_else(|e| panic!("GET {target} not answered within a second: {e}"));
+        eprintln!("GET {target}: {:?}", start.elapsed());
+        answer
+    }
+
+    /// Threads of the server process (Linux), to see that a flood does not grow them.
+    fn threads(&self) -> Option<usize> {
+        let status = std::fs::read_to_string(format!("/proc/{}/status", self.child.id())).ok()?;
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix("Threads:"))
+            .and_then(|n| n.trim().parse().ok())
+    }
+}
+
+/// A small baked scene in a fresh folder: (folder guard, the .glb).
+fn small_glb() -> (tempfile::TempDir, PathBuf) {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    bake(
+        &out,
+        &[
+            "--patches",
+            "60",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--spp",
+            "1",
+        ],
+    );
+    let glb = out.join("cornell-box.glb");
+    (t, glb)
+}
+
+/// True when the peer has closed `s` (EOF or reset), waiting at most `wait`.
+fn closed_by_peer(s: &TcpStream, wait: Duration) -> bool {
+    s.set_read_timeout(Some(wait)).unwrap();
+    let mut buf = [0u8; 4096];
+    let mut r = s;
+    loop {
+        match r.read(&mut buf) {
+            Ok(0) => return true,
+            // An error answer before the close is fine: keep reading to the close.
+            Ok(_) => continue,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                return false
+            }
+            Err(_) => return true,
+        }
+    }
+}
+
+#[test]
+fn stalled_post_does_not_block_other_clients() {
+    let (_t, glb) = small_glb();
+    let s = Server::start(&glb);
+    // A body announced and never sent, and a request line never finished.
+    let mut stalled_body = TcpStream::connect(s.addr).unwrap();
+    write!(
+        stalled_body,
+        "POST /camera HTTP/1.1\r\nHost: {}\r\nContent-Length: 10000\r\n\r\n{{",
+        s.addr
+    )
+    .unwrap();
+    let mut stalled_head = TcpStream::connect(s.addr).unwrap();
+    write!(stalled_head, "GET / HT").unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    for _ in 0..3 {
+        let (code, body) = s.get_within_a_second("/");
+        assert_eq!(code, 200);
+        assert!(String::from_utf8_lossy(&body).contains("viewer.js"));
+        let (code, body) = s.get_within_a_second("/scene.glb");
+        assert_eq!(code, 200);
+        assert_eq!(body, std::fs::read(&glb).unwrap());
+    }
+    // A body over the limit is refused from its Content-Length, without waiting for it.
+    let req = format!(
+        "POST /camera HTTP/1.1\r\nHost: {}\r\nContent-Length: 100000000\r\n\r\n",
+        s.addr
+    );
+    let (code, _) = exchange(s.addr, req.as_bytes(), Duration::from_secs(1))
+        .expect("an oversized body refused at once");
+    assert_eq!(code, 413);
+    // The stalled clients are dropped once their time is up (the server's read timeout).
+    let start = std::time::Instant::now();
+    assert!(
+        closed_by_peer(&stalled_body, Duration::from_secs(15)),
+        "a stalled body is held open"
+    );
+    assert!(
+        closed_by_peer(&stalled_head, Duration::from_secs(15)),
+        "a stalled header is held open"
+    );
+    eprintln!("stalled clients closed after {:?} more", start.elapsed());
+    assert_eq!(s.get_within_a_second("/").0, 200);
+}
+
+#[test]
+fn idle_connection_flood_leaves_the_server_serving() {
+    let (_t, glb) = small_glb();
+    let s = Server::start(&glb);
+    let before = s.threads();
+    // A few hundred idle connections: no byte sent (the kind that exhausted tiny_http at
+    // ~1,570); kept within a default soft fd limit of 1024 for this test process.
+    let idle: Vec<TcpStream> = (0..400)
+        .map(|i| {
+            TcpStream::connect_timeout(&s.addr, Duration::from_secs(2))
+                .unwrap_or_else(|e| panic!("connection {i}: {e}"))
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(300));
+    let during = s.threads();
+    for _ in 0..3 {
+        assert_eq!(s.get_within_a_second("/").0, 200);
+        assert_eq!(s.get_within_a_second("/scene.glb").0, 200);
+    }
+    eprintln!("server threads: {before:?} before the flood, {during:?} during it");
+    if let (Some(b), Some(d)) = (before, during) {
+        assert!(d <= b + 8, "threads grew with the flood: {b} -> {d}");
+    }
+    // The server holds a bounded number of them: the others were closed on its side.
+    let open = idle
+        .iter()
+        .filter(|c| !closed_by_peer(c, Duration::from_millis(5)))
+        .count();
+    eprintln!("idle connections still open on the server: {open} of 400");
+    assert!(open <= 64, "{open} idle connections held");
+    drop(idle);
+    assert_eq!(s.get_within_a_second("/").0, 200);
+}
+
+#[test]
+fn huge_header_is_refused_and_the_server_keeps_serving() {
+    let (_t, glb) = small_glb();
+    let s = Server::start(&glb);
+    let mut req = format!("GET / HTTP/1.1\r\nHost: {}\r\nX-Big: ", s.addr).into_bytes();
+    req.resize(req.len() + (1 << 20), b'a');
+    req.extend_from_slice(b"\r\n\r\n");
+    // Refused: a 431 answer, or the connection closed under the client while it writes.
+    match exchange(s.addr, &req, Duration::from_secs(5)) {
+        Ok((code, _)) => assert_eq!(code, 431),
+        Err(e) => {
+            assert!(
+                matches!(
+                    e.kind(),
+                    std::io::ErrorKind::ConnectionReset | std::io::ErrorKind::BrokenPipe
+                ),
+                "{e}"
+            );
+        }
+    }
+    // Many small header lines add up to the same limit.
+    let mut req = format!("GET / HTTP/1.1\r\nHost: {}\r\n", s.addr);
+    for i in 0..20_000 {
+        req.push_str(&format!("X-{i}: a\r\n"));
+    }
+    req.push_str("\r\n");
+    if let Ok((code, _)) = exchange(s.addr, req.as_bytes(), Duration::from_secs(5)) {
+        assert_eq!(code, 431);
+    }
+    assert_eq!(s.get_within_a_second("/").0, 200);
+}
