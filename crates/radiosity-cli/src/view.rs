@@ -10,8 +10,9 @@
 //! Security model: the server binds 127.0.0.1 only and answers only the fixed routes above
 //! (exact matches: no directory listing, no file-system lookup from the URL, so `..` and encoded
 //! variants can only ever give 404). It refuses requests whose `Host` header is not the
-//! loopback address it listens on (DNS rebinding). The `.glb` is read afresh on each request so
-//! that a re-bake shows on reload.
+//! loopback address it listens on (DNS rebinding). The `.glb` is read afresh on each request so that a re-bake shows on reload, but only while it is
+//! still a regular file at the path resolved at start-up that starts with the glTF magic: a
+//! symbolic link swapped in later (to /etc/passwd, say) is refused, not followed.
 //!
 //! No client can stall or exhaust it. This is a hand-written server on `std::net` rather than
 //! tiny_http, which read request bodies on its single dispatching thread without a timeout (one
@@ -102,12 +103,49 @@ fn check_glb(path: &Path) -> Result<Option<f64>> {
     Ok(exposure())
 }
 
-/// Opens the served `.glb` for one request: its file and length.
+/// Opens the served `.glb` for one request without trusting what happened to the path since
+/// start-up: it must be a regular file itself (not a symbolic link, directory or FIFO: those
+/// are checked before opening, since opening a FIFO would block), the file opened must be that
+/// same file (device and inode, so a swap between the check and the open is caught), and it
+/// must start with the glTF magic. Returns the file positioned after the magic, and its length.
 fn open_glb(path: &Path) -> std::result::Result<(File, u64), (u16, &'static str)> {
     const CANNOT: (u16, &str) = (500, "cannot read the baked scene file\n");
-    let file = File::open(path).map_err(|_| CANNOT)?;
-    let len = file.metadata().map_err(|_| CANNOT)?.len();
-    Ok((file, len))
+    let link = std::fs::symlink_metadata(path).map_err(|_| CANNOT)?;
+    if link.file_type().is_symlink() {
+        return Err((
+            403,
+            "forbidden: the baked scene file is now a symbolic link\n",
+        ));
+    }
+    if !link.is_file() {
+        return Err((
+            403,
+            "forbidden: the baked scene file is not a regular file\n",
+        ));
+    }
+    let mut file = File::open(path).map_err(|_| CANNOT)?;
+    let meta = file.metadata().map_err(|_| CANNOT)?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt as _;
+        if (meta.dev(), meta.ino()) != (link.dev(), link.ino()) {
+            return Err((
+                403,
+                "forbidden: the baked scene file changed while opening\n",
+            ));
+        }
+    }
+    if !meta.is_file() {
+        return Err((
+            403,
+            "forbidden: the baked scene file is not a regular file\n",
+        ));
+    }
+    let mut magic = [0u8; 4];
+    if file.read_exact(&mut magic).is_err() || &magic != b"glTF" {
+        return Err((500, "the baked scene file is not a .glb file (any more)\n"));
+    }
+    Ok((file, meta.len()))
 }
 
 /// Why a request was not read to its end, and the status to answer (if the client is still
@@ -325,7 +363,7 @@ fn send_text(stream: &TcpStream, status: u16, msg: &str) {
 
 /// What the server needs to answer a request.
 struct Site {
-    /// The `.glb`, read afresh on each request so that a re-bake shows on reload.
+    /// The `.glb`, resolved once at start-up (a link named on the command line is the user's).
     glb: PathBuf,
     exposure_scale: f64,
     /// `127.0.0.1:PORT` and `localhost:PORT`: the only `Host` values answered.
@@ -435,7 +473,7 @@ fn handle(site: &Site, stream: &TcpStream, accepted: Instant, mark_answering: &d
         } else if path == "/scene.glb" {
             match open_glb(&site.glb) {
                 Ok((file, len)) => {
-                    let mut body = file;
+                    let mut body = (&b"glTF"[..]).chain(file);
                     let _ = send(stream, 200, "model/gltf-binary", len, &mut body, head_only);
                 }
                 Err((code, msg)) => send_text(stream, code, msg),
@@ -506,7 +544,10 @@ pub fn serve(glb: &Path, port: u16) -> Result<()> {
              install Node.js with npm and rebuild (cargo build --release)"
         );
     }
-    let resolved = glb.to_path_buf();
+    // Resolved now, so that a link the user named is followed once and a link put in place of
+    // the file later is not (see open_glb).
+    let resolved = std::fs::canonicalize(glb)
+        .with_context(|| format!("{}: cannot resolve the path", glb.display()))?;
     let listener = TcpListener::bind(("127.0.0.1", port)).map_err(|e| {
         anyhow::anyhow!("cannot listen on 127.0.0.1:{port}: {e}; choose another --port or 0")
     })?;

@@ -695,6 +695,60 @@ fn idle_connection_flood_leaves_the_server_serving() {
 }
 
 #[test]
+fn glb_swapped_for_a_symlink_is_refused() {
+    let (t, baked) = small_glb();
+    let dir = t.path().join("serve");
+    std::fs::create_dir_all(&dir).unwrap();
+    let glb = dir.join("scene.glb");
+    std::fs::copy(&baked, &glb).unwrap();
+    // A secret that even looks like a .glb, so that only the symlink check can refuse it.
+    let secret = t.path().join("secret.glb");
+    std::fs::write(&secret, b"glTF\x02\x00\x00\x00 do not serve").unwrap();
+    let s = Server::start(&glb);
+    assert_eq!(s.get("/scene.glb").0, 200);
+
+    for target in [secret.as_path(), Path::new("/etc/passwd")] {
+        let link = dir.join("link.tmp");
+        std::os::unix::fs::symlink(target, &link).unwrap();
+        std::fs::rename(&link, &glb).unwrap();
+        let (code, body) = s.get("/scene.glb");
+        assert!(code >= 400, "{} served through a symlink", target.display());
+        let body = String::from_utf8_lossy(&body);
+        assert!(
+            !body.contains("do not serve") && !body.contains("root:"),
+            "{body}"
+        );
+    }
+    // Something that is not a glTF any more (a half-written file, a directory) is refused too.
+    std::fs::remove_file(&glb).unwrap();
+    std::fs::write(&glb, b"not a glb").unwrap();
+    assert!(s.get("/scene.glb").0 >= 400);
+    std::fs::remove_file(&glb).unwrap();
+    std::fs::create_dir(&glb).unwrap();
+    assert!(s.get("/scene.glb").0 >= 400);
+    std::fs::remove_dir(&glb).unwrap();
+    // A re-bake (a new regular file renamed into place) is served again.
+    let fresh = dir.join("fresh.tmp");
+    std::fs::copy(&baked, &fresh).unwrap();
+    std::fs::rename(&fresh, &glb).unwrap();
+    let (code, body) = s.get("/scene.glb");
+    assert_eq!(code, 200);
+    assert_eq!(body, std::fs::read(&baked).unwrap());
+}
+
+#[test]
+fn symlink_given_at_start_is_served() {
+    // A link the user names on the command line is theirs: it is resolved once at start-up.
+    let (t, baked) = small_glb();
+    let link = t.path().join("link.glb");
+    std::os::unix::fs::symlink(&baked, &link).unwrap();
+    let s = Server::start(&link);
+    let (code, body) = s.get("/scene.glb");
+    assert_eq!(code, 200);
+    assert_eq!(body, std::fs::read(&baked).unwrap());
+}
+
+#[test]
 fn huge_header_is_refused_and_the_server_keeps_serving() {
     let (_t, glb) = small_glb();
     let s = Server::start(&glb);
