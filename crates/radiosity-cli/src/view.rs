@@ -10,7 +10,9 @@
 //! Security model: the server binds 127.0.0.1 only and answers only the fixed routes above
 //! (exact matches: no directory listing, no file-system lookup from the URL, so `..` and encoded
 //! variants can only ever give 404). It refuses requests whose `Host` header is not the
-//! loopback address it listens on (DNS rebinding). The `.glb` is read afresh on each request so that a re-bake shows on reload, but only while it is
+//! loopback address it listens on (DNS rebinding), and a `POST /camera` whose `Origin`, when
+//! sent, is not the page's own (another site's page posting cameras into the terminal). The
+//! `.glb` is read afresh on each request so that a re-bake shows on reload, but only while it is
 //! still a regular file at the path resolved at start-up that starts with the glTF magic: a
 //! symbolic link swapped in later (to /etc/passwd, say) is refused, not followed.
 //!
@@ -368,6 +370,8 @@ struct Site {
     exposure_scale: f64,
     /// `127.0.0.1:PORT` and `localhost:PORT`: the only `Host` values answered.
     hosts: [String; 2],
+    /// `http://` and each of `hosts`: the only `Origin` values a camera may come from.
+    origins: [String; 2],
 }
 
 /// The static route table: exact paths only.
@@ -422,6 +426,15 @@ fn handle(site: &Site, stream: &TcpStream, accepted: Instant, mark_answering: &d
         let path = head.target.split(['?', '#']).next().unwrap_or("");
         let method = head.method.as_str();
         if path == "/camera" && method == "POST" {
+            // Browsers send Origin on every cross-origin POST (and on same-origin ones); a
+            // request without it comes from a non-browser client such as curl, which is fine.
+            if let Some(origin) = head.one("origin")? {
+                if !site.origins.iter().any(|o| o == origin) {
+                    mark_answering();
+                    send_text(stream, 403, "forbidden: camera from another origin\n");
+                    return Ok(());
+                }
+            }
             let Some(len) = len else {
                 return Err(ReadFail::Status(
                     411,
@@ -559,6 +572,7 @@ pub fn serve(glb: &Path, port: u16) -> Result<()> {
     let site = Arc::new(Site {
         glb: resolved,
         exposure_scale,
+        origins: hosts.clone().map(|h| format!("http://{h}")),
         hosts,
     });
     let conns = Arc::new(Mutex::new(Conns::default()));

@@ -561,6 +561,20 @@ impl Server {
         answer
     }
 
+    /// `POST /camera` with `body` and, when given, an `Origin` header.
+    fn post_camera(&self, body: &str, origin: Option<&str>) -> (u16, Vec<u8>) {
+        let origin = origin
+            .map(|o| format!("Origin: {o}\r\n"))
+            .unwrap_or_default();
+        let req = format!(
+            "POST /camera HTTP/1.1\r\nHost: {}\r\n{origin}Content-Type: application/json\r\n\
+             Content-Length: {}\r\nConnection: close\r\n\r\n{body}",
+            self.addr,
+            body.len()
+        );
+        exchange(self.addr, req.as_bytes(), Duration::from_secs(5)).expect("an answer")
+    }
+
     /// Threads of the server process (Linux), to see that a flood does not grow them.
     fn threads(&self) -> Option<usize> {
         let status = std::fs::read_to_string(format!("/proc/{}/status", self.child.id())).ok()?;
@@ -778,4 +792,45 @@ fn huge_header_is_refused_and_the_server_keeps_serving() {
         assert_eq!(code, 431);
     }
     assert_eq!(s.get_within_a_second("/").0, 200);
+}
+
+#[test]
+fn cross_origin_camera_post_is_refused() {
+    let (_t, glb) = small_glb();
+    let report = glb.with_extension("json");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(report).unwrap()).unwrap();
+    let cam = report["camera"].to_string();
+    let s = Server::start(&glb);
+    let port = s.addr.port();
+    for evil in [
+        "http://evil.example".to_string(),
+        "null".to_string(),
+        format!("http://127.0.0.1:{}", port.wrapping_add(1)),
+        format!("https://127.0.0.1:{port}"),
+        format!("http://127.0.0.1:{port}.evil.example"),
+    ] {
+        let (code, _) = s.post_camera(&cam, Some(&evil));
+        assert_eq!(code, 403, "Origin {evil} accepted");
+    }
+    // The page's own origin (either name) and a client that sends none (curl) are accepted;
+    // only they print a camera.
+    for origin in [
+        Some(format!("http://127.0.0.1:{port}")),
+        Some(format!("http://localhost:{port}")),
+        None,
+    ] {
+        let (code, body) = s.post_camera(&cam, origin.as_deref());
+        assert_eq!(
+            code,
+            200,
+            "Origin {origin:?}: {}",
+            String::from_utf8_lossy(&body)
+        );
+    }
+    let printed: Vec<String> =
+        std::iter::from_fn(|| s.lines.recv_timeout(Duration::from_secs(2)).ok())
+            .filter(|l| l.starts_with("camera: "))
+            .collect();
+    assert_eq!(printed.len(), 3, "{printed:?}");
 }
