@@ -89,6 +89,7 @@ impl OutputSet {
                 Ok(mut f) => {
                     f.write_all(std::process::id().to_string().as_bytes())
                         .map_err(|e| Error::io(&lock, e))?;
+                    remove_stale_partials(dir);
                     return Ok(OutputSet {
                         dir: dir.to_path_buf(),
                         lock,
@@ -181,6 +182,30 @@ impl Drop for OutputSet {
     }
 }
 
+/// Removes staging and temporary files that runs killed without a chance to clean up
+/// (SIGKILL, power loss) left in `dir`: dot-files ending in `.part-PID` or `.tmp-PID` whose
+/// process is gone. Called with the folder's lock held, so no live run's files are touched.
+fn remove_stale_partials(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if !name.starts_with('.') {
+            continue;
+        }
+        let pid = [".part-", ".tmp-"].iter().find_map(|m| {
+            let (_, tail) = name.rsplit_once(m)?;
+            tail.parse::<u32>().ok()
+        });
+        if let Some(pid) = pid {
+            if pid != std::process::id() && lock_is_stale(Some(pid)) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
 /// Removes what this process left in `dir` when interrupted (staging and temporary files,
 /// and its lock): for a signal handler, which cannot run the [`OutputSet`]'s `Drop`.
 pub fn remove_partial_outputs(dir: &Path) {
@@ -246,6 +271,21 @@ mod tests {
         assert!(e.contains("another run"), "{e}");
         drop(first);
         assert!(OutputSet::begin(t.path()).is_ok());
+    }
+
+    #[test]
+    fn files_left_by_a_killed_run_are_removed_by_the_next() {
+        let t = tempfile::tempdir().unwrap();
+        let dead = t.path().join(".scene.png.part-4294967295");
+        let dead_tmp = t.path().join(".scene.json.tmp-4294967295");
+        let user = t.path().join("notes.part-4294967295");
+        for p in [&dead, &dead_tmp, &user] {
+            std::fs::write(p, "x").unwrap();
+        }
+        let _set = OutputSet::begin(t.path()).unwrap();
+        assert_eq!(dead.exists(), !cfg!(target_os = "linux"));
+        assert_eq!(dead_tmp.exists(), !cfg!(target_os = "linux"));
+        assert!(user.exists(), "only our own dot-files are touched");
     }
 
     #[test]
