@@ -248,3 +248,43 @@ fn two_sided_back_faces_receive_light() {
     let want = PI * 4.0 * element_to_rectangle(0.5, 0.5, 1.0);
     check("two-sided back irradiance", e, want, 0.01);
 }
+
+/// Probes exactly on a face's outer edges and corners are on the surface, on every side alike
+/// (they used to be accepted on the x = +1 and z = +1 edges and refused on -1, by rounding).
+#[test]
+fn probes_on_every_edge_and_corner_of_a_face_are_accepted() {
+    let floor = rect(
+        DVec3::new(-1.0, 0.0, -1.0),
+        DVec3::new(0.0, 0.0, 2.0),
+        DVec3::new(2.0, 0.0, 0.0),
+    );
+    // A glowing floor alone: B = pi Ke everywhere on it.
+    let scene = scene_of(vec![floor], 0.5, 1.0);
+    let mut probes = Vec::new();
+    for x in [-1.0, 0.0, 1.0] {
+        for z in [-1.0, 0.0, 1.0] {
+            probes.push(radiosity::ProbeSpec {
+                name: format!("{x} {z}"),
+                p: [x, 0.0, z],
+                n: [0.0, 1.0, 0.0],
+            });
+        }
+    }
+    let mut settings = radiosity::Settings {
+        solver: radiosity::Solver::GAUSS_SEIDEL,
+        probes,
+        ..Default::default()
+    };
+    settings.mesh.patch_size = Some(0.5);
+    settings.render.enabled = false;
+    let o = radiosity::run(scene, &settings, &|_| {}).unwrap();
+    assert_eq!(o.report.probes.len(), 9);
+    for p in &o.report.probes {
+        assert!(
+            (p.radiosity[0] - PI).abs() < 1e-6,
+            "{}: {:?}",
+            p.name,
+            p.radiosity
+        );
+    }
+}

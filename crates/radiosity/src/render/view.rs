@@ -262,13 +262,21 @@ impl<'a> SceneView<'a> {
     pub fn probe(&self, p: DVec3, n: DVec3) -> Option<SurfaceValue> {
         let n = n.try_normalize()?;
         let lift = 1e-4 * self.scale;
-        let h = self.bvh.closest(
-            (p + n * lift).as_vec3(),
-            (-n).as_vec3(),
-            0.0,
-            (3.0 * lift) as f32,
-            true,
-        )?;
+        let cast = |o: DVec3| {
+            self.bvh
+                .closest(o.as_vec3(), (-n).as_vec3(), 0.0, (3.0 * lift) as f32, true)
+        };
+        // A point exactly on a surface's outer edge can round to just outside its triangles
+        // (in f32, and on one side of a face but not the other): then the same ray from a few
+        // origins nudged within the plane, by a millionth of the scene, finds the surface. A
+        // point inside a face hits with the first ray, as before.
+        let h = cast(p + n * lift).or_else(|| {
+            let (t, b) = crate::sample::basis(n);
+            let nudge = 1e-6 * self.scale;
+            [t, -t, b, -b, t + b, t - b, b - t, -t - b]
+                .iter()
+                .find_map(|d| cast(p + n * lift + d.normalize() * nudge))
+        })?;
         let (patch, c) = self.tris[h.triangle as usize];
         let (u, v) = (h.u as f64, h.v as f64);
         let w = [1.0 - u - v, u, v];
