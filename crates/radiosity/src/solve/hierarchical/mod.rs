@@ -50,6 +50,7 @@
 //! push-pull sweeps); this file holds the settings, statistics, events and errors, the
 //! per-node state, and `solve`, which runs the passes and collects the leaves.
 
+mod budget;
 mod oracle;
 mod refine;
 mod sweep;
@@ -59,6 +60,7 @@ use crate::accel::Bvh;
 use crate::mesh::{PatchMesh, RawPatch};
 use crate::scene::Scene;
 use crate::solve::Solution;
+use budget::{Budget, OverBudget, Splits, ALLOC_OVERHEAD, LINK_BYTES};
 use glam::{DVec2, DVec3};
 use refine::Limits;
 use serde::{Deserialize, Serialize};
@@ -194,6 +196,8 @@ struct State {
     /// Links per receiving element / cluster: (source, F).
     links_e: Vec<Vec<(u32, f32)>>,
     links_c: Vec<Vec<(u32, f32)>>,
+    /// Bytes of the link lists' heap blocks (capacities and block overhead), for the budget.
+    link_bytes: u64,
 }
 
 impl State {
@@ -215,12 +219,36 @@ impl State {
         self.links_e.iter().map(Vec::len).sum::<usize>()
             + self.links_c.iter().map(Vec::len).sum::<usize>()
     }
-    fn push_link(&mut self, r: u32, s: u32, f: f32) {
-        if r & CLUSTER != 0 {
-            self.links_c[(r & !CLUSTER) as usize].push((s, f));
+    /// Adds a link to r's list; a list that must grow does so only if `used` bytes (what the
+    /// attempt holds) plus the growth fit `limit`.
+    fn push_link(
+        &mut self,
+        r: u32,
+        s: u32,
+        f: f32,
+        used: u64,
+        limit: u64,
+    ) -> Result<(), OverBudget> {
+        let list = if r & CLUSTER != 0 {
+            &mut self.links_c[(r & !CLUSTER) as usize]
         } else {
-            self.links_e[r as usize].push((s, f));
+            &mut self.links_e[r as usize]
+        };
+        let cap = list.capacity();
+        if list.len() == cap {
+            // Doubling, as `Vec::push` would, but counted and asked for fallibly.
+            let new_cap = (2 * cap).max(4);
+            let block = if cap == 0 { ALLOC_OVERHEAD } else { 0 };
+            let bytes = (new_cap - cap) as u64 * LINK_BYTES + block;
+            if used.saturating_add(bytes) > limit {
+                return Err(OverBudget);
+            }
+            list.try_reserve_exact(new_cap - list.len())
+                .map_err(|_| OverBudget)?;
+            self.link_bytes += (list.capacity() - cap) as u64 * LINK_BYTES + block;
         }
+        list.push((s, f));
+        Ok(())
     }
 }
 
@@ -250,23 +278,40 @@ pub fn solve(
             memory_budget,
             progress,
         ) {
-            Some(s) => return Ok(s),
-            None => {
-                tolerance *= 2.0;
-                if tolerance > 0.5 {
+            Ok(s) => return Ok(s),
+            Err(Failed::Fixed(bytes)) => {
+                return Err(HierarchyError::Memory(format!(
+                    "the scene's primitives, textures and clusters alone need {:.2} GiB, over the memory budget of {:.2} GiB; raise `memory_budget_bytes`",
+                    bytes as f64 / (1u64 << 30) as f64,
+                    memory_budget as f64 / (1u64 << 30) as f64
+                )))
+            }
+            Err(Failed::Coarsen(factor)) => {
+                // The coarsest tolerance tried is 0.5 (a link may carry half the emitted
+                // power): a jump past it tries 0.5 itself once.
+                if tolerance >= 0.5 {
                     return Err(HierarchyError::Memory(format!(
                         "the scene does not fit the memory budget of {:.2} GiB even at tolerance 0.5; raise `memory_budget_bytes`",
                         memory_budget as f64 / (1u64 << 30) as f64
                     )));
                 }
+                tolerance = (tolerance * factor).min(0.5);
                 progress(HierarchyEvent::Coarsen(tolerance));
             }
         }
     }
 }
 
+/// Why an attempt stopped.
+enum Failed {
+    /// Over the budget while refining: retry with the tolerance times this factor.
+    Coarsen(f64),
+    /// Over the budget before any refinement (these bytes): no tolerance helps.
+    Fixed(u64),
+}
+
 /// One solve at oracle `tolerance`: the passes of refinement and sweeps, then the leaves.
-/// None when the memory budget is exceeded.
+/// `Failed` before an allocation would pass the memory budget.
 fn attempt(
     scene: &Scene,
     bvh: &Bvh,
@@ -275,7 +320,7 @@ fn attempt(
     seed: u64,
     memory_budget: u64,
     progress: &(dyn Fn(HierarchyEvent) + Sync),
-) -> Option<HierarchySolution> {
+) -> Result<HierarchySolution, Failed> {
     let mut tree = Tree::build(scene);
     let (lo, hi) = scene.bounds();
     let scale = (hi - lo).length();
@@ -309,11 +354,18 @@ fn attempt(
         db_c: Vec::new(),
         links_e: vec![Vec::new(); tree.elements.len()],
         links_c: Vec::new(),
+        link_bytes: 0,
     };
     state.b_c = vec![DVec3::ZERO; tree.clusters.len()];
     state.db_c = vec![0.0; tree.clusters.len()];
     state.links_c = vec![Vec::new(); tree.clusters.len()];
     sweep::pull_clusters(&tree, &mut state);
+    let budget = Budget::new(memory_budget, &tree);
+    let base = budget.used(&tree, &state);
+    if budget.check(base).is_err() {
+        return Err(Failed::Fixed(base));
+    }
+    let mut splits = Splits::new();
 
     let mut stats = HierarchyStats {
         tolerance,
@@ -325,21 +377,34 @@ fn attempt(
         seed,
         eps,
         min_area,
-        memory_budget,
     };
     let mut peak = 0u64;
     let mut residual = 0.0;
     let mut h_leaf = Vec::new();
     for pass in 1..=settings.passes.max(1) {
         let t = std::time::Instant::now();
-        let pending = refine::candidates(&tree, &mut state, pass, &limits);
+        let pending = match refine::candidates(&tree, &mut state, pass, &limits, &budget) {
+            Ok(p) => p,
+            Err(_) => return Err(Failed::Coarsen(splits.coarsen_factor())),
+        };
         // Converged: no link needs refining with the solved B.
         if pass > 1 && pending.is_empty() {
             break;
         }
-        let pass_peak = refine::refine(
-            &mut tree, &mut state, pending, pass, &limits, &mut stats, progress,
-        )?;
+        let pass_peak = match refine::refine(
+            &mut tree,
+            &mut state,
+            pending,
+            pass,
+            &limits,
+            &budget,
+            &mut stats,
+            &mut splits,
+            progress,
+        ) {
+            Ok(p) => p,
+            Err(_) => return Err(Failed::Coarsen(splits.coarsen_factor())),
+        };
         peak = peak.max(pass_peak);
         stats.refine_s += t.elapsed().as_secs_f64();
 
@@ -353,11 +418,16 @@ fn attempt(
         stats.sweep_s += t.elapsed().as_secs_f64();
     }
 
-    // Leaves in element order.
-    let mut leaves = Vec::new();
-    let mut radiosity = Vec::new();
-    let mut irradiance = Vec::new();
-    let mut edges = Vec::new();
+    // Leaves in element order, in vectors of their exact size (the budget counted them so).
+    let n_leaves = tree
+        .elements
+        .iter()
+        .filter(|e| e.first_child == NONE)
+        .count();
+    let mut leaves = Vec::with_capacity(n_leaves);
+    let mut radiosity = Vec::with_capacity(n_leaves);
+    let mut irradiance = Vec::with_capacity(n_leaves);
+    let mut edges = Vec::with_capacity(n_leaves);
     let (mut out_power, mut in_power) = (DVec3::ZERO, DVec3::ZERO);
     for (i, e) in tree.elements.iter().enumerate() {
         if e.first_child != NONE {
@@ -383,7 +453,7 @@ fn attempt(
     stats.clusters = tree.clusters.len();
     stats.links = state.link_count();
     stats.peak_bytes = peak.max(memory(&tree, stats.links));
-    Some(HierarchySolution {
+    Ok(HierarchySolution {
         leaves,
         radiosity,
         irradiance,

@@ -37,15 +37,17 @@ use glam::DVec3;
 use std::f64::consts::PI;
 
 /// What refinement decided for a pair.
+#[derive(Clone, Copy)]
 pub(super) enum Decision {
     /// Nothing flows (hidden, behind, or the element's link to itself).
     Drop,
     /// Link with this form factor.
     Link(f32),
-    /// Split the receiver and decide its children with the source.
-    SplitRecv,
-    /// Split the source.
-    SplitSrc,
+    /// Split the receiver and decide its children with the source; the error that asked for
+    /// it, as a multiple of eps (what the memory budget's coarsening reads).
+    SplitRecv(f32),
+    /// Split the source; the error as a multiple of eps.
+    SplitSrc(f32),
     /// A cluster's link to itself: all pairs of its children.
     SplitSelf,
 }
@@ -290,19 +292,21 @@ impl Oracle<'_> {
         let err_recv = a_r * b_src * (f_hi - f_lo);
         let err_src = a_r * f_hi * db_src;
         let (can_r, can_s) = (self.splittable(r), self.splittable(s));
-        let split = |prefer_recv: bool| {
+        let split = |prefer_recv: bool, err: f64| {
+            let ratio = (err / self.eps) as f32;
             let recv = if both_elements {
                 can_r && (prefer_recv || !can_s)
             } else {
                 can_r && (!can_s || self.size(r) >= self.size(s))
             };
             if recv {
-                Decision::SplitRecv
+                Decision::SplitRecv(ratio)
             } else {
-                Decision::SplitSrc
+                Decision::SplitSrc(ratio)
             }
         };
-        if err_recv + err_src > self.eps && (can_r || can_s) {
+        let err = err_recv + err_src;
+        if err > self.eps && (can_r || can_s) {
             if both_elements {
                 // Fully hidden pairs carry nothing: no need to refine them.
                 let (f, rays, agreed) = self.ee_factor(r, s, clip);
@@ -313,11 +317,11 @@ impl Oracle<'_> {
                     if more.1 {
                         return (Decision::Drop, rays + more.0);
                     }
-                    return (split(err_recv >= err_src), rays + more.0);
+                    return (split(err_recv >= err_src, err), rays + more.0);
                 }
-                return (split(err_recv >= err_src), rays);
+                return (split(err_recv >= err_src, err), rays);
             }
-            return (split(true), 0);
+            return (split(true, err), 0);
         }
         let (f, rays, agreed) = if both_elements {
             self.ee_factor(r, s, clip)
@@ -325,10 +329,11 @@ impl Oracle<'_> {
             self.mc_factor(r, s)
         };
         // Visibility-variance term: a shadow boundary crosses the link.
-        if !agreed && 8.0 * a_r * b_src * f_hi > self.eps && (can_r || can_s) {
+        let err_vis = 8.0 * a_r * b_src * f_hi;
+        if !agreed && err_vis > self.eps && (can_r || can_s) {
             // The hidden part of a source is usually its dark part (under a box, behind an
             // edge): split the larger end, so that the source's mean B is of what is seen.
-            return (split(self.size(r) >= self.size(s)), rays);
+            return (split(self.size(r) >= self.size(s), err_vis), rays);
         }
         // Contact term: one element straddles the other's plane (a box on a floor, walls that
         // meet), so the part that sees the other end differs from the whole: the source's mean
@@ -342,12 +347,13 @@ impl Oracle<'_> {
                 pts.iter().any(|p| d(p) > eps) && pts.iter().any(|p| d(p) < -eps)
             };
             let (sr, ss) = (straddles(re, se), straddles(se, re));
-            if (sr || ss) && 8.0 * a_r * b_src * f_hi > self.eps {
+            if (sr || ss) && err_vis > self.eps {
+                let ratio = (err_vis / self.eps) as f32;
                 if ss && can_s {
-                    return (Decision::SplitSrc, rays);
+                    return (Decision::SplitSrc(ratio), rays);
                 }
                 if sr && can_r {
-                    return (Decision::SplitRecv, rays);
+                    return (Decision::SplitRecv(ratio), rays);
                 }
             }
         }

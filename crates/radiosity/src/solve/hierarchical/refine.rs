@@ -9,10 +9,15 @@
 //! sequentially in pair order: links go to the receiver's list, splits create children
 //! (elements on demand) whose pairs form the next level.
 //!
-//! Inputs: the tree and state, the pass, the oracle's parameters and the memory budget
-//! (`Limits`). Outputs: links and new elements in the state and the tree, shadow rays in the
-//! statistics, the pass's peak memory, or None when the budget is exceeded (the solver then
-//! doubles the tolerance and starts again).
+//! A level is decided in chunks of `CHUNK` pairs, and every list, element and link it adds is
+//! allocated through the budget (`budget.rs`): the level's pending pairs can be huge, so the
+//! check happens before each growth, not after a level or a pass.
+//!
+//! Inputs: the tree and state, the pass, the oracle's parameters (`Limits`) and the memory
+//! budget. Outputs: links and new elements in the state and the tree, shadow rays in the
+//! statistics, the splits' errors (for coarsening), the pass's peak of the structural memory
+//! estimate, or `OverBudget` before an allocation would pass the budget (the solver then
+//! raises the tolerance and starts again).
 //!
 //! Invariants: deterministic and independent of the thread count (decisions are pure and
 //! collected in pair order before any node is created; nodes are created in that order); a
@@ -21,13 +26,16 @@
 //! References: Hanrahan, Salzman & Aupperle 1991 (link refinement); Smits, Arvo & Greenberg
 //! 1994 (starting from the root cluster's self-link).
 
+use super::budget::{
+    grow, Budget, OverBudget, Splits, DECISION_BYTES, LATER_PER_ELEMENT, PAIR_BYTES,
+};
 use super::oracle::{Decision, Oracle};
 use super::tree::{memory, Tree, CLUSTER, NONE};
 use super::{HierarchyEvent, HierarchyStats, State};
 use crate::accel::Bvh;
 use rayon::prelude::*;
 
-/// What the oracle needs besides the tree, and the memory budget.
+/// What the oracle needs besides the tree.
 pub(super) struct Limits<'a> {
     /// Occluders for the shadow rays.
     pub(super) bvh: &'a Bvh,
@@ -39,20 +47,23 @@ pub(super) struct Limits<'a> {
     pub(super) eps: f64,
     /// Smallest element area; elements below 4 x this are not split.
     pub(super) min_area: f64,
-    /// Memory budget, bytes.
-    pub(super) memory_budget: u64,
 }
 
 /// The pairs pass `pass` (1-based) decides: the root cluster's self-link in the first pass;
 /// later, the links whose power is now too large, removed from the state. An empty list in a
-/// later pass means converged: no link needs refining with the solved B.
+/// later pass means converged: no link needs refining with the solved B. The list's growth
+/// is checked against `budget` (a later pass may take out most links).
 pub(super) fn candidates(
     tree: &Tree,
     state: &mut State,
     pass: usize,
     limits: &Limits,
-) -> Vec<(u32, u32)> {
+    budget: &Budget,
+) -> Result<Vec<(u32, u32)>, OverBudget> {
     let mut pending: Vec<(u32, u32)> = Vec::new();
+    // Taking the link lists out below leaves the state's count of them as it is.
+    let used = budget.used(tree, state);
+    let mut over = false;
     if pass == 1 {
         if tree.root_cluster != NONE {
             pending.push((tree.root_cluster, tree.root_cluster));
@@ -75,8 +86,17 @@ pub(super) fn candidates(
             for (r, ls) in lists.iter_mut().enumerate() {
                 let r = r as u32 | tag;
                 ls.retain(|&(s, f)| {
+                    // Once over the budget, keep the rest (the attempt is given up).
+                    if over {
+                        return true;
+                    }
                     let split = needs_split(r, s, f, state);
                     if split {
+                        let used = used + pending.capacity() as u64 * PAIR_BYTES;
+                        if grow(&mut pending, 1, used, 0, budget.limit).is_err() {
+                            over = true;
+                            return true;
+                        }
                         pending.push((r, s));
                     }
                     !split
@@ -85,22 +105,43 @@ pub(super) fn candidates(
         }
         (state.links_e, state.links_c) = (links_e, links_c);
     }
-    pending
+    if over {
+        return Err(OverBudget);
+    }
+    Ok(pending)
 }
 
-/// Refines the pairs `pending` level by level until none is left. Returns the largest memory
-/// estimate seen, or None when it exceeded the budget.
+/// Pairs decided per chunk of a level: the decisions of a chunk are the only per-pair buffer
+/// besides the level's lists, so a level of 10^8 pairs never needs 10^8 decisions at once.
+/// Chunking does not change the result: a level's pairs name only nodes that existed before
+/// it, whose geometry and B the chunks before do not change (they only add children).
+const CHUNK: usize = 1 << 16;
+
+/// Refines the pairs `pending` level by level until none is left, in chunks of `CHUNK` pairs.
+/// Every allocation is checked against `budget` before it is made. Returns the largest
+/// structural memory estimate seen (`tree::memory` plus the next level's pairs, what
+/// `HierarchyStats::peak_bytes` reports), or `OverBudget`; records the splits in `splits`.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn refine(
     tree: &mut Tree,
     state: &mut State,
     mut pending: Vec<(u32, u32)>,
     pass: usize,
     limits: &Limits,
+    budget: &Budget,
     stats: &mut HierarchyStats,
+    splits: &mut Splits,
     progress: &(dyn Fn(HierarchyEvent) + Sync),
-) -> Option<u64> {
+) -> Result<u64, OverBudget> {
     let mut peak = 0u64;
     let mut links = state.link_count();
+    let mut decisions: Vec<(Decision, u32)> = Vec::new();
+    let limit = budget.limit;
+    // The transient lists' bytes (the level's pairs, the next level's, the decisions).
+    let lists = |p: &Vec<(u32, u32)>, n: &Vec<(u32, u32)>, d: &Vec<(Decision, u32)>| {
+        (p.capacity() as u64 + n.capacity() as u64) * PAIR_BYTES
+            + d.capacity() as u64 * DECISION_BYTES
+    };
     while !pending.is_empty() {
         progress(HierarchyEvent::Refine {
             pass,
@@ -108,73 +149,113 @@ pub(super) fn refine(
             links,
             elements: tree.elements.len(),
         });
-        let decisions: Vec<(Decision, u32)> = {
-            let oracle = Oracle {
-                tree,
-                bvh: limits.bvh,
-                scale: limits.scale,
-                seed: limits.seed,
-                eps: limits.eps,
-                min_area: limits.min_area,
-            };
-            let st: &State = state;
-            pending
-                .par_iter()
-                .map_init(Vec::new, |clip, &(r, s)| {
-                    oracle.decide(r, s, st.b(s).max_element(), st.db(s), clip)
-                })
-                .collect()
-        };
-        let mut next = Vec::new();
-        for (&(r, s), (d, rays)) in pending.iter().zip(decisions) {
-            stats.shadow_rays += rays as u64;
-            let children = |tree: &mut Tree, n: u32| -> Vec<u32> {
-                if n & CLUSTER != 0 {
-                    tree.clusters[(n & !CLUSTER) as usize].children.to_vec()
-                } else {
-                    tree.split_element(n);
-                    tree.element_children(n).unwrap().to_vec()
-                }
-            };
-            match d {
-                Decision::Drop => {}
-                Decision::Link(f) => {
-                    state.push_link(r, s, f);
-                    links += 1;
-                }
-                Decision::SplitRecv => {
-                    for c in children(tree, r) {
-                        next.push((c, s));
+        let mut next: Vec<(u32, u32)> = Vec::new();
+        let used = budget.used(tree, state) + lists(&pending, &next, &decisions);
+        grow(&mut decisions, pending.len().min(CHUNK), used, 0, limit)?;
+        for chunk in pending.chunks(CHUNK) {
+            {
+                let oracle = Oracle {
+                    tree,
+                    bvh: limits.bvh,
+                    scale: limits.scale,
+                    seed: limits.seed,
+                    eps: limits.eps,
+                    min_area: limits.min_area,
+                };
+                let st: &State = state;
+                // Fills the reserved buffer: `collect_into_vec` allocates nothing when the
+                // capacity suffices.
+                chunk
+                    .par_iter()
+                    .map_init(Vec::new, |clip, &(r, s)| {
+                        oracle.decide(r, s, st.b(s).max_element(), st.db(s), clip)
+                    })
+                    .collect_into_vec(&mut decisions);
+            }
+            for (&(r, s), &(d, rays)) in chunk.iter().zip(&decisions) {
+                stats.shadow_rays += rays as u64;
+                match d {
+                    Decision::Drop => {}
+                    Decision::Link(f) => {
+                        let used = budget.used(tree, state) + lists(&pending, &next, &decisions);
+                        state.push_link(r, s, f, used, limit)?;
+                        links += 1;
                     }
-                }
-                Decision::SplitSrc => {
-                    for c in children(tree, s) {
-                        next.push((r, c));
+                    Decision::SplitRecv(ratio) => {
+                        splits.add(ratio);
+                        let (cs, n) =
+                            children(tree, state, r, budget, lists(&pending, &next, &decisions))?;
+                        let used = budget.used(tree, state) + lists(&pending, &next, &decisions);
+                        grow(&mut next, n, used, 0, limit)?;
+                        next.extend(cs[..n].iter().map(|&c| (c, s)));
                     }
-                }
-                Decision::SplitSelf => {
-                    let cs = children(tree, r);
-                    for &a in &cs {
-                        for &b in &cs {
-                            next.push((a, b));
+                    Decision::SplitSrc(ratio) => {
+                        splits.add(ratio);
+                        let (cs, n) =
+                            children(tree, state, s, budget, lists(&pending, &next, &decisions))?;
+                        let used = budget.used(tree, state) + lists(&pending, &next, &decisions);
+                        grow(&mut next, n, used, 0, limit)?;
+                        next.extend(cs[..n].iter().map(|&c| (r, c)));
+                    }
+                    Decision::SplitSelf => {
+                        splits.add(f32::INFINITY);
+                        let (cs, n) =
+                            children(tree, state, r, budget, lists(&pending, &next, &decisions))?;
+                        let used = budget.used(tree, state) + lists(&pending, &next, &decisions);
+                        grow(&mut next, n * n, used, 0, limit)?;
+                        for &a in &cs[..n] {
+                            for &b in &cs[..n] {
+                                next.push((a, b));
+                            }
                         }
                     }
                 }
             }
         }
-        // New elements inherit their parent's B and get link lists.
-        while state.b_e.len() < tree.elements.len() {
-            let e = &tree.elements[state.b_e.len()];
-            state.b_e.push(state.b_e[e.parent as usize]);
+        // The structural estimate the statistics have always reported (at the end of a level,
+        // as before chunking), kept apart from the budget's fuller count.
+        peak = peak.max(memory(tree, links) + (next.len() as u64) * 8);
+        pending = next;
+    }
+    Ok(peak)
+}
+
+/// The children of `node` (a cluster's two, or an element's four, created on demand with
+/// their state: B inherited from the parent, no links), the growth checked against `budget`
+/// with `lists` bytes of transient lists besides.
+fn children(
+    tree: &mut Tree,
+    state: &mut State,
+    node: u32,
+    budget: &Budget,
+    lists: u64,
+) -> Result<([u32; 4], usize), OverBudget> {
+    if node & CLUSTER != 0 {
+        let c = tree.clusters[(node & !CLUSTER) as usize].children;
+        return Ok(([c[0], c[1], NONE, NONE], 2));
+    }
+    if tree.element_children(node).is_none() {
+        let limit = budget.limit;
+        // The four elements cost their slots and what the sweeps and the output will need.
+        let used = budget.used(tree, state) + lists;
+        grow(&mut tree.elements, 4, used, 4 * LATER_PER_ELEMENT, limit)?;
+        let used = budget.used(tree, state) + lists;
+        grow(&mut state.b_e, 4, used, 4 * LATER_PER_ELEMENT, limit)?;
+        let used = budget.used(tree, state) + lists;
+        grow(&mut state.db_e, 4, used, 4 * LATER_PER_ELEMENT, limit)?;
+        let used = budget.used(tree, state) + lists;
+        grow(&mut state.links_e, 4, used, 4 * LATER_PER_ELEMENT, limit)?;
+        tree.split_element(node);
+        // A new element inherits its parent's B until the sweeps solve it (the parent's B
+        // does not change during refinement, so this is what it was when the level began).
+        let b = state.b_e[node as usize];
+        for _ in 0..4 {
+            state.b_e.push(b);
             state.db_e.push(0.0);
             state.links_e.push(Vec::new());
         }
-        let bytes = memory(tree, links) + (next.len() as u64) * 8;
-        peak = peak.max(bytes);
-        if bytes > limits.memory_budget {
-            return None;
-        }
-        pending = next;
     }
-    Some(peak)
+    tree.element_children(node)
+        .map(|c| (c, 4))
+        .ok_or(OverBudget)
 }
