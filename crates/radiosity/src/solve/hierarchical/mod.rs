@@ -37,16 +37,25 @@
 //!   solved B; each is followed by sweeps to the solver tolerance.
 //!
 //! Settings: `tolerance` (oracle, share of the emitted power per link), `min_area` (elements
-//! are not split below it), the memory budget (exceeding it doubles the tolerance and
-//! restarts, with a warning), the seed of the stratified jitter. Deterministic and
-//! thread-count independent: decisions are pure functions of the node pair and the seed, and
-//! nodes are created sequentially in a fixed order.
+//! are not split below it), the memory budget, the seed of the stratified jitter.
+//! Deterministic and thread-count independent: decisions are pure functions of the node pair
+//! and the seed, and nodes are created sequentially in a fixed order.
+//!
+//! Memory budget: an invariant, not a check between passes. Every allocation that grows with
+//! the refinement is checked against it before it is made (`budget.rs`), with the sweeps' and
+//! the output's working set charged per element in advance; an attempt that would pass it
+//! stops at once and the solver restarts at a coarser tolerance (`HierarchyEvent::Coarsen`,
+//! which front ends show as a warning), or gives up with `HierarchyError::Memory` (naming
+//! `memory_budget_bytes`) when even tolerance 0.5, or the scene's primitives alone, do not
+//! fit. The counting only decides when to stop: below the budget the result is the same as
+//! without it.
 //!
 //! Output: the leaves (as patches for `mesh::from_patches`) with B and H, and statistics.
 //!
 //! Files, one role each: `tree.rs` (primitives, element trees, the cluster hierarchy, points
 //! on nodes), `oracle.rs` (form-factor estimates and refinement decisions), `refine.rs` (the
-//! candidates of a pass and the level-by-level link refinement), `sweep.rs` (gather and
+//! candidates of a pass and the level-by-level link refinement), `budget.rs` (the memory
+//! budget's counting, checked growth and the coarsening step), `sweep.rs` (gather and
 //! push-pull sweeps); this file holds the settings, statistics, events and errors, the
 //! per-node state, and `solve`, which runs the passes and collects the leaves.
 
@@ -107,7 +116,8 @@ pub struct HierarchyStats {
     pub links: usize,
     /// Shadow rays cast (refinement and link form factors).
     pub shadow_rays: u64,
-    /// Peak memory of elements, clusters and links, bytes (estimated from their sizes).
+    /// Peak memory of elements, clusters and links, bytes (estimated from their sizes; the
+    /// budget itself counts more: capacities, transient lists and the sweeps' buffers).
     pub peak_bytes: u64,
     /// Oracle tolerance actually used (raised if the memory budget required it).
     pub tolerance: f64,
@@ -181,7 +191,8 @@ pub enum HierarchyEvent {
     },
     /// A sweep and its residual.
     Sweep(usize, f64),
-    /// Not enough memory at this tolerance: restarting with the next.
+    /// Not enough memory at the tolerance tried: restarting at this one (at least twice as
+    /// coarse).
     Coarsen(f64),
 }
 
@@ -254,7 +265,8 @@ impl State {
 
 /// Why the solver gave up.
 pub enum HierarchyError {
-    /// Even the coarsest tolerance tried does not fit the budget.
+    /// Even the coarsest tolerance (0.5), or the scene before any refinement, does not fit the
+    /// budget; the message names `memory_budget_bytes`.
     Memory(String),
 }
 

@@ -5,13 +5,12 @@
 //! root cluster's link to itself (so linking never starts from n^2 pairs), in later passes the
 //! links that, with the solved B, carry more than the oracle allows while their source's B
 //! varies, or more than 8 eps alone (they are taken out of the state and decided again). Each
-//! level decides all its pairs in parallel (`Oracle::decide`), then applies the decisions
-//! sequentially in pair order: links go to the receiver's list, splits create children
-//! (elements on demand) whose pairs form the next level.
-//!
-//! A level is decided in chunks of `CHUNK` pairs, and every list, element and link it adds is
-//! allocated through the budget (`budget.rs`): the level's pending pairs can be huge, so the
-//! check happens before each growth, not after a level or a pass.
+//! level is decided in chunks of `CHUNK` pairs: a chunk's pairs in parallel
+//! (`Oracle::decide`), then its decisions applied sequentially in pair order: links go to the
+//! receiver's list, splits create children (elements on demand) whose pairs form the next
+//! level. Every list, element and link this adds is allocated through the budget
+//! (`budget.rs`): a level's pending pairs can be huge, so the check happens before each
+//! growth, not after a level or a pass, and a level never needs all its decisions at once.
 //!
 //! Inputs: the tree and state, the pass, the oracle's parameters (`Limits`) and the memory
 //! budget. Outputs: links and new elements in the state and the tree, shadow rays in the
@@ -19,9 +18,10 @@
 //! estimate, or `OverBudget` before an allocation would pass the budget (the solver then
 //! raises the tolerance and starts again).
 //!
-//! Invariants: deterministic and independent of the thread count (decisions are pure and
-//! collected in pair order before any node is created; nodes are created in that order); a
-//! new element inherits its parent's B, with no links, before the next level is decided.
+//! Invariants: deterministic and independent of the thread count (decisions are pure and a
+//! chunk's are collected in pair order before any of its nodes is created; nodes are created
+//! in that order; budget checks read lengths and capacities, never timing); a new element
+//! inherits its parent's B, with no links, when it is created.
 //!
 //! References: Hanrahan, Salzman & Aupperle 1991 (link refinement); Smits, Arvo & Greenberg
 //! 1994 (starting from the root cluster's self-link).
@@ -150,6 +150,8 @@ pub(super) fn refine(
             elements: tree.elements.len(),
         });
         let mut next: Vec<(u32, u32)> = Vec::new();
+        // Cleared first, so that the buffer only grows to the largest chunk.
+        decisions.clear();
         let used = budget.used(tree, state) + lists(&pending, &next, &decisions);
         grow(&mut decisions, pending.len().min(CHUNK), used, 0, limit)?;
         for chunk in pending.chunks(CHUNK) {
