@@ -39,28 +39,44 @@ fn runaway(budget: u64) -> Settings {
 
 #[test]
 fn a_runaway_refinement_coarsens_within_the_budget() {
-    let t = Instant::now();
     let budget = 32 * MIB;
-    let o = pipeline::run(builtin::cornell_box(), &runaway(budget), &|_| {});
-    let secs = t.elapsed().as_secs_f64();
-    match o {
-        Ok(o) => {
-            let h = o.report.hierarchy.as_ref().unwrap();
-            eprintln!(
-                "tolerance {:e}, {} elements, {} links, structural peak {} bytes, {secs:.1} s",
-                h.tolerance, h.elements, h.links, h.peak_bytes
-            );
-            assert!(h.tolerance > 1e-9, "tolerance {}", h.tolerance);
-            assert!(h.peak_bytes <= budget);
-            assert!(o.warnings.iter().any(|w| w.contains("memory budget")));
-        }
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let t = Instant::now();
+        let o = pool.install(|| pipeline::run(builtin::cornell_box(), &runaway(budget), &|_| {}));
+        (o, t.elapsed().as_secs_f64())
+    };
+    let (o, secs) = run(3);
+    let o = match o {
+        Ok(o) => o,
         Err(e) => {
             // Giving up is allowed too, with a message that names the setting.
             let m = e.to_string();
             eprintln!("{m} ({secs:.1} s)");
             assert!(m.contains("memory_budget_bytes"), "{m}");
+            return;
         }
-    }
+    };
+    let h = o.report.hierarchy.as_ref().unwrap();
+    eprintln!(
+        "tolerance {:e}, {} elements, {} links, structural peak {} bytes, {secs:.1} s",
+        h.tolerance, h.elements, h.links, h.peak_bytes
+    );
+    assert!(h.tolerance > 1e-9, "tolerance {}", h.tolerance);
+    assert!(h.peak_bytes <= budget);
+    assert!(o.warnings.iter().any(|w| w.contains("memory budget")));
+    // Where the budget stops an attempt depends on counts, not on timing: one thread gives
+    // the same coarsening and the same solution.
+    let (one, _) = run(1);
+    let one = one.unwrap();
+    assert_eq!(
+        one.report.hierarchy.as_ref().unwrap().tolerance,
+        h.tolerance
+    );
+    assert_eq!(one.solution.radiosity, o.solution.radiosity);
 }
 
 #[test]
