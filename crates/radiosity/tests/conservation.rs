@@ -365,3 +365,37 @@ fn hierarchical_furnace_holds_and_converges() {
     let mean = hierarchical_furnace(0.9, 1e-4);
     assert!(mean < 0.005, "furnace rho 0.9: {mean}");
 }
+
+/// The report's power balance holds to the solver's residual on a coarse mesh, where the
+/// point-sampled form factors are far from reciprocal: escaped power is what the solution's
+/// columns do not deliver, not the rows' view of the openings (which was off by 2.4 % at 60
+/// patches), and a closed box lets (almost) nothing escape.
+#[test]
+fn energy_balances_to_the_residual_on_a_coarse_mesh() {
+    for (solver, method) in [
+        (Solver::GAUSS_SEIDEL, Method::RAYCAST),
+        (Solver::JACOBI, Method::RAYCAST),
+        (Solver::GAUSS_SEIDEL, Method::HEMICUBE),
+    ] {
+        let o = cornell(solver, method, 60);
+        let e = &o.report.energy;
+        for c in 0..3 {
+            let out = e.absorbed_w[c] + e.escaped_w[c] + e.unshot_w[c];
+            let err = (out / e.emitted_w[c] - 1.0).abs();
+            eprintln!("{solver:?} {method:?} channel {c}: balance {err:.2e}");
+            assert!(err < 1e-3, "{solver:?} {method:?} channel {c}: {err}");
+        }
+    }
+    let scene = scene_of(closed_box(1.0, 0.7, 0.5), 0.5, 1.0);
+    let mut settings = Settings {
+        solver: to_tolerance(Solver::GAUSS_SEIDEL, 1e-7),
+        ..Settings::default()
+    };
+    settings.mesh.patch_size = Some(0.25);
+    settings.render.enabled = false;
+    let o = pipeline::run(scene, &settings, &|_| {}).unwrap();
+    let e = &o.report.energy;
+    let escaped = e.escaped_w[0] / e.emitted_w[0];
+    eprintln!("closed box: escaped share {escaped:.2e}");
+    assert!(escaped.abs() < 5e-3, "a closed box leaks {escaped}");
+}

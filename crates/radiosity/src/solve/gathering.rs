@@ -74,13 +74,25 @@ pub fn solve(
         .into_par_iter()
         .map(|i| gather(ff.row(i), &b))
         .collect();
+    // Power bookkeeping from the columns, the way the solution moves power: of the A_i B_i
+    // leaving patch i, sum_j A_j F_ji B_i arrives at the other fronts (F_ji is what j's row
+    // gathers from i). The rows' own deficit, 1 - sum_j F_ij, measures what i *sees* of the
+    // openings; with point-sampled, not exactly reciprocal F it differs from what i's light
+    // actually delivers, and the report's balance was off by 2.4 % at 60 patches. From the
+    // columns, emitted = absorbed + escaped holds to the solver's residual.
+    let mut delivered = vec![0.0f64; n];
+    for j in 0..n {
+        let aj = mesh.patches[j].area;
+        for (d, f) in delivered.iter_mut().zip(ff.row(j)) {
+            *d += aj * *f as f64;
+        }
+    }
     let mut escaped = DVec3::ZERO;
     let mut back = DVec3::ZERO;
     for i in 0..n {
-        let row_sum: f64 = ff.row(i).iter().map(|f| *f as f64).sum();
-        let out = b[i] * mesh.patches[i].area;
-        back += out * ff.back[i];
-        escaped += out * (1.0 - row_sum - ff.back[i]).max(0.0);
+        let ai = mesh.patches[i].area;
+        back += b[i] * (ai * ff.back[i]);
+        escaped += b[i] * (ai - delivered[i] - ai * ff.back[i]);
     }
     Solution {
         radiosity: b,
