@@ -288,3 +288,41 @@ fn probes_on_every_edge_and_corner_of_a_face_are_accepted() {
         );
     }
 }
+
+/// A closed object with one face wound the other way gets one warning naming the object and
+/// how many faces disagree; a consistently wound one gets none.
+#[test]
+fn inconsistently_wound_faces_are_named() {
+    let (x, y, z) = (DVec3::X, DVec3::Y, DVec3::Z);
+    let o = DVec3::ZERO;
+    // Outward-facing unit cube (front normal u x v).
+    let cube = vec![
+        rect(o, y, x),
+        rect(o + z, x, y),
+        rect(o, x, z),
+        rect(o + y, z, x),
+        rect(o, z, y),
+        rect(o + x, y, z),
+    ];
+    let warnings = |polys: Vec<Vec<DVec3>>| {
+        // One object: winding is compared among the faces of an object.
+        let n = polys.len();
+        let (_, w) = scene_grouped(polys, vec![0; n], 0.5, 1.0)
+            .validate()
+            .unwrap();
+        w.into_iter()
+            .map(|w| w.0)
+            .filter(|w| w.contains("wound"))
+            .collect::<Vec<_>>()
+    };
+    assert!(
+        warnings(cube.clone()).is_empty(),
+        "{:?}",
+        warnings(cube.clone())
+    );
+    let mut flipped = cube;
+    flipped[3].reverse();
+    let w = warnings(flipped);
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(w[0].contains("1 of its 6 faces"), "{w:?}");
+}

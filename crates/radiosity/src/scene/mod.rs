@@ -334,6 +334,7 @@ impl Scene {
         if self.polygons.is_empty() {
             return Err(Error::input(&self.name, "the scene has no usable polygons"));
         }
+        warnings.extend(self.winding_warnings());
         let emits = self
             .polygons
             .iter()
@@ -345,6 +346,83 @@ impl Scene {
             )));
         }
         Ok((self, warnings))
+    }
+
+    /// One warning per object whose faces are wound inconsistently: two faces of the object
+    /// that share an edge should traverse it in opposite directions; where they traverse it in
+    /// the same direction one of them faces the other way, and its front (the only side that
+    /// emits and reflects) points into the object. The faces of each edge-connected part are
+    /// split into the two orientation classes and the smaller class is counted (O(n) with
+    /// hashing; non-manifold edges, shared by more than two faces, are not used).
+    fn winding_warnings(&self) -> Vec<Warning> {
+        let bits = |x: f64| if x == 0.0 { 0 } else { x.to_bits() };
+        let key = |v: DVec3| [bits(v.x), bits(v.y), bits(v.z)];
+        // Undirected edge (within one object) -> the faces using it and their direction.
+        // (object, lower corner, upper corner) of an undirected edge.
+        type EdgeKey = (usize, [u64; 3], [u64; 3]);
+        let mut edges: HashMap<EdgeKey, Vec<(usize, bool)>> = HashMap::new();
+        for (f, p) in self.polygons.iter().enumerate() {
+            let n = p.vertices.len();
+            for k in 0..n {
+                let (a, b) = (key(p.vertices[k]), key(p.vertices[(k + 1) % n]));
+                if a == b {
+                    continue;
+                }
+                let (lo, hi, forward) = if a < b { (a, b, true) } else { (b, a, false) };
+                edges
+                    .entry((p.group, lo, hi))
+                    .or_default()
+                    .push((f, forward));
+            }
+        }
+        // Face graph: neighbours and whether the pair agrees (opposite directions).
+        let mut adjacent: Vec<Vec<(usize, bool)>> = vec![Vec::new(); self.polygons.len()];
+        for uses in edges.values() {
+            if let [(f, df), (g, dg)] = uses[..] {
+                if f != g {
+                    let agree = df != dg;
+                    adjacent[f].push((g, agree));
+                    adjacent[g].push((f, agree));
+                }
+            }
+        }
+        let mut parity: Vec<Option<bool>> = vec![None; self.polygons.len()];
+        let mut against = vec![0usize; self.groups.len()];
+        let mut faces = vec![0usize; self.groups.len()];
+        let mut stack = Vec::new();
+        for start in 0..self.polygons.len() {
+            faces[self.polygons[start].group] += 1;
+            if parity[start].is_some() {
+                continue;
+            }
+            parity[start] = Some(false);
+            stack.push(start);
+            let (mut same, mut flipped) = (0usize, 0usize);
+            while let Some(f) = stack.pop() {
+                let pf = parity[f].unwrap_or(false);
+                if pf {
+                    flipped += 1;
+                } else {
+                    same += 1;
+                }
+                for &(g, agree) in &adjacent[f] {
+                    if parity[g].is_none() {
+                        parity[g] = Some(if agree { pf } else { !pf });
+                        stack.push(g);
+                    }
+                }
+            }
+            against[self.polygons[start].group] += same.min(flipped);
+        }
+        (0..self.groups.len())
+            .filter(|&g| against[g] > 0)
+            .map(|g| {
+                Warning(format!(
+                    "object '{}': {} of its {} faces are wound against their neighbours (each one's front, the only side that emits and reflects, points the opposite way to its neighbours', so it renders black where they are lit); orient the object's faces consistently in your modelling tool, or render two-sided",
+                    self.groups[g], against[g], faces[g]
+                ))
+            })
+            .collect()
     }
 
     /// Axis-aligned bounds of all polygons.
