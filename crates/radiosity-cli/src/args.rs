@@ -195,6 +195,10 @@ pub struct RenderArgs {
     /// Both sides of every polygon reflect.
     #[arg(long)]
     pub two_sided: bool,
+    /// Flip the faces wound against their neighbours in each object (validation warns about
+    /// them either way), so every front faces the way its neighbours' do.
+    #[arg(long)]
+    pub orient_faces: bool,
     /// Probe points JSON: `[{"name": "...", "p": [x,y,z], "n": [x,y,z]}]`.
     #[arg(long)]
     pub probes: Option<PathBuf>,
@@ -322,6 +326,7 @@ pub fn settings_from(a: &RenderArgs) -> Result<Settings> {
             patches: a.patches,
             patch_size: a.patch_size,
             two_sided: a.two_sided,
+            orient_faces: a.orient_faces,
         },
         form_factors: match a.form_factors {
             FormFactorArg::Hemicube => Method::Hemicube {
@@ -377,6 +382,7 @@ pub fn flag_for(field: &str) -> Option<&'static str> {
         "mesh.patches" => "--patches",
         "mesh.patch_size" => "--patch-size",
         "mesh.two_sided" => "--two-sided",
+        "mesh.orient_faces" => "--orient-faces",
         "form_factors.points" => "--hemicube-points",
         "form_factors.resolution" => "--hemicube-resolution",
         "form_factors.samples" => "--raycast-samples",

@@ -41,6 +41,10 @@ pub struct MeshSettings {
     pub patch_size: Option<f64>,
     /// Both sides of every polygon reflect (not supported by the hierarchical solver).
     pub two_sided: bool,
+    /// Flip the faces wound against their neighbours (per object, the smaller orientation
+    /// class of each edge-connected part), so that every front faces the way its neighbours'
+    /// do; validation warns about such faces either way.
+    pub orient_faces: bool,
 }
 
 /// How images are rendered from the solution.
@@ -148,6 +152,7 @@ pub const FIELDS: &[&str] = &[
     "mesh.patches",
     "mesh.patch_size",
     "mesh.two_sided",
+    "mesh.orient_faces",
     "form_factors.points",
     "form_factors.resolution",
     "form_factors.samples",

@@ -320,9 +320,39 @@ fn inconsistently_wound_faces_are_named() {
         "{:?}",
         warnings(cube.clone())
     );
-    let mut flipped = cube;
+    let mut flipped = cube.clone();
     flipped[3].reverse();
-    let w = warnings(flipped);
+    let w = warnings(flipped.clone());
     assert_eq!(w.len(), 1, "{w:?}");
     assert!(w[0].contains("1 of its 6 faces"), "{w:?}");
+    // `mesh.orient_faces` flips it back: the same faces as the consistent cube, one warning
+    // saying so instead.
+    let mut settings = radiosity::Settings {
+        solver: radiosity::Solver::GAUSS_SEIDEL,
+        ..Default::default()
+    };
+    settings.mesh.orient_faces = true;
+    settings.mesh.patches = Some(24);
+    settings.render.enabled = false;
+    let o = radiosity::run(
+        scene_grouped(flipped, vec![0; 6], 0.5, 1.0),
+        &settings,
+        &|_| {},
+    )
+    .unwrap();
+    let normal = |v: &[DVec3]| radiosity::geom::polygon_area_vector(v).normalize();
+    for (p, want) in o.scene.polygons.iter().zip(&cube) {
+        assert!(normal(&p.vertices).dot(normal(want)) > 0.999);
+    }
+    assert!(!o
+        .warnings
+        .iter()
+        .any(|w| w.contains("wound against their neighbours (")));
+    assert!(
+        o.warnings
+            .iter()
+            .any(|w| w.contains("1 faces wound against their neighbours were flipped")),
+        "{:?}",
+        o.warnings
+    );
 }

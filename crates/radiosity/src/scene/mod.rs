@@ -167,6 +167,20 @@ fn face_key(vertices: &[DVec3]) -> Vec<[u64; 3]> {
         .collect()
 }
 
+/// What the validation warning about inconsistently wound faces says (the pipeline replaces
+/// it when it orients the faces).
+pub(crate) const WOUND_AGAINST: &str = "are wound against their neighbours";
+
+/// Orientation classes of the faces (see `Scene::winding`).
+struct Winding {
+    /// Faces in the smaller class of their part: the ones to flip.
+    flip: Vec<bool>,
+    /// Such faces per object.
+    against: Vec<usize>,
+    /// Faces per object.
+    faces: Vec<usize>,
+}
+
 impl Scene {
     /// This scene with `other`'s polygons, materials and groups added (indices shifted); the
     /// name and camera are this scene's (the other's camera if this has none).
@@ -348,16 +362,49 @@ impl Scene {
         Ok((self, warnings))
     }
 
-    /// One warning per object whose faces are wound inconsistently: two faces of the object
-    /// that share an edge should traverse it in opposite directions; where they traverse it in
-    /// the same direction one of them faces the other way, and its front (the only side that
-    /// emits and reflects) points into the object. The faces of each edge-connected part are
-    /// split into the two orientation classes and the smaller class is counted (O(n) with
-    /// hashing; non-manifold edges, shared by more than two faces, are not used).
+    /// One warning per object whose faces are wound inconsistently (see
+    /// [`Scene::orient_faces`], which fixes it).
     fn winding_warnings(&self) -> Vec<Warning> {
+        let w = self.winding();
+        (0..self.groups.len())
+            .filter(|&g| w.against[g] > 0)
+            .map(|g| {
+                Warning(format!(
+                    "object '{}': {} of its {} faces {WOUND_AGAINST} (each one's front, the only side that emits and reflects, points the opposite way to its neighbours', so it renders black where they are lit); orient the object's faces consistently in your modelling tool, or let `mesh.orient_faces` flip them",
+                    self.groups[g], w.against[g], w.faces[g]
+                ))
+            })
+            .collect()
+    }
+
+    /// Flips every face wound against its neighbours (the smaller orientation class of each
+    /// edge-connected part of an object, as the validation warning counts them); returns the
+    /// number flipped per object (group index, count), objects without any left out.
+    pub fn orient_faces(&mut self) -> Vec<(usize, usize)> {
+        let w = self.winding();
+        for (p, &flip) in self.polygons.iter_mut().zip(&w.flip) {
+            if flip {
+                p.vertices.reverse();
+                if let Some(uv) = &mut p.uvs {
+                    uv.reverse();
+                }
+            }
+        }
+        (0..self.groups.len())
+            .filter(|&g| w.against[g] > 0)
+            .map(|g| (g, w.against[g]))
+            .collect()
+    }
+
+    /// The orientation classes of the faces: two faces of an object that share an edge should
+    /// traverse it in opposite directions; where they traverse it in the same direction one of
+    /// them faces the other way, its front (the only side that emits and reflects) pointing
+    /// into the object. The faces of each edge-connected part are split into the two classes
+    /// and the smaller one is "against" (O(n) with hashing; non-manifold edges, shared by more
+    /// than two faces, are not used).
+    fn winding(&self) -> Winding {
         let bits = |x: f64| if x == 0.0 { 0 } else { x.to_bits() };
         let key = |v: DVec3| [bits(v.x), bits(v.y), bits(v.z)];
-        // Undirected edge (within one object) -> the faces using it and their direction.
         // (object, lower corner, upper corner) of an undirected edge.
         type EdgeKey = (usize, [u64; 3], [u64; 3]);
         let mut edges: HashMap<EdgeKey, Vec<(usize, bool)>> = HashMap::new();
@@ -376,7 +423,8 @@ impl Scene {
             }
         }
         // Face graph: neighbours and whether the pair agrees (opposite directions).
-        let mut adjacent: Vec<Vec<(usize, bool)>> = vec![Vec::new(); self.polygons.len()];
+        let nf = self.polygons.len();
+        let mut adjacent: Vec<Vec<(usize, bool)>> = vec![Vec::new(); nf];
         for uses in edges.values() {
             if let [(f, df), (g, dg)] = uses[..] {
                 if f != g {
@@ -386,25 +434,25 @@ impl Scene {
                 }
             }
         }
-        let mut parity: Vec<Option<bool>> = vec![None; self.polygons.len()];
-        let mut against = vec![0usize; self.groups.len()];
-        let mut faces = vec![0usize; self.groups.len()];
-        let mut stack = Vec::new();
-        for start in 0..self.polygons.len() {
-            faces[self.polygons[start].group] += 1;
+        let groups = self.groups.len();
+        let mut w = Winding {
+            flip: vec![false; nf],
+            against: vec![0; groups],
+            faces: vec![0; groups],
+        };
+        let mut parity: Vec<Option<bool>> = vec![None; nf];
+        let (mut stack, mut part) = (Vec::new(), Vec::new());
+        for start in 0..nf {
+            w.faces[self.polygons[start].group] += 1;
             if parity[start].is_some() {
                 continue;
             }
             parity[start] = Some(false);
             stack.push(start);
-            let (mut same, mut flipped) = (0usize, 0usize);
+            part.clear();
             while let Some(f) = stack.pop() {
+                part.push(f);
                 let pf = parity[f].unwrap_or(false);
-                if pf {
-                    flipped += 1;
-                } else {
-                    same += 1;
-                }
                 for &(g, agree) in &adjacent[f] {
                     if parity[g].is_none() {
                         parity[g] = Some(if agree { pf } else { !pf });
@@ -412,17 +460,17 @@ impl Scene {
                     }
                 }
             }
-            against[self.polygons[start].group] += same.min(flipped);
+            let flipped = part.iter().filter(|&&f| parity[f] == Some(true)).count();
+            let same = part.len() - flipped;
+            // The smaller class is the one against the rest (ties: the start face's side
+            // stays).
+            let minority = flipped <= same;
+            for &f in &part {
+                w.flip[f] = parity[f] == Some(minority);
+            }
+            w.against[self.polygons[start].group] += same.min(flipped);
         }
-        (0..self.groups.len())
-            .filter(|&g| against[g] > 0)
-            .map(|g| {
-                Warning(format!(
-                    "object '{}': {} of its {} faces are wound against their neighbours (each one's front, the only side that emits and reflects, points the opposite way to its neighbours', so it renders black where they are lit); orient the object's faces consistently in your modelling tool, or render two-sided",
-                    self.groups[g], against[g], faces[g]
-                ))
-            })
-            .collect()
+        w
     }
 
     /// Axis-aligned bounds of all polygons.
