@@ -2,7 +2,7 @@
 //! also the other way: library messages name settings fields in backticks, and
 //! [`cli_message`] rewrites them as the flags that set them, so users read their own words.
 
-use anyhow::{bail, Context as _, Result};
+use anyhow::{Context as _, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use radiosity::formfactor::Method;
 use radiosity::render::{gather::Sampling, tonemap::Curve, Display};
@@ -240,21 +240,10 @@ pub fn parse_threads(s: &str) -> std::result::Result<usize, String> {
     Ok(n)
 }
 
+/// `--memory-budget`: a size like 4G or 512M ([`radiosity::settings::parse_size`]).
 pub fn parse_size(s: &str) -> Result<u64> {
-    let t = s.trim();
-    let (num, mult) = match t.chars().last().map(|c| c.to_ascii_uppercase()) {
-        Some('G') => (&t[..t.len() - 1], 1u64 << 30),
-        Some('M') => (&t[..t.len() - 1], 1u64 << 20),
-        Some('K') => (&t[..t.len() - 1], 1u64 << 10),
-        _ => (t, 1),
-    };
-    let v: f64 = num
-        .parse()
-        .with_context(|| format!("--memory-budget '{s}' is not a size like 4G or 512M"))?;
-    if !(v > 0.0 && v.is_finite()) {
-        bail!("--memory-budget '{s}' must be positive");
-    }
-    Ok((v * mult as f64) as u64)
+    radiosity::settings::parse_size(s)
+        .with_context(|| format!("--memory-budget '{s}' is not a positive size like 4G or 512M"))
 }
 
 fn read_text(path: &std::path::Path) -> Result<String> {

@@ -389,19 +389,11 @@ fn memory_budget(v: &Bound<'_, PyAny>, func: &str) -> PyResult<u64> {
         };
     }
     let s: String = get(v, "memory_budget", func)?;
-    let t = s.trim();
-    let (num, mult) = match t.chars().last().map(|c| c.to_ascii_uppercase()) {
-        Some('G') => (&t[..t.len() - 1], 1u64 << 30),
-        Some('M') => (&t[..t.len() - 1], 1u64 << 20),
-        Some('K') => (&t[..t.len() - 1], 1u64 << 10),
-        _ => (t, 1),
-    };
-    match num.trim().parse::<f64>() {
-        Ok(x) if x > 0.0 && x.is_finite() => Ok((x * mult as f64) as u64),
-        _ => Err(RadiosityError::new_err(format!(
+    radiosity::settings::parse_size(&s).ok_or_else(|| {
+        RadiosityError::new_err(format!(
             "memory_budget '{s}' is not a positive size like 4G or 512M (or a number of bytes)"
-        ))),
-    }
+        ))
+    })
 }
 
 /// `camera`: None, or a dict in the camera JSON's form (`eye`, `look_at`, `up`, `fov_y_deg`,

@@ -175,6 +175,22 @@ pub const FIELDS: &[&str] = &[
     "memory_budget_bytes",
 ];
 
+/// A memory size as people write it: a number of bytes, or a number with the suffix `K`, `M`
+/// or `G` (binary: 2^10, 2^20, 2^30; either case), e.g. `4G`, `512M`, `1.5g`. None unless it is
+/// a positive finite size. The front ends (CLI flags, Python keywords) read
+/// `memory_budget_bytes` with it and word their own errors.
+pub fn parse_size(text: &str) -> Option<u64> {
+    let t = text.trim();
+    let (num, mult) = match t.chars().last().map(|c| c.to_ascii_uppercase()) {
+        Some('G') => (&t[..t.len() - 1], 1u64 << 30),
+        Some('M') => (&t[..t.len() - 1], 1u64 << 20),
+        Some('K') => (&t[..t.len() - 1], 1u64 << 10),
+        _ => (t, 1),
+    };
+    let v: f64 = num.parse().ok()?;
+    (v > 0.0 && v.is_finite()).then_some((v * mult as f64) as u64)
+}
+
 fn setting(message: String) -> Error {
     Error::Setting(message)
 }
@@ -348,6 +364,17 @@ mod tests {
             assert!(!m.contains("--"), "{m}");
             let field = m.split('`').nth(1).unwrap_or_default();
             assert!(FIELDS.contains(&field), "{m}: `{field}` is not in FIELDS");
+        }
+    }
+
+    #[test]
+    fn sizes_parse_as_written() {
+        assert_eq!(parse_size("4G"), Some(4 << 30));
+        assert_eq!(parse_size(" 512m "), Some(512 << 20));
+        assert_eq!(parse_size("1.5K"), Some(1536));
+        assert_eq!(parse_size("1000"), Some(1000));
+        for bad in ["", "G", "-1G", "0", "NaNM", "infG", "4 G", "4T"] {
+            assert_eq!(parse_size(bad), None, "{bad}");
         }
     }
 
