@@ -55,7 +55,7 @@ use crate::error::{Error, Result};
 use crate::export::report::Report;
 use crate::mesh::PatchMesh;
 use crate::pipeline::{self, stages, Event};
-use crate::render::{self, CacheStats, Image, SceneView};
+use crate::render::{CacheStats, Image, SceneView};
 use crate::scene::arrays::{IndexedInput, IndexedMesh};
 use crate::scene::{Camera, Scene};
 use crate::settings::Settings;
@@ -229,22 +229,7 @@ impl Solved {
         camera.validate("camera")?;
         let view = self.view(settings);
         stages::check_nodes(&view)?;
-        let r = &settings.render;
-        progress(Event::Stage {
-            name: "render",
-            total: camera.height as u64,
-        });
-        let (image, stats) = render::render_image_with_stats(
-            &view,
-            camera,
-            r.display,
-            r.spp,
-            &r.sampling,
-            settings.seed,
-            &|d| progress(Event::Advance(d as u64)),
-        );
-        stages::check_image(&image, "the image")?;
-        Ok((image, stats))
+        stages::render_one(&view, camera, settings, "render", "the image", progress)
     }
 
     /// Renders as [`Solved::render`] and completes the report for the exporters
@@ -260,10 +245,7 @@ impl Solved {
     ) -> Result<Rendered> {
         let t = Instant::now();
         let (image, cache) = self.render_with_stats(camera, settings, progress)?;
-        let o = &settings.output;
-        let exposure_scale = o
-            .exposure_scale
-            .unwrap_or_else(|| render::tonemap::auto_exposure(&image, o.exposure_ev));
+        let exposure_scale = stages::exposure_scale(&image, settings);
         let mut report = self.report.clone();
         report.settings = self.with_solve_mesh(settings);
         report.settings.render.enabled = true;

@@ -465,6 +465,43 @@ pub fn camera(scene: &Scene, settings: &Settings) -> Result<Camera> {
     Ok(camera)
 }
 
+/// Renders one image of `view` from `camera` with `settings.render` as the stage `stage`
+/// (its progress bar), then checks every pixel ([`check_image`], naming the image `which`):
+/// the one way every image of a run, and of [`crate::Solved::render`], is made.
+pub fn render_one(
+    view: &SceneView,
+    camera: &Camera,
+    settings: &Settings,
+    stage: &'static str,
+    which: &str,
+    progress: Progress,
+) -> Result<(Image, Option<CacheStats>)> {
+    let r = &settings.render;
+    progress(Event::Stage {
+        name: stage,
+        total: camera.height as u64,
+    });
+    let (image, stats) = render::render_image_with_stats(
+        view,
+        camera,
+        r.display,
+        r.spp,
+        &r.sampling,
+        settings.seed,
+        &|d| progress(Event::Advance(d as u64)),
+    );
+    check_image(&image, which)?;
+    Ok((image, stats))
+}
+
+/// The exposure scale of the PNG and the glTF colours for `image`: the settings' fixed scale,
+/// else the automatic exposure with `settings.output.exposure_ev`.
+pub fn exposure_scale(image: &Image, settings: &Settings) -> f64 {
+    let o = &settings.output;
+    o.exposure_scale
+        .unwrap_or_else(|| render::tonemap::auto_exposure(image, o.exposure_ev))
+}
+
 /// Renders the images and probes of a solved scene.
 pub fn render(
     scene: &Scene,
@@ -478,48 +515,23 @@ pub fn render(
     check_nodes(&view)?;
     let camera = camera(scene, settings)?;
     let (image, cache_stats) = if r.enabled {
-        progress(Event::Stage {
-            name: "render",
-            total: camera.height as u64,
-        });
-        let (image, stats) = render::render_image_with_stats(
-            &view,
-            &camera,
-            r.display,
-            r.spp,
-            &r.sampling,
-            settings.seed,
-            &|d| progress(Event::Advance(d as u64)),
-        );
-        check_image(&image, "the image")?;
+        let (image, stats) = render_one(&view, &camera, settings, "render", "the image", progress)?;
         (Some(image), stats)
     } else {
         (None, None)
     };
-    let exposure_scale = match (settings.output.exposure_scale, &image) {
-        (Some(s), _) => s,
-        (None, Some(img)) => render::tonemap::auto_exposure(img, settings.output.exposure_ev),
-        (None, None) => 1.0,
-    };
+    let exposure_scale = image
+        .as_ref()
+        .map_or(settings.output.exposure_scale.unwrap_or(1.0), |img| {
+            exposure_scale(img, settings)
+        });
     let mut extra_images = Vec::new();
     let mut extra_views = Vec::new();
     for (k, cam) in r.extra_cameras.iter().enumerate() {
         cam.validate(&format!("extra camera {}", k + 1))?;
         let t = Instant::now();
-        progress(Event::Stage {
-            name: "render view",
-            total: cam.height as u64,
-        });
-        let image = render::render_image(
-            &view,
-            cam,
-            r.display,
-            r.spp,
-            &r.sampling,
-            settings.seed,
-            &|d| progress(Event::Advance(d as u64)),
-        );
-        check_image(&image, &format!("extra view {}", k + 2))?;
+        let which = format!("extra view {}", k + 2);
+        let (image, _) = render_one(&view, cam, settings, "render view", &which, progress)?;
         extra_images.push(image);
         extra_views.push(ExtraView {
             camera: cam.clone(),
