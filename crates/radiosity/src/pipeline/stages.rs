@@ -49,20 +49,8 @@ pub struct Prepared {
 pub fn prepare(scene: Scene, settings: &Settings, progress: Progress) -> Result<Prepared> {
     settings.validate()?;
     let t = Instant::now();
-    let (mut scene, warnings) = scene.validate()?;
-    let mut warnings: Vec<String> = warnings.into_iter().map(|w| w.0).collect();
-    if settings.mesh.orient_faces {
-        let flipped = scene.orient_faces();
-        if !flipped.is_empty() {
-            warnings.retain(|w| !w.contains(crate::scene::WOUND_AGAINST));
-            for (g, n) in flipped {
-                warnings.push(format!(
-                    "object '{}': {n} faces wound against their neighbours were flipped (`mesh.orient_faces`)",
-                    scene.groups[g]
-                ));
-            }
-        }
-    }
+    let (scene, warnings) = scene.validate_with(settings.mesh.orient_faces)?;
+    let warnings: Vec<String> = warnings.into_iter().map(|w| w.0).collect();
     for w in &warnings {
         progress(Event::Warning(w.clone()));
     }

@@ -167,10 +167,6 @@ fn face_key(vertices: &[DVec3]) -> Vec<[u64; 3]> {
         .collect()
 }
 
-/// What the validation warning about inconsistently wound faces says (the pipeline replaces
-/// it when it orients the faces).
-pub(crate) const WOUND_AGAINST: &str = "are wound against their neighbours";
-
 /// Orientation classes of the faces (see `Scene::winding`).
 struct Winding {
     /// Faces in the smaller class of their part: the ones to flip.
@@ -204,8 +200,16 @@ impl Scene {
     ///
     /// Errors: NaN/inf coordinates, coordinates so large that areas overflow, reflectance
     /// outside [0, 1), negative or non-finite emission, an empty scene. Warnings: zero-area or
-    /// collinear polygons (dropped), coincident duplicate faces (dropped), no emitter.
-    pub fn validate(mut self) -> Result<(Scene, Vec<Warning>)> {
+    /// collinear polygons (dropped), coincident duplicate faces (dropped), objects with faces
+    /// wound against their neighbours, no emitter.
+    pub fn validate(self) -> Result<(Scene, Vec<Warning>)> {
+        self.validate_with(false)
+    }
+
+    /// As [`Scene::validate`]; with `orient_faces` the faces wound against their neighbours
+    /// are flipped ([`Scene::orient_faces`]) instead of warned about, and one warning per
+    /// object says how many were.
+    pub fn validate_with(mut self, orient_faces: bool) -> Result<(Scene, Vec<Warning>)> {
         let mut warnings = Vec::new();
         for m in &self.materials {
             for (c, &v) in ["red", "green", "blue"].iter().zip(m.rho.to_array().iter()) {
@@ -348,7 +352,16 @@ impl Scene {
         if self.polygons.is_empty() {
             return Err(Error::input(&self.name, "the scene has no usable polygons"));
         }
-        warnings.extend(self.winding_warnings());
+        if orient_faces {
+            for (g, n) in self.orient_faces() {
+                warnings.push(Warning(format!(
+                    "object '{}': {n} faces wound against their neighbours were flipped (`mesh.orient_faces`)",
+                    self.groups[g]
+                )));
+            }
+        } else {
+            warnings.extend(self.winding_warnings());
+        }
         let emits = self
             .polygons
             .iter()
@@ -370,7 +383,7 @@ impl Scene {
             .filter(|&g| w.against[g] > 0)
             .map(|g| {
                 Warning(format!(
-                    "object '{}': {} of its {} faces {WOUND_AGAINST} (each one's front, the only side that emits and reflects, points the opposite way to its neighbours', so it renders black where they are lit); orient the object's faces consistently in your modelling tool, or let `mesh.orient_faces` flip them",
+                    "object '{}': {} of its {} faces are wound against their neighbours (each one's front, the only side that emits and reflects, points the opposite way to its neighbours', so it renders black where they are lit); orient the object's faces consistently in your modelling tool, or let `mesh.orient_faces` flip them",
                     self.groups[g], w.against[g], w.faces[g]
                 ))
             })
