@@ -37,31 +37,17 @@ fn render(a: RenderArgs) -> Result<()> {
     let name = &o.scene.name;
     let curve = settings.output.curve;
     if let Some(img) = &o.image {
-        export::image::write_exr(&set.stage(&format!("{name}.exr")), img)?;
-        export::image::write_png(
-            &set.stage(&format!("{name}.png")),
-            img,
-            o.exposure_scale,
-            curve,
-        )?;
+        set.stage_image(name, img, o.exposure_scale, curve)?;
     }
     for (k, img) in o.extra_images.iter().enumerate() {
-        let view = format!("{name}-view{}", k + 2);
-        export::image::write_exr(&set.stage(&format!("{view}.exr")), img)?;
-        export::image::write_png(
-            &set.stage(&format!("{view}.png")),
+        set.stage_image(
+            &format!("{name}-view{}", k + 2),
             img,
             o.exposure_scale,
             curve,
         )?;
     }
-    export::gltf::write_glb(
-        &set.stage(&format!("{name}.glb")),
-        &o.mesh,
-        &o.solution.radiosity,
-        &o.report,
-    )?;
-    export::report::write_report(&set.stage(&format!("{name}.json")), &o.report)?;
+    set.stage_solution(&o.mesh, &o.solution.radiosity, &o.report)?;
     let written = set.commit()?;
     let t = &o.report.timings_s;
     eprintln!(

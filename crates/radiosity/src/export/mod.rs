@@ -182,6 +182,39 @@ impl Drop for OutputSet {
     }
 }
 
+impl OutputSet {
+    /// Stages `STEM.exr` (linear radiance) and `STEM.png` (tone-mapped with `exposure_scale`
+    /// and `curve`) for `image`.
+    pub fn stage_image(
+        &mut self,
+        stem: &str,
+        image: &crate::image::Image,
+        exposure_scale: f64,
+        curve: crate::render::tonemap::Curve,
+    ) -> Result<()> {
+        image::write_exr(&self.stage(&format!("{stem}.exr")), image)?;
+        image::write_png(
+            &self.stage(&format!("{stem}.png")),
+            image,
+            exposure_scale,
+            curve,
+        )
+    }
+
+    /// Stages `NAME.glb` (the baked patch mesh with radiosity `patch_b`) and `NAME.json` (the
+    /// report); NAME is the report's scene name.
+    pub fn stage_solution(
+        &mut self,
+        mesh: &crate::mesh::PatchMesh,
+        patch_b: &[glam::DVec3],
+        report: &report::Report,
+    ) -> Result<()> {
+        let name = &report.scene;
+        gltf::write_glb(&self.stage(&format!("{name}.glb")), mesh, patch_b, report)?;
+        report::write_report(&self.stage(&format!("{name}.json")), report)
+    }
+}
+
 /// Removes staging and temporary files that runs killed without a chance to clean up
 /// (SIGKILL, power loss) left in `dir`: dot-files ending in `.part-PID` or `.tmp-PID` whose
 /// process is gone. Called with the folder's lock held, so no live run's files are touched.

@@ -18,22 +18,16 @@ pub fn write_solved(path: &Path, solved: &Solved) -> Result<()> {
 /// its settings.
 pub fn write_outputs(dir: &Path, solved: &Solved, rendered: &Rendered) -> Result<Vec<PathBuf>> {
     let mut set = super::OutputSet::begin(dir)?;
-    let name = solved.scene().name.clone();
-    let mut path = |ext: &str| set.stage(&format!("{name}.{ext}"));
-    let (exr, png, glb, json) = (path("exr"), path("png"), path("glb"), path("json"));
-    super::image::write_exr(&exr, &rendered.image)?;
-    super::image::write_png(
-        &png,
+    set.stage_image(
+        &solved.scene().name,
         &rendered.image,
         rendered.exposure_scale,
         rendered.report.settings.output.curve,
     )?;
-    super::gltf::write_glb(
-        &glb,
+    set.stage_solution(
         solved.mesh(),
         &solved.solution().radiosity,
         &rendered.report,
     )?;
-    super::report::write_report(&json, &rendered.report)?;
     set.commit()
 }
