@@ -116,8 +116,7 @@ fn check_solution(solution: &Solution, solver: &Solver) -> Result<()> {
     let bad =
         |i: &usize| !(solution.radiosity[*i].is_finite() && solution.irradiance[*i].is_finite());
     let n = solution.radiosity.len().min(solution.irradiance.len());
-    let count = (0..n).filter(bad).count();
-    if let Some(i) = (0..n).find(bad) {
+    if let Some((i, count)) = first_bad(n, bad) {
         return Err(Error::internal(
             "solve",
             format!(
@@ -572,9 +571,8 @@ pub(crate) fn check_nodes(view: &SceneView) -> Result<()> {
                 .is_none_or(|v| v[*k].is_finite()))
     };
     let n = view.node_b.len();
-    let count = (0..n).filter(bad).count();
-    match (0..n).find(bad) {
-        Some(k) => Err(Error::internal(
+    match first_bad(n, bad) {
+        Some((k, count)) => Err(Error::internal(
             "render",
             format!(
                 "the solution interpolated to the mesh nodes is not finite at {count} of {n} nodes (first: node {k} at {})",
@@ -585,14 +583,20 @@ pub(crate) fn check_nodes(view: &SceneView) -> Result<()> {
     }
 }
 
+/// The first of `0..n` that is `bad` and how many are: one pass when none is (the guards'
+/// usual case), the count only on the way to an error.
+fn first_bad(n: usize, bad: impl Fn(&usize) -> bool) -> Option<(usize, usize)> {
+    let first = (0..n).find(&bad)?;
+    Some((first, (first..n).filter(&bad).count()))
+}
+
 /// The guard after rendering: a non-finite pixel is an internal error, never a black pixel in
 /// the PNG (one pass over the pixels: cheap).
 pub(crate) fn check_image(image: &Image, which: &str) -> Result<()> {
     let bad = |k: &usize| !image.pixels[*k].iter().all(|c| c.is_finite());
     let n = image.pixels.len();
-    let count = (0..n).filter(bad).count();
-    match (0..n).find(bad) {
-        Some(k) => Err(Error::internal(
+    match first_bad(n, bad) {
+        Some((k, count)) => Err(Error::internal(
             "render",
             format!(
                 "{count} of {n} pixels of {which} are not finite (NaN or infinite; first at pixel ({}, {}))",
