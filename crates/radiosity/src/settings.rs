@@ -211,53 +211,40 @@ impl Settings {
             return Err(setting("`mesh.patches` must be at least 1".into()));
         }
         let tolerance_ok = |t: f64| t > 0.0 && t < 1.0;
-        match &self.solver {
-            Solver::Jacobi(s) | Solver::GaussSeidel(s) => {
-                if !tolerance_ok(s.tolerance) {
-                    return Err(setting(format!(
-                        "`solver.tolerance` {} must be in (0, 1)",
-                        s.tolerance
-                    )));
-                }
+        // Every solver has a `tolerance` (the hierarchical one: its oracle's).
+        let tolerance = match &self.solver {
+            Solver::Jacobi(s) | Solver::GaussSeidel(s) => s.tolerance,
+            Solver::Shooting(s) => s.tolerance,
+            Solver::Hierarchical(h) => h.tolerance,
+        };
+        if !tolerance_ok(tolerance) {
+            return Err(setting(format!(
+                "`solver.tolerance` {tolerance} must be in (0, 1)"
+            )));
+        }
+        if let Solver::Hierarchical(h) = &self.solver {
+            if !tolerance_ok(h.solve_tolerance) {
+                return Err(setting(format!(
+                    "`solver.solve_tolerance` {} must be in (0, 1)",
+                    h.solve_tolerance
+                )));
             }
-            Solver::Shooting(s) => {
-                if !tolerance_ok(s.tolerance) {
-                    return Err(setting(format!(
-                        "`solver.tolerance` {} must be in (0, 1)",
-                        s.tolerance
-                    )));
-                }
+            if !(h.min_area >= 0.0 && h.min_area.is_finite()) {
+                return Err(setting(format!(
+                    "`solver.min_area` {} must be a non-negative number",
+                    h.min_area
+                )));
             }
-            Solver::Hierarchical(h) => {
-                if !tolerance_ok(h.tolerance) {
-                    return Err(setting(format!(
-                        "`solver.tolerance` {} must be in (0, 1)",
-                        h.tolerance
-                    )));
-                }
-                if !tolerance_ok(h.solve_tolerance) {
-                    return Err(setting(format!(
-                        "`solver.solve_tolerance` {} must be in (0, 1)",
-                        h.solve_tolerance
-                    )));
-                }
-                if !(h.min_area >= 0.0 && h.min_area.is_finite()) {
-                    return Err(setting(format!(
-                        "`solver.min_area` {} must be a non-negative number",
-                        h.min_area
-                    )));
-                }
-                if h.max_sweeps == 0 {
-                    return Err(setting("`solver.max_sweeps` must be at least 1".into()));
-                }
-                if h.passes == 0 {
-                    return Err(setting("`solver.passes` must be at least 1".into()));
-                }
-                if m.two_sided {
-                    return Err(setting(
+            if h.max_sweeps == 0 {
+                return Err(setting("`solver.max_sweeps` must be at least 1".into()));
+            }
+            if h.passes == 0 {
+                return Err(setting("`solver.passes` must be at least 1".into()));
+            }
+            if m.two_sided {
+                return Err(setting(
                         "`mesh.two_sided` is not supported by the hierarchical `solver` yet; use gauss-seidel or shooting".into(),
                     ));
-                }
             }
         }
         let r = &self.render;
