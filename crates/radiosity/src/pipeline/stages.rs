@@ -453,7 +453,7 @@ pub fn camera(scene: &Scene, settings: &Settings) -> Result<Camera> {
 }
 
 /// Renders one image of `view` from `camera` with `settings.render` as the stage `stage`
-/// (its progress bar), then checks every pixel ([`check_image`], naming the image `which`):
+/// (its progress bar), then checks every pixel (an internal error naming the image `which` if one is not finite):
 /// the one way every image of a run, and of [`crate::Solved::render`], is made.
 pub fn render_one(
     view: &SceneView,
