@@ -341,3 +341,44 @@ fn the_automatic_camera_frames_tiny_and_huge_scenes_alike() {
         }
     }
 }
+
+/// The built-in Cornell box rendered at 1, 1e18 and 1e-15 times its size: the same image
+/// (radiance does not depend on the unit). Before the ray caster worked in a scaled frame, the
+/// watertight test's length-cubed terms overflowed f32 from about 1e13 on: every ray missed
+/// and the image was black, although the solution was right.
+#[test]
+fn the_image_does_not_depend_on_the_scene_scale() {
+    use radiosity::settings::Settings;
+    let scene = radiosity::scene::builtin::builtin("cornell-box").unwrap();
+    let mut settings = Settings::default();
+    settings.mesh.patches = Some(150);
+    (settings.render.width, settings.render.height) = (Some(24), Some(24));
+    let render = |s: f64| {
+        let mut scene = scene.clone();
+        for p in &mut scene.polygons {
+            for v in &mut p.vertices {
+                *v *= s;
+            }
+        }
+        let camera = scene.camera.as_mut().unwrap();
+        (camera.eye, camera.look_at) = (camera.eye.map(|x| x * s), camera.look_at.map(|x| x * s));
+        let out = radiosity::pipeline::run(scene, &settings, &|_| {}).unwrap();
+        let img = out.image.unwrap();
+        let mean: f64 =
+            img.pixels.iter().map(|p| p[1] as f64).sum::<f64>() / img.pixels.len() as f64;
+        (
+            mean,
+            out.report.energy.absorbed_w[1] / out.report.energy.emitted_w[1],
+        )
+    };
+    let (unit, unit_absorbed) = render(1.0);
+    assert!(unit > 0.0);
+    for s in [1e18, 1e-15] {
+        let (mean, absorbed) = render(s);
+        assert!(
+            (mean / unit - 1.0).abs() < 0.01,
+            "scale {s}: mean {mean} vs {unit}"
+        );
+        assert!((absorbed / unit_absorbed - 1.0).abs() < 0.01, "scale {s}");
+    }
+}

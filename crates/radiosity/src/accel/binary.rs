@@ -62,6 +62,31 @@ pub struct BinaryBvh {
     pub(super) tris: Vec<Tri>,
     /// Original index of each triangle in `tris` order.
     pub(super) ids: Vec<u32>,
+    /// The power of two the stored vertices were multiplied by (see [`frame_scale`]): 1 for
+    /// every scene whose coordinates lie within 2^-40..2^40 of the origin.
+    pub(super) scale: f32,
+}
+
+/// The power of two that brings the largest coordinate of `triangles` near 1 when it lies
+/// outside 2^-40..2^40, and 1 otherwise.
+///
+/// Why: the watertight test multiplies an edge function (a length squared) by a length, so in
+/// f32 a scene of extent 1e13 overflows (every ray misses: black images) and one below 1e-12
+/// sinks into subnormals. A power of two scales every float exactly, so a scene at 1e18 is
+/// traced exactly as the same scene at 1 would be, and nothing changes for ordinary scenes.
+pub(super) fn frame_scale(triangles: &[[glam::Vec3; 3]]) -> f32 {
+    let m = triangles
+        .iter()
+        .flatten()
+        .map(|p| p.abs().max_element())
+        .filter(|m| m.is_finite())
+        .fold(0.0f32, f32::max);
+    if m == 0.0 || (m >= 2f32.powi(-40) && m <= 2f32.powi(40)) {
+        return 1.0;
+    }
+    // m = f * 2^e with f in [0.5, 1): multiply by 2^-e.
+    let e = m.log2().floor() as i32 + 1;
+    2f32.powi(-e)
 }
 
 const BINS: usize = 32;
@@ -70,6 +95,14 @@ const MAX_LEAF: usize = 4;
 impl BinaryBvh {
     /// Builds the hierarchy over `triangles` (any number, including zero).
     pub fn build(triangles: &[[glam::Vec3; 3]]) -> BinaryBvh {
+        let scale = frame_scale(triangles);
+        let scaled: Vec<[glam::Vec3; 3]>;
+        let triangles = if scale == 1.0 {
+            triangles
+        } else {
+            scaled = triangles.iter().map(|t| t.map(|p| p * scale)).collect();
+            &scaled
+        };
         let n = triangles.len();
         let mut boxes = Vec::with_capacity(n);
         let mut centroids = Vec::with_capacity(n);
@@ -144,6 +177,7 @@ impl BinaryBvh {
             nodes,
             tris,
             ids: order,
+            scale,
         }
     }
 
@@ -162,6 +196,7 @@ impl BinaryBvh {
         if self.tris.is_empty() {
             return false;
         }
+        let (o, t_min, t_max) = (o * self.scale, t_min * self.scale, t_max * self.scale);
         let o = Vec3A::from(o);
         let d = Vec3A::from(d);
         let inv = d.recip();
@@ -222,6 +257,8 @@ impl BinaryBvh {
         if self.tris.is_empty() {
             return None;
         }
+        let scale = self.scale;
+        let (o, t_min, t_max) = (o * scale, t_min * scale, t_max * scale);
         let o = Vec3A::from(o);
         let d = Vec3A::from(d);
         let inv = d.recip();
@@ -275,7 +312,11 @@ impl BinaryBvh {
             // Pop, skipping nodes that are now farther than the best hit.
             loop {
                 if sp == 0 {
-                    return best;
+                    // Back to the caller's units (exact: a power of two).
+                    return best.map(|h| Hit {
+                        t: h.t / scale,
+                        ..h
+                    });
                 }
                 sp -= 1;
                 let cand = stack[sp];

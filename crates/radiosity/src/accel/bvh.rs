@@ -54,6 +54,9 @@ pub struct Bvh {
     packs: Vec<TriPack>,
     /// Number of triangles (the packs hold them; unused lanes are padding).
     triangles: usize,
+    /// The power of two the stored vertices were multiplied by (`binary::frame_scale`; 1 for
+    /// ordinary scenes): ray origins and distances are scaled in, hit distances back out.
+    scale: f32,
 }
 
 /// True when the CPU runs the AVX2 builds of the traversals (detected once, then cached by std).
@@ -206,6 +209,7 @@ impl Bvh {
             nodes,
             packs,
             triangles: bin.tris.len(),
+            scale: bin.scale,
         }
     }
 
@@ -242,6 +246,7 @@ impl Bvh {
         if self.is_empty() {
             return false;
         }
+        let (o, t_min, t_max) = (o * self.scale, t_min * self.scale, t_max * self.scale);
         let (o, d) = (Vec3A::from(o), Vec3A::from(d));
         let ray = Ray4::new(o, d);
         let mut stack = [0u32; 96];
@@ -330,6 +335,8 @@ impl Bvh {
         if self.is_empty() {
             return None;
         }
+        let scale = self.scale;
+        let (o, t_min, t_max) = (o * scale, t_min * scale, t_max * scale);
         let (o, d) = (Vec3A::from(o), Vec3A::from(d));
         let ray = Ray4::new(o, d);
         let mut best: Option<Hit> = None;
@@ -388,7 +395,11 @@ impl Bvh {
                 }
             }
         }
-        best
+        // Back to the caller's units (exact: a power of two).
+        best.map(|h| Hit {
+            t: h.t / scale,
+            ..h
+        })
     }
 
     /// Checks the invariants: every child box contains the boxes and triangles below it, every
