@@ -42,6 +42,66 @@ pub enum What {
     /// Hierarchical radiosity at scale: elements, links, shadow rays, time and peak memory
     /// per run, and the fitted growth exponent of time against elements.
     Hierarchical(HierarchicalArgs),
+    /// Load OBJ files: our loader (with its line-numbered checks and validation) against
+    /// `tobj` alone on the same bytes, best of several runs each, alternated.
+    Load(LoadArgs),
+}
+
+/// Arguments of `radiosity bench load`.
+#[derive(clap::Args)]
+pub struct LoadArgs {
+    /// OBJ files.
+    #[arg(required = true)]
+    pub files: Vec<std::path::PathBuf>,
+    /// Runs of each loader per file (the best is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+}
+
+fn run_load(a: &LoadArgs) -> Result<()> {
+    println!(
+        "| file | MB | polygons | tobj s | load s | load/tobj | validate s | MB/s (load) |\n|---|---:|---:|---:|---:|---:|---:|---:|"
+    );
+    for f in &a.files {
+        let bytes = std::fs::metadata(f)?.len() as f64 / 1e6;
+        let (mut t_tobj, mut t_load, mut t_valid) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+        let mut polygons = 0;
+        for _ in 0..a.repeat.max(1) {
+            // tobj alone: reading the file and parsing it, as our loader does.
+            let t = Instant::now();
+            let text = std::fs::read(f)?;
+            let options = tobj::LoadOptions {
+                triangulate: false,
+                single_index: false,
+                ignore_points: true,
+                ignore_lines: true,
+            };
+            let dir = f
+                .parent()
+                .unwrap_or(std::path::Path::new("."))
+                .to_path_buf();
+            let parsed = tobj::load_obj_buf(&mut text.as_slice(), &options, |m| {
+                tobj::load_mtl(dir.join(m))
+            });
+            std::hint::black_box(&parsed);
+            t_tobj = t_tobj.min(t.elapsed().as_secs_f64());
+            drop(parsed);
+            let t = Instant::now();
+            let (scene, _) = radiosity::scene::obj::load_obj(f)?;
+            t_load = t_load.min(t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            let (scene, _) = scene.validate()?;
+            t_valid = t_valid.min(t.elapsed().as_secs_f64());
+            polygons = scene.polygons.len();
+        }
+        println!(
+            "| {} | {bytes:.1} | {polygons} | {t_tobj:.3} | {t_load:.3} | {:.2} | {t_valid:.3} | {:.0} |",
+            f.display(),
+            t_load / t_tobj,
+            bytes / t_load
+        );
+    }
+    Ok(())
 }
 
 /// Arguments of `radiosity bench hierarchical`.
@@ -274,6 +334,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     match &args.what {
         Some(What::Rays(r)) => return run_rays(r),
         Some(What::Hierarchical(h)) => return run_hierarchical(h),
+        Some(What::Load(l)) => return run_load(l),
         None => {}
     }
     let scene = builtin::cornell_box();

@@ -22,7 +22,8 @@ pub use source::{load, Source};
 use crate::error::{Error, Result};
 use crate::geom::{self, barycentric, bilerp, polygon_area_vector};
 use glam::{DVec2, DVec3};
-use std::collections::hash_map::{Entry, HashMap};
+use rustc_hash::FxHashMap;
+use std::collections::hash_map::Entry;
 
 /// A texture decoded to linear RGB.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -152,19 +153,32 @@ pub struct Warning(pub String);
 /// A polygon's corners as exact bit patterns, rotated to start at the smallest, so that the
 /// same face listed from another corner (same winding) gets the same key. A reversed winding
 /// is a different face (the back-to-back pair of a thin sheet), so it is not folded in.
-fn face_key(vertices: &[DVec3]) -> Vec<[u64; 3]> {
+fn face_key(vertices: &[DVec3]) -> impl Iterator<Item = [u64; 3]> + '_ {
     // +0.0 and -0.0 are the same coordinate.
     let bits = |x: f64| if x == 0.0 { 0 } else { x.to_bits() };
-    let corners: Vec<[u64; 3]> = vertices
+    let corner = move |v: &DVec3| [bits(v.x), bits(v.y), bits(v.z)];
+    let start = (0..vertices.len())
+        .min_by_key(|&i| corner(&vertices[i]))
+        .unwrap_or(0);
+    vertices[start..]
         .iter()
-        .map(|v| [bits(v.x), bits(v.y), bits(v.z)])
-        .collect();
-    let start = (0..corners.len()).min_by_key(|&i| corners[i]).unwrap_or(0);
-    corners[start..]
-        .iter()
-        .chain(&corners[..start])
-        .copied()
-        .collect()
+        .chain(&vertices[..start])
+        .map(corner)
+}
+
+/// A hash of [`face_key`] (no allocation per face; equal hashes are confirmed with
+/// [`same_face`]).
+fn face_hash(vertices: &[DVec3]) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = rustc_hash::FxHasher::default();
+    vertices.len().hash(&mut h);
+    face_key(vertices).for_each(|c| c.hash(&mut h));
+    h.finish()
+}
+
+/// True when two polygons are the same face: the same corners in the same cyclic order.
+fn same_face(a: &[DVec3], b: &[DVec3]) -> bool {
+    a.len() == b.len() && face_key(a).eq(face_key(b))
 }
 
 /// Orientation classes of the faces (see `Scene::winding`).
@@ -243,7 +257,11 @@ impl Scene {
         }
         let mut kept: Vec<Polygon> = Vec::with_capacity(self.polygons.len());
         let mut degenerate = 0usize;
-        let mut seen: HashMap<Vec<[u64; 3]>, usize> = HashMap::with_capacity(self.polygons.len());
+        // Face hash -> index in `kept`; faces whose hash an earlier, different face already
+        // has (a collision) are listed in `collided`.
+        let mut seen: FxHashMap<u64, usize> = FxHashMap::default();
+        seen.reserve(self.polygons.len());
+        let mut collided: FxHashMap<u64, Vec<usize>> = FxHashMap::default();
         let (mut duplicates, mut first_duplicate) = (Vec::new(), String::new());
         let mut duplicate_count = 0usize;
         let polygons = std::mem::take(&mut self.polygons);
@@ -307,20 +325,33 @@ impl Scene {
             // Coincident copies (same corners, same winding) would each receive the full
             // light again: energy would not balance. The first copy stays; an emitting copy
             // of a non-emitting face takes its place, so that no light is switched off.
-            match seen.entry(face_key(&p.vertices)) {
-                Entry::Occupied(e) => {
-                    let first = &mut kept[*e.get()];
-                    if duplicates.is_empty() {
-                        first_duplicate = format!("{} repeats {}", p.origin, first.origin);
-                    }
-                    duplicates.push(p.group);
-                    duplicate_count += 1;
-                    let emission = |q: &Polygon| self.materials[q.material].emission.max_element();
-                    if emission(&p) > emission(first) {
-                        *first = p;
-                    }
-                    continue;
+            let hash = face_hash(&p.vertices);
+            let earlier = seen.get(&hash).and_then(|&i| {
+                if same_face(&kept[i].vertices, &p.vertices) {
+                    Some(i)
+                } else {
+                    collided
+                        .get(&hash)?
+                        .iter()
+                        .copied()
+                        .find(|&j| same_face(&kept[j].vertices, &p.vertices))
                 }
+            });
+            if let Some(i) = earlier {
+                let first = &mut kept[i];
+                if duplicates.is_empty() {
+                    first_duplicate = format!("{} repeats {}", p.origin, first.origin);
+                }
+                duplicates.push(p.group);
+                duplicate_count += 1;
+                let emission = |q: &Polygon| self.materials[q.material].emission.max_element();
+                if emission(&p) > emission(first) {
+                    *first = p;
+                }
+                continue;
+            }
+            match seen.entry(hash) {
+                Entry::Occupied(_) => collided.entry(hash).or_default().push(kept.len()),
                 Entry::Vacant(e) => {
                     e.insert(kept.len());
                 }
@@ -420,7 +451,18 @@ impl Scene {
         let key = |v: DVec3| [bits(v.x), bits(v.y), bits(v.z)];
         // (object, lower corner, upper corner) of an undirected edge.
         type EdgeKey = (usize, [u64; 3], [u64; 3]);
-        let mut edges: HashMap<EdgeKey, Vec<(usize, bool)>> = HashMap::new();
+        // Per undirected edge: its first two uses (face, forward) and how many there are;
+        // only edges with exactly two uses link faces (no allocation per edge).
+        type Uses = ([(u32, bool); 2], u32);
+        let mut edges: FxHashMap<EdgeKey, Uses> = FxHashMap::default();
+        edges.reserve(
+            self.polygons
+                .iter()
+                .map(|p| p.vertices.len())
+                .sum::<usize>()
+                / 2
+                + 1,
+        );
         for (f, p) in self.polygons.iter().enumerate() {
             let n = p.vertices.len();
             for k in 0..n {
@@ -429,24 +471,42 @@ impl Scene {
                     continue;
                 }
                 let (lo, hi, forward) = if a < b { (a, b, true) } else { (b, a, false) };
-                edges
+                let e = edges
                     .entry((p.group, lo, hi))
-                    .or_default()
-                    .push((f, forward));
-            }
-        }
-        // Face graph: neighbours and whether the pair agrees (opposite directions).
-        let nf = self.polygons.len();
-        let mut adjacent: Vec<Vec<(usize, bool)>> = vec![Vec::new(); nf];
-        for uses in edges.values() {
-            if let [(f, df), (g, dg)] = uses[..] {
-                if f != g {
-                    let agree = df != dg;
-                    adjacent[f].push((g, agree));
-                    adjacent[g].push((f, agree));
+                    .or_insert(([(0, false); 2], 0));
+                if e.1 < 2 {
+                    e.0[e.1 as usize] = (f as u32, forward);
                 }
+                e.1 += 1;
             }
         }
+        // Face graph (compressed rows): neighbours and whether the pair agrees (opposite
+        // directions).
+        let nf = self.polygons.len();
+        let pairs: Vec<(u32, u32, bool)> = edges
+            .values()
+            .filter_map(|&([(f, df), (g, dg)], count)| {
+                (count == 2 && f != g).then_some((f, g, df != dg))
+            })
+            .collect();
+        drop(edges);
+        let mut start_of = vec![0u32; nf + 1];
+        for &(f, g, _) in &pairs {
+            start_of[f as usize + 1] += 1;
+            start_of[g as usize + 1] += 1;
+        }
+        for i in 0..nf {
+            start_of[i + 1] += start_of[i];
+        }
+        let mut fill = start_of.clone();
+        let mut adjacent = vec![(0u32, false); 2 * pairs.len()];
+        for &(f, g, agree) in &pairs {
+            adjacent[fill[f as usize] as usize] = (g, agree);
+            fill[f as usize] += 1;
+            adjacent[fill[g as usize] as usize] = (f, agree);
+            fill[g as usize] += 1;
+        }
+        let neighbours = |f: usize| &adjacent[start_of[f] as usize..start_of[f + 1] as usize];
         let groups = self.groups.len();
         let mut w = Winding {
             flip: vec![false; nf],
@@ -466,7 +526,8 @@ impl Scene {
             while let Some(f) = stack.pop() {
                 part.push(f);
                 let pf = parity[f].unwrap_or(false);
-                for &(g, agree) in &adjacent[f] {
+                for &(g, agree) in neighbours(f) {
+                    let g = g as usize;
                     if parity[g].is_none() {
                         parity[g] = Some(if agree { pf } else { !pf });
                         stack.push(g);
