@@ -199,9 +199,26 @@ pub struct RenderArgs {
     /// them either way), so every front faces the way its neighbours' do.
     #[arg(long)]
     pub orient_faces: bool,
-    /// Probe points JSON: `[{"name": "...", "p": [x,y,z], "n": [x,y,z]}]`.
+    /// Probe points JSON: `[{"name": "...", "p": [x,y,z], "n": [x,y,z]}]`, each measured by
+    /// final gather; a point on no surface is a free-standing meter (add `"surface": true` to
+    /// insist on a surface)
     #[arg(long)]
     pub probes: Option<PathBuf>,
+    /// Calculation grids JSON: a list of `{"name": "desk", "rectangle": {"corner": [x,y,z],
+    /// "u": [..], "v": [..]}, "spacing": 0.25}` (a work plane; "normal" defaults to u x v) or
+    /// `{"name": "floor", "group": "floor", "spacing": 0.25}` (a group's surfaces). Writes
+    /// NAME-grid-GRID.csv, .json and a false-colour .png; E_avg, E_min, E_max, U0 go in the
+    /// report
+    #[arg(long)]
+    pub grid: Option<PathBuf>,
+    /// Accuracy of each probe and grid value: sampling stops when twice its estimated standard
+    /// error is within this share of the value
+    #[arg(long, default_value_t = 0.01)]
+    pub probe_accuracy: f64,
+    /// Photometric units: Ke is luminance in cd/m^2 (its CIE Y weighting), results are in lux
+    /// and cd/m^2
+    #[arg(long)]
+    pub photometric: bool,
     /// Seed of every random choice.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -262,6 +279,25 @@ pub fn settings_from(a: &RenderArgs) -> Result<Settings> {
                 p.display()
             )
         })?,
+        None => Vec::new(),
+    };
+    let grids: Vec<radiosity::GridSpec> = match &a.grid {
+        Some(p) => {
+            let text = read_text(p)?;
+            let value: serde_json::Value = serde_json::from_str(&text)
+                .with_context(|| format!("{}: not valid JSON", p.display()))?;
+            let list = if value.is_array() {
+                value
+            } else {
+                serde_json::Value::Array(vec![value])
+            };
+            serde_json::from_value(list).with_context(|| {
+                format!(
+                    "{}: expected a grid or a list of grids, each {{\"name\": \"...\", \"rectangle\": {{\"corner\": [x,y,z], \"u\": [x,y,z], \"v\": [x,y,z]}}, \"spacing\": s}} or {{\"name\": \"...\", \"group\": \"...\", \"spacing\": s}}",
+                    p.display()
+                )
+            })?
+        }
         None => Vec::new(),
     };
     let mut extra_cameras = Vec::new();
@@ -359,6 +395,11 @@ pub fn settings_from(a: &RenderArgs) -> Result<Settings> {
             },
         },
         probes,
+        measure: radiosity::MeasureSettings {
+            accuracy: a.probe_accuracy,
+            photometric: a.photometric,
+            grids,
+        },
         seed: a.seed,
         memory_budget_bytes: parse_size(&a.memory_budget)?,
     })
@@ -390,6 +431,8 @@ pub fn flag_for(field: &str) -> Option<&'static str> {
         "output.exposure_ev" => "--exposure",
         "output.exposure_scale" => "--exposure-scale",
         "memory_budget_bytes" => "--memory-budget",
+        "measure.accuracy" => "--probe-accuracy",
+        "measure.grids" => "--grid",
         _ => return None,
     })
 }

@@ -47,6 +47,7 @@ fn render(a: RenderArgs) -> Result<()> {
             curve,
         )?;
     }
+    set.stage_grids(name, &o.grids, &o.report.units)?;
     set.stage_solution(&o.mesh, &o.solution.radiosity, &o.report)?;
     let written = set.commit()?;
     let t = &o.report.timings_s;

@@ -368,12 +368,12 @@ fn bad_camera_json_names_the_file() {
 }
 
 #[test]
-fn probe_off_the_surfaces_is_refused() {
+fn probe_off_the_surfaces_is_refused_when_it_must_be_on_one() {
     let t = tempfile::tempdir().unwrap();
     let probes = write(
         t.path(),
         "p.json",
-        "[{\"name\": \"air\", \"p\": [0.2, 0.2, 0.2], \"n\": [0, 1, 0]}]",
+        "[{\"name\": \"air\", \"p\": [0.2, 0.2, 0.2], \"n\": [0, 1, 0], \"surface\": true}]",
     );
     let out = t.path().join("out");
     assert_fails(
@@ -390,6 +390,89 @@ fn probe_off_the_surfaces_is_refused() {
         .concat()),
         "not on a front-facing surface",
         &out,
+    );
+}
+
+#[test]
+fn free_standing_probes_and_grids_are_measured_and_written() {
+    let t = tempfile::tempdir().unwrap();
+    let probes = write(
+        t.path(),
+        "p.json",
+        "[{\"name\": \"air\", \"p\": [0.2, 0.2, 0.2], \"n\": [0, 1, 0]}]",
+    );
+    let grid = write(
+        t.path(),
+        "g.json",
+        "[{\"name\": \"desk\", \"rectangle\": {\"corner\": [0.05, 0.45, 0.5], \"u\": [0.45, 0, 0], \"v\": [0, 0, -0.45]}, \"spacing\": 0.05}, {\"name\": \"floor\", \"group\": \"floor\", \"spacing\": 0.1}]",
+    );
+    let out = t.path().join("out");
+    let o = run(&[
+        &[
+            "render",
+            "--probes",
+            probes.to_str().unwrap(),
+            "--grid",
+            grid.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        QUICK,
+    ]
+    .concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("cornell-box.json")).unwrap())
+            .unwrap();
+    let p = &r["probes"][0];
+    assert_eq!(p["surface"], false);
+    assert!(p["radiosity"].is_null());
+    assert!(p["irradiance_y"].as_f64().unwrap() > 0.0);
+    for (k, name) in ["desk", "floor"].iter().enumerate() {
+        let g = &r["grids"][k];
+        assert_eq!(g["name"], *name);
+        let (avg, min, max) = (
+            g["e_avg"].as_f64().unwrap(),
+            g["e_min"].as_f64().unwrap(),
+            g["e_max"].as_f64().unwrap(),
+        );
+        // (Floor points under the blocks see only the blocks' insides: 0.)
+        assert!(
+            0.0 <= min && min <= avg && avg <= max && (min > 0.0) == (k == 0),
+            "{g}"
+        );
+        for ext in ["csv", "json", "png"] {
+            let f = out.join(format!("cornell-box-grid-{name}.{ext}"));
+            assert!(f.is_file(), "{} missing", f.display());
+        }
+    }
+    // 9 x 9 desk points: a header and 81 rows.
+    let csv = std::fs::read_to_string(out.join("cornell-box-grid-desk.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 82);
+    assert_eq!(r["grids"][0]["points"], 81);
+    let png = image::open(out.join("cornell-box-grid-desk.png")).unwrap();
+    assert!(png.width() > 300 && png.height() > 150);
+    // A grid naming no group of the scene is refused before anything is written.
+    let bad = write(
+        t.path(),
+        "bad.json",
+        "{\"name\": \"x\", \"group\": \"nowhere\", \"spacing\": 0.1}",
+    );
+    let out2 = t.path().join("out2");
+    assert_fails(
+        &run(&[
+            &[
+                "render",
+                "--grid",
+                bad.to_str().unwrap(),
+                "--out",
+                out2.to_str().unwrap(),
+            ],
+            QUICK,
+        ]
+        .concat()),
+        "no group 'nowhere'",
+        &out2,
     );
 }
 

@@ -34,7 +34,7 @@
 //!
 //! Stages are plain functions on plain data, each module one stage, public for research and
 //! teaching use: [`scene`] (load, validate) -> [`mesh`] (patches) -> [`accel`] (BVH) ->
-//! [`formfactor`] -> [`solve`] -> [`render`] -> [`export`]; [`pipeline::stages`] holds them as
+//! [`formfactor`] -> [`solve`] -> [`render`] (and [`measure`]: probes and grids) -> [`export`]; [`pipeline::stages`] holds them as
 //! named steps and [`pipeline`] runs them in order. [`geom`] is the shared geometry below them
 //! all.
 
@@ -49,6 +49,7 @@ pub mod export;
 pub mod formfactor;
 pub mod geom;
 pub mod image;
+pub mod measure;
 pub mod mesh;
 pub mod pipeline;
 pub mod render;
@@ -64,7 +65,10 @@ pub use formfactor::Method;
 pub use pipeline::{run, run_source, Event, Outcome};
 pub use render::{gather::Sampling, tonemap::Curve, Display, Image};
 pub use scene::{load, Camera, Material, Polygon, Scene, Source};
-pub use settings::{MeshSettings, OutputSettings, ProbeSpec, RenderSettings, Settings};
+pub use settings::{
+    GridRectangle, GridSpec, MeasureSettings, MeshSettings, OutputSettings, ProbeSpec,
+    RenderSettings, Settings,
+};
 pub use solve::hierarchical::HierarchySettings;
 pub use solve::{Iterative, Shooting, Solution, Solver};
 pub use solved::{ProbeValue, Solved};

@@ -58,6 +58,9 @@ pub mod stream {
     /// Irradiance probes (`render::gather::probe_irradiance`): the run's seed itself (no pair),
     /// light samples and gather rays.
     pub const PROBE: u64 = 0xda3e_39cb_94b9_5bdb;
+    /// Measured points (`render::meter::measure`), pair (point index, 0): the shadow rays to
+    /// the emitters and the gather rays.
+    pub const METER: u64 = 0x7c3f_0b1d_d5a1_6e93;
 }
 
 /// Seed of the generator for the item (i, j) of a run with `seed` (a patch pair, a pixel, a

@@ -17,17 +17,84 @@ use crate::scene::Camera;
 use crate::solve::Solver;
 use serde::{Deserialize, Serialize};
 
-/// A probe request: a named surface point and its front normal.
+/// A probe request: a named point and the normal of the plane whose irradiance is measured
+/// there (on a surface: its front normal).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProbeSpec {
     /// Name reported back.
     pub name: String,
-    /// Point on a surface.
+    /// The point: on a surface, or anywhere (a free-standing meter).
     pub p: [f64; 3],
-    /// Front normal of that surface.
+    /// Normal of the measured plane (on a surface: its front normal).
     pub n: [f64; 3],
+    /// Some(true): the point must lie on a front-facing surface (an error otherwise); Some(false):
+    /// free-standing even where a surface is (no radiosity reported); None (the default): on a
+    /// surface where one is there, free-standing elsewhere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface: Option<bool>,
 }
+
+/// A rectangle of a calculation grid: a corner and two edge vectors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridRectangle {
+    /// A corner.
+    pub corner: [f64; 3],
+    /// First edge (the plot's horizontal axis).
+    pub u: [f64; 3],
+    /// Second edge (the plot's vertical axis).
+    pub v: [f64; 3],
+}
+
+/// A calculation grid (as lighting software has them): points at the centres of cells about
+/// `spacing` wide, on a rectangle (a work plane, free-standing) or on the surfaces of a named
+/// group, each measured by final gather; reported with E_avg, E_min, E_max and U0.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridSpec {
+    /// Name (used in the output file names).
+    pub name: String,
+    /// The rectangle (exactly one of `rectangle` and `group`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rectangle: Option<GridRectangle>,
+    /// A group (OBJ object or group, Mitsuba shape id) whose front surfaces are sampled.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub group: Option<String>,
+    /// Cell size, scene units.
+    pub spacing: f64,
+    /// Normal of the measured plane (rectangle only; default: u x v, normalised).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal: Option<[f64; 3]>,
+}
+
+/// How probes and grids are measured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MeasureSettings {
+    /// Target relative accuracy of each probe and grid value: sampling stops when twice its
+    /// estimated standard error is within this share of the value.
+    pub accuracy: f64,
+    /// Photometric units: emission `Ke` is luminance in cd/m^2 (per channel, its CIE Y
+    /// weighting the luminance), so irradiance is illuminance in lux and B / pi luminance in
+    /// cd/m^2. The solver is linear, so only the units of the results change.
+    pub photometric: bool,
+    /// Calculation grids.
+    pub grids: Vec<GridSpec>,
+}
+
+impl Default for MeasureSettings {
+    fn default() -> Self {
+        MeasureSettings {
+            accuracy: 0.01,
+            photometric: false,
+            grids: Vec::new(),
+        }
+    }
+}
+
+/// Most points of one calculation grid.
+pub const MAX_GRID_POINTS: usize = 1 << 20;
 
 /// How the scene is split into patches (for the matrix and shooting solvers; the hierarchical
 /// solver makes its own elements and takes only `patch_size`, as their smallest edge, and
@@ -124,6 +191,8 @@ pub struct Settings {
     pub output: OutputSettings,
     /// Probe points.
     pub probes: Vec<ProbeSpec>,
+    /// How probes and grids are measured, and the grids.
+    pub measure: MeasureSettings,
     /// Seed of every random choice.
     pub seed: u64,
     /// Memory the form-factor matrix, or the hierarchical solver's elements and links, may
@@ -140,6 +209,7 @@ impl Default for Settings {
             render: RenderSettings::default(),
             output: OutputSettings::default(),
             probes: Vec::new(),
+            measure: MeasureSettings::default(),
             seed: 1,
             memory_budget_bytes: 4 << 30,
         }
@@ -173,6 +243,8 @@ pub const FIELDS: &[&str] = &[
     "output.exposure_ev",
     "output.exposure_scale",
     "memory_budget_bytes",
+    "measure.accuracy",
+    "measure.grids",
 ];
 
 /// A memory size as people write it: a number of bytes, or a number with the suffix `K`, `M`
@@ -297,6 +369,68 @@ impl Settings {
                     "probe '{}' needs a finite point and a non-zero normal",
                     p.name
                 )));
+            }
+        }
+        let a = self.measure.accuracy;
+        if !(a.is_finite() && (1e-4..=0.5).contains(&a)) {
+            return Err(setting(format!(
+                "`measure.accuracy` must be between 1e-4 and 0.5 (got {a}); 0.01 (1 %) is the default"
+            )));
+        }
+        let mut names = std::collections::HashSet::new();
+        for g in &self.measure.grids {
+            let bad = |what: &str| setting(format!("`measure.grids`: grid '{}': {what}", g.name));
+            if g.name.is_empty()
+                || !g
+                    .name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+                || g.name.starts_with('.')
+            {
+                return Err(bad(
+                    "the name must be letters, digits, '-', '_' or '.' (it names the output files)",
+                ));
+            }
+            if !names.insert(g.name.clone()) {
+                return Err(bad("two grids have this name"));
+            }
+            if !(g.spacing > 0.0 && g.spacing.is_finite()) {
+                return Err(bad("`spacing` must be a positive number"));
+            }
+            match (&g.rectangle, &g.group) {
+                (Some(r), None) => {
+                    let (u, v) = (glam::DVec3::from(r.u), glam::DVec3::from(r.v));
+                    let finite = r
+                        .corner
+                        .iter()
+                        .chain(&r.u)
+                        .chain(&r.v)
+                        .all(|x| x.is_finite());
+                    if !finite || u.cross(v).length() <= 0.0 {
+                        return Err(bad(
+                            "the rectangle needs a finite corner and two non-parallel edges `u` and `v`",
+                        ));
+                    }
+                    let cells = (u.length() / g.spacing).ceil() * (v.length() / g.spacing).ceil();
+                    if cells > MAX_GRID_POINTS as f64 {
+                        return Err(bad(&format!(
+                            "{cells:.0} points at spacing {}; at most {MAX_GRID_POINTS}: make the spacing larger",
+                            g.spacing
+                        )));
+                    }
+                    if let Some(n) = g.normal {
+                        if n.iter().any(|x| !x.is_finite()) || glam::DVec3::from(n).length() == 0.0
+                        {
+                            return Err(bad("`normal` must be finite and non-zero"));
+                        }
+                    }
+                }
+                (None, Some(_)) => {
+                    if g.normal.is_some() {
+                        return Err(bad("`normal` is for rectangles; a group's points take its surfaces' normals"));
+                    }
+                }
+                _ => return Err(bad("give exactly one of `rectangle` and `group`")),
             }
         }
         Ok(())

@@ -285,6 +285,33 @@ impl Solved {
             .collect()
     }
 
+    /// The irradiance at each (point, normal), measured by final gather as the report's
+    /// probes are ([`crate::render::meter`]: direct light in closed form with shadow rays,
+    /// indirect gathered from the solution, to `settings.measure.accuracy`, with the estimated
+    /// error). Points may be anywhere (free-standing meters). Query k draws from the random
+    /// stream of probe k, so the values equal the report's for the same list of probes.
+    pub fn measure_many(&self, queries: &[(DVec3, DVec3)]) -> Vec<crate::render::meter::Measured> {
+        use rayon::prelude::*;
+        let view = SceneView::new(
+            &self.mesh,
+            &self.solution,
+            self.settings.mesh.two_sided,
+            stages::scale(&self.scene),
+        );
+        let m = crate::render::meter::MeterSettings {
+            accuracy: self.settings.measure.accuracy,
+            ..Default::default()
+        };
+        queries
+            .par_iter()
+            .enumerate()
+            .map(|(k, &(p, n))| {
+                let n = n.try_normalize().unwrap_or(DVec3::Z);
+                crate::render::meter::measure(&view, p, n, &m, self.settings.seed, k)
+            })
+            .collect()
+    }
+
     /// Irradiance E (W/m^2) at every vertex of the scene's polygons, in polygon order and
     /// each polygon's vertex order (the validated scene's: [`Solved::scene`]).
     ///

@@ -227,6 +227,7 @@ fn two_sided_back_faces_receive_light() {
         name: "panel back".into(),
         p: [0.0, 0.0, 1.0],
         n: [0.0, 0.0, -1.0],
+        surface: Some(true),
     };
     let settings = |two_sided| {
         let mut s = Settings {
@@ -267,6 +268,7 @@ fn probes_on_every_edge_and_corner_of_a_face_are_accepted() {
                 name: format!("{x} {z}"),
                 p: [x, 0.0, z],
                 n: [0.0, 1.0, 0.0],
+                surface: Some(true),
             });
         }
     }
@@ -281,7 +283,7 @@ fn probes_on_every_edge_and_corner_of_a_face_are_accepted() {
     assert_eq!(o.report.probes.len(), 9);
     for p in &o.report.probes {
         assert!(
-            (p.radiosity[0] - PI).abs() < 1e-6,
+            (p.radiosity.unwrap()[0] - PI).abs() < 1e-6,
             "{}: {:?}",
             p.name,
             p.radiosity

@@ -17,6 +17,7 @@ fn probes() -> Vec<ProbeSpec> {
         name: name.into(),
         p,
         n,
+        surface: Some(true),
     };
     vec![
         p("floor right", [0.45, 0.0, 0.12], [0.0, 1.0, 0.0]),

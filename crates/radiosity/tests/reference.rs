@@ -7,9 +7,11 @@
 //! - image mean radiance per channel within 1 %;
 //! - 8 x 8-pixel block luminance: median error below 3 %, 90th percentile below 12 %
 //!   (radiosity's piecewise-linear shading smears shadow edges; a final gather fixes that);
-//! - probe irradiance within 3 % where the light field is smooth; the probe at the box's open
-//!   front edge and the one in the tall block's penumbra depend on mesh resolution and are
-//!   checked to converge (smaller error at 4000 patches than at 2000).
+//! - probe irradiance (final gather, `render::meter`) within 3 % at every probe, the tall
+//!   block's penumbra and the box's open front edge included (measured: 0.1-2.9 %);
+//! - the smooth solution at the probes (`solution_irradiance`, what the .glb shows) within 3 %
+//!   where the light field is smooth; at the front edge and in the penumbra it depends on mesh
+//!   resolution and is checked to converge (smaller error at 4000 patches than at 2000).
 
 use glam::DVec3;
 use radiosity::pipeline;
@@ -67,13 +69,17 @@ fn run(patches: usize, r: &Reference) -> pipeline::Outcome {
     pipeline::run(builtin::cornell_box(), &settings, &|_| {}).unwrap()
 }
 
-fn probe_errors(o: &pipeline::Outcome, r: &Reference) -> Vec<f64> {
+fn probe_errors(o: &pipeline::Outcome, r: &Reference, smooth: bool) -> Vec<f64> {
     o.report
         .probes
         .iter()
         .zip(&r.irradiance)
         .map(|(p, want)| {
-            let got = DVec3::from(p.irradiance);
+            let got = DVec3::from(if smooth {
+                p.solution_irradiance.unwrap()
+            } else {
+                p.irradiance
+            });
             ((got - *want).abs() / *want).max_element()
         })
         .collect()
@@ -128,16 +134,28 @@ fn cornell_box_matches_mitsuba() {
     );
     assert!(median < 0.03 && p90 < 0.12, "median {median}, p90 {p90}");
 
-    let e = probe_errors(&o, &r);
+    for (p, err) in r.probes.iter().zip(probe_errors(&o, &r, false)) {
+        eprintln!(
+            "probe {} (final gather): error {:.2} %",
+            p.name,
+            100.0 * err
+        );
+        assert!(err < 0.03, "probe {}: {err}", p.name);
+    }
+    let e = probe_errors(&o, &r, true);
     for (p, err) in r.probes.iter().zip(&e) {
-        eprintln!("probe {}: error {:.2} %", p.name, 100.0 * err);
+        eprintln!(
+            "probe {} (smooth solution): error {:.2} %",
+            p.name,
+            100.0 * err
+        );
         let hard = p.name.contains("penumbra") || p.name.contains("front");
         if !hard {
             assert!(*err < 0.03, "probe {}: {err}", p.name);
         }
     }
     // The hard probes converge under refinement.
-    let finer = probe_errors(&run(4000, &r), &r);
+    let finer = probe_errors(&run(4000, &r), &r, true);
     for ((p, a), b) in r.probes.iter().zip(&e).zip(&finer) {
         if p.name.contains("penumbra") || p.name.contains("front") {
             eprintln!(

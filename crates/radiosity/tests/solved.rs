@@ -29,6 +29,7 @@ fn small(display: Display) -> Settings {
             name: "floor".into(),
             p: [0.278, 0.0, 0.28],
             n: [0.0, 1.0, 0.0],
+            surface: Some(true),
         }],
         ..Settings::default()
     }
@@ -63,8 +64,15 @@ fn rerender_equals_the_pipeline_bit_for_bit_also_after_save_and_load() {
         let v = solved
             .probe(DVec3::from(p.p), DVec3::from(p.n))
             .expect("the floor is there");
-        assert_eq!(v.irradiance.to_array(), p.irradiance);
-        assert_eq!(v.radiosity.to_array(), p.radiosity);
+        assert_eq!(Some(v.irradiance.to_array()), p.solution_irradiance);
+        // The measured value (final gather) is the report's, bit for bit.
+        let m = solved.measure_many(&[(DVec3::from(p.p), DVec3::from(p.n))]);
+        assert_eq!(m[0].irradiance.to_array(), p.irradiance);
+        assert_eq!(
+            m[0].error
+                .dot(DVec3::from(radiosity::render::meter::LUMINANCE_WEIGHTS)),
+            p.error_y
+        );
 
         let path = dir.path().join("cornell.solved");
         solved.save(&path).unwrap();

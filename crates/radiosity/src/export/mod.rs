@@ -6,6 +6,7 @@
 //! written, and a lock file in the folder keeps a second run from interleaving its files.
 
 pub mod gltf;
+pub mod grid;
 pub mod image;
 pub mod report;
 pub mod scene_obj;
@@ -199,6 +200,29 @@ impl OutputSet {
             exposure_scale,
             curve,
         )
+    }
+
+    /// Stages `STEM-grid-GRID.csv`, `.json` and `.png` (values and false-colour plot) for
+    /// each measured grid.
+    pub fn stage_grids(
+        &mut self,
+        stem: &str,
+        grids: &[crate::measure::GridResult],
+        units: &str,
+    ) -> Result<()> {
+        for g in grids {
+            let base = format!("{stem}-grid-{}", g.report.name);
+            let files = [
+                ("csv", grid::csv(g, units).into_bytes()),
+                ("json", grid::json(g, units).into_bytes()),
+                ("png", grid::plot_png(g, units)?),
+            ];
+            for (ext, bytes) in files {
+                let path = self.stage(&format!("{base}.{ext}"));
+                std::fs::write(&path, bytes).map_err(|e| Error::io(&path, e))?;
+            }
+        }
+        Ok(())
     }
 
     /// Stages `NAME.glb` (the baked patch mesh with radiosity `patch_b`) and `NAME.json` (the

@@ -1,7 +1,9 @@
 //! The JSON report: a public contract, documented in the README. Fields are only ever added,
 //! never renamed or removed; `format_version` changes if that promise is ever broken (version
 //! 2: `settings` is grouped by role, `mesh`, `form_factors`, `solver` with its `method` tag and
-//! own settings, `render`, `output`, as [`Settings`] is).
+//! own settings, `render`, `output`, as [`Settings`] is; version 3: probes are measured by
+//! final gather, with their estimated error, and may be free-standing, when `radiosity` is
+//! null; `units` and `grids` are new).
 
 use super::write_atomic;
 use crate::error::Result;
@@ -12,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The version of the report format written by this library.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// Wall-clock time per stage, seconds.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -68,7 +70,7 @@ pub struct GroupReport {
     pub irradiance: [f64; 3],
 }
 
-/// One probe.
+/// One probe, measured by final gather (`render::meter`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ProbeReport {
     /// Name.
@@ -77,10 +79,52 @@ pub struct ProbeReport {
     pub p: [f64; 3],
     /// Normal.
     pub n: [f64; 3],
-    /// Irradiance, W/m^2.
+    /// Irradiance E, W/m^2 (lux with photometric emission), per channel.
     pub irradiance: [f64; 3],
-    /// Radiosity, W/m^2.
-    pub radiosity: [f64; 3],
+    /// Its CIE Y value (0.2126 R + 0.7152 G + 0.0722 B): illuminance in lux with photometric
+    /// emission.
+    pub irradiance_y: f64,
+    /// Estimated standard error (1 sigma) of `irradiance_y` (sampling only; the solution's
+    /// discretization error in the indirect part is not included).
+    pub error_y: f64,
+    /// Direct part of `irradiance` (from the emitters).
+    pub direct: [f64; 3],
+    /// Indirect part (gathered from the solution).
+    pub indirect: [f64; 3],
+    /// True when the point lies on a front-facing surface (false: a free-standing meter).
+    pub surface: bool,
+    /// Radiosity B = pi Ke + rho E leaving the surface (surface probes only), W/m^2.
+    pub radiosity: Option<[f64; 3]>,
+    /// CIE Y of B / pi: luminance in cd/m^2 with photometric emission (surface probes only).
+    pub luminance: Option<f64>,
+    /// The smooth solution's irradiance at the point (what the smooth display and the .glb
+    /// show; surface probes only), for comparison.
+    pub solution_irradiance: Option<[f64; 3]>,
+    /// Gather rays cast for it.
+    pub gather_rays: u32,
+    /// Shadow rays cast for it.
+    pub shadow_rays: u64,
+}
+
+/// Statistics of a calculation grid (scalar values: CIE Y of the irradiance).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GridReport {
+    /// Name.
+    pub name: String,
+    /// Points measured.
+    pub points: usize,
+    /// Cell size.
+    pub spacing: f64,
+    /// Mean.
+    pub e_avg: f64,
+    /// Minimum.
+    pub e_min: f64,
+    /// Maximum.
+    pub e_max: f64,
+    /// Uniformity U0 = E_min / E_avg.
+    pub u0: f64,
+    /// Largest estimated relative standard error of a point.
+    pub max_relative_error: f64,
 }
 
 /// A further view rendered from the same solution.
@@ -117,8 +161,14 @@ pub struct Report {
     pub camera: Camera,
     /// Per-group means.
     pub groups: Vec<GroupReport>,
+    /// Units of the values: "W/m^2" (irradiance and radiosity; radiance W/(sr m^2)), or
+    /// "lux" with photometric emission (luminance cd/m^2).
+    pub units: String,
     /// Probe values.
     pub probes: Vec<ProbeReport>,
+    /// Calculation grids' statistics (their values are in NAME-grid-GRID.csv and .json).
+    #[serde(default)]
+    pub grids: Vec<GridReport>,
     /// Warnings raised during the run.
     pub warnings: Vec<String>,
     /// Further views of the same solution (`--extra-camera`).

@@ -55,6 +55,8 @@ pub struct Outcome {
     pub warnings: Vec<String>,
     /// Images of `settings.render.extra_cameras`, rendered from the same solution.
     pub extra_images: Vec<Image>,
+    /// The measured calculation grids (`settings.measure.grids`), for their files and plots.
+    pub grids: Vec<crate::measure::GridResult>,
 }
 
 /// Loads and runs.
@@ -115,5 +117,6 @@ fn run_timed(
         report,
         warnings,
         extra_images: rendered.extra_images,
+        grids: rendered.grids,
     })
 }

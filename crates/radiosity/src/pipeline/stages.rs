@@ -407,6 +407,8 @@ pub struct Rendered {
     pub extra_views: Vec<ExtraView>,
     /// Values at `settings.probes`.
     pub probes: Vec<ProbeReport>,
+    /// The grids of `settings.measure.grids`.
+    pub grids: Vec<crate::measure::GridResult>,
     /// Seconds for all of it.
     pub render_s: f64,
 }
@@ -525,24 +527,8 @@ pub fn render(
             render_s: t.elapsed().as_secs_f64(),
         });
     }
-    let mut probes = Vec::new();
-    for p in &settings.probes {
-        let v = view
-            .probe(DVec3::from(p.p), DVec3::from(p.n))
-            .ok_or_else(|| {
-                Error::Setting(format!(
-                "probe '{}' at {:?} with normal {:?} is not on a front-facing surface of the scene",
-                p.name, p.p, p.n
-            ))
-            })?;
-        probes.push(ProbeReport {
-            name: p.name.clone(),
-            p: p.p,
-            n: p.n,
-            irradiance: v.irradiance.to_array(),
-            radiosity: v.radiosity.to_array(),
-        });
-    }
+    let probes = crate::measure::probes(&view, settings)?;
+    let grids = crate::measure::grids(scene, &view, settings)?;
     Ok(Rendered {
         image,
         camera,
@@ -551,6 +537,7 @@ pub fn render(
         extra_images,
         extra_views,
         probes,
+        grids,
         render_s: t.elapsed().as_secs_f64(),
     })
 }
@@ -648,6 +635,13 @@ pub fn report(
         camera: rendered.camera.clone(),
         groups: group_report(scene, mesh, solution),
         probes: rendered.probes.clone(),
+        units: if settings.measure.photometric {
+            "lux"
+        } else {
+            "W/m^2"
+        }
+        .into(),
+        grids: rendered.grids.iter().map(|g| g.report.clone()).collect(),
         warnings,
         extra_views: rendered.extra_views.clone(),
         hierarchy: solved.hierarchy.clone(),

@@ -10,6 +10,7 @@
 pub mod cache;
 pub mod compare;
 pub mod gather;
+pub mod meter;
 pub mod tonemap;
 pub mod view;
 

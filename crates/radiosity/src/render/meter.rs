@@ -1,0 +1,436 @@
+//! Point values by final gather: the irradiance at a point, with its estimated error, for
+//! probes and calculation grids (the numbers a lighting designer reads, where the image only
+//! needs to look right).
+//!
+//! Method, at a point x with unit normal n (on a surface, or free-standing anywhere):
+//! - **Direct light**, per emitting patch j: the unoccluded irradiance in closed form,
+//!   E0_j = L_j * 1/2 * |sum_k theta_k n . u_k| over the edges of the patch polygon clipped to
+//!   the half-space above x's tangent plane (Lambert's polygon formula; Baum, Rushmeier &
+//!   Winget 1989, eq. 7), times the patch's visible fraction V_j, estimated from jittered
+//!   stratified shadow rays to the patch weighted by cos cos / r^2 (a ratio estimator: exact
+//!   where the patch is wholly visible or wholly hidden, consistent in penumbrae). Shadow rays
+//!   are added (doubling per emitter) where the visibility varies, until the error target is
+//!   met.
+//! - **Indirect light**: stratified cosine-distributed gather rays; each hit contributes the
+//!   solution's smooth reflected radiosity B - pi Ke there (pi L for cosine sampling; the
+//!   emission is the direct part's). The number of rays doubles until the target is met.
+//! - **Error**: the estimated standard error (1 sigma) of the sampled parts: the ratio
+//!   estimators' variances plus the gather's sample variance over its ray count (conservative
+//!   for stratified rays). Sampling stops when 2 sigma is within `accuracy` of the CIE Y
+//!   (luminance-weighted) total, or at the ray limits. The error does not include the
+//!   radiosity solution's own discretization error, which the indirect part inherits.
+//!
+//! Inputs: a [`SceneView`], a point, a normal, [`MeterSettings`], a seed and the point's index
+//! (its random stream). Output: [`Measured`]. Deterministic for a seed and index, whatever the
+//! thread count (each point draws from its own generator).
+//!
+//! References: Baum, Rushmeier & Winget 1989, "Improving radiosity solutions through the use
+//! of analytically determined form-factors" (the polygon formula); Reichert 1992 and
+//! Lischinski, Tampieri & Greenberg 1993 (final gathering over a radiosity solution).
+
+use super::view::SceneView;
+use crate::geom::clip_to_plane;
+use crate::sample::{self, cosine_dir, square_to_patch, stratum, stream};
+use glam::DVec3;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// CIE Y weights of linear sRGB / Rec. 709 primaries (luminance from RGB).
+pub const LUMINANCE_WEIGHTS: [f64; 3] = [0.2126, 0.7152, 0.0722];
+
+/// The CIE Y (luminance-weighted) value of a linear RGB triple.
+pub fn luminance(c: DVec3) -> f64 {
+    c.dot(DVec3::from(LUMINANCE_WEIGHTS))
+}
+
+/// How precisely points are measured.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MeterSettings {
+    /// Target relative accuracy: sampling stops when twice the estimated standard error is
+    /// within this share of the value (0.01: 1 %).
+    pub accuracy: f64,
+    /// Most gather rays per point.
+    pub max_gather_rays: u32,
+    /// Most shadow rays per emitting patch and point.
+    pub max_shadow_rays: u32,
+}
+
+impl Default for MeterSettings {
+    fn default() -> Self {
+        MeterSettings {
+            accuracy: 0.01,
+            max_gather_rays: 1 << 16,
+            max_shadow_rays: 1 << 10,
+        }
+    }
+}
+
+/// A measured point.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Measured {
+    /// Irradiance E = direct + indirect, W/m^2 (or lux with photometric emission), per channel.
+    pub irradiance: DVec3,
+    /// Direct part (from the emitters).
+    pub direct: DVec3,
+    /// Indirect part (gathered from the solution).
+    pub indirect: DVec3,
+    /// Estimated standard error (1 sigma) of `irradiance`, per channel.
+    pub error: DVec3,
+    /// Gather rays cast.
+    pub gather_rays: u32,
+    /// Shadow rays cast.
+    pub shadow_rays: u64,
+}
+
+/// Unoccluded irradiance factor of the convex polygon `poly` at `x` with unit normal `n`:
+/// the integral of cos_x cos_y / r^2 over the part of the polygon above x's tangent plane
+/// (multiply by the polygon's radiance for the irradiance). Lambert's formula on the clipped
+/// polygon; `scratch` holds the clipped polygon.
+pub fn polygon_factor(x: DVec3, n: DVec3, poly: &[DVec3], scratch: &mut Vec<DVec3>) -> f64 {
+    clip_to_plane(poly, x, n, scratch);
+    let m = scratch.len();
+    if m < 3 {
+        return 0.0;
+    }
+    let mut sum = 0.0;
+    for k in 0..m {
+        let a = scratch[k] - x;
+        let b = scratch[(k + 1) % m] - x;
+        let c = a.cross(b);
+        let len = c.length();
+        if len <= 0.0 {
+            continue;
+        }
+        let theta = len.atan2(a.dot(b));
+        sum += theta * n.dot(c) / len;
+    }
+    0.5 * sum.abs()
+}
+
+/// Running sums of one emitter's ratio estimator of its visible fraction.
+#[derive(Clone, Copy, Default)]
+struct Visibility {
+    /// Samples drawn.
+    n: u32,
+    /// Sum of weights w, of w V, of w^2, of w^2 V (V is 0 or 1, so V^2 = V).
+    w: f64,
+    wv: f64,
+    w2: f64,
+    w2v: f64,
+}
+
+impl Visibility {
+    fn fraction(&self) -> f64 {
+        if self.w > 0.0 {
+            self.wv / self.w
+        } else {
+            0.0
+        }
+    }
+
+    /// Variance of the ratio estimate: sum (w_k (V_k - R))^2 / (sum w)^2, with the small
+    /// sample correction n / (n - 1).
+    fn variance(&self) -> f64 {
+        if self.n < 2 || self.w <= 0.0 {
+            return 0.0;
+        }
+        let r = self.fraction();
+        // sum w^2 (V - r)^2 = sum w^2 V (1 - 2r) + r^2 sum w^2.
+        let s = (self.w2v * (1.0 - 2.0 * r) + r * r * self.w2).max(0.0);
+        s / (self.w * self.w) * self.n as f64 / (self.n - 1) as f64
+    }
+}
+
+/// Measures the irradiance at `x` with unit normal `n` (see the module doc); `index` picks
+/// the point's random stream.
+pub fn measure(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    settings: &MeterSettings,
+    seed: u64,
+    index: usize,
+) -> Measured {
+    let mut rng = sample::rng(seed, index, 0, stream::METER);
+    let o = x + n * view.epsilon();
+    let mesh = view.mesh;
+    // Direct: closed-form unoccluded values per emitting patch.
+    let mut scratch = Vec::with_capacity(8);
+    let mut emitters: Vec<(usize, DVec3, Visibility)> = Vec::new();
+    for &e in &view.emitters {
+        let p = &mesh.patches[e as usize];
+        // One-sided emitters: nothing reaches a point behind the patch's plane.
+        if (x - p.centroid).dot(p.normal) <= 0.0 {
+            continue;
+        }
+        let corners: Vec<DVec3> = p.vertices(mesh).collect();
+        let f = polygon_factor(x, n, &corners, &mut scratch);
+        if f > 0.0 {
+            emitters.push((e as usize, p.emission * f, Visibility::default()));
+        }
+    }
+    let total_unoccluded: f64 = emitters.iter().map(|e| luminance(e.1)).sum();
+    let mut shadow_rays = 0u64;
+    let target = |total: f64| 0.5 * settings.accuracy * total;
+    // Start: 4 x 4 rays for emitters that matter (more than 1 % of the unoccluded total),
+    // 2 x 2 for the rest.
+    let mut side: Vec<u32> = emitters
+        .iter()
+        .map(|e| {
+            if luminance(e.1) > 0.01 * total_unoccluded {
+                4
+            } else {
+                2
+            }
+        })
+        .collect();
+    for (k, em) in emitters.iter_mut().enumerate() {
+        shadow_rays += shoot(view, x, n, em.0, &mut em.2, side[k], &mut rng);
+    }
+    let direct_of = |emitters: &[(usize, DVec3, Visibility)]| {
+        emitters.iter().map(|e| e.1 * e.2.fraction()).sum::<DVec3>()
+    };
+    let direct_var_of = |emitters: &[(usize, DVec3, Visibility)]| {
+        emitters
+            .iter()
+            .map(|e| e.1 * e.1 * e.2.variance())
+            .sum::<DVec3>()
+    };
+
+    // Indirect: stratified cosine gather, doubling.
+    let mut g = Gather::default();
+    let has_reflectors = !view.reflectors.is_empty();
+    let mut g_side = if has_reflectors { 16 } else { 0 };
+    if g_side > 0 {
+        g.add(view, o, n, g_side, &mut rng);
+    }
+    loop {
+        let direct = direct_of(&emitters);
+        let indirect = g.mean();
+        let dv = luminance(direct_var_of(&emitters));
+        let iv = luminance(g.variance());
+        let t = target(luminance(direct + indirect));
+        if (dv + iv).sqrt() <= t {
+            break;
+        }
+        let mut refined = false;
+        // Refine the larger variance first (both when comparable).
+        if dv >= 0.25 * iv {
+            for (k, em) in emitters.iter_mut().enumerate() {
+                if em.2.variance() > 0.0 && side[k] * side[k] * 2 <= settings.max_shadow_rays {
+                    // Doubling the samples: another set at sqrt(2) times the side, rounded.
+                    let next = ((side[k] as f64) * std::f64::consts::SQRT_2).ceil() as u32;
+                    shadow_rays += shoot(view, x, n, em.0, &mut em.2, next, &mut rng);
+                    side[k] = next;
+                    refined = true;
+                }
+            }
+        }
+        if iv >= 0.25 * dv && g_side > 0 && g.n * 2 <= settings.max_gather_rays {
+            let next = ((g_side as f64) * std::f64::consts::SQRT_2).ceil() as u32;
+            g.add(view, o, n, next, &mut rng);
+            g_side = next;
+            refined = true;
+        }
+        if !refined {
+            break;
+        }
+    }
+    let direct = direct_of(&emitters);
+    let indirect = g.mean();
+    let var = direct_var_of(&emitters) + g.variance();
+    Measured {
+        irradiance: direct + indirect,
+        direct,
+        indirect,
+        error: DVec3::new(var.x.sqrt(), var.y.sqrt(), var.z.sqrt()),
+        gather_rays: g.n,
+        shadow_rays,
+    }
+}
+
+/// Casts a jittered `k` x `k` grid of shadow rays from `x` (normal `n`) to emitting patch `e`
+/// into `vis`; returns the rays cast.
+fn shoot(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    e: usize,
+    vis: &mut Visibility,
+    k: u32,
+    rng: &mut impl Rng,
+) -> u64 {
+    let mesh = view.mesh;
+    let eps = view.epsilon();
+    let o = x + n * eps;
+    let p = &mesh.patches[e];
+    let corners: Vec<DVec3> = p.vertices(mesh).collect();
+    let mut rays = 0;
+    for j in 0..k {
+        for i in 0..k {
+            let (a, b) = (
+                stratum(i as usize, k as usize, rng),
+                stratum(j as usize, k as usize, rng),
+            );
+            let y = square_to_patch(&corners, a, b);
+            // Area density of the parameter map (bilinear on a quad; a triangle's map is
+            // area-uniform).
+            let jac = if corners.len() == 4 {
+                let da = (corners[1] - corners[0]) * (1.0 - b) + (corners[2] - corners[3]) * b;
+                let db = (corners[3] - corners[0]) * (1.0 - a) + (corners[2] - corners[1]) * a;
+                da.cross(db).length()
+            } else {
+                1.0
+            };
+            let d = y - x;
+            let r2 = d.length_squared();
+            vis.n += 1;
+            if r2 <= 0.0 {
+                continue;
+            }
+            let dir = d / r2.sqrt();
+            let (cx, cy) = (n.dot(dir), -p.normal.dot(dir));
+            if cx <= 0.0 || cy <= 0.0 {
+                continue;
+            }
+            let w = cx * cy / r2 * jac;
+            rays += 1;
+            vis.w += w;
+            vis.w2 += w * w;
+            if view.visible(o, y + p.normal * eps) {
+                vis.wv += w;
+                vis.w2v += w * w;
+            }
+        }
+    }
+    rays
+}
+
+/// Running sums of the cosine gather.
+#[derive(Default)]
+struct Gather {
+    n: u32,
+    sum: DVec3,
+    sum2: DVec3,
+}
+
+impl Gather {
+    /// Adds a jittered `side` x `side` grid of cosine-distributed rays from `o` around `n`.
+    fn add(&mut self, view: &SceneView, o: DVec3, n: DVec3, side: u32, rng: &mut impl Rng) {
+        for j in 0..side {
+            for i in 0..side {
+                let a = stratum(i as usize, side as usize, rng);
+                let b = stratum(j as usize, side as usize, rng);
+                let d = cosine_dir(n, a, b);
+                let v = match view.hit(o, d, 0.0, f64::INFINITY) {
+                    Some(h) if h.front => view.smooth_reflected(&h),
+                    _ => DVec3::ZERO,
+                };
+                self.sum += v;
+                self.sum2 += v * v;
+                self.n += 1;
+            }
+        }
+    }
+
+    fn mean(&self) -> DVec3 {
+        if self.n > 0 {
+            self.sum / self.n as f64
+        } else {
+            DVec3::ZERO
+        }
+    }
+
+    /// Variance of the mean (the sample variance over n; conservative for strata).
+    fn variance(&self) -> DVec3 {
+        if self.n < 2 {
+            return DVec3::ZERO;
+        }
+        let n = self.n as f64;
+        let m = self.sum / n;
+        (self.sum2 / n - m * m).max(DVec3::ZERO) / (n - 1.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    /// The point form factor of a rectangle a x b parallel to the receiver at height c, the
+    /// point under one corner (Howell's catalogue, B-3): F = 1/(2 pi) [A/sqrt(1+A^2)
+    /// atan(B/sqrt(1+A^2)) + B/sqrt(1+B^2) atan(A/sqrt(1+B^2))], A = a/c, B = b/c.
+    fn howell_b3(a: f64, b: f64, c: f64) -> f64 {
+        let (a, b) = (a / c, b / c);
+        let (sa, sb) = ((1.0 + a * a).sqrt(), (1.0 + b * b).sqrt());
+        (a / sa * (b / sa).atan() + b / sb * (a / sb).atan()) / (2.0 * PI)
+    }
+
+    #[test]
+    fn the_polygon_formula_is_howells_b3() {
+        let mut s = Vec::new();
+        for (a, b, c) in [(2.0, 1.0, 3.0), (0.5, 4.0, 0.2), (1.0, 1.0, 1.0)] {
+            // Rectangle at height c over the corner at the origin, facing down (either
+            // winding gives the same value).
+            let rect = [
+                DVec3::new(0.0, 0.0, c),
+                DVec3::new(a, 0.0, c),
+                DVec3::new(a, b, c),
+                DVec3::new(0.0, b, c),
+            ];
+            let f = polygon_factor(DVec3::ZERO, DVec3::Z, &rect, &mut s) / PI;
+            let want = howell_b3(a, b, c);
+            assert!((f / want - 1.0).abs() < 1e-12, "{a} {b} {c}: {f} vs {want}");
+        }
+    }
+
+    #[test]
+    fn a_polygon_below_the_horizon_is_clipped() {
+        let mut s = Vec::new();
+        // A vertical unit square standing on the receiver's plane, half of it pushed below:
+        // only the upper half counts, as the upper half alone would.
+        let half = [
+            DVec3::new(-0.5, 1.0, 0.0),
+            DVec3::new(0.5, 1.0, 0.0),
+            DVec3::new(0.5, 1.0, 0.5),
+            DVec3::new(-0.5, 1.0, 0.5),
+        ];
+        let whole = [
+            DVec3::new(-0.5, 1.0, -0.5),
+            DVec3::new(0.5, 1.0, -0.5),
+            DVec3::new(0.5, 1.0, 0.5),
+            DVec3::new(-0.5, 1.0, 0.5),
+        ];
+        let a = polygon_factor(DVec3::ZERO, DVec3::Z, &half, &mut s);
+        let b = polygon_factor(DVec3::ZERO, DVec3::Z, &whole, &mut s);
+        assert!(a > 0.0 && (a - b).abs() < 1e-15, "{a} {b}");
+    }
+
+    #[test]
+    fn the_ratio_estimators_variance_vanishes_when_all_agree() {
+        let mut v = Visibility::default();
+        for w in [1.0, 2.0, 0.5] {
+            v.n += 1;
+            v.w += w;
+            v.w2 += w * w;
+            v.wv += w;
+            v.w2v += w * w;
+        }
+        assert_eq!(v.fraction(), 1.0);
+        assert!(v.variance().abs() < 1e-15);
+        // Half hidden by weight: R = 1/2, variance sum w^2 (V - R)^2 / W^2 * n/(n-1).
+        let mut h = Visibility::default();
+        for (w, vis) in [(1.0, true), (1.0, false)] {
+            h.n += 1;
+            h.w += w;
+            h.w2 += w * w;
+            if vis {
+                h.wv += w;
+                h.w2v += w * w;
+            }
+        }
+        assert!((h.fraction() - 0.5).abs() < 1e-15);
+        assert!((h.variance() - 0.5 / 4.0 * 2.0).abs() < 1e-15);
+    }
+}
