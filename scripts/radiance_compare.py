@@ -50,6 +50,10 @@ RTRACE_LADDER = [
     "-ab 6 -ad 256 -as 128 -aa 0.2 -ar 64",
     "-ab 8 -ad 512 -as 256 -aa 0.15 -ar 64",
     "-ab 8 -ad 1024 -as 512 -aa 0.1 -ar 128",
+    # the direct light too: the default -ds 0.2 -dj 0 takes 2 x 2 fixed points on the panel,
+    # which in the penumbrae under the table and beside the boxes is up to 45 % off
+    "-ab 6 -ad 256 -as 128 -aa 0.2 -ar 64 -ds 0.05",
+    "-ab 8 -ad 512 -as 256 -aa 0.15 -ar 64 -ds 0.05",
 ]  # -ab 8 -ad 2048 -as 1024 -aa 0.05 -ar 256 takes over 10 min on 2 cores
 RTRACE_REFERENCE = "-ab 12 -ad 2048 -aa 0 -lr -14 -lw 1e-6 -dj 0 -ds 0.05"
 RADIOSITY_LADDER = [
@@ -305,7 +309,9 @@ def radiosity(exe, obj, probes_json, outdir, settings, extra):
     rep = json.loads((outdir / (obj.stem + ".json")).read_text())
     by = {p["name"]: sum(p["irradiance"]) / 3 for p in rep["probes"]}
     # the patch solution interpolated at the point (what the probes were before final gather)
-    sol = {p["name"]: sum(p["solution_irradiance"]) / 3 for p in rep["probes"] if "solution_irradiance" in p}
+    # (None at free-standing meters, which lie on no patch)
+    sol = {p["name"]: sum(p["solution_irradiance"]) / 3 if p["solution_irradiance"] else None
+           for p in rep["probes"] if "solution_irradiance" in p}
     odd = [p["name"] for p in rep["probes"] if "surface" in p and p["surface"] != (not p["name"].startswith("plane"))]
     if odd:
         print(f"warning: {len(odd)} probes taken as on/off a surface against intent, e.g. {odd[:3]}", flush=True)
@@ -313,13 +319,18 @@ def radiosity(exe, obj, probes_json, outdir, settings, extra):
 
 
 def stats(vals, ref, noise=0.0):
-    e = [v / r - 1 for v, r in zip(vals, ref)]
+    """Over the points with a value (None: the program gives none there)."""
+    e = [v / r - 1 for v, r in zip(vals, ref) if v is not None]
+    if not e:
+        return {"rms": math.nan, "rms_denoised": math.nan, "max": math.nan, "bias": math.nan, "n": 0, "of": len(vals)}
     rms = math.sqrt(sum(x * x for x in e) / len(e))
     return {"rms": rms, "rms_denoised": math.sqrt(max(rms * rms - noise * noise, 0.0)),
-            "max": max(abs(x) for x in e), "bias": sum(e) / len(e)}
+            "max": max(abs(x) for x in e), "bias": sum(e) / len(e), "n": len(e), "of": len(vals)}
 
 
 def row(prog, settings, t, s):
+    if prog.endswith("(solution)") and s["n"] < s.get("of", s["n"]):
+        prog += f" [{s['n']} pts]"
     return (f"| {prog} | `{settings or '(defaults)'}` | {t:.1f} | {100 * s['rms']:.2f} | "
             f"{100 * s['rms_denoised']:.2f} | {100 * s['max']:.2f} | {100 * s['bias']:+.2f} |")
 

@@ -6,11 +6,13 @@
 //! - **Direct light**, per emitting patch j: the unoccluded irradiance in closed form,
 //!   E0_j = L_j * 1/2 * |sum_k theta_k n . u_k| over the edges of the patch polygon clipped to
 //!   the half-space above x's tangent plane (Lambert's polygon formula; Baum, Rushmeier &
-//!   Winget 1989, eq. 7), times the patch's visible fraction V_j, estimated from jittered
-//!   stratified shadow rays to the patch weighted by cos cos / r^2 (a ratio estimator: exact
-//!   where the patch is wholly visible or wholly hidden, consistent in penumbrae). Shadow rays
-//!   are added (doubling per emitter) where the visibility varies, until the error target is
-//!   met.
+//!   Winget 1989, eq. 7), times the visible fraction V of its emitting polygon (all of a
+//!   panel's patches share one), estimated from shadow rays dealt to the polygon's patches by
+//!   their unoccluded share (stratified) and weighted by cos cos / r^2 over the sampling
+//!   density (a ratio estimator: exact where the polygon is wholly visible or wholly hidden,
+//!   consistent in penumbrae). Shadow rays are doubled per polygon where the visibility
+//!   varies, until the error target is met; the cost per point grows with the number of
+//!   emitting polygons, not with how finely they are meshed.
 //! - **Indirect light**: stratified cosine-distributed gather rays; each hit contributes the
 //!   solution's smooth reflected radiosity B - pi Ke there (pi L for cosine sampling; the
 //!   emission is the direct part's). The number of rays doubles until the target is met.
@@ -155,9 +157,12 @@ pub fn measure(
     let mut rng = sample::rng(seed, index, 0, stream::METER);
     let o = x + n * view.epsilon();
     let mesh = view.mesh;
-    // Direct: closed-form unoccluded values per emitting patch.
+    // Direct: closed-form unoccluded values per emitting patch, visibility per emitting
+    // polygon (a panel split into many patches shares one ratio estimator, its shadow rays
+    // dealt to the patches by their unoccluded share).
     let mut scratch = Vec::with_capacity(8);
-    let mut emitters: Vec<(usize, DVec3, Visibility)> = Vec::new();
+    let mut sources: Vec<Source> = Vec::new();
+    let mut source_of: rustc_hash::FxHashMap<u32, usize> = Default::default();
     for &e in &view.emitters {
         let p = &mesh.patches[e as usize];
         // One-sided emitters: nothing reaches a point behind the patch's plane.
@@ -166,35 +171,47 @@ pub fn measure(
         }
         let corners: Vec<DVec3> = p.vertices(mesh).collect();
         let f = polygon_factor(x, n, &corners, &mut scratch);
-        if f > 0.0 {
-            emitters.push((e as usize, p.emission * f, Visibility::default()));
+        let e0 = p.emission * f;
+        if f > 0.0 && luminance(e0) > 0.0 {
+            let k = *source_of.entry(p.polygon).or_insert_with(|| {
+                sources.push(Source::default());
+                sources.len() - 1
+            });
+            let src = &mut sources[k];
+            src.e0 += e0;
+            src.patches.push(e);
+            src.cdf
+                .push(src.cdf.last().copied().unwrap_or(0.0) + luminance(e0));
         }
     }
-    let total_unoccluded: f64 = emitters.iter().map(|e| luminance(e.1)).sum();
+    let total_unoccluded: f64 = sources.iter().map(|s| luminance(s.e0)).sum();
     let mut shadow_rays = 0u64;
     let target = |total: f64| 0.5 * settings.accuracy * total;
-    // Start: 4 x 4 rays for emitters that matter (more than 1 % of the unoccluded total),
-    // 2 x 2 for the rest.
-    let mut side: Vec<u32> = emitters
+    // Start: 16 rays for sources that matter (more than 1 % of the unoccluded total), 4 for
+    // the rest.
+    let mut count: Vec<u32> = sources
         .iter()
-        .map(|e| {
-            if luminance(e.1) > 0.01 * total_unoccluded {
-                4
+        .map(|s| {
+            if luminance(s.e0) > 0.01 * total_unoccluded {
+                16
             } else {
-                2
+                4
             }
         })
         .collect();
-    for (k, em) in emitters.iter_mut().enumerate() {
-        shadow_rays += shoot(view, x, n, em.0, &mut em.2, side[k], &mut rng);
+    for (k, src) in sources.iter_mut().enumerate() {
+        shadow_rays += src.shoot(view, x, n, count[k], &mut rng);
     }
-    let direct_of = |emitters: &[(usize, DVec3, Visibility)]| {
-        emitters.iter().map(|e| e.1 * e.2.fraction()).sum::<DVec3>()
-    };
-    let direct_var_of = |emitters: &[(usize, DVec3, Visibility)]| {
-        emitters
+    let direct_of = |sources: &[Source]| {
+        sources
             .iter()
-            .map(|e| e.1 * e.1 * e.2.variance())
+            .map(|s| s.e0 * s.vis.fraction())
+            .sum::<DVec3>()
+    };
+    let direct_var_of = |sources: &[Source]| {
+        sources
+            .iter()
+            .map(|s| s.e0 * s.e0 * s.vis.variance())
             .sum::<DVec3>()
     };
 
@@ -206,9 +223,9 @@ pub fn measure(
         g.add(view, o, n, g_side, &mut rng);
     }
     loop {
-        let direct = direct_of(&emitters);
+        let direct = direct_of(&sources);
         let indirect = g.mean();
-        let dv = luminance(direct_var_of(&emitters));
+        let dv = luminance(direct_var_of(&sources));
         let iv = luminance(g.variance());
         let t = target(luminance(direct + indirect));
         if (dv + iv).sqrt() <= t {
@@ -217,12 +234,11 @@ pub fn measure(
         let mut refined = false;
         // Refine the larger variance first (both when comparable).
         if dv >= 0.25 * iv {
-            for (k, em) in emitters.iter_mut().enumerate() {
-                if em.2.variance() > 0.0 && side[k] * side[k] * 2 <= settings.max_shadow_rays {
-                    // Doubling the samples: another set at sqrt(2) times the side, rounded.
-                    let next = ((side[k] as f64) * std::f64::consts::SQRT_2).ceil() as u32;
-                    shadow_rays += shoot(view, x, n, em.0, &mut em.2, next, &mut rng);
-                    side[k] = next;
+            for (k, src) in sources.iter_mut().enumerate() {
+                if src.vis.variance() > 0.0 && count[k] * 2 <= settings.max_shadow_rays {
+                    // Doubling the samples.
+                    shadow_rays += src.shoot(view, x, n, count[k], &mut rng);
+                    count[k] *= 2;
                     refined = true;
                 }
             }
@@ -237,9 +253,9 @@ pub fn measure(
             break;
         }
     }
-    let direct = direct_of(&emitters);
+    let direct = direct_of(&sources);
     let indirect = g.mean();
-    let var = direct_var_of(&emitters) + g.variance();
+    let var = direct_var_of(&sources) + g.variance();
     Measured {
         irradiance: direct + indirect,
         direct,
@@ -250,43 +266,51 @@ pub fn measure(
     }
 }
 
-/// Casts a jittered `k` x `k` grid of shadow rays from `x` (normal `n`) to emitting patch `e`
-/// into `vis`; returns the rays cast.
-fn shoot(
-    view: &SceneView,
-    x: DVec3,
-    n: DVec3,
-    e: usize,
-    vis: &mut Visibility,
-    k: u32,
-    rng: &mut impl Rng,
-) -> u64 {
-    let mesh = view.mesh;
-    let eps = view.epsilon();
-    let o = x + n * eps;
-    let p = &mesh.patches[e];
-    let corners: Vec<DVec3> = p.vertices(mesh).collect();
-    let mut rays = 0;
-    for j in 0..k {
-        for i in 0..k {
-            let (a, b) = (
-                stratum(i as usize, k as usize, rng),
-                stratum(j as usize, k as usize, rng),
-            );
+/// One emitting polygon as seen from the measured point: its patches' unoccluded
+/// irradiance and the ratio estimator of its visible fraction.
+#[derive(Default)]
+struct Source {
+    /// Unoccluded irradiance (sum over its patches).
+    e0: DVec3,
+    /// Its patches above the horizon, and the cumulative CIE Y of their unoccluded share.
+    patches: Vec<u32>,
+    cdf: Vec<f64>,
+    vis: Visibility,
+}
+
+impl Source {
+    /// Casts `m` shadow rays from `x` (normal `n`): patches chosen by their unoccluded share
+    /// (stratified), a uniform point in each; returns the rays cast.
+    fn shoot(&mut self, view: &SceneView, x: DVec3, n: DVec3, m: u32, rng: &mut impl Rng) -> u64 {
+        let mesh = view.mesh;
+        let eps = view.epsilon();
+        let o = x + n * eps;
+        let total = self.cdf.last().copied().unwrap_or(0.0);
+        if total <= 0.0 {
+            return 0;
+        }
+        let mut rays = 0;
+        for s in 0..m {
+            let u = stratum(s as usize, m as usize, rng) * total;
+            let k = self.cdf.partition_point(|c| *c < u).min(self.cdf.len() - 1);
+            let prob = (self.cdf[k] - if k > 0 { self.cdf[k - 1] } else { 0.0 }) / total;
+            let p = &mesh.patches[self.patches[k] as usize];
+            let corners: Vec<DVec3> = p.vertices(mesh).collect();
+            let (a, b): (f64, f64) = (rng.gen(), rng.gen());
             let y = square_to_patch(&corners, a, b);
-            // Area density of the parameter map (bilinear on a quad; a triangle's map is
-            // area-uniform).
+            // Area per unit of the parameter square at (a, b): the bilinear map's Jacobian on
+            // a quad; a triangle's map is area-uniform.
             let jac = if corners.len() == 4 {
                 let da = (corners[1] - corners[0]) * (1.0 - b) + (corners[2] - corners[3]) * b;
                 let db = (corners[3] - corners[0]) * (1.0 - a) + (corners[2] - corners[1]) * a;
                 da.cross(db).length()
             } else {
-                1.0
+                p.area
             };
+            self.vis.n += 1;
             let d = y - x;
             let r2 = d.length_squared();
-            vis.n += 1;
-            if r2 <= 0.0 {
+            if r2 <= 0.0 || prob <= 0.0 {
                 continue;
             }
             let dir = d / r2.sqrt();
@@ -294,17 +318,19 @@ fn shoot(
             if cx <= 0.0 || cy <= 0.0 {
                 continue;
             }
-            let w = cx * cy / r2 * jac;
+            // cos cos / r^2 over the sample's density (prob / jac per unit area).
+            let w = cx * cy / r2 * jac / prob;
             rays += 1;
-            vis.w += w;
-            vis.w2 += w * w;
+            let v = &mut self.vis;
+            v.w += w;
+            v.w2 += w * w;
             if view.visible(o, y + p.normal * eps) {
-                vis.wv += w;
-                vis.w2v += w * w;
+                v.wv += w;
+                v.w2v += w * w;
             }
         }
+        rays
     }
-    rays
 }
 
 /// Running sums of the cosine gather.
