@@ -215,6 +215,10 @@ pub struct RenderArgs {
     /// error is within this share of the value
     #[arg(long, default_value_t = 0.01)]
     pub probe_accuracy: f64,
+    /// Points per group for the report's measured group means (final gather at
+    /// area-stratified points; right for small receivers); 0: element averages only
+    #[arg(long, default_value_t = 16)]
+    pub group_points: u32,
     /// Photometric units: Ke is luminance in cd/m^2 (its CIE Y weighting), results are in lux
     /// and cd/m^2
     #[arg(long)]
@@ -399,6 +403,7 @@ pub fn settings_from(a: &RenderArgs) -> Result<Settings> {
             accuracy: a.probe_accuracy,
             photometric: a.photometric,
             grids,
+            group_points: a.group_points,
         },
         seed: a.seed,
         memory_budget_bytes: parse_size(&a.memory_budget)?,
@@ -433,6 +438,7 @@ pub fn flag_for(field: &str) -> Option<&'static str> {
         "memory_budget_bytes" => "--memory-budget",
         "measure.accuracy" => "--probe-accuracy",
         "measure.grids" => "--grid",
+        "measure.group_points" => "--group-points",
         _ => return None,
     })
 }

@@ -261,6 +261,99 @@ pub fn grids(scene: &Scene, view: &SceneView, settings: &Settings) -> Result<Vec
     Ok(out)
 }
 
+/// A group's mean irradiance measured at area-stratified points.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GroupMean {
+    /// Mean irradiance per channel.
+    pub irradiance: DVec3,
+    /// Estimated standard error of its CIE Y value.
+    pub error_y: f64,
+}
+
+/// Stream offset of the group means (after every grid's).
+const GROUP_STREAM_BASE: usize = usize::MAX / 2;
+
+/// The mean irradiance of every group (indexed like `scene.groups`; None for groups without
+/// front area, or when `settings.measure.group_points` is 0), with the solution as a control
+/// variate: the area mean of the solution's patch irradiance over the group (exact) plus the
+/// mean difference between the final gather and that patch value at `group_points` points,
+/// stratified by area over the group's front patches (a patch per stratum of the cumulative
+/// area, a uniform point in it), each measured to the accuracy that makes the points' own
+/// noise about `settings.measure.accuracy` of the mean. Where the solution is right the
+/// differences are small and so is the error; a small receiver that the solver linked too
+/// coarsely gets its value from the gather. The error is the standard error of the mean
+/// difference (conservative for strata; it includes the points' noise).
+pub fn group_means(scene: &Scene, view: &SceneView, settings: &Settings) -> Vec<Option<GroupMean>> {
+    let n = settings.measure.group_points as usize;
+    let mut patches: Vec<Vec<usize>> = vec![Vec::new(); scene.groups.len()];
+    if n == 0 {
+        return vec![None; scene.groups.len()];
+    }
+    let mesh = view.mesh;
+    for (i, p) in mesh.patches.iter().enumerate().take(mesh.front_patches) {
+        if let Some(list) = patches.get_mut(p.group as usize) {
+            list.push(i);
+        }
+    }
+    let m = MeterSettings {
+        accuracy: (settings.measure.accuracy * (n as f64).sqrt()).min(0.5),
+        ..MeterSettings::default()
+    };
+    patches
+        .par_iter()
+        .enumerate()
+        .map(|(g, list)| {
+            let total: f64 = list.iter().map(|&i| mesh.patches[i].area).sum();
+            if !(total > 0.0) {
+                return None;
+            }
+            let mut cdf = Vec::with_capacity(list.len());
+            let mut acc = 0.0;
+            for &i in list {
+                acc += mesh.patches[i].area;
+                cdf.push(acc);
+            }
+            let mut rng =
+                crate::sample::rng(settings.seed, g, 0, crate::sample::stream::GROUP_MEAN);
+            let values: Vec<DVec3> = (0..n)
+                .map(|k| {
+                    use rand::Rng;
+                    let u = crate::sample::stratum(k, n, &mut rng) * total;
+                    let j = cdf.partition_point(|c| *c < u).min(list.len() - 1);
+                    let p = &mesh.patches[list[j]];
+                    let corners: Vec<DVec3> = p.vertices(mesh).collect();
+                    // Area-uniform in the patch: a fan triangle by area, then Shirley's map.
+                    let (a, b): (f64, f64) = (rng.gen(), rng.gen());
+                    let x = crate::sample::point_in_polygon(&corners, a, b);
+                    let index = GROUP_STREAM_BASE + g * n + k;
+                    let e = measure(view, x, p.normal, &m, settings.seed, index).irradiance;
+                    // The difference from the solution's value on that patch (the control
+                    // variate: its area mean is known exactly).
+                    e - view.patch_e[list[j]]
+                })
+                .collect();
+            let element_mean = list
+                .iter()
+                .map(|&i| view.patch_e[i] * mesh.patches[i].area)
+                .sum::<DVec3>()
+                / total;
+            let diff = values.iter().sum::<DVec3>() / n as f64;
+            let mean = (element_mean + diff).max(DVec3::ZERO);
+            let ys: Vec<f64> = values.iter().map(|v| luminance(*v)).collect();
+            let my = luminance(diff);
+            let var = if n > 1 {
+                ys.iter().map(|y| (y - my) * (y - my)).sum::<f64>() / ((n - 1) * n) as f64
+            } else {
+                0.0
+            };
+            Some(GroupMean {
+                irradiance: mean,
+                error_y: var.sqrt(),
+            })
+        })
+        .collect()
+}
+
 /// E_avg, E_min, E_max, U0 and the largest estimated error of a grid's values.
 pub fn statistics(g: &GridSpec, values: &[GridValue]) -> GridReport {
     let ys: Vec<f64> = values.iter().map(|v| v.irradiance_y).collect();

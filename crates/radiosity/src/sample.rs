@@ -61,6 +61,9 @@ pub mod stream {
     /// Measured points (`render::meter::measure`), pair (point index, 0): the shadow rays to
     /// the emitters and the gather rays.
     pub const METER: u64 = 0x7c3f_0b1d_d5a1_6e93;
+    /// Measured group means (`measure::group_means`), pair (group, 0): the area-stratified
+    /// points on the group's surfaces.
+    pub const GROUP_MEAN: u64 = 0x3b9a_ca07_e1f2_4d55;
 }
 
 /// Seed of the generator for the item (i, j) of a run with `seed` (a patch pair, a pixel, a

@@ -81,6 +81,9 @@ pub struct MeasureSettings {
     pub photometric: bool,
     /// Calculation grids.
     pub grids: Vec<GridSpec>,
+    /// Points per group for the measured group means (area-stratified over its front
+    /// surfaces, each measured by final gather); 0: element averages only.
+    pub group_points: u32,
 }
 
 impl Default for MeasureSettings {
@@ -89,6 +92,7 @@ impl Default for MeasureSettings {
             accuracy: 0.01,
             photometric: false,
             grids: Vec::new(),
+            group_points: 16,
         }
     }
 }
@@ -245,6 +249,7 @@ pub const FIELDS: &[&str] = &[
     "memory_budget_bytes",
     "measure.accuracy",
     "measure.grids",
+    "measure.group_points",
 ];
 
 /// A memory size as people write it: a number of bytes, or a number with the suffix `K`, `M`
@@ -376,6 +381,11 @@ impl Settings {
             return Err(setting(format!(
                 "`measure.accuracy` must be between 1e-4 and 0.5 (got {a}); 0.01 (1 %) is the default"
             )));
+        }
+        if self.measure.group_points > 4096 {
+            return Err(setting(
+                "`measure.group_points` must be at most 4096".into(),
+            ));
         }
         let mut names = std::collections::HashSet::new();
         for g in &self.measure.grids {

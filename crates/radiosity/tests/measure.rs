@@ -302,3 +302,41 @@ fn photometric_units_are_reported() {
     let w = radiosity::render::meter::LUMINANCE_WEIGHTS;
     assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
 }
+
+#[test]
+fn a_small_receivers_group_mean_is_measured_right() {
+    // A 2 cm square receiver (its own group) 1 mm above the black floor under the panel's
+    // corner: the hierarchical solver links such a receiver at cluster level, so its element
+    // average can be several times off; the measured mean is the gather's.
+    let mut scene = panel_scene();
+    scene.groups.push("receiver".into());
+    scene.materials.push(Material::diffuse("grey", [0.5; 3]));
+    let (x, z, h) = (1.2, 1.7, 0.001);
+    scene.polygons.push(quad(
+        [
+            [x - 0.01, h, z - 0.01],
+            [x - 0.01, h, z + 0.01],
+            [x + 0.01, h, z + 0.01],
+            [x + 0.01, h, z - 0.01],
+        ],
+        2,
+        2,
+        "receiver",
+    ));
+    let settings = quiet(Settings::default());
+    let out = radiosity::run(scene, &settings, &|_| {}).unwrap();
+    let g = out
+        .report
+        .groups
+        .iter()
+        .find(|g| g.name == "receiver")
+        .unwrap();
+    let want = EXITANCE * rect_factor(x, z, PANEL, 3.0 - h);
+    let got = g.measured_irradiance.unwrap()[1];
+    eprintln!(
+        "receiver: measured {got}, element average {}, closed form {want}",
+        g.irradiance[1]
+    );
+    assert!((got / want - 1.0).abs() < 0.01, "{got} vs {want}");
+    assert!(g.measured_error_y.unwrap() < 0.005 * want, "{g:?}");
+}

@@ -68,6 +68,17 @@ pub struct GroupReport {
     pub radiosity: [f64; 3],
     /// Area-weighted mean irradiance E, W/m^2.
     pub irradiance: [f64; 3],
+    /// Mean irradiance over the group's front surfaces measured by final gather at
+    /// area-stratified points (`measure.group_points`; right for small receivers, which the
+    /// element averages above are not), W/m^2 per channel.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_irradiance: Option<[f64; 3]>,
+    /// Its CIE Y value.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_irradiance_y: Option<f64>,
+    /// Estimated standard error (1 sigma) of `measured_irradiance_y`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_error_y: Option<f64>,
 }
 
 /// One probe, measured by final gather (`render::meter`).

@@ -409,6 +409,8 @@ pub struct Rendered {
     pub probes: Vec<ProbeReport>,
     /// The grids of `settings.measure.grids`.
     pub grids: Vec<crate::measure::GridResult>,
+    /// Measured group means, per group (`settings.measure.group_points`).
+    pub group_means: Vec<Option<crate::measure::GroupMean>>,
     /// Seconds for all of it.
     pub render_s: f64,
 }
@@ -529,6 +531,7 @@ pub fn render(
     }
     let probes = crate::measure::probes(&view, settings)?;
     let grids = crate::measure::grids(scene, &view, settings)?;
+    let group_means = crate::measure::group_means(scene, &view, settings);
     Ok(Rendered {
         image,
         camera,
@@ -538,6 +541,7 @@ pub fn render(
         extra_views,
         probes,
         grids,
+        group_means,
         render_s: t.elapsed().as_secs_f64(),
     })
 }
@@ -633,7 +637,7 @@ pub fn report(
         display: settings.render.display,
         exposure_scale: rendered.exposure_scale,
         camera: rendered.camera.clone(),
-        groups: group_report(scene, mesh, solution),
+        groups: group_report(scene, mesh, solution, &rendered.group_means),
         probes: rendered.probes.clone(),
         units: if settings.measure.photometric {
             "lux"
@@ -650,7 +654,14 @@ pub fn report(
 }
 
 /// Area-weighted means of B and E per group over the front patches.
-pub fn group_report(scene: &Scene, mesh: &PatchMesh, solution: &Solution) -> Vec<GroupReport> {
+/// With the measured means of [`crate::measure::group_means`] (per group; empty or None:
+/// element averages only).
+pub fn group_report(
+    scene: &Scene,
+    mesh: &PatchMesh,
+    solution: &Solution,
+    measured: &[Option<crate::measure::GroupMean>],
+) -> Vec<GroupReport> {
     let g = scene.groups.len();
     let mut area = vec![0.0; g];
     let mut b = vec![DVec3::ZERO; g];
@@ -675,6 +686,17 @@ pub fn group_report(scene: &Scene, mesh: &PatchMesh, solution: &Solution) -> Vec
                 area_m2: area[k],
                 radiosity: (b[k] / area[k]).to_array(),
                 irradiance: (e[k] / area[k]).to_array(),
+                measured_irradiance: measured
+                    .get(k)
+                    .copied()
+                    .flatten()
+                    .map(|m| m.irradiance.to_array()),
+                measured_irradiance_y: measured
+                    .get(k)
+                    .copied()
+                    .flatten()
+                    .map(|m| crate::render::meter::luminance(m.irradiance)),
+                measured_error_y: measured.get(k).copied().flatten().map(|m| m.error_y),
             }
         })
         .collect()
