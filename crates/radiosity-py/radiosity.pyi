@@ -99,6 +99,15 @@ class Solved:
         solution at surface points, shape (..., 3) like ``points``; ``normals`` is the
         front normal per point (same shape) or one normal (3,) for all. NaN where no
         front-facing surface is within a small distance of the point along its normal."""
+    def measure(
+        self, points: ArrayLike, normals: ArrayLike
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Irradiance E (W/m^2, per channel) measured by final gather at points anywhere
+        (on surfaces or free-standing), as the report's probes are: the emitters' direct
+        light in closed form with shadow rays, the indirect light gathered from the solution,
+        sampled until twice the estimated error is within the settings' ``probe_accuracy``.
+        Returns (E, standard error), both shaped like ``points``; ``normals`` is the normal
+        of the measured plane per point or one (3,) for all."""
     def vertex_irradiance(self) -> npt.NDArray[np.float64]:
         """Irradiance (W/m^2) per input vertex. For a scene from ``Scene.from_arrays``:
         shape (N, 3), one row per input vertex (the mean of the vertex's triangle corners;

@@ -77,6 +77,7 @@ const FIELD_KEYWORDS: &[(&str, &str)] = &[
     ("output.exposure_ev", "exposure"),
     ("output.exposure_scale", "exposure_scale"),
     ("memory_budget_bytes", "memory_budget"),
+    ("measure.accuracy", "probe_accuracy"),
 ];
 
 /// `message` with each backticked settings field replaced by its keyword (fields without
@@ -129,6 +130,7 @@ const SOLVE_KEYS: &[&str] = &[
     "ambient",
     "two_sided",
     "memory_budget",
+    "probe_accuracy",
 ];
 
 /// Keywords of an image (also accepted by `solve()`, as the defaults of later renders).
@@ -237,6 +239,7 @@ fn options(
             "min_element_area" => min_area = get(&v, key, func)?,
             "ambient" => ambient = get(&v, key, func)?,
             "memory_budget" => s.memory_budget_bytes = memory_budget(&v, func)?,
+            "probe_accuracy" => s.measure.accuracy = get(&v, key, func)?,
             "seed" => s.seed = get(&v, key, func)?,
             "display" => {
                 let d: String = get(&v, key, func)?;
@@ -934,6 +937,20 @@ impl PySolved {
             })
             .collect();
         array_f64(py, &out, &shape)
+    }
+
+    /// Irradiance measured by final gather at points (anywhere) and its estimated error.
+    fn measure<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+        normals: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let (q, shape) = Self::queries(points, normals)?;
+        let values = py.detach(|| self.solved.measure_many(&q));
+        let e: Vec<DVec3> = values.iter().map(|v| v.irradiance).collect();
+        let err: Vec<DVec3> = values.iter().map(|v| v.error).collect();
+        Ok((array_f64(py, &e, &shape)?, array_f64(py, &err, &shape)?))
     }
 
     /// Irradiance per input vertex (see the stubs).

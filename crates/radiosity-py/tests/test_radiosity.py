@@ -112,6 +112,20 @@ def test_probe_against_the_closed_form_and_vertex_irradiance():
     assert solved.corner_irradiance().shape == (30, 3)
 
 
+def test_measure_by_final_gather_at_the_point_and_in_the_air():
+    s, h, ke = 0.3, 0.5, 1.0
+    solved = radiosity.solve(floor_under_emitter(s, h, ke), probe_accuracy=0.005)
+    exact = math.pi * ke * 4 * element_to_rectangle(s, s, h)
+    e, err = solved.measure([[0.0, 0.0, 0.0]], [0.0, 0.0, 1.0])
+    assert e.shape == (1, 3) and err.shape == (1, 3)
+    # The point value itself (the direct light in closed form), not a patch mean.
+    assert abs(e[0, 0] / exact - 1) < 0.002, (e, exact)
+    # Free-standing: halfway up, under the emitter's centre (a square at distance h / 2).
+    e2, _ = solved.measure([[0.0, 0.0, h / 2]], [0.0, 0.0, 1.0])
+    exact2 = math.pi * ke * 4 * element_to_rectangle(s, s, h / 2)
+    assert abs(e2[0, 0] / exact2 - 1) < 0.002, (e2, exact2)
+
+
 def test_vertex_irradiance_of_a_loaded_scene_is_per_polygon_corner(cornell):
     v = cornell.vertex_irradiance()
     assert v.shape == cornell.corner_irradiance().shape
