@@ -6,10 +6,13 @@
 //!
 //! * Welding is sequential, because a corner joins the *first* earlier node within the weld
 //!   distance `eps` in a fixed scan order, so the nodes depend on that order. It is hashed:
-//!   nodes are kept in cells of `4 eps` (FxHash map to the first and last node of a cell,
-//!   a linked list in node order, so no allocation per cell), and of the 3 x 3 x 3 cells
-//!   around a corner only those a point within `eps` can lie in are looked at, in the order
-//!   of the full scan, so the first match is the one the full scan finds.
+//!   nodes are kept in cells of `4 eps` (cell -> first and last node, a linked list in node
+//!   order, so no allocation per cell), and of the 3 x 3 x 3 cells around a corner only those
+//!   a point within `eps` can lie in are looked at, in the order of the full scan, so the
+//!   first match is the one the full scan finds. The cell table (FxHash) sits behind an
+//!   occupancy bitset and a small cache of recent cells, because the time goes into memory
+//!   misses on a large table. What does not depend on other patches (area, normal, texture
+//!   mean) is computed in parallel first.
 //! * T-junctions: every patch edge goes into a grid whose cells are the power of two at or
 //!   above its extent (so it lies in at most 2 x 2 x 2 of them), one grid level per power;
 //!   each node, in parallel, looks in its own cell of every level for edges passing within
@@ -45,30 +48,112 @@ pub struct Anchor {
 
 type Cell = (i64, i64, i64);
 
+/// Cell key -> dense cell index, with a small direct-mapped cache in front: consecutive
+/// patches lie side by side, so most lookups hit a cell that was just looked at, and the cache
+/// (negative answers too) saves the miss into a large table that costs most of the time.
+struct CellMap<K> {
+    map: FxHashMap<K, u32>,
+    /// (key, index or NONE for absent); None: slot unused.
+    cache: Vec<Option<(K, u32)>>,
+    /// A bit per hash value of the cells present (a one-hash Bloom filter, 1 MiB): most
+    /// looked-at cells are empty neighbours, answered here without touching the table.
+    occupied: Vec<u64>,
+}
+
+const CACHE_BITS: u32 = 14;
+const OCCUPIED_BITS: u32 = 23;
+
+impl<K: Copy + Eq + std::hash::Hash> CellMap<K> {
+    fn new() -> Self {
+        CellMap {
+            map: FxHashMap::default(),
+            cache: vec![None; 1 << CACHE_BITS],
+            occupied: vec![0; 1 << (OCCUPIED_BITS - 6)],
+        }
+    }
+
+    /// The cache slot and the occupancy bit of `k`.
+    fn slot(k: &K) -> (usize, usize) {
+        use std::hash::{BuildHasher, BuildHasherDefault};
+        let h = BuildHasherDefault::<rustc_hash::FxHasher>::default().hash_one(k);
+        (
+            (h >> (64 - CACHE_BITS)) as usize,
+            (h & ((1 << OCCUPIED_BITS) - 1)) as usize,
+        )
+    }
+
+    /// The index of `k`'s cell, if it has one.
+    fn get(&mut self, k: K) -> Option<u32> {
+        let (s, bit) = Self::slot(&k);
+        if self.occupied[bit >> 6] & (1 << (bit & 63)) == 0 {
+            return None;
+        }
+        if let Some((c, i)) = self.cache[s] {
+            if c == k {
+                return (i != NONE).then_some(i);
+            }
+        }
+        let i = self.map.get(&k).copied();
+        self.cache[s] = Some((k, i.unwrap_or(NONE)));
+        i
+    }
+
+    /// The index of `k`'s cell, given the next index (`len`) when it is new.
+    fn get_or_insert(&mut self, k: K, len: u32) -> u32 {
+        let (s, bit) = Self::slot(&k);
+        if let Some((c, i)) = self.cache[s] {
+            if c == k && i != NONE {
+                return i;
+            }
+        }
+        self.occupied[bit >> 6] |= 1 << (bit & 63);
+        let i = *self.map.entry(k).or_insert(len);
+        self.cache[s] = Some((k, i));
+        i
+    }
+}
+
 fn cell(p: DVec3, size: f64) -> Cell {
-    let q = (p / size).floor();
-    (q.x as i64, q.y as i64, q.z as i64)
+    (
+        floor_i64(p.x / size),
+        floor_i64(p.y / size),
+        floor_i64(p.z / size),
+    )
+}
+
+/// `v.floor() as i64` (saturating, NaN to 0) without the call into libm that `floor` is on
+/// the baseline x86-64 target (no SSE4.1): it was a tenth of the welding time.
+#[inline]
+fn floor_i64(v: f64) -> i64 {
+    let t = v as i64;
+    if (t as f64) > v && t != i64::MIN {
+        t - 1
+    } else {
+        t
+    }
 }
 
 pub(super) fn weld(scene: &Scene, raw: Vec<RawPatch>, h: f64, diag: f64) -> PatchMesh {
     let eps = 1e-6 * diag.max(1e-30);
-    // Everything but the corner nodes depends on the patch alone: in parallel, in order.
-    let (kept, mut patches): (Vec<usize>, Vec<Patch>) = raw
-        .par_iter()
-        .enumerate()
-        .filter_map(|(i, r)| Some((i, make_patch(scene, r)?)))
-        .unzip();
+    // Everything but the corner nodes depends on the patch alone: in parallel, in order;
+    // a patch without area comes back with no corners (n = 0) and is dropped after welding.
+    let mut patches: Vec<Patch> = raw.par_iter().map(|r| make_patch(scene, r)).collect();
     let mut nodes: Vec<Node> = Vec::new();
     let mut grid = WeldGrid {
         size: eps * 4.0,
-        cells: FxHashMap::default(),
+        cells: CellMap::new(),
+        ends: Vec::new(),
         next: Vec::new(),
     };
-    for (p, &i) in patches.iter_mut().zip(&kept) {
-        for (k, &x) in raw[i].p.iter().enumerate() {
+    for (p, r) in patches.iter_mut().zip(&raw) {
+        if p.n == 0 {
+            continue;
+        }
+        for (k, &x) in r.p.iter().enumerate() {
             p.corners[k] = grid.find_or_add(&mut nodes, x, p.normal, p.material, eps);
         }
     }
+    patches.retain(|p| p.n != 0);
     drop(grid);
     drop(raw);
     // Node normals: area-weighted mean of the sharing patches.
@@ -91,12 +176,24 @@ pub(super) fn weld(scene: &Scene, raw: Vec<RawPatch>, h: f64, diag: f64) -> Patc
     }
 }
 
-/// The patch of `r` with its corners still unset; None when it has no area.
-fn make_patch(scene: &Scene, r: &RawPatch) -> Option<Patch> {
+/// The patch of `r` with its corners still unset; no corners (n = 0) when it has no area.
+fn make_patch(scene: &Scene, r: &RawPatch) -> Patch {
     let av = polygon_area_vector(&r.p);
     let area = av.length();
     if !(area > 0.0) {
-        return None;
+        return Patch {
+            corners: [0; 4],
+            n: 0,
+            polygon: 0,
+            group: 0,
+            material: 0,
+            area: 0.0,
+            normal: DVec3::ZERO,
+            centroid: DVec3::ZERO,
+            rho: DVec3::ZERO,
+            emission: DVec3::ZERO,
+            uv: None,
+        };
     }
     let normal = av / area;
     let poly = &scene.polygons[r.polygon];
@@ -107,7 +204,7 @@ fn make_patch(scene: &Scene, r: &RawPatch) -> Option<Patch> {
         rho *= tex.mean_over(uv);
     }
     let centroid = r.p.iter().copied().sum::<DVec3>() / r.p.len() as f64;
-    Some(Patch {
+    Patch {
         corners: [0u32; 4],
         n: r.p.len() as u8,
         polygon: r.polygon as u32,
@@ -123,14 +220,15 @@ fn make_patch(scene: &Scene, r: &RawPatch) -> Option<Patch> {
             c[..t.len()].copy_from_slice(t);
             c
         }),
-    })
+    }
 }
 
-/// Nodes by cell of `size` (4 eps): cell -> (first, last) node, `next[node]` the node after
-/// it in its cell, in node order.
+/// Nodes by cell of `size` (4 eps): cell -> index -> (first, last) node, `next[node]` the node
+/// after it in its cell, in node order.
 struct WeldGrid {
     size: f64,
-    cells: FxHashMap<Cell, (u32, u32)>,
+    cells: CellMap<Cell>,
+    ends: Vec<(u32, u32)>,
     next: Vec<u32>,
 }
 
@@ -159,9 +257,10 @@ impl WeldGrid {
                         c.1.wrapping_add(dy),
                         c.2.wrapping_add(dz),
                     );
-                    let Some(&(mut id, _)) = self.cells.get(&key) else {
+                    let Some(ci) = self.cells.get(key) else {
                         continue;
                     };
+                    let mut id = self.ends[ci as usize].0;
                     while id != NONE {
                         let n = &nodes[id as usize];
                         if n.material == material
@@ -182,15 +281,14 @@ impl WeldGrid {
             material,
         });
         self.next.push(NONE);
-        match self.cells.entry(c) {
-            std::collections::hash_map::Entry::Occupied(mut e) => {
-                let last = e.get().1;
-                self.next[last as usize] = id;
-                e.get_mut().1 = id;
-            }
-            std::collections::hash_map::Entry::Vacant(e) => {
-                e.insert((id, id));
-            }
+        let len = self.ends.len() as u32;
+        let ci = self.cells.get_or_insert(c, len);
+        if ci == len {
+            self.ends.push((id, id));
+        } else {
+            let last = self.ends[ci as usize].1;
+            self.next[last as usize] = id;
+            self.ends[ci as usize].1 = id;
         }
         id
     }
@@ -202,12 +300,12 @@ impl WeldGrid {
     /// farther than `eps` and the full scan would not have taken it either.
     fn reach(&self, x: f64, c: i64, eps: f64) -> (i64, i64) {
         let m = eps * (1.0 + 1e-6) + 8e-15 * x.abs();
-        let lo = if ((x - m) / self.size).floor() as i64 >= c {
+        let lo = if floor_i64((x - m) / self.size) >= c {
             0
         } else {
             -1
         };
-        let hi = if ((x + m) / self.size).floor() as i64 <= c {
+        let hi = if floor_i64((x + m) / self.size) <= c {
             0
         } else {
             1
@@ -243,12 +341,29 @@ struct EdgeGrid<'a> {
     any_material: bool,
     /// Levels in use and 2^-level.
     levels: Vec<(i32, f64)>,
-    cells: FxHashMap<Key, u32>,
-    /// Cell i's edges: `items[start[i]..start[i + 1]]`.
-    start: Vec<u32>,
-    items: Vec<u32>,
+    cells: CellMap<Key>,
+    /// Cell i's first entry; an entry is (edge, its corners a and b, next entry of the same
+    /// cell or NONE): the corners inline, so that a node's own edges (most of what it meets)
+    /// are passed over without loading their patch.
+    head: Vec<u32>,
+    entries: Vec<[u32; 4]>,
     /// Edges whose extent is not finite: checked against every node.
     wide: Vec<u32>,
+}
+
+/// The smallest `e` with `2^e >= x` (x positive and finite), within -1000..=1000: from the
+/// exponent bits (no libm `log2` and `ceil`).
+fn level_of(x: f64) -> i32 {
+    let bits = x.to_bits();
+    let exp = ((bits >> 52) & 0x7ff) as i32;
+    let e = if exp == 0 {
+        -1022 // subnormal: below 2^-1022
+    } else if bits & ((1u64 << 52) - 1) == 0 {
+        exp - 1023
+    } else {
+        exp - 1022
+    };
+    e.clamp(-1000, 1000)
 }
 
 /// 2^e for e in the normal range of f64.
@@ -262,52 +377,65 @@ impl<'a> EdgeGrid<'a> {
         // of `hit` lies inside), the level whose cells are at least as large, the cell range.
         struct EdgeBox {
             edge: u32,
+            a: u32,
+            b: u32,
             level: i32,
             lo: [i64; 3],
             hi: [i64; 3],
         }
-        let boxes: Vec<Option<EdgeBox>> = patches
-            .par_iter()
+        // In chunks of patches (an indexed collect: no merging of unindexed pieces).
+        const CHUNK: usize = 4096;
+        let boxes: Vec<Vec<EdgeBox>> = patches
+            .par_chunks(CHUNK)
             .enumerate()
-            .flat_map_iter(|(pi, p)| {
-                let n = p.n as usize;
-                (0..n).map(move |k| {
-                    let (a, b) = (p.corners[k], p.corners[(k + 1) % n]);
-                    let (pa, pb) = (nodes[a as usize].position, nodes[b as usize].position);
-                    if !((pb - pa).length_squared() > 0.0) {
-                        return None;
-                    }
-                    let big = pa.abs().max(pb.abs()).max_element();
-                    let m = DVec3::splat(eps * (1.0 + 1e-6) + 8e-15 * big);
-                    let (lo, hi) = (pa.min(pb) - m, pa.max(pb) + m);
-                    let extent = (hi - lo).max_element();
-                    let edge = (4 * pi + k) as u32;
-                    if !extent.is_finite() {
-                        return Some(EdgeBox {
+            .map(|(ci, chunk)| {
+                let mut out = Vec::with_capacity(chunk.len() * 4);
+                for (j, p) in chunk.iter().enumerate() {
+                    let pi = ci * CHUNK + j;
+                    let n = p.n as usize;
+                    for k in 0..n {
+                        let (a, b) = (p.corners[k], p.corners[(k + 1) % n]);
+                        let (pa, pb) = (nodes[a as usize].position, nodes[b as usize].position);
+                        if !((pb - pa).length_squared() > 0.0) {
+                            continue;
+                        }
+                        let big = pa.abs().max(pb.abs()).max_element();
+                        let m = DVec3::splat(eps * (1.0 + 1e-6) + 8e-15 * big);
+                        let (lo, hi) = (pa.min(pb) - m, pa.max(pb) + m);
+                        let extent = (hi - lo).max_element();
+                        let edge = (4 * pi + k) as u32;
+                        if !extent.is_finite() {
+                            out.push(EdgeBox {
+                                edge,
+                                a,
+                                b,
+                                level: i32::MAX,
+                                lo: [0; 3],
+                                hi: [0; 3],
+                            });
+                            continue;
+                        }
+                        let level = level_of(extent);
+                        let s = pow2(-level);
+                        let (l, u) = (lo * s, hi * s);
+                        out.push(EdgeBox {
                             edge,
-                            level: i32::MAX,
-                            lo: [0; 3],
-                            hi: [0; 3],
+                            a,
+                            b,
+                            level,
+                            lo: [floor_i64(l.x), floor_i64(l.y), floor_i64(l.z)],
+                            hi: [floor_i64(u.x), floor_i64(u.y), floor_i64(u.z)],
                         });
                     }
-                    let mut level = (extent.log2().ceil() as i32).clamp(-1000, 1000);
-                    if pow2(level) < extent {
-                        level += 1;
-                    }
-                    let s = pow2(-level);
-                    let (l, u) = ((lo * s).floor(), (hi * s).floor());
-                    Some(EdgeBox {
-                        edge,
-                        level,
-                        lo: [l.x as i64, l.y as i64, l.z as i64],
-                        hi: [u.x as i64, u.y as i64, u.z as i64],
-                    })
-                })
+                }
+                out
             })
             .collect();
-        let mut cells: FxHashMap<Key, u32> = FxHashMap::default();
-        let mut count: Vec<u32> = Vec::new();
-        let mut slot: Vec<u32> = Vec::with_capacity(boxes.len() * 2);
+        // One pass in edge order; a cell's entries are a linked list (their order does not
+        // matter: hits are ordered at the end).
+        let mut cells = CellMap::new();
+        let mut head: Vec<u32> = Vec::new();
+        let mut entries: Vec<[u32; 4]> = Vec::with_capacity(patches.len() * 8);
         let mut wide = Vec::new();
         let mut levels: Vec<i32> = Vec::new();
         for b in boxes.iter().flatten() {
@@ -321,40 +449,18 @@ impl<'a> EdgeGrid<'a> {
             for x in b.lo[0]..=b.hi[0] {
                 for y in b.lo[1]..=b.hi[1] {
                     for z in b.lo[2]..=b.hi[2] {
-                        let next = count.len() as u32;
-                        let i = *cells.entry(Key(b.level, x, y, z)).or_insert(next);
-                        if i == next {
-                            count.push(0);
+                        let len = head.len() as u32;
+                        let i = cells.get_or_insert(Key(b.level, x, y, z), len);
+                        if i == len {
+                            head.push(NONE);
                         }
-                        count[i as usize] += 1;
-                        slot.push(i);
+                        entries.push([b.edge, b.a, b.b, head[i as usize]]);
+                        head[i as usize] = (entries.len() - 1) as u32;
                     }
                 }
             }
         }
-        let mut start = Vec::with_capacity(count.len() + 1);
-        let mut total = 0u32;
-        start.push(0);
-        for c in &count {
-            total += c;
-            start.push(total);
-        }
-        // Fill each cell's run in edge order (the runs' order does not matter: hits are
-        // ordered at the end).
-        let mut fill = start[..count.len()].to_vec();
-        let mut items = vec![0u32; total as usize];
-        let mut s = slot.iter();
-        for b in boxes.iter().flatten() {
-            if b.level == i32::MAX {
-                continue;
-            }
-            let cells_of = (b.hi[0] - b.lo[0] + 1) * (b.hi[1] - b.lo[1] + 1) * (b.hi[2] - b.lo[2] + 1);
-            for _ in 0..cells_of {
-                let i = *s.next().expect("one slot per cell") as usize;
-                items[fill[i] as usize] = b.edge;
-                fill[i] += 1;
-            }
-        }
+        drop(boxes);
         levels.sort_unstable();
         EdgeGrid {
             nodes,
@@ -364,8 +470,8 @@ impl<'a> EdgeGrid<'a> {
             any_material,
             levels: levels.into_iter().map(|l| (l, pow2(-l))).collect(),
             cells,
-            start,
-            items,
+            head,
+            entries,
             wide,
         }
     }
@@ -374,16 +480,21 @@ impl<'a> EdgeGrid<'a> {
     fn hits_at(&self, c: u32, out: &mut Vec<Hit>) {
         let pos = self.nodes[c as usize].position;
         for &(level, s) in &self.levels {
-            let q = (pos * s).floor();
-            let Some(&i) = self
-                .cells
-                .get(&Key(level, q.x as i64, q.y as i64, q.z as i64))
+            let q = pos * s;
+            let Some(&i) =
+                self.cells
+                    .map
+                    .get(&Key(level, floor_i64(q.x), floor_i64(q.y), floor_i64(q.z)))
             else {
                 continue;
             };
-            let run = &self.items[self.start[i as usize] as usize..self.start[i as usize + 1] as usize];
-            for &e in run {
-                self.test(e, c, out);
+            let mut j = self.head[i as usize];
+            while j != NONE {
+                let [e, a, b, next] = self.entries[j as usize];
+                if c != a && c != b {
+                    self.test(e, c, out);
+                }
+                j = next;
             }
         }
         for &e in &self.wide {
