@@ -18,6 +18,7 @@ use crate::error::{Error, Result};
 use crate::geom::{bilerp, polygon_area_vector};
 use crate::scene::Scene;
 use glam::{DVec2, DVec3};
+use rayon::prelude::*;
 
 pub(crate) use nodes::t_vertices;
 pub use nodes::Anchor;
@@ -196,10 +197,11 @@ fn grid(prim: &Prim, h: f64) -> (usize, usize) {
     }
 }
 
-fn count(prims: &[Prim], h: f64) -> usize {
+/// Patches at size `h` (in parallel: the budget's bisection calls this 60 times).
+fn count(prims: &[(usize, Prim)], h: f64) -> usize {
     prims
-        .iter()
-        .map(|p| match grid(p, h) {
+        .par_iter()
+        .map(|(_, p)| match grid(p, h) {
             (m, 0) => m * m,
             (nu, nv) => nu * nv,
         })
@@ -225,16 +227,9 @@ pub(crate) fn from_patches(scene: &Scene, raw: Vec<RawPatch>, h: f64) -> PatchMe
 pub fn discretize(scene: &Scene, target: Subdivision) -> Result<PatchMesh> {
     let prims: Vec<(usize, Prim)> = scene
         .polygons
-        .iter()
+        .par_iter()
         .enumerate()
-        .flat_map(|(i, poly)| primitives(poly).into_iter().map(move |p| (i, p)))
-        .collect();
-    let only: Vec<Prim> = prims
-        .iter()
-        .map(|(_, p)| Prim {
-            p: p.p.clone(),
-            uv: None,
-        })
+        .flat_map_iter(|(i, poly)| primitives(poly).into_iter().map(move |p| (i, p)))
         .collect();
     let (lo, hi) = scene.bounds();
     let diag = (hi - lo).length();
@@ -256,7 +251,7 @@ pub fn discretize(scene: &Scene, target: Subdivision) -> Result<PatchMesh> {
             let (mut a, mut b) = (diag * 1e-5, diag * 2.0);
             for _ in 0..60 {
                 let m = (a * b).sqrt();
-                if count(&only, m) > n {
+                if count(&prims, m) > n {
                     a = m;
                 } else {
                     b = m;
@@ -265,22 +260,27 @@ pub fn discretize(scene: &Scene, target: Subdivision) -> Result<PatchMesh> {
             b
         }
     };
-    let total = count(&only, h);
+    let total = count(&prims, h);
     const MAX_PATCHES: usize = 20_000_000;
     if total > MAX_PATCHES {
         return Err(Error::Budget(format!(
             "patch size {h} would make {total} patches (more than {MAX_PATCHES}); use a larger `mesh.patch_size` or a `mesh.patches` budget"
         )));
     }
-    let mut raw = Vec::with_capacity(total);
-    for (poly, prim) in &prims {
-        let (a, b) = grid(prim, h);
-        if prim.p.len() == 4 {
-            grid_quad(prim, a, b, *poly, &mut raw);
-        } else {
-            grid_triangle(prim, a, *poly, &mut raw);
-        }
-    }
+    // In parallel, in primitive order.
+    let raw: Vec<RawPatch> = prims
+        .par_iter()
+        .flat_map_iter(|(poly, prim)| {
+            let (a, b) = grid(prim, h);
+            let mut out = Vec::with_capacity(if prim.p.len() == 4 { a * b } else { a * a });
+            if prim.p.len() == 4 {
+                grid_quad(prim, a, b, *poly, &mut out);
+            } else {
+                grid_triangle(prim, a, *poly, &mut out);
+            }
+            out
+        })
+        .collect();
     Ok(nodes::weld(scene, raw, h, diag))
 }
 
