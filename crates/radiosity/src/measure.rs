@@ -66,14 +66,21 @@ fn meter(settings: &Settings) -> MeterSettings {
     }
 }
 
+/// Called with the number of points just measured (for progress).
+pub type Advance<'a> = &'a (dyn Fn(u64) + Sync);
+
 /// Measures `settings.probes`; an error when a probe that must lie on a surface does not.
-pub fn probes(view: &SceneView, settings: &Settings) -> Result<Vec<ProbeReport>> {
+pub fn probes(view: &SceneView, settings: &Settings, advance: Advance) -> Result<Vec<ProbeReport>> {
     let m = meter(settings);
     settings
         .probes
         .par_iter()
         .enumerate()
-        .map(|(k, spec)| probe(view, spec, &m, settings.seed, k))
+        .map(|(k, spec)| {
+            let r = probe(view, spec, &m, settings.seed, k);
+            advance(1);
+            r
+        })
         .collect()
 }
 
@@ -118,7 +125,7 @@ fn probe(
 
 /// The points of grid `g`: (position, normal, lattice cell), row by row; an error naming the
 /// grid when it has none (a group that does not exist or is too small for the spacing).
-pub fn grid_points(scene: &Scene, g: &GridSpec) -> Result<Vec<(DVec3, DVec3, [i64; 2])>> {
+pub fn grid_points(scene: &Scene, g: &GridSpec) -> Result<GridPoints> {
     let bad = |what: String| Error::Setting(format!("`measure.grids`: grid '{}': {what}", g.name));
     let mut out = Vec::new();
     if let Some(r) = &g.rectangle {
@@ -231,18 +238,36 @@ fn inside(poly: &[DVec2], q: DVec2) -> bool {
     c
 }
 
-/// Measures every grid of `settings.measure.grids`.
-pub fn grids(scene: &Scene, view: &SceneView, settings: &Settings) -> Result<Vec<GridResult>> {
+/// The points of every grid of `settings.measure.grids` ([`grid_points`]).
+pub fn all_grid_points(scene: &Scene, settings: &Settings) -> Result<Vec<GridPoints>> {
+    settings
+        .measure
+        .grids
+        .iter()
+        .map(|g| grid_points(scene, g))
+        .collect()
+}
+
+/// A grid's points: (position, normal, lattice cell).
+pub type GridPoints = Vec<(DVec3, DVec3, [i64; 2])>;
+
+/// Measures every grid of `settings.measure.grids` at its `points` ([`all_grid_points`]).
+pub fn grids(
+    view: &SceneView,
+    settings: &Settings,
+    points: &[GridPoints],
+    advance: Advance,
+) -> Result<Vec<GridResult>> {
     let m = meter(settings);
     let mut out = Vec::new();
-    for (gi, g) in settings.measure.grids.iter().enumerate() {
-        let points = grid_points(scene, g)?;
+    for (gi, (g, points)) in settings.measure.grids.iter().zip(points).enumerate() {
         let base = GRID_STREAM_BASE * (gi + 1);
         let values: Vec<GridValue> = points
             .par_iter()
             .enumerate()
             .map(|(i, &(p, n, cell))| {
                 let v = measure(view, p, n, &m, settings.seed, base + i);
+                advance(1);
                 GridValue {
                     p: p.to_array(),
                     n: n.to_array(),
@@ -283,7 +308,12 @@ const GROUP_STREAM_BASE: usize = usize::MAX / 2;
 /// differences are small and so is the error; a small receiver that the solver linked too
 /// coarsely gets its value from the gather. The error is the standard error of the mean
 /// difference (conservative for strata; it includes the points' noise).
-pub fn group_means(scene: &Scene, view: &SceneView, settings: &Settings) -> Vec<Option<GroupMean>> {
+pub fn group_means(
+    scene: &Scene,
+    view: &SceneView,
+    settings: &Settings,
+    advance: Advance,
+) -> Vec<Option<GroupMean>> {
     let n = settings.measure.group_points as usize;
     let mut patches: Vec<Vec<usize>> = vec![Vec::new(); scene.groups.len()];
     if n == 0 {
@@ -327,6 +357,7 @@ pub fn group_means(scene: &Scene, view: &SceneView, settings: &Settings) -> Vec<
                     let x = crate::sample::point_in_polygon(&corners, a, b);
                     let index = GROUP_STREAM_BASE + g * n + k;
                     let e = measure(view, x, p.normal, &m, settings.seed, index).irradiance;
+                    advance(1);
                     // The difference from the solution's value on that patch (the control
                     // variate: its area mean is known exactly).
                     e - view.patch_e[list[j]]

@@ -529,9 +529,29 @@ pub fn render(
             render_s: t.elapsed().as_secs_f64(),
         });
     }
-    let probes = crate::measure::probes(&view, settings)?;
-    let grids = crate::measure::grids(scene, &view, settings)?;
-    let group_means = crate::measure::group_means(scene, &view, settings);
+    // Probes, grids and group means: one progress bar over every point measured.
+    let grid_points = crate::measure::all_grid_points(scene, settings)?;
+    let mut has_front = vec![false; scene.groups.len()];
+    let m = &solved.mesh;
+    for p in m.patches.iter().take(m.front_patches) {
+        if let Some(h) = has_front.get_mut(p.group as usize) {
+            *h |= p.area > 0.0;
+        }
+    }
+    let groups_with_area = has_front.iter().filter(|&&h| h).count() as u64;
+    let total = settings.probes.len() as u64
+        + grid_points.iter().map(|g| g.len() as u64).sum::<u64>()
+        + groups_with_area * settings.measure.group_points as u64;
+    if total > 0 {
+        progress(Event::Stage {
+            name: "measure",
+            total,
+        });
+    }
+    let advance = |n: u64| progress(Event::Advance(n));
+    let probes = crate::measure::probes(&view, settings, &advance)?;
+    let grids = crate::measure::grids(&view, settings, &grid_points, &advance)?;
+    let group_means = crate::measure::group_means(scene, &view, settings, &advance);
     Ok(Rendered {
         image,
         camera,
