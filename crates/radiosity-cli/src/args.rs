@@ -215,6 +215,10 @@ pub struct RenderArgs {
     /// error is within this share of the value
     #[arg(long, default_value_t = 0.01)]
     pub probe_accuracy: f64,
+    /// Bounces gathered before probes and grids read the solution: 1 reads the solution where
+    /// each gather ray lands; 2 (experimental) shades that point with its own light sample
+    #[arg(long, default_value_t = 1)]
+    pub probe_bounces: u32,
     /// Points per group for the report's measured group means (final gather at
     /// area-stratified points; right for small receivers); 0: element averages only
     #[arg(long, default_value_t = 16)]
@@ -404,6 +408,7 @@ pub fn settings_from(a: &RenderArgs) -> Result<Settings> {
             photometric: a.photometric,
             grids,
             group_points: a.group_points,
+            bounces: a.probe_bounces,
         },
         seed: a.seed,
         memory_budget_bytes: parse_size(&a.memory_budget)?,
@@ -439,6 +444,7 @@ pub fn flag_for(field: &str) -> Option<&'static str> {
         "measure.accuracy" => "--probe-accuracy",
         "measure.grids" => "--grid",
         "measure.group_points" => "--group-points",
+        "measure.bounces" => "--probe-bounces",
         _ => return None,
     })
 }

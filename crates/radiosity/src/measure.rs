@@ -62,6 +62,7 @@ fn radiosity_at(view: &SceneView, patch: u32, e: DVec3) -> DVec3 {
 fn meter(settings: &Settings) -> MeterSettings {
     MeterSettings {
         accuracy: settings.measure.accuracy,
+        bounces: settings.measure.bounces,
         ..MeterSettings::default()
     }
 }
@@ -327,7 +328,7 @@ pub fn group_means(
     }
     let m = MeterSettings {
         accuracy: (settings.measure.accuracy * (n as f64).sqrt()).min(0.5),
-        ..MeterSettings::default()
+        ..meter(settings)
     };
     patches
         .par_iter()

@@ -81,6 +81,9 @@ pub struct MeasureSettings {
     pub photometric: bool,
     /// Calculation grids.
     pub grids: Vec<GridSpec>,
+    /// Bounces the measurement gathers before it reads the solution (1 or 2; see
+    /// `render::meter`): 2 shades each gather ray's hit with its own light sample.
+    pub bounces: u32,
     /// Points per group for the measured group means (area-stratified over its front
     /// surfaces, each measured by final gather); 0: element averages only.
     pub group_points: u32,
@@ -93,6 +96,7 @@ impl Default for MeasureSettings {
             photometric: false,
             grids: Vec::new(),
             group_points: 16,
+            bounces: 1,
         }
     }
 }
@@ -250,6 +254,7 @@ pub const FIELDS: &[&str] = &[
     "measure.accuracy",
     "measure.grids",
     "measure.group_points",
+    "measure.bounces",
 ];
 
 /// A memory size as people write it: a number of bytes, or a number with the suffix `K`, `M`
@@ -381,6 +386,9 @@ impl Settings {
             return Err(setting(format!(
                 "`measure.accuracy` must be between 1e-4 and 0.5 (got {a}); 0.01 (1 %) is the default"
             )));
+        }
+        if !(1..=2).contains(&self.measure.bounces) {
+            return Err(setting("`measure.bounces` must be 1 or 2".into()));
         }
         if self.measure.group_points > 4096 {
             return Err(setting(

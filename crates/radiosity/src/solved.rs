@@ -292,14 +292,17 @@ impl Solved {
     /// stream of probe k, so the values equal the report's for the same list of probes.
     pub fn measure_many(&self, queries: &[(DVec3, DVec3)]) -> Vec<crate::render::meter::Measured> {
         use rayon::prelude::*;
+        // With the materials, as the pipeline's view: the same albedo at gather hits.
         let view = SceneView::new(
             &self.mesh,
             &self.solution,
             self.settings.mesh.two_sided,
             stages::scale(&self.scene),
-        );
+        )
+        .with_materials(&self.scene.materials);
         let m = crate::render::meter::MeterSettings {
             accuracy: self.settings.measure.accuracy,
+            bounces: self.settings.measure.bounces,
             ..Default::default()
         };
         queries

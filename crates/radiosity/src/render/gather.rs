@@ -127,7 +127,7 @@ fn point_on_patch_reflected(view: &SceneView, i: usize, rng: &mut impl Rng) -> (
 /// One light sample: an estimate of the direct irradiance at x (normal n) from all emitters.
 /// `stratum` k of `strata` n restricts the emitter choice to the k-th n-th of the power
 /// distribution, so that n samples together cover the emitters evenly.
-fn light_sample(
+pub(crate) fn light_sample(
     view: &SceneView,
     x: DVec3,
     n: DVec3,

@@ -13,9 +13,17 @@
 //!   consistent in penumbrae). Shadow rays are doubled per polygon where the visibility
 //!   varies, until the error target is met; the cost per point grows with the number of
 //!   emitting polygons, not with how finely they are meshed.
-//! - **Indirect light**: stratified cosine-distributed gather rays; each hit contributes the
-//!   solution's smooth reflected radiosity B - pi Ke there (pi L for cosine sampling; the
-//!   emission is the direct part's). The number of rays doubles until the target is met.
+//! - **Indirect light**: stratified cosine-distributed gather rays. With `bounces` 2 (an
+//!   option; the default is 1) each hit point is shaded: rho (E_direct + E_indirect) there, its direct light
+//!   from one light sample on the emitters with a shadow ray and its indirect light from one
+//!   more cosine ray that reads the solution's smooth reflected radiosity B - pi Ke where it
+//!   lands (pi L for cosine sampling); the solution's discretization error (contacts, shadow
+//!   edges at element resolution) then enters only after two reflections (against Radiance:
+//!   0.84 -> 0.43 % RMS on an empty room's floor, 0.55 -> 0.30 % on a furnished room's work
+//!   plane, at 3-4x the time; but the closed glowing cube reads 1.2 % low with it, more than
+//!   its error estimate allows: not yet understood, so it is not the default). With `bounces`
+//!   1 each hit contributes the solution's reflected radiosity directly. The emission is the
+//!   direct part's. The number of rays doubles until the target is met.
 //! - **Error**: the estimated standard error (1 sigma) of the sampled parts: the ratio
 //!   estimators' variances plus the gather's sample variance over its ray count (conservative
 //!   for stratified rays). Sampling stops when 2 sigma is within `accuracy` of the CIE Y
@@ -54,8 +62,14 @@ pub struct MeterSettings {
     pub accuracy: f64,
     /// Most gather rays per point.
     pub max_gather_rays: u32,
-    /// Most shadow rays per emitting patch and point.
+    /// Most shadow rays per emitting polygon and point.
     pub max_shadow_rays: u32,
+    /// Bounces gathered before the solution is looked up: 1 reads the solution's reflected
+    /// radiosity where each gather ray lands; 2 shades that point itself, its direct light
+    /// sampled on the emitters with a shadow ray and its indirect light from one more gather
+    /// ray into the solution (the solution's discretization error then enters only after
+    /// two reflections).
+    pub bounces: u32,
 }
 
 impl Default for MeterSettings {
@@ -63,7 +77,8 @@ impl Default for MeterSettings {
         MeterSettings {
             accuracy: 0.01,
             max_gather_rays: 1 << 16,
-            max_shadow_rays: 1 << 10,
+            max_shadow_rays: 1 << 14,
+            bounces: 1,
         }
     }
 }
@@ -220,7 +235,7 @@ pub fn measure(
     let has_reflectors = !view.reflectors.is_empty();
     let mut g_side = if has_reflectors { 16 } else { 0 };
     if g_side > 0 {
-        g.add(view, o, n, g_side, &mut rng);
+        g.add(view, (o, n), g_side, settings.bounces, &mut rng);
     }
     loop {
         let direct = direct_of(&sources);
@@ -245,7 +260,7 @@ pub fn measure(
         }
         if iv >= 0.25 * dv && g_side > 0 && g.n * 2 <= settings.max_gather_rays {
             let next = ((g_side as f64) * std::f64::consts::SQRT_2).ceil() as u32;
-            g.add(view, o, n, next, &mut rng);
+            g.add(view, (o, n), next, settings.bounces, &mut rng);
             g_side = next;
             refined = true;
         }
@@ -343,13 +358,35 @@ struct Gather {
 
 impl Gather {
     /// Adds a jittered `side` x `side` grid of cosine-distributed rays from `o` around `n`.
-    fn add(&mut self, view: &SceneView, o: DVec3, n: DVec3, side: u32, rng: &mut impl Rng) {
+    fn add(
+        &mut self,
+        view: &SceneView,
+        (o, n): (DVec3, DVec3),
+        side: u32,
+        bounces: u32,
+        rng: &mut impl Rng,
+    ) {
         for j in 0..side {
             for i in 0..side {
                 let a = stratum(i as usize, side as usize, rng);
                 let b = stratum(j as usize, side as usize, rng);
                 let d = cosine_dir(n, a, b);
                 let v = match view.hit(o, d, 0.0, f64::INFINITY) {
+                    Some(h) if h.front && bounces >= 2 => {
+                        // Shade the hit: B_reflected = rho (E_direct + E_indirect), the direct
+                        // part from one light sample, the indirect part from one cosine ray
+                        // into the solution (pi L = B_reflected there).
+                        let pj = &view.mesh.patches[h.patch as usize];
+                        let (y, ny) = (o + d * h.t, pj.normal);
+                        let direct = super::gather::light_sample(view, y, ny, (0, 1), rng);
+                        let d2 = cosine_dir(ny, rng.gen(), rng.gen());
+                        let indirect =
+                            match view.hit(y + ny * view.epsilon(), d2, 0.0, f64::INFINITY) {
+                                Some(h2) if h2.front => view.smooth_reflected(&h2),
+                                _ => DVec3::ZERO,
+                            };
+                        view.albedo(&h) * (direct + indirect)
+                    }
                     Some(h) if h.front => view.smooth_reflected(&h),
                     _ => DVec3::ZERO,
                 };
