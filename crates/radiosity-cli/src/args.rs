@@ -29,7 +29,7 @@ pub enum Command {
     Render(RenderArgs),
     /// Write a built-in scene (or a loaded file) as OBJ + MTL + camera JSON.
     Scene {
-        /// Built-in scene name or OBJ file.
+        /// Built-in scene name or scene file (.obj, Mitsuba .xml, glTF .gltf/.glb).
         #[arg(default_value = "cornell-box")]
         scene: String,
         /// Output folder.
@@ -93,8 +93,8 @@ pub enum DisplayArg {
 
 #[derive(clap::Args)]
 pub struct RenderArgs {
-    /// Built-in scene name (cornell-box) or Wavefront .obj files; several are merged into one
-    /// scene (a data set plus a file with the lights you add, say).
+    /// Built-in scene name (cornell-box) or scene files (Wavefront .obj, Mitsuba .xml, glTF 2.0
+    /// .gltf/.glb); several are merged into one scene (a data set plus a file with the lights you add, say).
     #[arg(default_value = "cornell-box", num_args = 1..)]
     pub scene: Vec<String>,
     /// Output folder.

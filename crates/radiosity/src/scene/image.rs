@@ -65,7 +65,8 @@ pub fn load_texture(path: &Path) -> Result<Texture> {
     })
 }
 
-fn srgb_to_linear(c: f32) -> f32 {
+/// The sRGB transfer function's inverse (IEC 61966-2-1): an encoded value in [0, 1] to linear.
+pub(crate) fn srgb_to_linear(c: f32) -> f32 {
     if c <= 0.04045 {
         c / 12.92
     } else {

@@ -1,4 +1,4 @@
-//! Scene description: plain data produced by the loaders (`obj`, `builtin`) and validated once
+//! Scene description: plain data produced by the loaders (`obj`, `mitsuba`, `gltf`, `builtin`) and validated once
 //! by [`Scene::validate`] before anything else sees it.
 //!
 //! Conventions: positions in scene units (metres for the built-in scenes); `rho` is the linear
@@ -9,6 +9,7 @@
 pub mod arrays;
 pub mod builtin;
 pub mod camera;
+pub mod gltf;
 pub mod image;
 pub mod mitsuba;
 pub mod obj;

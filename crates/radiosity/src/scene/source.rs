@@ -1,4 +1,4 @@
-//! Where a scene comes from: a built-in name, a scene file (Wavefront OBJ + MTL, Mitsuba XML),
+//! Where a scene comes from: a built-in name, a scene file (Wavefront OBJ + MTL, Mitsuba XML, glTF 2.0),
 //! or several of them merged (a data set plus a file with the lights a user adds). [`load`]
 //! reads them into one [`Scene`], not yet validated (the pipeline validates it once).
 
@@ -17,7 +17,7 @@ pub fn load<S: AsRef<str>>(names: &[S]) -> Result<(Scene, Vec<Warning>)> {
 pub enum Source {
     /// A built-in scene by name.
     Builtin(String),
-    /// An OBJ file.
+    /// A scene file (OBJ, Mitsuba XML or glTF, by extension).
     Obj(PathBuf),
     /// Several OBJ files (or built-ins) merged into one scene: a data set plus the lights
     /// a user adds in a file of their own, without editing the data.
@@ -75,6 +75,7 @@ impl Source {
                 match ext.as_deref() {
                     Some("obj") => obj::load_obj(p),
                     Some("xml") => crate::scene::mitsuba::load_mitsuba(p),
+                    Some("gltf" | "glb") => crate::scene::gltf::load_gltf(p),
                     _ if !p.exists() => Err(Error::input(
                         p.display().to_string(),
                         format!(
@@ -84,7 +85,7 @@ impl Source {
                     )),
                     _ => Err(Error::input(
                         p.display().to_string(),
-                        "unsupported scene format; use a Wavefront .obj file (with its .mtl) or a Mitsuba scene .xml",
+                        "unsupported scene format; use a Wavefront .obj file (with its .mtl), a Mitsuba scene .xml or a glTF 2.0 .gltf/.glb",
                     )),
                 }
             }

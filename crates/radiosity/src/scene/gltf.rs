@@ -1,0 +1,785 @@
+//! glTF 2.0 scene loader (`.gltf` with external or data-URI buffers, and binary `.glb`),
+//! through the `gltf` crate.
+//!
+//! Role: turns a glTF file into a radiosity [`Scene`] (not yet validated: the pipeline calls
+//! [`Scene::validate`]), with [`Warning`]s for everything of the file that diffuse transport
+//! cannot represent. Inputs: a path. Outputs: the scene and its warnings. Errors
+//! ([`crate::error::Error::Input`]) name the file and, where there is one, the node, mesh,
+//! buffer or image, and say what to do. The loader never panics: the `gltf` crate's reading
+//! is run under `catch_unwind`, and a panic there is reported as a malformed file.
+//!
+//! Mappings (units: metres, as glTF's):
+//! - Geometry: the default scene (else the first; else every root node) is walked from its
+//!   root nodes with `world_from_object = parent * local` (matrix or TRS, in f64) applied to
+//!   the positions. Every primitive in TRIANGLES mode becomes triangles (indexed or not);
+//!   primitives in other modes (points, lines, strips, fans) are skipped with one warning
+//!   giving their count. A node whose world transform has a negative determinant (a mirror)
+//!   has its triangles' winding reversed, so that the front side (counter-clockwise seen from
+//!   the front, glTF's convention as ours) stays the front. Degenerate triangles are left to
+//!   the validator, which drops them.
+//! - Groups: one per node, named by the node's name, else its mesh's name, else `node N`;
+//!   nodes with the same name share a group. Each polygon's origin reads
+//!   `FILE: node 'Chair' mesh 'chair' primitive 0 triangle 12`.
+//! - Reflectance: `rho = baseColorFactor.rgb` (linear) times the `baseColorTexture` (an sRGB
+//!   PNG or JPEG, embedded or external, decoded to linear as the OBJ `map_Kd` path does), read
+//!   through the texture's `texCoord` set (glTF's v points down; it is flipped to the OBJ
+//!   convention of [`super::Texture`]). A factor channel above [`MAX_REFLECTANCE`] (0.95) is
+//!   lowered to it with one warning naming the materials: radiosity needs `rho < 1` to
+//!   converge, and glTF's default (and most common) base colour is a perfect white 1.0. The
+//!   texture's texels are at most 1, so the product stays below 1.
+//! - Emission: `Ke = emissiveFactor * KHR_materials_emissive_strength` (strength 1 when
+//!   absent), taken as the emitted radiance in W/(sr m^2). glTF does not fix the unit of
+//!   emission: files authored photometrically mean nits (cd/m^2, divide by 683 lm/W for the
+//!   radiometric value at 555 nm); here the number is used as it is. The emissive texture is
+//!   ignored (warned).
+//! - Ignored, with ONE warning per material listing what was ignored and what was mapped:
+//!   metallic/roughness and their texture, normal and occlusion textures, the emissive
+//!   texture, alpha (mask or blend: surfaces stay opaque), transmission, IOR, volume,
+//!   specular, unlit, and material extensions the crate does not read (clearcoat, sheen, ...,
+//!   named from `extensionsUsed`). Double-sided materials get one warning naming them: a
+//!   polygon reflects on its front side only unless the run is `--two-sided`.
+//! - Camera: the first perspective camera met in the walk becomes [`Scene::camera`]: `yfov`
+//!   (radians) to `fov_y_deg`, the aspect ratio from the camera (default 4:3 at 512 pixels
+//!   high), and eye, look direction (-Z) and up (+Y) from its node's world transform.
+//!   Orthographic cameras and further cameras are ignored with a warning.
+//! - Ignored with one warning each: skins, morph targets, animations, `KHR_lights_punctual`
+//!   lights (light comes from emissive surfaces), `KHR_texture_transform`, and required
+//!   extensions the reader does not know (they are removed before validation so that the rest
+//!   of the file still loads). Sparse accessors are resolved by the crate.
+//!
+//! Invariants: every vertex is finite (NaN or infinite positions, after the transform, are an
+//! error naming the node and mesh); every polygon's material and group index exist; a
+//! primitive without positions, indices out of range, and missing buffer or image files are
+//! errors.
+
+use super::image::srgb_to_linear;
+use super::{Camera, Material, Polygon, Scene, Texture, Warning};
+use crate::error::{Error, Result};
+use glam::{DMat4, DQuat, DVec2, DVec3};
+use std::collections::HashMap;
+use std::path::Path;
+
+/// The largest reflectance channel a glTF base colour factor is mapped to (larger values,
+/// such as the default 1.0, are lowered to it with a warning), as the Mitsuba loader does.
+pub const MAX_REFLECTANCE: f64 = 0.95;
+
+/// Image height given to a glTF camera (its aspect ratio sets the width).
+const CAMERA_HEIGHT: u32 = 512;
+
+/// Loads a `.gltf` or `.glb` file (buffers and images relative to its folder).
+pub fn load_gltf(path: &Path) -> Result<(Scene, Vec<Warning>)> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "scene".into());
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        load_bytes(&bytes, &base, &file, name)
+    })) {
+        Ok(r) => r,
+        Err(_) => Err(Error::input(
+            &file,
+            "the glTF reader failed on this file (it is malformed: an accessor, buffer view or \
+             image outside its buffer?); check it with the Khronos glTF validator",
+        )),
+    }
+}
+
+/// A glTF material's index (None: the default material).
+type MaterialKey = Option<usize>;
+
+struct Loader<'a> {
+    file: &'a str,
+    base: &'a Path,
+    doc: &'a gltf::Document,
+    buffers: &'a [gltf::buffer::Data],
+    warnings: Vec<Warning>,
+    materials: Vec<Material>,
+    material_of: HashMap<MaterialKey, usize>,
+    images: HashMap<usize, Option<Texture>>,
+    groups: Vec<String>,
+    polygons: Vec<Polygon>,
+    camera: Option<Camera>,
+    other_cameras: usize,
+    orthographic: usize,
+    other_modes: usize,
+    morph_targets: usize,
+    skins: usize,
+    missing_uv: Vec<String>,
+    lowered: Vec<String>,
+    double_sided: Vec<String>,
+}
+
+fn load_bytes(
+    bytes: &[u8],
+    base: &Path,
+    file: &str,
+    name: String,
+) -> Result<(Scene, Vec<Warning>)> {
+    let mut warnings = Vec::new();
+    let malformed = |what: &str, e: &dyn std::fmt::Display| {
+        Error::input(
+            file,
+            format!(
+                "not a valid glTF 2.0 file ({what}: {e}); check it with the Khronos glTF validator"
+            ),
+        )
+    };
+    let (json, mut blob) = if bytes.starts_with(b"glTF") {
+        let glb = gltf::binary::Glb::from_slice(bytes)
+            .map_err(|e| malformed("binary .glb container, truncated or damaged", &e))?;
+        (glb.json.into_owned(), glb.bin.map(|b| b.into_owned()))
+    } else {
+        (bytes.to_vec(), None)
+    };
+    let mut root: gltf::json::Root =
+        gltf::json::deserialize::from_slice(&json).map_err(|e| malformed("JSON", &e))?;
+    // Required extensions the reader does not know: the crate would refuse the whole file;
+    // they are named and the rest is loaded.
+    let known = gltf::json::extensions::ENABLED_EXTENSIONS;
+    let unknown: Vec<String> = root
+        .extensions_required
+        .iter()
+        .filter(|e| !known.contains(&e.as_str()))
+        .cloned()
+        .collect();
+    if !unknown.is_empty() {
+        warnings.push(Warning(format!(
+            "{file}: required extension(s) {} not supported; ignored (the scene may load incompletely or wrongly)",
+            unknown.join(", ")
+        )));
+        root.extensions_required
+            .retain(|e| known.contains(&e.as_str()));
+    }
+    let doc = gltf::Document::from_json(root).map_err(|e| malformed("validation", &e))?;
+    let mut buffers = Vec::new();
+    for b in doc.buffers() {
+        let what = match b.source() {
+            gltf::buffer::Source::Bin => format!("buffer {} (the .glb's binary chunk)", b.index()),
+            gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
+                format!("buffer {} (data URI)", b.index())
+            }
+            gltf::buffer::Source::Uri(uri) => {
+                format!("buffer {} file '{}'", b.index(), base.join(uri).display())
+            }
+        };
+        let data = gltf::buffer::Data::from_source_and_blob(b.source(), Some(base), &mut blob)
+            .map_err(|e| {
+                Error::input(
+                    file,
+                    format!("cannot read {what}: {e}; the buffer must be next to the .gltf (or embedded)"),
+                )
+            })?;
+        if data.len() < b.length() {
+            return Err(Error::input(
+                file,
+                format!(
+                    "{what} holds {} bytes but the file says {}: it is truncated",
+                    data.len(),
+                    b.length()
+                ),
+            ));
+        }
+        buffers.push(data);
+    }
+    let mut l = Loader {
+        file,
+        base,
+        doc: &doc,
+        buffers: &buffers,
+        warnings,
+        materials: Vec::new(),
+        material_of: HashMap::new(),
+        images: HashMap::new(),
+        groups: Vec::new(),
+        polygons: Vec::new(),
+        camera: None,
+        other_cameras: 0,
+        orthographic: 0,
+        other_modes: 0,
+        morph_targets: 0,
+        skins: 0,
+        missing_uv: Vec::new(),
+        lowered: Vec::new(),
+        double_sided: Vec::new(),
+    };
+    let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
+        Some(s) => s.nodes().collect(),
+        None => {
+            let mut child = vec![false; doc.nodes().len()];
+            for n in doc.nodes() {
+                for c in n.children() {
+                    child[c.index()] = true;
+                }
+            }
+            doc.nodes().filter(|n| !child[n.index()]).collect()
+        }
+    };
+    for n in roots {
+        l.node(&n, DMat4::IDENTITY, 0)?;
+    }
+    l.finish_warnings();
+    let Loader {
+        warnings,
+        materials,
+        groups,
+        polygons,
+        camera,
+        ..
+    } = l;
+    Ok((
+        Scene {
+            name,
+            polygons,
+            materials,
+            groups,
+            camera,
+        },
+        warnings,
+    ))
+}
+
+/// A node's local transform in f64.
+fn local_matrix(node: &gltf::Node) -> DMat4 {
+    match node.transform() {
+        gltf::scene::Transform::Matrix { matrix } => {
+            DMat4::from_cols_array_2d(&matrix.map(|c| c.map(|x| x as f64)))
+        }
+        gltf::scene::Transform::Decomposed {
+            translation,
+            rotation,
+            scale,
+        } => {
+            let [x, y, z, w] = rotation.map(|x| x as f64);
+            let q = DQuat::from_xyzw(x, y, z, w);
+            let q = if q.length() > 0.0 {
+                q.normalize()
+            } else {
+                DQuat::IDENTITY
+            };
+            DMat4::from_scale_rotation_translation(
+                DVec3::from(scale.map(|x| x as f64)),
+                q,
+                DVec3::from(translation.map(|x| x as f64)),
+            )
+        }
+    }
+}
+
+impl Loader<'_> {
+    fn node(&mut self, node: &gltf::Node, parent: DMat4, depth: usize) -> Result<()> {
+        if depth > 256 {
+            return Err(Error::input(
+                self.file,
+                format!(
+                    "node {} is nested more than 256 deep (a cycle?)",
+                    node.index()
+                ),
+            ));
+        }
+        let world = parent * local_matrix(node);
+        if node.skin().is_some() {
+            self.skins += 1;
+        }
+        if let Some(cam) = node.camera() {
+            self.camera(&cam, node, world)?;
+        }
+        if let Some(mesh) = node.mesh() {
+            self.mesh(node, &mesh, world)?;
+        }
+        for c in node.children() {
+            self.node(&c, world, depth + 1)?;
+        }
+        Ok(())
+    }
+
+    fn camera(&mut self, cam: &gltf::Camera, node: &gltf::Node, world: DMat4) -> Result<()> {
+        let p = match cam.projection() {
+            gltf::camera::Projection::Orthographic(_) => {
+                self.orthographic += 1;
+                return Ok(());
+            }
+            gltf::camera::Projection::Perspective(p) => p,
+        };
+        if self.camera.is_some() {
+            self.other_cameras += 1;
+            return Ok(());
+        }
+        let aspect = p
+            .aspect_ratio()
+            .map(|a| a as f64)
+            .filter(|a| a.is_finite() && *a > 0.0)
+            .unwrap_or(4.0 / 3.0);
+        let width = ((CAMERA_HEIGHT as f64 * aspect).round() as u32).clamp(1, 16384);
+        let eye = world.transform_point3(DVec3::ZERO);
+        let forward = world.transform_vector3(-DVec3::Z).normalize_or_zero();
+        let up = world.transform_vector3(DVec3::Y);
+        let c = Camera {
+            eye: eye.to_array(),
+            look_at: (eye + forward).to_array(),
+            up: up.to_array(),
+            fov_y_deg: (p.yfov() as f64).to_degrees(),
+            width,
+            height: CAMERA_HEIGHT,
+        };
+        c.validate(&format!(
+            "{}: camera {} of node '{}'",
+            self.file,
+            cam.index(),
+            node.name().unwrap_or("")
+        ))?;
+        self.camera = Some(c);
+        Ok(())
+    }
+
+    fn group(&mut self, node: &gltf::Node, mesh: &gltf::Mesh) -> usize {
+        let name = node
+            .name()
+            .filter(|n| !n.is_empty())
+            .or(mesh.name().filter(|n| !n.is_empty()))
+            .map(str::to_string)
+            .unwrap_or_else(|| format!("node {}", node.index()));
+        match self.groups.iter().position(|g| *g == name) {
+            Some(g) => g,
+            None => {
+                self.groups.push(name);
+                self.groups.len() - 1
+            }
+        }
+    }
+
+    fn mesh(&mut self, node: &gltf::Node, mesh: &gltf::Mesh, world: DMat4) -> Result<()> {
+        let group = self.group(node, mesh);
+        let flip = world.determinant() < 0.0;
+        let here = format!(
+            "{}: node '{}' mesh '{}'",
+            self.file,
+            node.name().unwrap_or(&format!("{}", node.index())),
+            mesh.name().unwrap_or(&format!("{}", mesh.index()))
+        );
+        for prim in mesh.primitives() {
+            if prim.mode() != gltf::mesh::Mode::Triangles {
+                self.other_modes += 1;
+                continue;
+            }
+            if prim.morph_targets().len() > 0 {
+                self.morph_targets += 1;
+            }
+            let at = format!("{here} primitive {}", prim.index());
+            let material = self.material(&prim.material())?;
+            for (_, acc) in prim.attributes() {
+                self.check_accessor(&acc, &at)?;
+            }
+            if let Some(acc) = prim.indices() {
+                self.check_accessor(&acc, &at)?;
+            }
+            let buffers = self.buffers;
+            let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+            let positions: Vec<DVec3> = match reader.read_positions() {
+                Some(p) => p
+                    .map(|v| world.transform_point3(DVec3::from(v.map(|x| x as f64))))
+                    .collect(),
+                None => {
+                    return Err(Error::input(
+                        at,
+                        "has no POSITION attribute (or its buffer is missing); every triangle primitive needs positions",
+                    ))
+                }
+            };
+            if let Some((i, v)) = positions.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(Error::input(
+                    at,
+                    format!("vertex {i} is {v} after the node transforms, not a finite number; fix the positions or the transforms"),
+                ));
+            }
+            let tex_set = prim
+                .material()
+                .pbr_metallic_roughness()
+                .base_color_texture()
+                .map(|t| t.tex_coord());
+            let uvs: Option<Vec<DVec2>> = match tex_set {
+                Some(set) if self.materials[material].texture.is_some() => {
+                    match reader.read_tex_coords(set) {
+                        Some(t) => Some(
+                            t.into_f32()
+                                .map(|[u, v]| DVec2::new(u as f64, 1.0 - v as f64))
+                                .collect(),
+                        ),
+                        None => {
+                            self.missing_uv.push(format!("{at} (TEXCOORD_{set})"));
+                            None
+                        }
+                    }
+                }
+                _ => None,
+            };
+            let indices: Vec<u32> = match reader.read_indices() {
+                Some(i) => i.into_u32().collect(),
+                None => (0..positions.len() as u32).collect(),
+            };
+            if let Some(uv) = &uvs {
+                if uv.len() != positions.len() {
+                    return Err(Error::input(
+                        at,
+                        format!(
+                            "has {} texture coordinates for {} positions",
+                            uv.len(),
+                            positions.len()
+                        ),
+                    ));
+                }
+            }
+            for (t, tri) in indices.chunks_exact(3).enumerate() {
+                let mut idx = [tri[0] as usize, tri[1] as usize, tri[2] as usize];
+                if let Some(&bad) = idx.iter().find(|&&i| i >= positions.len()) {
+                    return Err(Error::input(
+                        format!("{at} triangle {t}"),
+                        format!("index {bad} is out of range ({} vertices)", positions.len()),
+                    ));
+                }
+                if flip {
+                    idx.swap(1, 2);
+                }
+                self.polygons.push(Polygon {
+                    vertices: idx.iter().map(|&i| positions[i]).collect(),
+                    uvs: uvs.as_ref().map(|uv| idx.iter().map(|&i| uv[i]).collect()),
+                    material,
+                    group,
+                    origin: format!("{at} triangle {t}"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Refuses an accessor whose elements lie outside its buffer view, or a view outside its
+    /// buffer (the crate would panic on them).
+    fn check_accessor(&self, acc: &gltf::Accessor, at: &str) -> Result<()> {
+        let bad = |what: String| {
+            Err(Error::input(
+                at,
+                format!(
+                    "accessor {} {what}: the file is truncated or malformed; re-export it",
+                    acc.index()
+                ),
+            ))
+        };
+        let Some(view) = acc.view() else {
+            return Ok(());
+        };
+        let buffer = self
+            .buffers
+            .get(view.buffer().index())
+            .map_or(0, |b| b.len());
+        let view_end = view.offset().checked_add(view.length());
+        if view_end.is_none_or(|end| end > buffer) {
+            return bad(format!(
+                "uses buffer view {}, which lies outside buffer {}",
+                view.index(),
+                view.buffer().index()
+            ));
+        }
+        let size = acc.size();
+        let stride = view.stride().unwrap_or(size);
+        if acc.count() > 0 {
+            let end = (acc.count() - 1)
+                .checked_mul(stride)
+                .and_then(|x| x.checked_add(size))
+                .and_then(|x| x.checked_add(acc.offset()));
+            if end.is_none_or(|end| end > view.length()) {
+                return bad(format!(
+                    "holds {} elements, more than its buffer view {} has room for",
+                    acc.count(),
+                    view.index()
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn material(&mut self, m: &gltf::Material) -> Result<usize> {
+        if let Some(&i) = self.material_of.get(&m.index()) {
+            return Ok(i);
+        }
+        let name = m
+            .name()
+            .map(str::to_string)
+            .unwrap_or_else(|| match m.index() {
+                Some(i) => format!("material {i}"),
+                None => "default".into(),
+            });
+        let pbr = m.pbr_metallic_roughness();
+        let [r, g, b, _] = pbr.base_color_factor().map(|x| x as f64);
+        let mut rho = DVec3::new(r, g, b);
+        if !rho.is_finite() || rho.min_element() < 0.0 {
+            return Err(Error::input(
+                format!("{}: material '{name}'", self.file),
+                format!(
+                    "baseColorFactor {:?} must be finite and non-negative",
+                    rho.to_array()
+                ),
+            ));
+        }
+        if rho.max_element() > MAX_REFLECTANCE {
+            self.lowered.push(format!("'{name}' {:?}", rho.to_array()));
+            rho = rho.min(DVec3::splat(MAX_REFLECTANCE));
+        }
+        let strength = m.emissive_strength().unwrap_or(1.0) as f64;
+        let emission = DVec3::from(m.emissive_factor().map(|x| x as f64)) * strength;
+        let mut ignored = Vec::new();
+        let texture = match pbr.base_color_texture() {
+            Some(info) => {
+                if info.texture_transform().is_some() {
+                    ignored.push("KHR_texture_transform of the base colour texture".to_string());
+                }
+                self.image(&info.texture().source(), &name)?
+            }
+            None => None,
+        };
+        if pbr.metallic_factor() > 0.0 {
+            ignored.push(format!("metallicFactor {}", pbr.metallic_factor()));
+        }
+        if pbr.metallic_roughness_texture().is_some() {
+            ignored.push("metallicRoughnessTexture".into());
+        }
+        if m.normal_texture().is_some() {
+            ignored.push("normalTexture".into());
+        }
+        if m.occlusion_texture().is_some() {
+            ignored.push("occlusionTexture".into());
+        }
+        if m.emissive_texture().is_some() {
+            ignored.push("emissiveTexture".into());
+        }
+        match m.alpha_mode() {
+            gltf::material::AlphaMode::Opaque => {}
+            a => ignored.push(format!("alphaMode {a:?} (surfaces are opaque)")),
+        }
+        if m.transmission().is_some() {
+            ignored.push("KHR_materials_transmission".into());
+        }
+        if m.ior().is_some() {
+            ignored.push("KHR_materials_ior".into());
+        }
+        if m.volume().is_some() {
+            ignored.push("KHR_materials_volume".into());
+        }
+        if m.specular().is_some() {
+            ignored.push("KHR_materials_specular".into());
+        }
+        if m.unlit() {
+            ignored.push("KHR_materials_unlit".into());
+        }
+        if m.pbr_specular_glossiness().is_some() {
+            ignored.push("KHR_materials_pbrSpecularGlossiness".into());
+        }
+        if m.index().is_some() {
+            // Material extensions the crate does not parse, from the file's own list.
+            for e in self.doc.extensions_used() {
+                let read = [
+                    "KHR_materials_emissive_strength",
+                    "KHR_materials_transmission",
+                    "KHR_materials_ior",
+                    "KHR_materials_volume",
+                    "KHR_materials_specular",
+                    "KHR_materials_unlit",
+                    "KHR_materials_pbrSpecularGlossiness",
+                ];
+                if e.starts_with("KHR_materials_") && !read.contains(&e) {
+                    ignored.push(format!("{e} (if this material uses it)"));
+                }
+            }
+        }
+        if !ignored.is_empty() {
+            self.warnings.push(Warning(format!(
+                "{}: material '{name}': {} ignored; mapped: baseColor -> reflectance {:.3} {:.3} {:.3}{}, emissive -> Ke {} {} {} W/(sr m^2)",
+                self.file,
+                ignored.join(", "),
+                rho.x,
+                rho.y,
+                rho.z,
+                if texture.is_some() { " times the base colour texture" } else { "" },
+                emission.x,
+                emission.y,
+                emission.z
+            )));
+        }
+        if m.double_sided() {
+            self.double_sided.push(name.clone());
+        }
+        self.materials.push(Material {
+            name,
+            rho,
+            emission,
+            texture,
+        });
+        let i = self.materials.len() - 1;
+        self.material_of.insert(m.index(), i);
+        Ok(i)
+    }
+
+    /// The base colour image `image`, decoded to linear RGB (cached per image).
+    fn image(&mut self, image: &gltf::Image, material: &str) -> Result<Option<Texture>> {
+        if let Some(t) = self.images.get(&image.index()) {
+            return Ok(t.clone());
+        }
+        let what = match image.source() {
+            gltf::image::Source::Uri { uri, .. } if !uri.starts_with("data:") => {
+                format!(
+                    "image {} file '{}'",
+                    image.index(),
+                    self.base.join(uri).display()
+                )
+            }
+            _ => format!("image {} (embedded)", image.index()),
+        };
+        if let gltf::image::Source::View { view, .. } = image.source() {
+            let len = self
+                .buffers
+                .get(view.buffer().index())
+                .map_or(0, |b| b.len());
+            if view
+                .offset()
+                .checked_add(view.length())
+                .is_none_or(|end| end > len)
+            {
+                return Err(Error::input(
+                    self.file,
+                    format!("{what}: its buffer view lies outside the buffer; the file is truncated or malformed"),
+                ));
+            }
+        }
+        let data = gltf::image::Data::from_source(image.source(), Some(self.base), self.buffers)
+            .map_err(|e| {
+                Error::input(
+                    self.file,
+                    format!("cannot read {what} (base colour of material '{material}'): {e}"),
+                )
+            })?;
+        let t = to_texture(&data, &format!("{}: {what}", self.file)).map_err(|m| {
+            Error::input(
+                self.file,
+                format!("{what} (base colour of material '{material}'): {m}"),
+            )
+        })?;
+        self.images.insert(image.index(), Some(t.clone()));
+        Ok(Some(t))
+    }
+
+    fn finish_warnings(&mut self) {
+        let file = self.file;
+        let mut w = |s: String| self.warnings.push(Warning(format!("{file}: {s}")));
+        if !self.lowered.is_empty() {
+            w(format!(
+                "base colour of material(s) {} lowered to at most {MAX_REFLECTANCE} per channel (radiosity needs reflectance below 1)",
+                self.lowered.join(", ")
+            ));
+        }
+        if !self.double_sided.is_empty() {
+            w(format!(
+                "material(s) '{}' are double-sided; polygons reflect and emit on their front side only unless the run is --two-sided",
+                self.double_sided.join("', '")
+            ));
+        }
+        if !self.missing_uv.is_empty() {
+            w(format!(
+                "{} primitive(s) with a base colour texture have no texture coordinates ({}); the texture is not applied to them",
+                self.missing_uv.len(),
+                self.missing_uv.iter().take(3).cloned().collect::<Vec<_>>().join("; ")
+            ));
+        }
+        if self.other_modes > 0 {
+            w(format!(
+                "{} primitive(s) not in TRIANGLES mode (points, lines, strips or fans) skipped",
+                self.other_modes
+            ));
+        }
+        if self.orthographic > 0 {
+            w(format!(
+                "{} orthographic camera(s) ignored (only perspective cameras are used)",
+                self.orthographic
+            ));
+        }
+        if self.other_cameras > 0 {
+            w(format!(
+                "{} further perspective camera(s) ignored (the first one is the scene camera)",
+                self.other_cameras
+            ));
+        }
+        if self.skins > 0 {
+            w(format!(
+                "{} skinned node(s): skins ignored (the mesh is used in its bind pose)",
+                self.skins
+            ));
+        }
+        if self.morph_targets > 0 {
+            w(format!("{} primitive(s) with morph targets: morph targets ignored (the base shape is used)", self.morph_targets));
+        }
+        let animations = self.doc.animations().count();
+        if animations > 0 {
+            w(format!(
+                "{animations} animation(s) ignored (the scene is taken at rest)"
+            ));
+        }
+        let used: Vec<&str> = self.doc.extensions_used().collect();
+        if used.contains(&"KHR_lights_punctual") {
+            w("KHR_lights_punctual lights ignored: light comes from emissive surfaces (give a mesh an emissiveFactor)".into());
+        }
+        if used.contains(&"KHR_texture_transform") {
+            w("KHR_texture_transform ignored (textures are read untransformed)".into());
+        }
+    }
+}
+
+/// A decoded glTF image as a linear texture (8- or 16-bit channels taken as sRGB; grey and
+/// grey-alpha images spread to RGB; alpha ignored).
+fn to_texture(data: &gltf::image::Data, path: &str) -> std::result::Result<Texture, String> {
+    use gltf::image::Format;
+    let (channels, bytes) = match data.format {
+        Format::R8 => (1, 1),
+        Format::R8G8 => (2, 1),
+        Format::R8G8B8 => (3, 1),
+        Format::R8G8B8A8 => (4, 1),
+        Format::R16 => (1, 2),
+        Format::R16G16 => (2, 2),
+        Format::R16G16B16 => (3, 2),
+        Format::R16G16B16A16 => (4, 2),
+        f => {
+            return Err(format!(
+                "pixel format {f:?} is not supported; use an 8-bit PNG or JPEG"
+            ))
+        }
+    };
+    let (width, height) = (data.width, data.height);
+    let n = width as usize * height as usize;
+    if n == 0 {
+        return Err("the image is empty".into());
+    }
+    if data.pixels.len() < n * channels * bytes {
+        return Err("the image's pixel data is shorter than its size".into());
+    }
+    let value = |k: usize| -> f32 {
+        if bytes == 1 {
+            data.pixels[k] as f32 / 255.0
+        } else {
+            u16::from_ne_bytes([data.pixels[2 * k], data.pixels[2 * k + 1]]) as f32 / 65535.0
+        }
+    };
+    let texels = (0..n)
+        .map(|p| {
+            let at = |c: usize| srgb_to_linear(value(p * channels + c));
+            match channels {
+                1 | 2 => [at(0); 3],
+                _ => [at(0), at(1), at(2)],
+            }
+        })
+        .collect();
+    Ok(Texture {
+        path: path.to_string(),
+        width,
+        height,
+        texels,
+    })
+}
