@@ -2,6 +2,7 @@
 //! `tests/fuzz.rs` found. Every file loads without a panic and gives the `Ok` or `Err` (and
 //! message) that `tests/corpus/expected.txt` lists; every file in the corpus is listed there.
 
+use radiosity::scene::gltf::load_gltf;
 use radiosity::scene::mitsuba::load_mitsuba;
 use radiosity::scene::obj::load_obj;
 use radiosity::scene::{Camera, Scene, Warning};
@@ -29,6 +30,7 @@ fn load(path: &Path) -> Result<Vec<String>, String> {
     match dir {
         "obj" => scene(load_obj(path)),
         "mitsuba" => scene(load_mitsuba(path)),
+        "gltf" => scene(load_gltf(path)),
         "camera" => Camera::from_json(&text(), &location)
             .map(|_| Vec::new())
             .map_err(|e| e.to_string()),
@@ -78,7 +80,7 @@ fn every_corpus_file_gives_the_expected_result_without_a_panic() {
         }
     }
     // Every input file is listed (MTL files and the shared quad are loaded through others).
-    for dir in ["obj", "mitsuba", "camera", "probes"] {
+    for dir in ["obj", "mitsuba", "gltf", "camera", "probes"] {
         for entry in std::fs::read_dir(root.join(dir)).unwrap() {
             let name = format!("{dir}/{}", entry.unwrap().file_name().to_string_lossy());
             let input = !name.ends_with(".mtl") && name != "mitsuba/quad.obj";

@@ -573,3 +573,26 @@ fn accessor_outside_its_buffer_is_an_error() {
         "{e}"
     );
 }
+
+/// A base colour texture whose image file is missing: an error naming the image file and the
+/// material.
+#[test]
+fn missing_image_file_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let doc = json!({
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"name": "Tex", "mesh": 0}],
+        "materials": [{"name": "wood", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}],
+        "textures": [{"source": 0}],
+        "images": [{"uri": "wood.png"}]
+    });
+    let mut p = quad_prim(quad(1.0, 0.0, true), 0);
+    p.uvs = Some(vec![[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]]);
+    let path = write_embedded(dir.path(), "w.gltf", build(&[("m", vec![p])], doc));
+    let e = load(&path).unwrap_err().to_string();
+    eprintln!("{e}");
+    assert!(
+        e.contains("wood.png") && e.contains("'wood'") && e.contains("w.gltf"),
+        "{e}"
+    );
+}

@@ -378,9 +378,7 @@ impl Loader<'_> {
             let buffers = self.buffers;
             let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
             let positions: Vec<DVec3> = match reader.read_positions() {
-                Some(p) => p
-                    .map(|v| world.transform_point3(DVec3::from(v.map(|x| x as f64))))
-                    .collect(),
+                Some(p) => p.map(|v| DVec3::from(v.map(|x| x as f64))).collect(),
                 None => {
                     return Err(Error::input(
                         at,
@@ -388,6 +386,18 @@ impl Loader<'_> {
                     ))
                 }
             };
+            if let Some((i, v)) = positions.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(Error::input(
+                    at,
+                    format!(
+                        "POSITION {i} is {v}, not a finite number; fix the positions in the file"
+                    ),
+                ));
+            }
+            let positions: Vec<DVec3> = positions
+                .iter()
+                .map(|&v| world.transform_point3(v))
+                .collect();
             if let Some((i, v)) = positions.iter().enumerate().find(|(_, v)| !v.is_finite()) {
                 return Err(Error::input(
                     at,
