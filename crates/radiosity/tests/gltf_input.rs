@@ -596,3 +596,106 @@ fn missing_image_file_is_named() {
         "{e}"
     );
 }
+
+/// The built-in Cornell box written as glTF (one node per group, one primitive per material
+/// in a group, polygons fanned into triangles) solves as the same box given directly (with
+/// the f32 values a glTF file holds) to 1e-9.
+#[test]
+fn cornell_box_as_gltf_gives_the_same_solution() {
+    let dir = tempfile::tempdir().unwrap();
+    let original = radiosity::scene::builtin::cornell_box();
+    let f = |x: f64| x as f32;
+    // The reference: triangles in the order the file lists them, values rounded to f32.
+    let mut reference = radiosity::Scene {
+        name: "cornell".into(),
+        groups: original.groups.clone(),
+        materials: original
+            .materials
+            .iter()
+            .map(|m| radiosity::Material {
+                name: m.name.clone(),
+                rho: m.rho.as_vec3().as_dvec3(),
+                emission: m.emission.as_vec3().as_dvec3(),
+                texture: None,
+            })
+            .collect(),
+        ..Default::default()
+    };
+    let mut meshes = Vec::new();
+    for (g, name) in original.groups.iter().enumerate() {
+        let mut order: Vec<usize> = Vec::new();
+        for p in original.polygons.iter().filter(|p| p.group == g) {
+            if !order.contains(&p.material) {
+                order.push(p.material);
+            }
+        }
+        let mut prims = Vec::new();
+        for &m in &order {
+            let mut positions = Vec::new();
+            for p in original
+                .polygons
+                .iter()
+                .filter(|p| p.group == g && p.material == m)
+            {
+                let v: Vec<[f32; 3]> = p
+                    .vertices
+                    .iter()
+                    .map(|v| [f(v.x), f(v.y), f(v.z)])
+                    .collect();
+                for k in 1..v.len() - 1 {
+                    for c in [v[0], v[k], v[k + 1]] {
+                        positions.push(c);
+                    }
+                    reference.polygons.push(radiosity::Polygon {
+                        vertices: [v[0], v[k], v[k + 1]]
+                            .iter()
+                            .map(|c| DVec3::from(c.map(|x| x as f64)))
+                            .collect(),
+                        uvs: None,
+                        material: m,
+                        group: g,
+                        origin: name.clone(),
+                    });
+                }
+            }
+            prims.push(Prim {
+                positions,
+                indices: None,
+                uvs: None,
+                material: Some(m),
+            });
+        }
+        meshes.push((name.as_str(), prims));
+    }
+    let doc = json!({
+        "scenes": [{"nodes": (0..original.groups.len()).collect::<Vec<_>>()}],
+        "nodes": original.groups.iter().enumerate().map(|(g, n)| json!({"name": n, "mesh": g})).collect::<Vec<_>>(),
+        "materials": reference.materials.iter().map(|m| json!({"name": m.name,
+            "emissiveFactor": m.emission.as_vec3().to_array(),
+            "pbrMetallicRoughness": {"baseColorFactor": [m.rho.x as f32, m.rho.y as f32, m.rho.z as f32, 1.0], "metallicFactor": 0.0}})).collect::<Vec<_>>()
+    });
+    let path = write_embedded(dir.path(), "cornell.gltf", build(&meshes, doc));
+    let mut settings = Settings::default();
+    settings.render.enabled = false;
+    let a = pipeline::run(reference, &settings, &|_| {}).unwrap();
+    let b =
+        pipeline::run_source(&Source::parse(path.to_str().unwrap()), &settings, &|_| {}).unwrap();
+    assert_eq!(a.mesh.patches.len(), b.mesh.patches.len());
+    let rel = |x: f64, y: f64| (x - y).abs() / x.abs().max(y.abs()).max(1e-300);
+    assert_eq!(a.report.groups.len(), b.report.groups.len());
+    for (ga, gb) in a.report.groups.iter().zip(&b.report.groups) {
+        assert_eq!(ga.name, gb.name);
+        for c in 0..3 {
+            assert!(
+                rel(ga.radiosity[c], gb.radiosity[c]) < 1e-9,
+                "{}: {:?} vs {:?}",
+                ga.name,
+                ga.radiosity,
+                gb.radiosity
+            );
+        }
+    }
+    for c in 0..3 {
+        assert!(rel(a.report.energy.absorbed_w[c], b.report.energy.absorbed_w[c]) < 1e-9);
+    }
+}
