@@ -375,8 +375,16 @@ fn missing_buffer_file_is_named() {
         &[("floor", vec![quad_prim(quad(1.0, 0.0, true), 0)])],
         json!({"scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}], "materials": [{}]}),
     );
-    doc["buffers"] = json!([{"byteLength": bin.len(), "uri": "gone.bin"}]);
     let path = dir.path().join("m.gltf");
+    // A percent-encoding that is not UTF-8 (the crate's decoder would panic): an error.
+    doc["buffers"] = json!([{"byteLength": bin.len(), "uri": "bad%FF.bin"}]);
+    std::fs::write(&path, serde_json::to_string(&doc).unwrap()).unwrap();
+    let e = load(&path).unwrap_err().to_string();
+    assert!(
+        e.contains("bad%FF.bin") && e.contains("percent-encoding"),
+        "{e}"
+    );
+    doc["buffers"] = json!([{"byteLength": bin.len(), "uri": "gone.bin"}]);
     std::fs::write(&path, serde_json::to_string(&doc).unwrap()).unwrap();
     let e = load(&path).unwrap_err().to_string();
     eprintln!("{e}");

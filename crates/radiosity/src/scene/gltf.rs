@@ -165,6 +165,9 @@ fn load_bytes(
                 format!("buffer {} file '{}'", b.index(), base.join(uri).display())
             }
         };
+        if let gltf::buffer::Source::Uri(uri) = b.source() {
+            check_uri(uri, file, &what)?;
+        }
         let data = gltf::buffer::Data::from_source_and_blob(b.source(), Some(base), &mut blob)
             .map_err(|e| {
                 Error::input(
@@ -645,6 +648,9 @@ impl Loader<'_> {
             }
             _ => format!("image {} (embedded)", image.index()),
         };
+        if let gltf::image::Source::Uri { uri, .. } = image.source() {
+            check_uri(uri, self.file, &what)?;
+        }
         if let gltf::image::Source::View { view, .. } = image.source() {
             let len = self
                 .buffers
@@ -741,6 +747,43 @@ impl Loader<'_> {
             w("KHR_texture_transform ignored (textures are read untransformed)".into());
         }
     }
+}
+
+/// Refuses a relative URI whose percent-encoding does not decode to UTF-8 (the crate would
+/// panic on it).
+fn check_uri(uri: &str, file: &str, what: &str) -> Result<()> {
+    if uri.contains(':') {
+        return Ok(());
+    }
+    let b = uri.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = |c: u8| (c as char).to_digit(16);
+        match (
+            b[i],
+            b.get(i + 1).and_then(|&c| hex(c)),
+            b.get(i + 2).and_then(|&c| hex(c)),
+        ) {
+            (b'%', Some(h), Some(l)) => {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+            }
+            (c, _, _) => {
+                out.push(c);
+                i += 1;
+            }
+        }
+    }
+    if std::str::from_utf8(&out).is_err() {
+        return Err(Error::input(
+            file,
+            format!(
+                "{what}: the URI's percent-encoding is not UTF-8; fix the file name in the file"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// A decoded glTF image as a linear texture (8- or 16-bit channels taken as sRGB; grey and
