@@ -23,10 +23,37 @@ use radiosity::export;
 use radiosity::pipeline::{self, Source};
 use std::process::ExitCode;
 
+/// An input scene file in the output folder with an extension this run writes (a baked
+/// `NAME.glb` rendered again into its own folder) could be replaced by the run's outputs:
+/// refused before any work, naming the file.
+fn refuse_inputs_in_the_way(scenes: &[String], out: &std::path::Path) -> Result<()> {
+    let Ok(out) = std::fs::canonicalize(out) else {
+        return Ok(()); // The folder does not exist yet: nothing in it can be in the way.
+    };
+    for s in scenes {
+        let p = std::path::Path::new(s);
+        let written = ["glb", "json", "png", "exr", "csv"];
+        let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("");
+        if !written.contains(&ext.to_ascii_lowercase().as_str()) {
+            continue;
+        }
+        if let Ok(c) = std::fs::canonicalize(p) {
+            if c.parent() == Some(out.as_path()) {
+                anyhow::bail!(
+                    "{s}: this input is in the output folder {} and this run writes .{ext} files there, which could replace it; choose another --out",
+                    out.display()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
 fn render(a: RenderArgs) -> Result<()> {
     let settings = settings_from(&a)?;
     let source = Source::parse_all(&a.scene);
     let progress = progress::Progress::new();
+    refuse_inputs_in_the_way(&a.scene, &a.out)?;
     // The folder is checked (and locked against a concurrent run) before any work starts.
     let mut set = export::OutputSet::begin(&a.out)?;
     let outcome = pipeline::run_source(&source, &settings, &|e| progress.event(e));

@@ -968,3 +968,30 @@ fn an_interrupted_run_leaves_no_partial_files() {
         .unwrap_or_default();
     assert!(left.is_empty(), "left behind: {left:?}");
 }
+
+#[test]
+fn an_input_in_the_output_folder_is_not_overwritten() {
+    // A glTF input in the output folder, with an extension the run writes: refused before it
+    // could be replaced (a baked scene.glb rendered again into its own folder).
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    let input = write(&out, "scene.glb", "not really a glb");
+    let o = run(&[
+        "render",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--width",
+        "8",
+        "--height",
+        "8",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("choose another --out"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read_to_string(&input).unwrap(), "not really a glb");
+}
