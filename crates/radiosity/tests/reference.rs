@@ -8,7 +8,7 @@
 //! - 8 x 8-pixel block luminance: median error below 3 %, 90th percentile below 12 %
 //!   (radiosity's piecewise-linear shading smears shadow edges; a final gather fixes that);
 //! - probe irradiance (final gather, `render::meter`) within 3 % at every probe, the tall
-//!   block's penumbra and the box's open front edge included (measured: 0.1-2.9 %);
+//!   block's penumbra and the box's open front edge included (measured: 0.2-3.0 %);
 //! - the smooth solution at the probes (`solution_irradiance`, what the .glb shows) within 3 %
 //!   where the light field is smooth; at the front edge and in the penumbra it depends on mesh
 //!   resolution and is checked to converge (smaller error at 4000 patches than at 2000).
