@@ -215,9 +215,10 @@ pub struct RenderArgs {
     /// error is within this share of the value
     #[arg(long, default_value_t = 0.01)]
     pub probe_accuracy: f64,
-    /// Bounces gathered before probes and grids read the solution: 1 reads the solution where
-    /// each gather ray lands; 2 (experimental) shades that point with its own light sample
-    #[arg(long, default_value_t = 1)]
+    /// Bounces gathered before probes and grids read the solution: 2 shades the point where
+    /// each gather ray lands with its own light sample (more accurate where the solution is
+    /// coarse); 1 reads the solution there (about 3x faster)
+    #[arg(long, default_value_t = 2)]
     pub probe_bounces: u32,
     /// Points per group for the report's measured group means (final gather at
     /// area-stratified points; right for small receivers); 0: element averages only

@@ -96,7 +96,7 @@ impl Default for MeasureSettings {
             photometric: false,
             grids: Vec::new(),
             group_points: 16,
-            bounces: 1,
+            bounces: 2,
         }
     }
 }

@@ -13,17 +13,17 @@
 //!   consistent in penumbrae). Shadow rays are doubled per polygon where the visibility
 //!   varies, until the error target is met; the cost per point grows with the number of
 //!   emitting polygons, not with how finely they are meshed.
-//! - **Indirect light**: stratified cosine-distributed gather rays. With `bounces` 2 (an
-//!   option; the default is 1) each hit point is shaded: rho (E_direct + E_indirect) there, its direct light
-//!   from one light sample on the emitters with a shadow ray and its indirect light from one
-//!   more cosine ray that reads the solution's smooth reflected radiosity B - pi Ke where it
-//!   lands (pi L for cosine sampling); the solution's discretization error (contacts, shadow
-//!   edges at element resolution) then enters only after two reflections (against Radiance:
-//!   0.84 -> 0.43 % RMS on an empty room's floor, 0.55 -> 0.30 % on a furnished room's work
-//!   plane, at 3-4x the time; but the closed glowing cube reads 1.2 % low with it, more than
-//!   its error estimate allows: not yet understood, so it is not the default). With `bounces`
-//!   1 each hit contributes the solution's reflected radiosity directly. The emission is the
-//!   direct part's. The number of rays doubles until the target is met.
+//! - **Indirect light**: stratified cosine-distributed gather rays. With `bounces` 2 (the
+//!   default) each hit point is shaded: rho (E_direct + E_indirect) there, its direct light
+//!   from one light sample on the emitters and the emission that one more cosine ray hits,
+//!   combined by the balance heuristic (Veach & Guibas 1995; light sampling alone has
+//!   unbounded variance where an emitter meets the hit's surface), its indirect light from
+//!   that ray's lookup of the solution's smooth reflected radiosity B - pi Ke (pi L for cosine
+//!   sampling). The solution's discretization error (contacts, shadow edges at element
+//!   resolution) then enters only after two reflections: against Radiance, 0.84 -> 0.44 % RMS
+//!   on an empty room's floor and 0.55 -> 0.29 % on a furnished room's work plane, at about
+//!   3x the time. With `bounces` 1 each hit contributes the solution's reflected radiosity
+//!   directly. The emission seen by the first rays is the direct part's.
 //! - **Error**: the estimated standard error (1 sigma) of the sampled parts: the ratio
 //!   estimators' variances plus the gather's sample variance over its ray count (conservative
 //!   for stratified rays). Sampling stops when 2 sigma is within `accuracy` of the CIE Y
@@ -78,7 +78,7 @@ impl Default for MeterSettings {
             accuracy: 0.01,
             max_gather_rays: 1 << 16,
             max_shadow_rays: 1 << 14,
-            bounces: 1,
+            bounces: 2,
         }
     }
 }
@@ -348,6 +348,55 @@ impl Source {
     }
 }
 
+/// Solid-angle density of [`mis_light_sample`] choosing emitting patch `patch` at a point
+/// `r2` away seen at `cos_e` from its normal (0 for a patch that is not an emitter).
+fn light_pdf(view: &SceneView, patch: u32, r2: f64, cos_e: f64) -> f64 {
+    let Ok(k) = view.emitters.binary_search(&patch) else {
+        return 0.0;
+    };
+    if cos_e <= 0.0 {
+        return 0.0;
+    }
+    let prob = view.emitter_cdf[k] - if k > 0 { view.emitter_cdf[k - 1] } else { 0.0 };
+    prob / view.mesh.patches[patch as usize].area * r2 / cos_e
+}
+
+/// One light sample of the direct irradiance at `x` (normal `n`), an emitting patch chosen by
+/// power and a uniform point on it, weighted by the balance heuristic against cosine
+/// sampling of the same direction.
+fn mis_light_sample(view: &SceneView, x: DVec3, n: DVec3, rng: &mut impl Rng) -> DVec3 {
+    if view.emitters.is_empty() {
+        return DVec3::ZERO;
+    }
+    let u: f64 = rng.gen();
+    let k = view
+        .emitter_cdf
+        .partition_point(|c| *c < u)
+        .min(view.emitters.len() - 1);
+    let e = view.emitters[k];
+    let prob = view.emitter_cdf[k] - if k > 0 { view.emitter_cdf[k - 1] } else { 0.0 };
+    let pe = &view.mesh.patches[e as usize];
+    let corners: Vec<DVec3> = pe.vertices(view.mesh).collect();
+    let y = crate::sample::point_in_polygon(&corners, rng.gen(), rng.gen());
+    let w = y - x;
+    let r2 = w.length_squared();
+    if r2 <= 0.0 || prob <= 0.0 {
+        return DVec3::ZERO;
+    }
+    let dir = w / r2.sqrt();
+    let (cos_x, cos_y) = (n.dot(dir), -pe.normal.dot(dir));
+    if cos_x <= 0.0 || cos_y <= 0.0 {
+        return DVec3::ZERO;
+    }
+    let eps = view.epsilon();
+    if !view.visible(x + n * eps, y + pe.normal * eps) {
+        return DVec3::ZERO;
+    }
+    let p_light = prob / pe.area * r2 / cos_y;
+    let p_cos = cos_x / std::f64::consts::PI;
+    pe.emission * (cos_x * cos_y / r2 * pe.area / prob) * (p_light / (p_light + p_cos))
+}
+
 /// Running sums of the cosine gather.
 #[derive(Default)]
 struct Gather {
@@ -373,19 +422,32 @@ impl Gather {
                 let d = cosine_dir(n, a, b);
                 let v = match view.hit(o, d, 0.0, f64::INFINITY) {
                     Some(h) if h.front && bounces >= 2 => {
-                        // Shade the hit: B_reflected = rho (E_direct + E_indirect), the direct
-                        // part from one light sample, the indirect part from one cosine ray
-                        // into the solution (pi L = B_reflected there).
+                        // Shade the hit: B_reflected = rho (E_direct + E_indirect). The direct
+                        // part from one light sample and the emission the next cosine ray may
+                        // hit, combined by the balance heuristic (Veach & Guibas 1995): light
+                        // sampling alone has unbounded variance where an emitter meets the
+                        // hit's surface (1/r^2 at a shared edge); the indirect part from that
+                        // ray's lookup of the solution (pi L = B_reflected there).
                         let pj = &view.mesh.patches[h.patch as usize];
                         let (y, ny) = (o + d * h.t, pj.normal);
-                        let direct = super::gather::light_sample(view, y, ny, (0, 1), rng);
+                        let direct = mis_light_sample(view, y, ny, rng);
                         let d2 = cosine_dir(ny, rng.gen(), rng.gen());
-                        let indirect =
-                            match view.hit(y + ny * view.epsilon(), d2, 0.0, f64::INFINITY) {
-                                Some(h2) if h2.front => view.smooth_reflected(&h2),
-                                _ => DVec3::ZERO,
-                            };
-                        view.albedo(&h) * (direct + indirect)
+                        let o2 = y + ny * view.epsilon();
+                        let second = match view.hit(o2, d2, 0.0, f64::INFINITY) {
+                            Some(h2) if h2.front => {
+                                let pe = &view.mesh.patches[h2.patch as usize];
+                                let mut e = view.smooth_reflected(&h2);
+                                if pe.emission.max_element() > 0.0 {
+                                    let p_cos = ny.dot(d2) / std::f64::consts::PI;
+                                    let cos_e = -pe.normal.dot(d2);
+                                    let p_light = light_pdf(view, h2.patch, h2.t * h2.t, cos_e);
+                                    e += pe.emission * std::f64::consts::PI * (p_cos / (p_cos + p_light));
+                                }
+                                e
+                            }
+                            _ => DVec3::ZERO,
+                        };
+                        view.albedo(&h) * (direct + second)
                     }
                     Some(h) if h.front => view.smooth_reflected(&h),
                     _ => DVec3::ZERO,
