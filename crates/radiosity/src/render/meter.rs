@@ -441,7 +441,9 @@ impl Gather {
                                     let p_cos = ny.dot(d2) / std::f64::consts::PI;
                                     let cos_e = -pe.normal.dot(d2);
                                     let p_light = light_pdf(view, h2.patch, h2.t * h2.t, cos_e);
-                                    e += pe.emission * std::f64::consts::PI * (p_cos / (p_cos + p_light));
+                                    e += pe.emission
+                                        * std::f64::consts::PI
+                                        * (p_cos / (p_cos + p_light));
                                 }
                                 e
                             }
