@@ -59,7 +59,9 @@ fn radiosity_at(view: &SceneView, patch: u32, e: DVec3) -> DVec3 {
     p.emission * PI + p.rho * e
 }
 
-fn meter(settings: &Settings) -> MeterSettings {
+/// The meter settings of `settings.measure` (the probes', the grids' and
+/// [`crate::Solved::measure_many`]'s).
+pub(crate) fn meter(settings: &Settings) -> MeterSettings {
     MeterSettings {
         accuracy: settings.measure.accuracy,
         bounces: settings.measure.bounces,
@@ -350,7 +352,7 @@ pub fn group_means(
                 .map(|k| {
                     use rand::Rng;
                     let u = crate::sample::stratum(k, n, &mut rng) * total;
-                    let j = cdf.partition_point(|c| *c < u).min(list.len() - 1);
+                    let j = crate::sample::cdf_pick(&cdf, u);
                     let p = &mesh.patches[list[j]];
                     let corners: Vec<DVec3> = p.vertices(mesh).collect();
                     // Area-uniform in the patch: a fan triangle by area, then Shirley's map.

@@ -87,6 +87,19 @@ pub fn rng_unpaired(seed: u64, stream: u64) -> rand_pcg::Pcg32 {
     rand_pcg::Pcg32::new(seed, stream)
 }
 
+/// The probability of item `k` of a cumulative distribution `cdf` (its step at `k`).
+#[inline]
+pub fn cdf_step(cdf: &[f64], k: usize) -> f64 {
+    cdf[k] - if k > 0 { cdf[k - 1] } else { 0.0 }
+}
+
+/// The item of the cumulative distribution `cdf` that the uniform `u` (scaled like `cdf`)
+/// picks: the first whose cumulative value reaches `u` (the last one for rounding at the top).
+#[inline]
+pub fn cdf_pick(cdf: &[f64], u: f64) -> usize {
+    cdf.partition_point(|c| *c < u).min(cdf.len() - 1)
+}
+
 /// A uniform in stratum `k` of `n` equal strata of [0, 1): `(k + xi) / n`, one draw.
 #[inline]
 pub fn stratum(k: usize, n: usize, rng: &mut impl Rng) -> f64 {

@@ -300,11 +300,7 @@ impl Solved {
             stages::scale(&self.scene),
         )
         .with_materials(&self.scene.materials);
-        let m = crate::render::meter::MeterSettings {
-            accuracy: self.settings.measure.accuracy,
-            bounces: self.settings.measure.bounces,
-            ..Default::default()
-        };
+        let m = crate::measure::meter(&self.settings);
         queries
             .par_iter()
             .enumerate()

@@ -138,12 +138,9 @@ pub(crate) fn light_sample(
         return DVec3::ZERO;
     }
     let u = sample::stratum(stratum as usize, strata.max(1) as usize, rng);
-    let k = view
-        .emitter_cdf
-        .partition_point(|c| *c < u)
-        .min(view.emitters.len() - 1);
+    let k = sample::cdf_pick(&view.emitter_cdf, u);
     let e = view.emitters[k] as usize;
-    let prob = view.emitter_cdf[k] - if k > 0 { view.emitter_cdf[k - 1] } else { 0.0 };
+    let prob = sample::cdf_step(&view.emitter_cdf, k);
     let pe = &view.mesh.patches[e];
     let y = point_on_patch(view, e, rng);
     let w = y - x;
@@ -262,10 +259,7 @@ fn irradiance_in_pixel(
     let mut patch_part = DVec3::ZERO;
     for k in 0..q {
         let u = stratum(k as usize, q as usize, rng);
-        let idx = view
-            .reflector_cdf
-            .partition_point(|c| *c < u)
-            .min(view.reflectors.len() - 1);
+        let idx = sample::cdf_pick(&view.reflector_cdf, u);
         let i = view.reflectors[idx] as usize;
         let prob = view.reflector_prob[i];
         let pi_ = &view.mesh.patches[i];

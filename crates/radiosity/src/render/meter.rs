@@ -307,8 +307,8 @@ impl Source {
         let mut rays = 0;
         for s in 0..m {
             let u = stratum(s as usize, m as usize, rng) * total;
-            let k = self.cdf.partition_point(|c| *c < u).min(self.cdf.len() - 1);
-            let prob = (self.cdf[k] - if k > 0 { self.cdf[k - 1] } else { 0.0 }) / total;
+            let k = sample::cdf_pick(&self.cdf, u);
+            let prob = sample::cdf_step(&self.cdf, k) / total;
             let p = &mesh.patches[self.patches[k] as usize];
             let corners: Vec<DVec3> = p.vertices(mesh).collect();
             let (a, b): (f64, f64) = (rng.gen(), rng.gen());
@@ -357,7 +357,7 @@ fn light_pdf(view: &SceneView, patch: u32, r2: f64, cos_e: f64) -> f64 {
     if cos_e <= 0.0 {
         return 0.0;
     }
-    let prob = view.emitter_cdf[k] - if k > 0 { view.emitter_cdf[k - 1] } else { 0.0 };
+    let prob = sample::cdf_step(&view.emitter_cdf, k);
     prob / view.mesh.patches[patch as usize].area * r2 / cos_e
 }
 
@@ -368,13 +368,9 @@ fn mis_light_sample(view: &SceneView, x: DVec3, n: DVec3, rng: &mut impl Rng) ->
     if view.emitters.is_empty() {
         return DVec3::ZERO;
     }
-    let u: f64 = rng.gen();
-    let k = view
-        .emitter_cdf
-        .partition_point(|c| *c < u)
-        .min(view.emitters.len() - 1);
+    let k = sample::cdf_pick(&view.emitter_cdf, rng.gen());
     let e = view.emitters[k];
-    let prob = view.emitter_cdf[k] - if k > 0 { view.emitter_cdf[k - 1] } else { 0.0 };
+    let prob = sample::cdf_step(&view.emitter_cdf, k);
     let pe = &view.mesh.patches[e as usize];
     let corners: Vec<DVec3> = pe.vertices(view.mesh).collect();
     let y = crate::sample::point_in_polygon(&corners, rng.gen(), rng.gen());
