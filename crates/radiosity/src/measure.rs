@@ -354,10 +354,10 @@ pub fn group_means(
                     let u = crate::sample::stratum(k, n, &mut rng) * total;
                     let j = crate::sample::cdf_pick(&cdf, u);
                     let p = &mesh.patches[list[j]];
-                    let corners: Vec<DVec3> = p.vertices(mesh).collect();
+                    let corners = p.corner_positions(mesh);
                     // Area-uniform in the patch: a fan triangle by area, then Shirley's map.
                     let (a, b): (f64, f64) = (rng.gen(), rng.gen());
-                    let x = crate::sample::point_in_polygon(&corners, a, b);
+                    let x = crate::sample::point_in_polygon(&corners[..p.n as usize], a, b);
                     let index = GROUP_STREAM_BASE + g * n + k;
                     let e = measure(view, x, p.normal, &m, settings.seed, index).irradiance;
                     advance(1);

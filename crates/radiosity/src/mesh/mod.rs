@@ -68,6 +68,16 @@ impl Patch {
         (0..n).map(move |k| mesh.nodes[c[k] as usize].position)
     }
 
+    /// Corner positions in a fixed array (the first `n` are used): for per-sample loops, where
+    /// collecting [`Patch::vertices`] would allocate each time.
+    pub fn corner_positions(&self, mesh: &PatchMesh) -> [DVec3; 4] {
+        let mut out = [DVec3::ZERO; 4];
+        for (slot, v) in out.iter_mut().zip(self.vertices(mesh)) {
+            *slot = v;
+        }
+        out
+    }
+
     /// Triangles of the patch as corner-node triples (a quad gives two).
     pub fn triangles(&self) -> impl Iterator<Item = [u32; 3]> {
         let c = self.corners;

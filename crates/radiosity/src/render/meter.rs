@@ -184,8 +184,8 @@ pub fn measure(
         if (x - p.centroid).dot(p.normal) <= 0.0 {
             continue;
         }
-        let corners: Vec<DVec3> = p.vertices(mesh).collect();
-        let f = polygon_factor(x, n, &corners, &mut scratch);
+        let corners = p.corner_positions(mesh);
+        let f = polygon_factor(x, n, &corners[..p.n as usize], &mut scratch);
         let e0 = p.emission * f;
         if f > 0.0 && luminance(e0) > 0.0 {
             let k = *source_of.entry(p.polygon).or_insert_with(|| {
@@ -310,9 +310,10 @@ impl Source {
             let k = sample::cdf_pick(&self.cdf, u);
             let prob = sample::cdf_step(&self.cdf, k) / total;
             let p = &mesh.patches[self.patches[k] as usize];
-            let corners: Vec<DVec3> = p.vertices(mesh).collect();
+            let all = p.corner_positions(mesh);
+            let corners = &all[..p.n as usize];
             let (a, b): (f64, f64) = (rng.gen(), rng.gen());
-            let y = square_to_patch(&corners, a, b);
+            let y = square_to_patch(corners, a, b);
             // Area per unit of the parameter square at (a, b): the bilinear map's Jacobian on
             // a quad; a triangle's map is area-uniform.
             let jac = if corners.len() == 4 {
@@ -372,8 +373,8 @@ fn mis_light_sample(view: &SceneView, x: DVec3, n: DVec3, rng: &mut impl Rng) ->
     let e = view.emitters[k];
     let prob = sample::cdf_step(&view.emitter_cdf, k);
     let pe = &view.mesh.patches[e as usize];
-    let corners: Vec<DVec3> = pe.vertices(view.mesh).collect();
-    let y = crate::sample::point_in_polygon(&corners, rng.gen(), rng.gen());
+    let corners = pe.corner_positions(view.mesh);
+    let y = crate::sample::point_in_polygon(&corners[..pe.n as usize], rng.gen(), rng.gen());
     let w = y - x;
     let r2 = w.length_squared();
     if r2 <= 0.0 || prob <= 0.0 {
