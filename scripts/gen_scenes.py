@@ -13,7 +13,7 @@ Scenes (each a different kind of light transport):
 - furnished-room: a room with tables on 4 cm legs, chairs, boxes on the floor and shelves with
   books, lit by ceiling panels: thin features, contacts and contact shadows.
 - city-block: buildings on a large ground plane under a sky panel with a sun-like emitter:
-  an open scene, most light escapes; hard sun shadows.
+  an open scene, a quarter of the light escapes to the open; hard sun shadows.
 - bright-cube: a room lit by one 8 cm emitting cube of high radiance above a table: a tiny,
   very bright emitter.
 

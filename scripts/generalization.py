@@ -19,7 +19,9 @@ For each scene of SUITE (below, each with the reason it is in the suite) this sc
    render only, after a warm-up) and measured against the same reference the same way, and the
    time Mitsuba needs for our per-pixel error (log-log interpolation; beyond the ladder,
    extrapolated with error ~ 1/sqrt(time)), as scripts/equal_error.py does;
-5. prints the table (and writes it as markdown with --markdown FILE).
+5. prints the table (and writes it as markdown with --markdown FILE). The renders, their
+   logs and false-colour differences against the reference (`radiosity compare --diff`: red
+   brighter, blue darker, saturating at 20 %) stay in CACHE/runs/SCENE-WxH/.
 
 Needs numpy and mitsuba (EXR reading uses mitsuba's Bitmap, the Mitsuba columns its llvm
 variant; without libLLVM the script says so and leaves those columns out), so run it with the
@@ -47,29 +49,30 @@ SHARED = "../shared/scenes"
 # name, scene files, camera, size, the reference's spp per half (built-in path tracer; a
 # square, as the renderer stratifies s x s samples per pixel), Mitsuba: the OBJ stem it reads
 # (OBJ + MTL, no textures) and its reference spp per half. The spp are chosen so that one
-# reference (both halves) takes about 3-5 minutes on the 2-core machine.
+# reference (both halves) takes at most about 5-6 minutes on the 2-core machine shared with
+# other work (about 2 minutes on an idle one).
 SUITE = [
     dict(name="hall-240", files=[f"{SHARED}/hall-240/hall.obj"], camera=f"{SHARED}/hall-240/camera.json",
          size=(192, 128), ref_spp=1600,
          reason="many emitters (18 ceiling panels) and occluders (240 boxes, some floating), coloured walls"),
     dict(name="veach-door", files=[f"{SHARED}/veach-door/scene.xml"], camera="scenes/suite/veach-door.camera.json",
-         size=(192, 108), ref_spp=1024,
+         size=(192, 108), ref_spp=576,
          reason="all light through a door gap from the next room (textured, Mitsuba XML)"),
     dict(name="sibenik", files=[f"{SHARED}/sibenik/{p.name}" for p in sorted((ROOT / SHARED / "sibenik").glob("*.obj"))]
          + ["scenes/sibenik-nave-light.obj"],
-         camera="scenes/sibenik.camera.json", size=(192, 120), ref_spp=400,
+         camera="scenes/sibenik.camera.json", size=(192, 120), ref_spp=256,
          reason="a real textured interior (75k triangles), one panel light in the nave, tall vaults"),
     dict(name="window-office", files=["scenes/suite/window-office.obj"], camera="scenes/suite/window-office.camera.json",
-         size=(160, 120), ref_spp=2025, mitsuba="scenes/suite/window-office", mitsuba_spp=2048,
+         size=(160, 120), ref_spp=1024, mitsuba="scenes/suite/window-office", mitsuba_spp=1024,
          reason="daylight through two windows in a thick wall from a sky panel outside: the room lit mostly indirectly"),
     dict(name="furnished-room", files=["scenes/suite/furnished-room.obj"], camera="scenes/suite/furnished-room.camera.json",
-         size=(160, 120), ref_spp=1156, mitsuba="scenes/suite/furnished-room", mitsuba_spp=2048,
+         size=(160, 120), ref_spp=729, mitsuba="scenes/suite/furnished-room", mitsuba_spp=1024,
          reason="thin features and contacts: tables on 4 cm legs, chairs, boxes on the floor, shelves with books"),
     dict(name="city-block", files=["scenes/suite/city-block.obj"], camera="scenes/suite/city-block.camera.json",
-         size=(160, 120), ref_spp=2025, mitsuba="scenes/suite/city-block", mitsuba_spp=2048,
-         reason="an open scene: buildings under a sky panel and a sun-like emitter, most light escapes"),
+         size=(160, 120), ref_spp=1024, mitsuba="scenes/suite/city-block", mitsuba_spp=1024,
+         reason="an open scene: buildings under a sky panel and a sun-like emitter, a quarter of the light escapes"),
     dict(name="bright-cube", files=["scenes/suite/bright-cube.obj"], camera="scenes/suite/bright-cube.camera.json",
-         size=(160, 120), ref_spp=1024, mitsuba="scenes/suite/bright-cube", mitsuba_spp=2048,
+         size=(160, 120), ref_spp=676, mitsuba="scenes/suite/bright-cube", mitsuba_spp=1024,
          reason="one tiny, very bright emitter: an 8 cm cube of radiance 16,000 lighting a room"),
 ]
 DISPLAYS = [("default", []), ("smooth", ["--display", "smooth"])]
@@ -133,6 +136,9 @@ def two_noisy(a1, a2, b1, b2):
     return math.sqrt(max(np.sum((ra - rb) ** 2) - na - nb, 0) / norm)
 
 
+WARNED = {}
+
+
 def render(scene, size, out, extra, log):
     cmd = [exe(), "render", *scene["files"], "--camera", scene["camera"], "--width", str(size[0]),
            "--height", str(size[1]), "--out", str(out), *extra]
@@ -145,38 +151,43 @@ def render(scene, size, out, extra, log):
     exrs = [f for f in out.glob("*.exr") if "-view" not in f.name]
     assert len(exrs) == 1, exrs
     report = json.load(open(exrs[0].with_suffix(".json")))
-    if report.get("warnings"):
-        log(f"  warnings: {report['warnings']}")
+    w = report.get("warnings") or []
+    if w and not WARNED.get(scene["name"]):
+        WARNED[scene["name"]] = True
+        log(f"  {len(w)} warnings (all in the report in {out}), first: {w[0][:160]}")
     return exrs[0], wall, report
 
 
-def compare(image, half_a, half_b):
-    p = subprocess.run([exe(), "compare", str(image), str(half_a), "--noise", str(half_b)],
-                       capture_output=True, text=True, check=True)
+def compare(image, half_a, half_b, diff=None):
+    cmd = [exe(), "compare", str(image), str(half_a), "--noise", str(half_b)]
+    if diff:
+        cmd += ["--diff", str(diff)]
+    p = subprocess.run(cmd, capture_output=True, text=True, check=True)
     return json.loads([l for l in p.stdout.splitlines() if l.startswith("{")][-1])
 
 
 def pt_reference(scene, size, spp, d, log):
-    """Two halves from the built-in path tracer, cached in d."""
-    meta_path = d / "pt.json"
-    if meta_path.exists():
-        meta = json.load(open(meta_path))
-        if meta["spp"] == spp and (d / "pt-a.exr").exists() and (d / "pt-b.exr").exists():
-            return meta
+    """Two halves from the built-in path tracer, cached in d (each half on its own, so that an
+    interrupted run keeps the half it finished)."""
     d.mkdir(parents=True, exist_ok=True)
     seconds = 0.0
     for half, seed in (("a", 1001), ("b", 1002)):
+        meta_path = d / f"pt-{half}.json"
+        if meta_path.exists() and (d / f"pt-{half}.exr").exists():
+            meta = json.load(open(meta_path))
+            if meta["spp"] == spp:
+                seconds += meta["seconds"]
+                continue
         log(f"  reference: built-in path tracer, {spp} spp, seed {seed} ...")
         exr, wall, _ = render(scene, size, d / f"pt-{half}", ["--display", "pathtrace", "--spp", str(spp),
                                                                 "--seed", str(seed), "--group-points", "0"], log)
         (d / f"pt-{half}.exr").write_bytes(exr.read_bytes())
+        json.dump({"spp": spp, "seed": seed, "seconds": wall, "binary": exe()}, open(meta_path, "w"))
         seconds += wall
     a, b = load_exr(d / "pt-a.exr"), load_exr(d / "pt-b.exr")
-    meta = {"spp": spp, "seconds": seconds, "binary": exe(),
+    return {"spp": spp, "seconds": seconds,
             "noise": noisy_error((a + b) / 2, a, b)[1],
             "noise_blocks": noisy_error(blocks((a + b) / 2), blocks(a), blocks(b))[1]}
-    json.dump(meta, open(meta_path, "w"))
-    return meta
 
 
 class Mitsuba:
@@ -257,7 +268,7 @@ def main():
     ap.add_argument("--cache", default="/tmp/radiosity-suite", help="reference cache (default %(default)s)")
     ap.add_argument("--markdown", help="also write the tables as markdown to this file")
     ap.add_argument("--no-mitsuba", action="store_true", help="leave out the Mitsuba references and timings")
-    ap.add_argument("--max-mitsuba-spp", type=int, default=2048, help="top of the Mitsuba ladder (%(default)s)")
+    ap.add_argument("--max-mitsuba-spp", type=int, default=1024, help="top of the Mitsuba ladder (%(default)s)")
     ap.add_argument("--table-only", action="store_true", help="print the tables of the last run (CACHE/results.json) again")
     args = ap.parse_args()
     if args.table_only:
@@ -287,7 +298,7 @@ def main():
         ours = []
         for disp, extra in DISPLAYS:
             exr, wall, report = render(scene, size, wd / disp, extra, log)
-            c = compare(exr, ref_a, ref_b)
+            c = compare(exr, ref_a, ref_b, diff=wd / f"{disp}-diff.png")
             img = load_exr(exr)
             # The same image without the report's group means (final gather at 16 points per
             # group, which the image does not need): the time the picture alone takes.
@@ -319,12 +330,12 @@ def main():
         refs.append(refrow)
     total = time.perf_counter() - t_start
 
-    pct = lambda x: f"{100 * x:.2f} %"
     json.dump(dict(rows=rows, refs=refs, total_s=total, binary=exe()), open(cache / "results.json", "w"), indent=1)
     write_tables(rows, refs, total, exe(), args.markdown)
 
 
 def write_tables(rows, refs, total, binary, markdown):
+    pct = lambda x: f"{100 * x:.2f} %"
     lines = ["| scene | display | image mean bias | 8x8-block relative error | per-pixel relative RMSE | wall s | wall s without group means | Mitsuba s to the same per-pixel error | Mitsuba / ours (whole / without group means) |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for o in rows:
