@@ -134,6 +134,11 @@ pub struct RenderArgs {
     /// Most sweeps (gathering) or shots (shooting); 0 = automatic.
     #[arg(long, default_value_t = 0)]
     pub max_iterations: usize,
+    /// Hierarchical solver: ray-cast corrections of the solution (each gathers every leaf's
+    /// irradiance by ray casting and solves the links' error on the links; 0: the links alone,
+    /// a few per cent too dark among occluders)
+    #[arg(long, default_value_t = 2)]
+    pub gather_corrections: usize,
     /// Do not add progressive refinement's ambient term to the displayed result.
     #[arg(long)]
     pub no_ambient: bool,
@@ -221,8 +226,9 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 2)]
     pub probe_bounces: u32,
     /// Points per group for the report's measured group means (final gather at
-    /// area-stratified points; right for small receivers); 0: element averages only
-    #[arg(long, default_value_t = 16)]
+    /// area-stratified points; right for small receivers, 16 is a good choice; costly on scenes
+    /// of many groups); 0: element averages only
+    #[arg(long, default_value_t = 0)]
     pub group_points: u32,
     /// Photometric units: Ke is luminance in cd/m^2 (its CIE Y weighting), results are in lux
     /// and cd/m^2
@@ -351,6 +357,7 @@ pub fn settings_from(a: &RenderArgs) -> Result<Settings> {
                 } else {
                     d.max_sweeps
                 },
+                gather_corrections: a.gather_corrections,
                 ..d
             })
         }

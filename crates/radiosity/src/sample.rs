@@ -64,6 +64,8 @@ pub mod stream {
     /// Measured group means (`measure::group_means`), pair (group, 0): the area-stratified
     /// points on the group's surfaces.
     pub const GROUP_MEAN: u64 = 0x3b9a_ca07_e1f2_4d55;
+    /// The solution's final gather (`render::regather`), per patch and pass.
+    pub const REGATHER: u64 = 0x6a09_e667_f3bc_c909;
 }
 
 /// Seed of the generator for the item (i, j) of a run with `seed` (a patch pair, a pixel, a

@@ -85,7 +85,9 @@ pub struct MeasureSettings {
     /// `render::meter`): 2 shades each gather ray's hit with its own light sample.
     pub bounces: u32,
     /// Points per group for the measured group means (area-stratified over its front
-    /// surfaces, each measured by final gather); 0: element averages only.
+    /// surfaces, each measured by final gather); 0 (the default): element averages only.
+    /// Each point is measured to `accuracy`, so on a scene of hundreds of groups this costs
+    /// several times the image (hall-240: 264 groups, 44 s against 5 s).
     pub group_points: u32,
 }
 
@@ -95,7 +97,7 @@ impl Default for MeasureSettings {
             accuracy: 0.01,
             photometric: false,
             grids: Vec::new(),
-            group_points: 16,
+            group_points: 0,
             bounces: 2,
         }
     }

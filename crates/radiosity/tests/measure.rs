@@ -323,7 +323,8 @@ fn a_small_receivers_group_mean_is_measured_right() {
         2,
         "receiver",
     ));
-    let settings = quiet(Settings::default());
+    let mut settings = quiet(Settings::default());
+    settings.measure.group_points = 16;
     let out = radiosity::run(scene, &settings, &|_| {}).unwrap();
     let g = out
         .report

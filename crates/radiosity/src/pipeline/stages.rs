@@ -378,8 +378,38 @@ fn solve_hierarchical(
     }
     let t = Instant::now();
     let (form_factors_s, solve_s) = (sol.stats.refine_s, sol.stats.sweep_s);
-    let (mesh, solution, stats) = sol.into_mesh(scene)?;
-    let mesh_s = mesh_s + t.elapsed().as_secs_f64();
+    let two_sided = settings.mesh.two_sided;
+    let scene_scale = scale(scene);
+    let sampling = render::regather::RegatherSettings::default();
+    // The corrections' time is the solver's (`solve_s`), the rest of into_mesh the mesh's.
+    let gather_s = std::sync::Mutex::new(0.0f64);
+    let gather = |mesh: &PatchMesh, solution: &Solution, k: usize| {
+        progress(Event::Stage {
+            name: "gather corrections",
+            total: 0,
+        });
+        progress(Event::Status(format!(
+            "correction {} of {}",
+            k + 1,
+            hs.gather_corrections
+        )));
+        let t = Instant::now();
+        let g = render::regather::gather(
+            mesh,
+            solution,
+            two_sided,
+            scene_scale,
+            &sampling,
+            settings.seed,
+            k,
+        );
+        *gather_s.lock().unwrap_or_else(|p| p.into_inner()) += t.elapsed().as_secs_f64();
+        g
+    };
+    let (mesh, solution, stats) = sol.into_mesh(scene, Some(&gather))?;
+    let gather_s = *gather_s.lock().unwrap_or_else(|p| p.into_inner());
+    let mesh_s = mesh_s + t.elapsed().as_secs_f64() - gather_s;
+    let solve_s = solve_s + gather_s;
     Ok(SolvedPatches {
         mesh,
         solution,

@@ -107,6 +107,31 @@ fn node_point(view: &SceneView, tri: [u32; 3], s: f64, t: f64) -> DVec3 {
     lerp_triangle(&[pos(tri[0]), pos(tri[1]), pos(tri[2])], s, t)
 }
 
+/// The point of patch `i` at (a, b) in the unit square (area-preserving: uniform a, b give a
+/// uniform point): a picks the triangle of a quad by area, then the rest of a and b place the
+/// point in it.
+pub(crate) fn patch_point(view: &SceneView, i: usize, a: f64, b: f64) -> DVec3 {
+    let p = &view.mesh.patches[i];
+    let c = p.corners;
+    let pos = |k: u32| view.mesh.nodes[k as usize].position;
+    if p.n == 4 {
+        let a1 = (pos(c[1]) - pos(c[0]))
+            .cross(pos(c[2]) - pos(c[0]))
+            .length();
+        let a2 = (pos(c[2]) - pos(c[0]))
+            .cross(pos(c[3]) - pos(c[0]))
+            .length();
+        let w = a1 / (a1 + a2).max(1e-300);
+        if a < w {
+            let a = a / w.max(1e-300);
+            return sample::square_to_triangle(pos(c[0]), pos(c[1]), pos(c[2]), a, b);
+        }
+        let a = (a - w) / (1.0 - w).max(1e-300);
+        return sample::square_to_triangle(pos(c[0]), pos(c[2]), pos(c[3]), a, b);
+    }
+    sample::square_to_triangle(pos(c[0]), pos(c[1]), pos(c[2]), a, b)
+}
+
 /// A uniform point on patch `i`.
 fn point_on_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> DVec3 {
     let (tri, s, t) = sample_patch(view, i, rng);

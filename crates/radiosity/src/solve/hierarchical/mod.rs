@@ -89,6 +89,9 @@ pub struct HierarchySettings {
     pub max_sweeps: usize,
     /// Refinement passes (the first uses estimated B, later ones the solved B).
     pub passes: usize,
+    /// Ray-cast corrections after the passes (`HierarchySolution::into_mesh`): each gathers
+    /// the leaves' irradiance by ray casting and solves the defect on the links (0: off).
+    pub gather_corrections: usize,
 }
 
 impl Default for HierarchySettings {
@@ -99,6 +102,7 @@ impl Default for HierarchySettings {
             solve_tolerance: 1e-4,
             max_sweeps: 200,
             passes: 6,
+            gather_corrections: 2,
         }
     }
 }
@@ -146,6 +150,79 @@ pub struct HierarchySolution {
     pub stats: HierarchyStats,
     /// Typical leaf edge (for the node anchoring grid).
     pub typical_edge: f64,
+    /// The element tree and links, kept for the ray-cast corrections.
+    kept: Kept,
+}
+
+/// What the corrections need of the solve: the tree, its links and B, the leaves' element
+/// indices (in output order), the settings and the emitted power.
+struct Kept {
+    tree: Tree,
+    state: State,
+    leaf_elements: Vec<u32>,
+    settings: HierarchySettings,
+    p_emit: f64,
+}
+
+/// One ray-cast gather over a solution on the leaves' mesh: per patch (leaf), the irradiance
+/// H and the share of its gather rays that hit nothing or a back side.
+pub type Gather<'a> = &'a dyn Fn(&PatchMesh, &Solution, usize) -> Vec<(DVec3, f64)>;
+
+impl Kept {
+    /// One defect correction. With the ray-cast irradiance `h_ray` of the current B, the
+    /// residual r = E + rho H_ray - B is what the links' transport got wrong; the correction
+    /// d solves (I - rho T) d = r on the links (T: gather and push-pull, as the sweeps), so
+    /// that one gather corrects every bounce, not only the last: B <- B + d, H <- H + H_d.
+    /// A fixed point is a solution of B = E + rho T_ray B; each correction shrinks the error
+    /// by about rho |T_ray - T|, the links' own error (a few per cent), where a plain ray-cast
+    /// Jacobi step would shrink it only by rho. Reflected radiosity stays >= 0 (noise).
+    /// Returns (B, H) per leaf, with B = E + rho H (H = H_ray + H_d).
+    fn correct(&mut self, h_ray: &[DVec3]) -> (Vec<DVec3>, Vec<DVec3>) {
+        let (tree, state) = (&self.tree, &mut self.state);
+        let ne = tree.elements.len();
+        let mut source = vec![DVec3::ZERO; ne];
+        for (k, &i) in self.leaf_elements.iter().enumerate() {
+            let e = &tree.elements[i as usize];
+            let emit = tree.prims.emit[e.prim as usize];
+            source[i as usize] = emit + e.rho * h_ray[k] - state.b_e[i as usize];
+        }
+        let b_saved = std::mem::take(&mut state.b_e);
+        // The correction's own solve starts from d = r (the first Jacobi term).
+        state.b_e = source.clone();
+        sweep::pull_elements(tree, &mut state.b_e);
+        sweep::pull_clusters(tree, state);
+        let settings = HierarchySettings {
+            max_sweeps: self.settings.max_sweeps.min(60),
+            ..self.settings
+        };
+        let (_, h_d, _) = sweep::sweeps_with(
+            tree,
+            state,
+            &settings,
+            self.p_emit,
+            0,
+            Some(&source),
+            &|_| {},
+        );
+        let d = std::mem::replace(&mut state.b_e, b_saved);
+        let (mut b, mut h) = (
+            Vec::with_capacity(h_ray.len()),
+            Vec::with_capacity(h_ray.len()),
+        );
+        for (k, &i) in self.leaf_elements.iter().enumerate() {
+            let i = i as usize;
+            let e = &tree.elements[i];
+            let emit = tree.prims.emit[e.prim as usize];
+            let bi = (state.b_e[i] + d[i]).max(emit);
+            state.b_e[i] = bi;
+            b.push(bi);
+            // B + d = E + rho (H_ray + H_d): the irradiance that goes with the new B.
+            h.push((h_ray[k] + h_d[i]).max(DVec3::ZERO));
+        }
+        sweep::pull_elements(tree, &mut state.b_e);
+        sweep::pull_clusters(tree, state);
+        (b, h)
+    }
 }
 
 impl HierarchySolution {
@@ -153,8 +230,17 @@ impl HierarchySolution {
     /// `mesh::discretize` makes them) and the solution on it, so everything downstream
     /// (rendering, probes, export) works on the hierarchical solution as on any other.
     /// `scene` is the scene that was solved.
-    pub fn into_mesh(self, scene: &Scene) -> crate::Result<(PatchMesh, Solution, HierarchyStats)> {
+    ///
+    /// `gather`, when given, runs the `gather_corrections` ray-cast corrections on that mesh
+    /// (see `Kept::correct`); the power bookkeeping then comes from the last gather (escaped:
+    /// each leaf's B A times the share of its gather rays that found no front side).
+    pub fn into_mesh(
+        self,
+        scene: &Scene,
+        gather: Option<Gather>,
+    ) -> crate::Result<(PatchMesh, Solution, HierarchyStats)> {
         let leaves = self.leaves.len();
+        let mut kept = self.kept;
         let mesh = crate::mesh::from_patches(scene, self.leaves, self.typical_edge);
         if mesh.patches.len() != leaves {
             return Err(crate::Error::Setting(format!(
@@ -172,6 +258,22 @@ impl HierarchySolution {
             unshot_w: DVec3::ZERO,
             ambient: DVec3::ZERO,
         };
+        let mut solution = solution;
+        if let Some(gather) = gather {
+            for k in 0..kept.settings.gather_corrections {
+                let g = gather(&mesh, &solution, k);
+                let h_ray: Vec<DVec3> = g.iter().map(|x| x.0).collect();
+                let (b, h) = kept.correct(&h_ray);
+                solution.escaped_w = b
+                    .iter()
+                    .zip(&g)
+                    .zip(&mesh.patches)
+                    .map(|((b, g), p)| *b * p.area * g.1)
+                    .sum();
+                solution.radiosity = b;
+                solution.irradiance = h;
+            }
+        }
         Ok((mesh, solution, self.stats))
     }
 }
@@ -439,6 +541,7 @@ fn attempt(
     let mut leaves = Vec::with_capacity(n_leaves);
     let mut radiosity = Vec::with_capacity(n_leaves);
     let mut irradiance = Vec::with_capacity(n_leaves);
+    let mut leaf_elements = Vec::with_capacity(n_leaves);
     let mut edges = Vec::with_capacity(n_leaves);
     let (mut out_power, mut in_power) = (DVec3::ZERO, DVec3::ZERO);
     for (i, e) in tree.elements.iter().enumerate() {
@@ -454,6 +557,7 @@ fn attempt(
         });
         radiosity.push(state.b_e[i]);
         irradiance.push(h_leaf[i]);
+        leaf_elements.push(i as u32);
         out_power += state.b_e[i] * e.area;
         in_power += h_leaf[i] * e.area;
         edges.push(e.area.sqrt());
@@ -473,5 +577,12 @@ fn attempt(
         lost_w: (out_power - in_power).max(DVec3::ZERO),
         stats,
         typical_edge,
+        kept: Kept {
+            tree,
+            state,
+            leaf_elements,
+            settings: *settings,
+            p_emit,
+        },
     })
 }

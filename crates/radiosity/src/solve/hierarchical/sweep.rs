@@ -60,6 +60,21 @@ pub(super) fn pull_clusters(tree: &Tree, state: &mut State) {
     }
 }
 
+/// B of every inner element: the area-weighted mean of its children (children have higher
+/// indices than their parents, so a reverse pass sees children first).
+pub(super) fn pull_elements(tree: &Tree, b: &mut [DVec3]) {
+    for i in (0..tree.elements.len()).rev() {
+        let e = &tree.elements[i];
+        if e.first_child != NONE {
+            let f = e.first_child as usize;
+            b[i] = (f..f + 4)
+                .map(|k| b[k] * tree.elements[k].area)
+                .sum::<DVec3>()
+                / e.area;
+        }
+    }
+}
+
 /// Jacobi sweeps until the changed power is below the solver tolerance. Returns (residual,
 /// H per element (meaningful at leaves), sweeps).
 pub(super) fn sweeps(
@@ -68,6 +83,20 @@ pub(super) fn sweeps(
     settings: &HierarchySettings,
     p_emit: f64,
     sweeps_before: usize,
+    progress: &(dyn Fn(HierarchyEvent) + Sync),
+) -> (f64, Vec<DVec3>, usize) {
+    sweeps_with(tree, state, settings, p_emit, sweeps_before, None, progress)
+}
+
+/// As [`sweeps`], with the leaves' source term `source` (per element) in place of their
+/// emission when given: B = source + rho H (the ray-cast correction solves for a defect).
+pub(super) fn sweeps_with(
+    tree: &Tree,
+    state: &mut State,
+    settings: &HierarchySettings,
+    p_emit: f64,
+    sweeps_before: usize,
+    source: Option<&[DVec3]>,
     progress: &(dyn Fn(HierarchyEvent) + Sync),
 ) -> (f64, Vec<DVec3>, usize) {
     let ne = tree.elements.len();
@@ -122,7 +151,7 @@ pub(super) fn sweeps(
         for i in (0..ne).rev() {
             let e = &tree.elements[i];
             b_new[i] = if e.first_child == NONE {
-                tree.prims.emit[e.prim as usize] + e.rho * h_down[i]
+                source.map_or(tree.prims.emit[e.prim as usize], |s| s[i]) + e.rho * h_down[i]
             } else {
                 let f = e.first_child as usize;
                 (f..f + 4)
@@ -161,7 +190,10 @@ pub(super) fn sweeps(
             break;
         }
         progress(HierarchyEvent::Sweep(sweeps_before + done, residual));
-        if residual < settings.solve_tolerance && max_rel < RELATIVE_SWEEP_TOLERANCE {
+        // A defect (source given) is small and of either sign: its power alone decides.
+        if residual < settings.solve_tolerance
+            && (source.is_some() || max_rel < RELATIVE_SWEEP_TOLERANCE)
+        {
             break;
         }
     }

@@ -1,0 +1,132 @@
+//! Final gather of the solution itself: a view-independent correction of B on every patch.
+//!
+//! Method: for each patch, at `points` stratified points, the direct irradiance is sampled on
+//! the emitters (`light_samples` shadow rays, the final-gather display's light sample) and
+//! the indirect irradiance gathered over the current solution (`rays` stratified cosine rays
+//! that read the smooth reflected radiosity B - pi Ke where they hit); the patch's new
+//! irradiance H is their mean and B = pi Ke + rho H. `passes` such gathers run in turn, each
+//! over the previous one's B (a Jacobi iteration whose transport is ray cast, not a link or a
+//! form factor). This is the element-level final gather of Lischinski, Tampieri and
+//! Greenberg 1993 ("Combining hierarchical radiosity and discontinuity meshing"), applied to
+//! whatever the solver produced.
+//!
+//! Why: the hierarchical solver's links average the source's B over the whole source node,
+//! and where a link is partly occluded, the visible part of a source is usually its lit part
+//! (a floor seen past a box from the ceiling is the part the lamps also see), so averaged
+//! links deliver too little: 3-6 % of the reflected power on scenes with many occluders
+//! (measured: `docs/comparison.md`, "Where the light went"). A ray cast from the receiver
+//! sees the B of the point it hits, so the transport it estimates has no such covariance;
+//! its error is Monte Carlo noise, which is zero in the mean.
+//!
+//! Inputs: the patch mesh and its solution (any solver), the materials for textured
+//! reflectance, the settings, the seed. Outputs: a new solution on the same patches (B and H
+//! replaced; the solver's power bookkeeping replaced by the gather's: absorbed = sum A (1 -
+//! rho) H, escaped = sum over patches of B A times the share of the patch's gather rays that
+//! hit nothing or a back side).
+//!
+//! Invariants: deterministic for a seed and independent of the thread count (every patch
+//! seeds its own generator); emitting patches keep their emission; reflectance is the
+//! patch's (its texture's mean over the patch, as the solver used).
+
+use super::view::SceneView;
+use crate::mesh::PatchMesh;
+use crate::sample::{self, cosine_dir, stratum, stream};
+use crate::solve::Solution;
+use glam::DVec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Settings of the solution's final gather.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RegatherSettings {
+    /// Points per patch.
+    pub points: u32,
+    /// Gather rays per point (rounded up to a square).
+    pub rays: u32,
+    /// Light samples per point.
+    pub light_samples: u32,
+}
+
+impl Default for RegatherSettings {
+    fn default() -> Self {
+        RegatherSettings {
+            points: 4,
+            rays: 64,
+            light_samples: 8,
+        }
+    }
+}
+
+/// One pass: the new (B, H, escaped share) per patch.
+fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DVec3, DVec3, f64)> {
+    let mesh = view.mesh;
+    let side = ((s.rays.max(1) as f64).sqrt().ceil() as usize).max(1);
+    let points = s.points.max(1) as usize;
+    let pside = (points as f64).sqrt().ceil() as usize;
+
+    (0..mesh.patches.len())
+        .into_par_iter()
+        .map(|i| {
+            let p = &mesh.patches[i];
+            let mut rng = sample::rng(seed, i, pass as usize, stream::REGATHER);
+            let n = p.normal;
+            let (mut h, mut missed) = (DVec3::ZERO, 0usize);
+            for k in 0..points {
+                let (a, b) = (
+                    stratum(k % pside, pside, &mut rng),
+                    stratum((k / pside) % pside, pside, &mut rng),
+                );
+                let x = super::gather::patch_point(view, i, a, b);
+                let mut direct = DVec3::ZERO;
+                for l in 0..s.light_samples {
+                    direct +=
+                        super::gather::light_sample(view, x, n, (l, s.light_samples), &mut rng);
+                }
+                direct /= s.light_samples.max(1) as f64;
+                let o = x + n * view.epsilon();
+                let mut indirect = DVec3::ZERO;
+                for ci in 0..side {
+                    for cj in 0..side {
+                        let d =
+                            cosine_dir(n, stratum(ci, side, &mut rng), stratum(cj, side, &mut rng));
+                        match view.hit(o, d, 0.0, f64::INFINITY) {
+                            Some(hit) if hit.front => {
+                                // The patch's own reflected B (not the node interpolation): the
+                                // piecewise-constant operator, whose reciprocity makes the
+                                // power bookkeeping balance.
+                                let q = hit.patch as usize;
+                                indirect += (view.patch_b[q] - mesh.patches[q].emission * PI)
+                                    .max(DVec3::ZERO);
+                            }
+                            _ => missed += 1,
+                        }
+                    }
+                }
+                h += direct + indirect / (side * side) as f64;
+            }
+            let h = h / points as f64;
+            let b = p.emission * PI + p.rho * h;
+            (b, h, missed as f64 / (points * side * side) as f64)
+        })
+        .collect()
+}
+
+/// One gather over `solution` on `mesh`: per patch, the irradiance H and the share of its
+/// gather rays that hit nothing or a back side.
+pub fn gather(
+    mesh: &PatchMesh,
+    solution: &Solution,
+    two_sided: bool,
+    scale: f64,
+    s: &RegatherSettings,
+    seed: u64,
+    pass_index: usize,
+) -> Vec<(DVec3, f64)> {
+    let view = SceneView::new(mesh, solution, two_sided, scale);
+    pass(&view, s, seed, pass_index as u32)
+        .into_iter()
+        .map(|(_, h, miss)| (h, miss))
+        .collect()
+}
