@@ -75,7 +75,7 @@ pub enum FormFactorArg {
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum SolverArg {
-    /// Hierarchical, or Gauss-Seidel with --two-sided (which hierarchical does not support yet).
+    /// Hierarchical (with --two-sided too).
     Auto,
     Jacobi,
     GaussSeidel,
@@ -119,7 +119,7 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 2)]
     pub raycast_samples: u32,
     /// Solver: hierarchical radiosity with clustering, full-matrix gathering, or progressive
-    /// refinement; auto (the default) is hierarchical, or gauss-seidel with --two-sided.
+    /// refinement; auto (the default) is hierarchical.
     #[arg(long, value_enum, default_value = "auto")]
     pub solver: SolverArg,
     /// Stop when the residual power is below this share of the emitted power; for
@@ -192,7 +192,8 @@ pub struct RenderArgs {
     /// Filmic tone curve (ACES fit) instead of clipping.
     #[arg(long)]
     pub filmic: bool,
-    /// Both sides of every polygon reflect.
+    /// Both sides of every polygon reflect (and emit, where it emits): every patch, or for
+    /// the hierarchical solver every element tree, gets a back twin.
     #[arg(long)]
     pub two_sided: bool,
     /// Flip the faces wound against their neighbours in each object (validation warns about
@@ -322,7 +323,6 @@ pub fn settings_from(a: &RenderArgs) -> Result<Settings> {
     }
     let t = a.tolerance;
     let solver = match a.solver {
-        SolverArg::Auto if a.two_sided => SolverArg::GaussSeidel,
         SolverArg::Auto => SolverArg::Hierarchical,
         s => s,
     };
@@ -505,8 +505,8 @@ mod tests {
     #[test]
     fn messages_are_rewritten_with_flags() {
         assert_eq!(
-            cli_message("`mesh.two_sided` is not supported by the hierarchical `solver` yet"),
-            "--two-sided is not supported by the hierarchical --solver yet"
+            cli_message("use `solver` shooting or fewer patches (`mesh.patches`)"),
+            "use --solver shooting or fewer patches (--patches)"
         );
         assert_eq!(
             cli_message("`solver.passes` must be at least 1"),
@@ -536,6 +536,7 @@ mod tests {
             })
         );
         let s = settings(&["radiosity", "render", "--two-sided"]);
-        assert_eq!(s.solver.name(), "gauss-seidel");
+        assert_eq!(s.solver.name(), "hierarchical");
+        assert!(s.mesh.two_sided);
     }
 }

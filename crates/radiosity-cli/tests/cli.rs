@@ -564,17 +564,14 @@ fn library_messages_name_the_flags() {
     let out = t.path().join("out");
     let o = run(&[
         "render",
-        "--two-sided",
         "--solver",
         "hierarchical",
+        "--tolerance",
+        "0",
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert_fails(
-        &o,
-        "--two-sided is not supported by the hierarchical --solver",
-        &out,
-    );
+    assert_fails(&o, "--tolerance 0 must be in (0, 1)", &out);
     assert!(!stderr(&o).contains('`'), "{}", stderr(&o));
 }
 

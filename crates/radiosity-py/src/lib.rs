@@ -313,7 +313,6 @@ fn options(
             max_sweeps: max_iterations,
         };
         s.solver = match name.as_str() {
-            "auto" if s.mesh.two_sided => Solver::GaussSeidel(iterative),
             "auto" | "hierarchical" => {
                 let d = HierarchySettings::default();
                 Solver::Hierarchical(HierarchySettings {

@@ -156,9 +156,8 @@ def test_keywords_are_validated(cornell):
     # The library names settings fields; the messages here name the keywords instead.
     with pytest.raises(radiosity.RadiosityError, match="`spp` must be between 1 and 65536"):
         radiosity.solve(scene, spp=0)
-    with pytest.raises(radiosity.RadiosityError, match="`two_sided` is not supported by the hierarchical `solver`"):
-        radiosity.solve(scene, two_sided=True)
-    assert radiosity.solve(scene, two_sided=True, solver="auto", patches=50).settings["solver"]["method"] == "gauss-seidel"
+    # Two-sided is solved hierarchically too, and auto picks that.
+    assert radiosity.solve(scene, two_sided=True, solver="auto", tolerance=1e-2).settings["solver"]["method"] == "hierarchical"
     with pytest.raises(radiosity.RadiosityError, match="solver 'magic' is not one of"):
         radiosity.solve(scene, solver="magic")
     with pytest.raises(TypeError, match="solve setting 'tolerance'"):

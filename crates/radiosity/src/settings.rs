@@ -114,7 +114,8 @@ pub struct MeshSettings {
     pub patches: Option<usize>,
     /// Largest patch edge in scene units (wins over `patches`).
     pub patch_size: Option<f64>,
-    /// Both sides of every polygon reflect (not supported by the hierarchical solver).
+    /// Both sides of every polygon reflect: every patch (every primitive, for the
+    /// hierarchical solver) gets a back twin with the same material and emission.
     pub two_sided: bool,
     /// Flip the faces wound against their neighbours (per object, the smaller orientation
     /// class of each edge-connected part), so that every front faces the way its neighbours'
@@ -323,11 +324,6 @@ impl Settings {
             if h.passes == 0 {
                 return Err(setting("`solver.passes` must be at least 1".into()));
             }
-            if m.two_sided {
-                return Err(setting(
-                        "`mesh.two_sided` is not supported by the hierarchical `solver` yet; use gauss-seidel or shooting".into(),
-                    ));
-            }
         }
         let r = &self.render;
         let s = &r.sampling;
@@ -464,6 +460,10 @@ mod tests {
     fn the_default_is_the_hierarchical_solver() {
         assert_eq!(Settings::default().solver.name(), "hierarchical");
         assert!(Settings::default().validate().is_ok());
+        // Two-sided included.
+        let mut s = Settings::default();
+        s.mesh.two_sided = true;
+        assert!(s.validate().is_ok());
     }
 
     #[test]
@@ -485,7 +485,7 @@ mod tests {
             },
             Settings {
                 mesh: MeshSettings {
-                    two_sided: true,
+                    patch_size: Some(-1.0),
                     ..Default::default()
                 },
                 ..Default::default()

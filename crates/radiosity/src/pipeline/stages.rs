@@ -363,6 +363,7 @@ fn solve_hierarchical(
         scene,
         &occluders,
         &hs,
+        settings.mesh.two_sided,
         settings.seed,
         settings.memory_budget_bytes,
         &on_event,

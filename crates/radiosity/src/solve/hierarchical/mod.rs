@@ -36,6 +36,15 @@
 //!   `rho P_emitted / (A_total (1 - rho_mean))`), the second re-checks every link with the
 //!   solved B; each is followed by sweeps to the solver tolerance.
 //!
+//! - Two-sided (`mesh.two_sided`): every primitive also gets a back twin (`tree.rs`), a root
+//!   of its own with the front's corners reversed, its normal flipped, and the same material
+//!   and emission (what `PatchMesh::make_two_sided` gives a back patch, so this and the patch
+//!   solvers' two-sided runs solve the same problem), linked and refined like any other node.
+//!   Visibility uses the one BVH of the scene's faces: a shadow ray starts off the surface
+//!   along the element's own normal, so a twin's rays leave from its side of the plane and its
+//!   coincident front face does not block them; a front and its twin lie in each other's
+//!   plane, so the oracle drops their pair as one behind the other.
+//!
 //! Settings: `tolerance` (oracle, share of the emitted power per link), `min_area` (elements
 //! are not split below it), the memory budget, the seed of the stratified jitter.
 //! Deterministic and thread-count independent: decisions are pure functions of the node pair
@@ -51,6 +60,11 @@
 //! without it.
 //!
 //! Output: the leaves (as patches for `mesh::from_patches`) with B and H, and statistics.
+//! Two-sided, the leaves of each front tree and its twin's are merged (the finer side's
+//! split wins; the coarser side's B and H are copied to the pieces), so that the output is the
+//! fronts, then their back sides in the same order: `into_mesh` makes the mesh two-sided with
+//! `PatchMesh::make_two_sided`, and everything downstream sees the same two-sided mesh as with
+//! the patch solvers.
 //!
 //! Files, one role each: `tree.rs` (primitives, element trees, the cluster hierarchy, points
 //! on nodes), `oracle.rs` (form-factor estimates and refinement decisions), `refine.rs` (the
@@ -131,12 +145,18 @@ pub struct HierarchyStats {
 
 /// The solution on the leaves.
 pub struct HierarchySolution {
-    /// Leaf elements as patches, in output order.
+    /// Leaf elements as patches, in output order; two-sided, the front sides only: the leaves
+    /// of each front tree and its twin's together (where one side is split finer, the other
+    /// side's leaf is split with it, its value copied), whose back sides `into_mesh` adds
+    /// with `PatchMesh::make_two_sided`.
     pub(crate) leaves: Vec<RawPatch>,
-    /// Radiosity B per leaf, W/m^2.
+    /// Radiosity B per output patch, W/m^2 (two-sided: the fronts, then their back sides in
+    /// the same order).
     pub radiosity: Vec<DVec3>,
-    /// Irradiance H per leaf, W/m^2.
+    /// Irradiance H per output patch, W/m^2 (as `radiosity`).
     pub irradiance: Vec<DVec3>,
+    /// Whether the leaves have back sides (the solve was two-sided).
+    pub two_sided: bool,
     /// Residual of the last sweep, share of the emitted power.
     pub residual: f64,
     /// Power leaving all leaves minus power arriving at their fronts: what escaped or reached
@@ -152,15 +172,19 @@ impl HierarchySolution {
     /// The leaves as an ordinary patch mesh (welded, T-junctions anchored, as
     /// `mesh::discretize` makes them) and the solution on it, so everything downstream
     /// (rendering, probes, export) works on the hierarchical solution as on any other.
-    /// `scene` is the scene that was solved.
+    /// `scene` is the scene that was solved. Two-sided, the mesh is the front leaves' made
+    /// two-sided by `PatchMesh::make_two_sided`, as the patch solvers' two-sided mesh is.
     pub fn into_mesh(self, scene: &Scene) -> crate::Result<(PatchMesh, Solution, HierarchyStats)> {
         let leaves = self.leaves.len();
-        let mesh = crate::mesh::from_patches(scene, self.leaves, self.typical_edge);
+        let mut mesh = crate::mesh::from_patches(scene, self.leaves, self.typical_edge);
         if mesh.patches.len() != leaves {
             return Err(crate::Error::Setting(format!(
                 "internal: {} of {leaves} leaf elements were degenerate",
                 leaves - mesh.patches.len()
             )));
+        }
+        if self.two_sided {
+            mesh.make_two_sided();
         }
         let solution = Solution {
             radiosity: self.radiosity,
@@ -270,11 +294,14 @@ pub enum HierarchyError {
     Memory(String),
 }
 
-/// Solves `scene` (validated) hierarchically.
+/// Solves `scene` (validated) hierarchically; `two_sided`: both sides of every primitive
+/// reflect (and emit, where it emits), each side an element tree of its own.
+#[allow(clippy::too_many_arguments)]
 pub fn solve(
     scene: &Scene,
     bvh: &Bvh,
     settings: &HierarchySettings,
+    two_sided: bool,
     seed: u64,
     memory_budget: u64,
     progress: &(dyn Fn(HierarchyEvent) + Sync),
@@ -285,6 +312,7 @@ pub fn solve(
             scene,
             bvh,
             settings,
+            two_sided,
             tolerance,
             seed,
             memory_budget,
@@ -324,19 +352,29 @@ enum Failed {
 
 /// One solve at oracle `tolerance`: the passes of refinement and sweeps, then the leaves.
 /// `Failed` before an allocation would pass the memory budget.
+#[allow(clippy::too_many_arguments)]
 fn attempt(
     scene: &Scene,
     bvh: &Bvh,
     settings: &HierarchySettings,
+    two_sided: bool,
     tolerance: f64,
     seed: u64,
     memory_budget: u64,
     progress: &(dyn Fn(HierarchyEvent) + Sync),
 ) -> Result<HierarchySolution, Failed> {
-    let mut tree = Tree::build(scene);
+    let mut tree = Tree::build(scene, two_sided);
     let (lo, hi) = scene.bounds();
     let scale = (hi - lo).length();
     let total_area: f64 = tree.elements.iter().map(|e| e.area).sum();
+    // The scene's area (the front roots'): what the default smallest element is a share of,
+    // so that two-sidedness does not coarsen it.
+    let front_area: f64 = tree
+        .elements
+        .iter()
+        .filter(|e| !tree.prims.is_back(e.prim))
+        .map(|e| e.area)
+        .sum();
     let emitted: DVec3 = tree
         .elements
         .iter()
@@ -346,7 +384,7 @@ fn attempt(
     let min_area = if settings.min_area > 0.0 {
         settings.min_area
     } else {
-        total_area * 1e-6
+        front_area * 1e-6
     };
     let eps = tolerance * p_emit;
     // Ambient estimate of the irradiance for the first pass's oracle.
@@ -430,6 +468,11 @@ fn attempt(
         stats.sweep_s += t.elapsed().as_secs_f64();
     }
 
+    if two_sided {
+        return Ok(two_sided_output(
+            tree, &state, &h_leaf, stats, peak, residual, scale,
+        ));
+    }
     // Leaves in element order, in vectors of their exact size (the budget counted them so).
     let n_leaves = tree
         .elements
@@ -473,5 +516,107 @@ fn attempt(
         lost_w: (out_power - in_power).max(DVec3::ZERO),
         stats,
         typical_edge,
+        two_sided: false,
     })
+}
+
+/// The output of a two-sided solve: per front root, the leaves of its tree and of its twin's
+/// together (`common_leaves`), each with the B and H of the front leaf and of the twin leaf
+/// that cover it; the fronts first, then the back sides in the same order (what
+/// `into_mesh`'s `make_two_sided` expects). The power bookkeeping is over the tree's leaves,
+/// both sides, as one-sided.
+fn two_sided_output(
+    tree: Tree,
+    state: &State,
+    h_leaf: &[DVec3],
+    mut stats: HierarchyStats,
+    peak: u64,
+    residual: f64,
+    scale: f64,
+) -> HierarchySolution {
+    let (mut out_power, mut in_power) = (DVec3::ZERO, DVec3::ZERO);
+    for (i, e) in tree.elements.iter().enumerate() {
+        if e.first_child == NONE {
+            out_power += state.b_e[i] * e.area;
+            in_power += h_leaf[i] * e.area;
+        }
+    }
+    // Roots are the first elements, the twins' after all the fronts'.
+    let half = tree.order.len() / 2;
+    let mut common = Vec::new();
+    for k in 0..half as u32 {
+        common_leaves(&tree, k, true, k + half as u32, true, &mut common);
+    }
+    let n = common.len();
+    let mut leaves = Vec::with_capacity(n);
+    let mut radiosity = Vec::with_capacity(2 * n);
+    let mut irradiance = Vec::with_capacity(2 * n);
+    let mut edges = Vec::with_capacity(n);
+    for &(f, t, exact) in &common {
+        let g = &tree.elements[exact as usize];
+        let m = g.n as usize;
+        // The corners in the front's order: a twin's reversed back.
+        let mut p = g.p[..m].to_vec();
+        if exact == t {
+            p.reverse();
+        }
+        let prim = tree.elements[f as usize].prim;
+        let uv: Option<Vec<DVec2>> = (0..m).map(|k| tree.prims.uv_at(prim, g.dom[k])).collect();
+        leaves.push(RawPatch {
+            p,
+            uv,
+            polygon: tree.prims.polygon[prim as usize],
+        });
+        radiosity.push(state.b_e[f as usize]);
+        irradiance.push(h_leaf[f as usize]);
+        edges.push(g.area.sqrt());
+    }
+    for &(_, t, _) in &common {
+        radiosity.push(state.b_e[t as usize]);
+        irradiance.push(h_leaf[t as usize]);
+    }
+    edges.sort_by(f64::total_cmp);
+    let typical_edge = edges.get(edges.len() / 2).copied().unwrap_or(scale * 0.01);
+    stats.elements = tree.elements.len();
+    stats.leaves = radiosity.len();
+    stats.clusters = tree.clusters.len();
+    stats.links = state.link_count();
+    stats.peak_bytes = peak.max(memory(&tree, stats.links));
+    HierarchySolution {
+        leaves,
+        radiosity,
+        irradiance,
+        residual,
+        lost_w: (out_power - in_power).max(DVec3::ZERO),
+        stats,
+        typical_edge,
+        two_sided: true,
+    }
+}
+
+/// The leaves of front element `f`'s tree and twin element `t`'s together, depth first, as
+/// (front leaf, twin leaf, the element whose domain the leaf is): `f` and `t` cover the same
+/// domain, and `f_exact` / `t_exact` say whether each is that domain itself (else it is the
+/// leaf above it). A twin's children cover its front's children's domains in the same order
+/// (`Element::dom`), so the walk descends both trees at once; where only one side is split,
+/// the other side's leaf covers all its children.
+fn common_leaves(
+    tree: &Tree,
+    f: u32,
+    f_exact: bool,
+    t: u32,
+    t_exact: bool,
+    out: &mut Vec<(u32, u32, u32)>,
+) {
+    let fc = tree.element_children(f).filter(|_| f_exact);
+    let tc = tree.element_children(t).filter(|_| t_exact);
+    if fc.is_none() && tc.is_none() {
+        out.push((f, t, if f_exact { f } else { t }));
+        return;
+    }
+    for k in 0..4 {
+        let (f2, fe) = fc.map_or((f, false), |c| (c[k], true));
+        let (t2, te) = tc.map_or((t, false), |c| (c[k], true));
+        common_leaves(tree, f2, fe, t2, te, out);
+    }
 }

@@ -8,6 +8,11 @@
 //! split on the longest axis of the centroids' bounds (Smits, Arvo & Greenberg 1994; Sillion
 //! 1995). A node id is an element index, or a cluster index tagged with `CLUSTER`.
 //!
+//! Two-sided (`mesh.two_sided`): every primitive also has a back twin, a primitive of its own
+//! with the same corners, material and emission whose elements face the other way (corners
+//! reversed, normal flipped; the same domains, so its tree can be matched with its front's
+//! node for node). Twins are roots like any other, clustered and linked with everything.
+//!
 //! Inputs: a validated `Scene`. Outputs: geometry per node (corners, area, centroid, normal,
 //! bounds), reflectance (the material's times the texture's mean over the element), emission
 //! per primitive, area-uniform points on nodes for the oracle's Monte Carlo estimates.
@@ -33,8 +38,12 @@ pub(super) const NONE: u32 = u32::MAX;
 pub(super) struct Element {
     pub(super) prim: u32,
     pub(super) n: u8,
-    /// Domain corners: (s, t) in the quad's parameter square or barycentric (u, v).
+    /// Domain corners: (s, t) in the quad's parameter square or barycentric (u, v), in the
+    /// front's order also for a back twin (so a twin's children cover the same domains as its
+    /// front's, child for child).
     pub(super) dom: [DVec2; 4],
+    /// Corners, counter-clockwise seen from the side the element faces: a back twin's are
+    /// the points of `dom` in reverse order.
     pub(super) p: [DVec3; 4],
     pub(super) area: f64,
     pub(super) centroid: DVec3,
@@ -65,6 +74,17 @@ pub(super) struct Prims {
     /// Texture index per primitive (into `textures`).
     pub(super) tex: Vec<Option<u32>>,
     pub(super) textures: Vec<Texture>,
+    /// Primitives `0..front` are the scene's; in a two-sided tree, primitive `front + k` is
+    /// the back twin of primitive `k` (same corners, material and emission, facing the other
+    /// way).
+    pub(super) front: usize,
+}
+
+impl Prims {
+    /// Whether `prim` is a back twin.
+    pub(super) fn is_back(&self, prim: u32) -> bool {
+        prim as usize >= self.front
+    }
 }
 
 impl Prims {
@@ -107,6 +127,14 @@ fn make_element(prims: &Prims, prim: u32, n: u8, dom: [DVec2; 4], parent: u32) -
     let av = polygon_area_vector(&p[..n as usize]);
     let area = av.length();
     let centroid = p[..n as usize].iter().copied().sum::<DVec3>() / n as f64;
+    // A back twin: the same domain, points, area and centroid as its front (computed in the
+    // front's order, so they are the same numbers), the corners reversed and the normal
+    // flipped.
+    let back = prims.is_back(prim);
+    if back {
+        p[..n as usize].reverse();
+    }
+    let normal = av / area.max(1e-300);
     let mut rho = prims.rho[prim as usize];
     if let Some(t) = prims.tex[prim as usize] {
         let uv: Option<Vec<DVec2>> = (0..n as usize).map(|k| prims.uv_at(prim, dom[k])).collect();
@@ -122,14 +150,17 @@ fn make_element(prims: &Prims, prim: u32, n: u8, dom: [DVec2; 4], parent: u32) -
         p,
         area,
         centroid,
-        normal: av / area.max(1e-300),
+        normal: if back { -normal } else { normal },
         first_child: NONE,
         parent,
     }
 }
 
 impl Tree {
-    pub(super) fn build(scene: &Scene) -> Tree {
+    /// The element roots and cluster hierarchy of `scene`; `two_sided`: every primitive also
+    /// gets a back twin (see [`Prims::front`]), whose roots follow all the front roots in the
+    /// same order, so that root `k + roots / 2` is the twin of root `k`.
+    pub(super) fn build(scene: &Scene, two_sided: bool) -> Tree {
         let mut prims = Prims {
             p: Vec::new(),
             uv: Vec::new(),
@@ -138,6 +169,7 @@ impl Tree {
             emit: Vec::new(),
             tex: Vec::new(),
             textures: Vec::new(),
+            front: 0,
         };
         let mut tex_of_material: Vec<Option<u32>> = Vec::new();
         for m in &scene.materials {
@@ -157,6 +189,19 @@ impl Tree {
                 prims.emit.push(m.emission * PI);
             }
         }
+        prims.front = prims.p.len();
+        if two_sided {
+            // The twins: the same corners (the element reverses them), texture coordinates,
+            // polygon, reflectance, emission and texture as make_two_sided gives a back patch.
+            for k in 0..prims.front {
+                prims.p.push(prims.p[k].clone());
+                prims.uv.push(prims.uv[k].clone());
+                prims.polygon.push(prims.polygon[k]);
+                prims.rho.push(prims.rho[k]);
+                prims.emit.push(prims.emit[k]);
+                prims.tex.push(prims.tex[k]);
+            }
+        }
         let unit = [
             DVec2::new(0.0, 0.0),
             DVec2::new(1.0, 0.0),
@@ -169,13 +214,22 @@ impl Tree {
             DVec2::new(0.0, 1.0),
             DVec2::ZERO,
         ];
-        let mut elements: Vec<Element> = (0..prims.p.len())
-            .map(|i| {
-                let n = prims.p[i].len() as u8;
-                make_element(&prims, i as u32, n, if n == 4 { unit } else { tri }, NONE)
-            })
+        let root = |i: usize| {
+            let n = prims.p[i].len() as u8;
+            make_element(&prims, i as u32, n, if n == 4 { unit } else { tri }, NONE)
+        };
+        let mut elements: Vec<Element> = (0..prims.front)
+            .map(root)
             .filter(|e| e.area > 0.0)
             .collect();
+        if two_sided {
+            // The twins of the roots kept (a twin's area is its front's, so the same are kept).
+            let twins: Vec<Element> = elements
+                .iter()
+                .map(|e| root(e.prim as usize + prims.front))
+                .collect();
+            elements.extend(twins);
+        }
         // Binary cluster hierarchy over the roots: median split on the longest axis of the
         // centroids' bounds (deterministic: ties broken by index).
         let mut order: Vec<u32> = (0..elements.len() as u32).collect();
