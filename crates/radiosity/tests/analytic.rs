@@ -14,18 +14,6 @@ use std::f64::consts::PI;
 const RAY_TOL: f64 = 0.01;
 const HEMI_TOL: f64 = 0.02;
 
-/// C-11: directly opposed parallel rectangles a x b at distance c.
-fn parallel_rectangles(a: f64, b: f64, c: f64) -> f64 {
-    let (x, y) = (a / c, b / c);
-    let (x2, y2) = (x * x, y * y);
-    2.0 / (PI * x * y)
-        * (((1.0 + x2) * (1.0 + y2) / (1.0 + x2 + y2)).sqrt().ln()
-            + x * (1.0 + y2).sqrt() * (x / (1.0 + y2).sqrt()).atan()
-            + y * (1.0 + x2).sqrt() * (y / (1.0 + x2).sqrt()).atan()
-            - x * x.atan()
-            - y * y.atan())
-}
-
 /// C-14: from a w x l rectangle to an h x l rectangle perpendicular to it along the common
 /// edge of length l.
 fn perpendicular_rectangles(w: f64, h: f64, l: f64) -> f64 {
