@@ -1,7 +1,7 @@
 //! Two-sided surfaces (`mesh.two_sided`) with the hierarchical solver: the same answer as
 //! two-sided Gauss-Seidel where the back sides matter, the output mesh shaped as
-//! `PatchMesh::make_two_sided` shapes it, the energy balance of a closed two-sided scene, and
-//! a wall lit only from behind.
+//! `PatchMesh::make_two_sided` shapes it, the energy balance of a closed two-sided scene, a
+//! wall lit only from behind, and many small two-sided primitives lit through clusters.
 
 mod common;
 use common::{element_to_rectangle, parallel_rectangles, polygon, rect};
@@ -89,6 +89,25 @@ fn panel_between_lamps() -> Scene {
             .to_vec(),
         camera: None,
     }
+}
+
+/// `scene` with every quad split into `n` x `n` polygons of its own: many primitives, so that
+/// links between clusters of them carry much of the light.
+fn tiled(mut scene: Scene, n: usize) -> Scene {
+    let mut out = Vec::new();
+    for p in &scene.polygons {
+        let v = &p.vertices;
+        let (o, u, w) = (v[0], (v[1] - v[0]) / n as f64, (v[3] - v[0]) / n as f64);
+        for i in 0..n {
+            for j in 0..n {
+                let mut q = p.clone();
+                q.vertices = rect(o + u * i as f64 + w * j as f64, u, w);
+                out.push(q);
+            }
+        }
+    }
+    scene.polygons = out;
+    scene
 }
 
 fn camera(eye: [f64; 3], look_at: [f64; 3]) -> Camera {
@@ -289,9 +308,9 @@ fn a_closed_two_sided_scene_absorbs_what_it_emits() {
         (emitted - absorbed - escaped).abs() < 1e-6 * emitted,
         "emitted {emitted} != absorbed {absorbed} + escaped {escaped}"
     );
-    // Closed: only what the links leak escapes. Measured 1.6 % (1.4 % at tolerance 1e-5);
-    // the one-sided twin of this scene, both panels as closed 2 mm slabs, leaks 1.6 % too, so
-    // that is the solver's leak, not the back sides'. One-sided, the back sides' share
+    // Closed: only what the links leak escapes. Measured 1.8 %; the one-sided twin of this
+    // scene, both panels as closed 2 mm slabs, leaks 1.6 % (1.5 % at tolerance 1e-5), so that
+    // is the solver's leak, not the back sides'. One-sided, the back sides' share
     // counts as escaped: 9.9 %.
     assert!(escaped < 0.03 * emitted, "escaped {escaped} of {emitted}");
     // Both sides of the grey panel absorb: the front facing the lamp, the back lit only by
@@ -394,4 +413,66 @@ fn the_back_of_a_wall_lit_from_behind_is_lit_only_when_two_sided() {
     s.probes = vec![probe];
     s.render.enabled = false;
     assert!(pipeline::run(wall_lit_from_behind(), &s, &|_| {}).is_err());
+}
+
+/// A 20 x 20 floor of 1,600 tiles under a 4 x 4 lamp at height 10: many small primitives far
+/// from the light, so that much of it arrives through links with clusters (as on Sibenik).
+fn tiled_floor() -> Scene {
+    let floor = rect(
+        DVec3::new(-10.0, 0.0, -10.0),
+        DVec3::new(0.0, 0.0, 20.0),
+        DVec3::new(20.0, 0.0, 0.0),
+    );
+    let lamp = rect(
+        DVec3::new(-2.0, 10.0, -2.0),
+        DVec3::new(4.0, 0.0, 0.0),
+        DVec3::new(0.0, 0.0, 4.0),
+    );
+    let mut scene = tiled(
+        Scene {
+            name: "tiles".into(),
+            polygons: vec![polygon(floor, 0, 0)],
+            materials: vec![
+                material("floor", 0.5, [0.0; 3]),
+                material("lamp", 0.0, [1.0; 3]),
+            ],
+            groups: vec!["floor".into(), "lamp".into()],
+            camera: None,
+        },
+        40,
+    );
+    scene.polygons.push(polygon(lamp, 1, 1));
+    scene
+}
+
+#[test]
+fn clusters_of_many_two_sided_primitives_light_the_side_that_faces_the_light() {
+    let run = |solver: Solver| {
+        let mut s = Settings {
+            solver,
+            ..Settings::default()
+        };
+        s.mesh.two_sided = true;
+        s.mesh.patch_size = Some(0.5);
+        s.render.enabled = false;
+        let o = pipeline::run(tiled_floor(), &s, &|_| {}).unwrap();
+        side_means(&o, 2)[0]
+    };
+    let (gs, hr) = (run(Solver::GAUSS_SEIDEL), run(Solver::default()));
+    let err = (hr[0].x - gs[0].x) / gs[0].x;
+    eprintln!(
+        "floor front: Gauss-Seidel {:.5} hierarchical {:.5} ({err:+.4}); back {:.2e}",
+        gs[0].x, hr[0].x, hr[1].x
+    );
+    // Measured +0.06 % (one-sided hierarchical: -0.06 %). With fronts and twins in one
+    // cluster hierarchy, every small cluster held a tile and its twin, and the isotropic
+    // cluster approximation gave the twin facing away half of what reached the tile: front
+    // -23 %, back 23 % of the front.
+    assert!(err.abs() < 0.01, "floor front off by {err}");
+    assert_eq!(gs[1], DVec3::ZERO);
+    assert!(
+        hr[1].x < 1e-3 * hr[0].x,
+        "the floor's underside got {}",
+        hr[1].x
+    );
 }

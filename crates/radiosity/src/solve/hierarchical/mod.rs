@@ -40,6 +40,9 @@
 //!   of its own with the front's corners reversed, its normal flipped, and the same material
 //!   and emission (what `PatchMesh::make_two_sided` gives a back patch, so this and the patch
 //!   solvers' two-sided runs solve the same problem), linked and refined like any other node.
+//!   The fronts and the twins have a cluster hierarchy each, under one root cluster: a cluster
+//!   holding an element and its twin would give the twin, facing away, half of what reaches
+//!   the element (the isotropic cluster approximation; measured: a tiled floor 23 % dark).
 //!   Visibility uses the one BVH of the scene's faces: a shadow ray starts off the surface
 //!   along the element's own normal, so a twin's rays leave from its side of the plane and its
 //!   coincident front face does not block them; a front and its twin lie in each other's

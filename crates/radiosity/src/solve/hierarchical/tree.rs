@@ -11,7 +11,8 @@
 //! Two-sided (`mesh.two_sided`): every primitive also has a back twin, a primitive of its own
 //! with the same corners, material and emission whose elements face the other way (corners
 //! reversed, normal flipped; the same domains, so its tree can be matched with its front's
-//! node for node). Twins are roots like any other, clustered and linked with everything.
+//! node for node). Twins are roots like any other and linked with everything; the fronts and
+//! the twins are clustered apart (a hierarchy each, the two under one root cluster).
 //!
 //! Inputs: a validated `Scene`. Outputs: geometry per node (corners, area, centroid, normal,
 //! bounds), reflectance (the material's times the texture's mean over the element), emission
@@ -294,6 +295,38 @@ impl Tree {
         }
         let root_cluster = if order.is_empty() {
             NONE
+        } else if two_sided {
+            // The fronts and the twins in a hierarchy each, under one root: a twin's centroid
+            // is its front's, so one hierarchy would pair them in every small cluster, and a
+            // cluster's irradiance goes to all its elements alike (the isotropic cluster
+            // approximation): half of what reaches a front would go to the twin facing away.
+            // Apart, a cluster of twins faces as its fronts' cluster does, the other way.
+            let half = order.len() / 2;
+            let (lo, hi) = geom::bounds(
+                elements
+                    .iter()
+                    .flat_map(|e| e.p[..e.n as usize].iter().copied()),
+            );
+            let area = elements.iter().map(|e| e.area).sum();
+            let id = clusters.len() as u32;
+            clusters.push(Cluster {
+                lo,
+                hi,
+                area,
+                children: [NONE; 2],
+                start: 0,
+                end: order.len() as u32,
+            });
+            let (a, b) = order.split_at_mut(half);
+            let ca = split(&mut elements, a, 0, &mut clusters);
+            let cb = split(&mut elements, b, half as u32, &mut clusters);
+            for (c, node) in [ca, cb].into_iter().enumerate() {
+                if node & CLUSTER == 0 {
+                    elements[node as usize].parent = id | CLUSTER;
+                }
+                clusters[id as usize].children[c] = node;
+            }
+            id | CLUSTER
         } else {
             split(&mut elements, &mut order, 0, &mut clusters)
         };
