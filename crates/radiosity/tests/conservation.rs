@@ -316,8 +316,9 @@ fn cornell_seeded(seed: u64) -> Vec<DVec3> {
 
 /// Hierarchical radiosity with clustering: the furnace on the closed box, where every link
 /// level (cluster-cluster, cluster-element, element-element) must add up to the full
-/// hemisphere for every leaf.
-fn hierarchical_furnace(rho: f64, tolerance: f64) -> f64 {
+/// hemisphere for every leaf. `corrections`: the ray-cast corrections after the links (0:
+/// the links' own answer, which must converge with the tolerance).
+fn hierarchical_furnace(rho: f64, tolerance: f64, corrections: usize) -> f64 {
     let ke = 1.0;
     let scene = scene_of(closed_box(1.0, 0.7, 0.5), rho, ke);
     let mut settings = Settings {
@@ -325,6 +326,7 @@ fn hierarchical_furnace(rho: f64, tolerance: f64) -> f64 {
             tolerance,
             solve_tolerance: 1e-7,
             max_sweeps: 1000,
+            gather_corrections: corrections,
             ..Default::default()
         }),
         ..Settings::default()
@@ -343,7 +345,7 @@ fn hierarchical_furnace(rho: f64, tolerance: f64) -> f64 {
     // Closed box: nothing may escape; what the links miss of the hemisphere shows up here.
     let escaped = o.report.energy.escaped_w[0] / o.report.energy.emitted_w[0];
     eprintln!(
-        "hierarchical furnace rho {rho} tolerance {tolerance:e}: {} leaves, {} links, area-mean error {mean:.2e}, worst {worst:.2e}, escaped {escaped:.2e}",
+        "hierarchical furnace rho {rho} tolerance {tolerance:e}, {corrections} corrections: {} leaves, {} links, area-mean error {mean:.2e}, worst {worst:.2e}, escaped {escaped:.2e}",
         h.leaves, h.links
     );
     assert!(escaped.abs() < 0.005, "closed box leaks {escaped}");
@@ -355,15 +357,23 @@ fn hierarchical_furnace_holds_and_converges() {
     // Measured: 6.2e-3, 3.1e-3, 1.4e-3 at rho 0.5; 3.0e-3 at rho 0.9 (tolerance 1e-4).
     let errors: Vec<f64> = [1e-3, 1e-4, 1e-5]
         .iter()
-        .map(|&t| hierarchical_furnace(0.5, t))
+        .map(|&t| hierarchical_furnace(0.5, t, 0))
         .collect();
     assert!(errors[1] < 0.005 && errors[2] < 0.005, "furnace {errors:?}");
     assert!(
         errors[0] > errors[1] && errors[1] > errors[2],
         "a tighter tolerance must give a more accurate answer: {errors:?}"
     );
-    let mean = hierarchical_furnace(0.9, 1e-4);
+    let mean = hierarchical_furnace(0.9, 1e-4, 0);
     assert!(mean < 0.005, "furnace rho 0.9: {mean}");
+    // With the defaults' ray-cast corrections the answer rests on the gathers, whose noise
+    // (4 points x 64 rays per leaf) does not shrink with the tolerance: measured 1.6e-3 at
+    // rho 0.5 for every tolerance. It must hold the furnace all the same, also at rho 0.9,
+    // where a bias in the gathers would be multiplied by 1 / (1 - rho) = 10.
+    for rho in [0.5, 0.9] {
+        let mean = hierarchical_furnace(rho, 1e-4, 2);
+        assert!(mean < 0.005, "corrected furnace rho {rho}: {mean}");
+    }
 }
 
 /// The report's power balance holds to the solver's residual on a coarse mesh, where the

@@ -351,7 +351,7 @@ impl Source {
 
 /// Solid-angle density of [`mis_light_sample`] choosing emitting patch `patch` at a point
 /// `r2` away seen at `cos_e` from its normal (0 for a patch that is not an emitter).
-fn light_pdf(view: &SceneView, patch: u32, r2: f64, cos_e: f64) -> f64 {
+pub(crate) fn light_pdf(view: &SceneView, patch: u32, r2: f64, cos_e: f64) -> f64 {
     let Ok(k) = view.emitters.binary_search(&patch) else {
         return 0.0;
     };

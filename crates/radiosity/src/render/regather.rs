@@ -28,6 +28,7 @@
 //! seeds its own generator); emitting patches keep their emission; reflectance is the
 //! patch's (its texture's mean over the patch, as the solver used).
 
+use super::meter::light_pdf;
 use super::view::SceneView;
 use crate::mesh::PatchMesh;
 use crate::sample::{self, cosine_dir, stratum, stream};
@@ -79,13 +80,16 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
                     stratum((k / pside) % pside, pside, &mut rng),
                 );
                 let x = super::gather::patch_point(view, i, a, b);
-                let mut direct = DVec3::ZERO;
-                for l in 0..s.light_samples {
-                    direct +=
-                        super::gather::light_sample(view, x, n, (l, s.light_samples), &mut rng);
-                }
-                direct /= s.light_samples.max(1) as f64;
                 let o = x + n * view.epsilon();
+                // Direct light from both strategies, combined by the balance heuristic with
+                // their sample counts (Veach & Guibas 1995): light samples alone have
+                // unbounded variance where an emitter meets the patch (1/r^2 at a shared
+                // edge: a furnace's corners), cosine rays alone miss a small bright emitter.
+                let (nl, nc) = (s.light_samples as f64, (side * side) as f64);
+                let mut direct = DVec3::ZERO;
+                for _ in 0..s.light_samples {
+                    direct += light_sample_mis(view, x, n, (nl, nc), &mut rng);
+                }
                 let mut indirect = DVec3::ZERO;
                 for ci in 0..side {
                     for cj in 0..side {
@@ -93,17 +97,32 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
                             cosine_dir(n, stratum(ci, side, &mut rng), stratum(cj, side, &mut rng));
                         match view.hit(o, d, 0.0, f64::INFINITY) {
                             Some(hit) if hit.front => {
-                                // The patch's own reflected B (not the node interpolation): the
-                                // piecewise-constant operator, whose reciprocity makes the
+                                // The patch's own reflected B (not the node interpolation):
+                                // the piecewise-constant operator, whose reciprocity makes the
                                 // power bookkeeping balance.
                                 let q = hit.patch as usize;
-                                indirect += (view.patch_b[q] - mesh.patches[q].emission * PI)
-                                    .max(DVec3::ZERO);
+                                let pq = &mesh.patches[q];
+                                indirect += (view.patch_b[q] - pq.emission * PI).max(DVec3::ZERO);
+                                if pq.emission.max_element() > 0.0 && nl > 0.0 {
+                                    let p_cos = n.dot(d) / PI;
+                                    let p_light = light_pdf(
+                                        view,
+                                        hit.patch,
+                                        hit.t * hit.t,
+                                        -pq.normal.dot(d),
+                                    );
+                                    indirect += pq.emission
+                                        * PI
+                                        * (nc * p_cos / (nc * p_cos + nl * p_light));
+                                } else if nl == 0.0 {
+                                    indirect += pq.emission * PI;
+                                }
                             }
                             _ => missed += 1,
                         }
                     }
                 }
+                let direct = direct / nl.max(1.0);
                 h += direct + indirect / (side * side) as f64;
             }
             let h = h / points as f64;
@@ -129,4 +148,44 @@ pub fn gather(
         .into_iter()
         .map(|(_, h, miss)| (h, miss))
         .collect()
+}
+
+/// One light sample of the direct irradiance at `x` (normal `n`): an emitting patch chosen by
+/// power, a uniform point on it, a shadow ray; weighted by the balance heuristic against the
+/// cosine rays, `counts` = (light samples, cosine rays) per point.
+fn light_sample_mis(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    (nl, nc): (f64, f64),
+    rng: &mut impl rand::Rng,
+) -> DVec3 {
+    if view.emitters.is_empty() {
+        return DVec3::ZERO;
+    }
+    let k = sample::cdf_pick(&view.emitter_cdf, rng.gen());
+    let e = view.emitters[k];
+    let prob = sample::cdf_step(&view.emitter_cdf, k);
+    let pe = &view.mesh.patches[e as usize];
+    let corners = pe.corner_positions(view.mesh);
+    let y = sample::point_in_polygon(&corners[..pe.n as usize], rng.gen(), rng.gen());
+    let w = y - x;
+    let r2 = w.length_squared();
+    if r2 <= 0.0 || prob <= 0.0 {
+        return DVec3::ZERO;
+    }
+    let dir = w / r2.sqrt();
+    let (cos_x, cos_y) = (n.dot(dir), -pe.normal.dot(dir));
+    if cos_x <= 0.0 || cos_y <= 0.0 {
+        return DVec3::ZERO;
+    }
+    let eps = view.epsilon();
+    if !view.visible(x + n * eps, y + pe.normal * eps) {
+        return DVec3::ZERO;
+    }
+    let p_light = prob / pe.area * r2 / cos_y;
+    let p_cos = cos_x / PI;
+    pe.emission
+        * (cos_x * cos_y / r2 * pe.area / prob)
+        * (nl * p_light / (nl * p_light + nc * p_cos))
 }
