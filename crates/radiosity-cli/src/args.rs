@@ -438,6 +438,7 @@ pub fn flag_for(field: &str) -> Option<&'static str> {
         "solver.tolerance" | "solver.solve_tolerance" => "--tolerance",
         "solver.min_area" => "--min-element-area",
         "solver.max_sweeps" => "--max-iterations",
+        "solver.gather_corrections" => "--gather-corrections",
         "render.display" => "--display",
         "render.spp" => "--spp",
         "render.sampling.light_samples" => "--light-samples",

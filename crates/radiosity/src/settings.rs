@@ -243,6 +243,7 @@ pub const FIELDS: &[&str] = &[
     "solver.min_area",
     "solver.max_sweeps",
     "solver.passes",
+    "solver.gather_corrections",
     "render.display",
     "render.spp",
     "render.sampling.light_samples",

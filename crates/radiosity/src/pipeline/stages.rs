@@ -407,6 +407,13 @@ fn solve_hierarchical(
         *gather_s.lock().unwrap_or_else(|p| p.into_inner()) += t.elapsed().as_secs_f64();
         g
     };
+    if sol.stats.corrections_skipped {
+        warn(
+            progress,
+            &mut warnings,
+            "the ray-cast corrections (`solver.gather_corrections`) do not fit the memory budget beside the solver's links and were skipped: the solution is the links' alone, a few per cent too dark among occluders; raise `memory_budget_bytes` or the `solver.tolerance`".to_string(),
+        );
+    }
     let (mesh, solution, stats) = sol.into_mesh(scene, Some(&gather))?;
     let gather_s = *gather_s.lock().unwrap_or_else(|p| p.into_inner());
     let mesh_s = mesh_s + t.elapsed().as_secs_f64() - gather_s;

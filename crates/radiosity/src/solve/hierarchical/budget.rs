@@ -65,6 +65,15 @@ pub(super) const LATER_PER_ELEMENT: u64 = if SWEEP_PER_ELEMENT > OUTPUT_PER_ELEM
     OUTPUT_PER_ELEMENT
 };
 
+/// Per leaf, what the ray-cast corrections hold besides the solver's own state: the leaves'
+/// patch mesh (patch, nodes, anchors), the gather's scene view (two triangles with their
+/// indices, positions and BVH share, the patch and node values), the gather's results; and
+/// per element the correction's three vectors (source, saved B, the defect). Generous: the
+/// corrections are skipped when they do not fit, never cut short.
+pub(super) const CORRECTION_PER_LEAF: u64 = 1024;
+/// Per element (see `CORRECTION_PER_LEAF`).
+pub(super) const CORRECTION_PER_ELEMENT: u64 = 3 * V3;
+
 /// The memory budget of one attempt.
 pub(super) struct Budget {
     /// Bytes the attempt may hold.

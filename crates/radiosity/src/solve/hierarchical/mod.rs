@@ -86,7 +86,10 @@ use crate::accel::Bvh;
 use crate::mesh::{PatchMesh, RawPatch};
 use crate::scene::Scene;
 use crate::solve::Solution;
-use budget::{Budget, OverBudget, Splits, ALLOC_OVERHEAD, LINK_BYTES};
+use budget::{
+    Budget, OverBudget, Splits, ALLOC_OVERHEAD, CORRECTION_PER_ELEMENT, CORRECTION_PER_LEAF,
+    LINK_BYTES,
+};
 use glam::{DVec2, DVec3};
 use refine::Limits;
 use serde::{Deserialize, Serialize};
@@ -148,6 +151,10 @@ pub struct HierarchyStats {
     pub refine_s: f64,
     /// Seconds spent in sweeps.
     pub sweep_s: f64,
+    /// The ray-cast corrections were asked for but did not fit the memory budget beside the
+    /// solver's state (the solution is the links' alone).
+    #[serde(default)]
+    pub corrections_skipped: bool,
 }
 
 /// The solution on the leaves.
@@ -617,6 +624,15 @@ fn attempt(
     stats.clusters = tree.clusters.len();
     stats.links = state.link_count();
     stats.peak_bytes = peak.max(memory(&tree, stats.links));
+    // The corrections keep the tree and links alive beside the leaves' mesh and the gather's
+    // view: only when that fits the budget too.
+    let correction_bytes = (leaves.len() as u64)
+        .saturating_mul(CORRECTION_PER_LEAF)
+        .saturating_add((tree.elements.len() as u64).saturating_mul(CORRECTION_PER_ELEMENT));
+    let fits = budget
+        .check(budget.used(&tree, &state).saturating_add(correction_bytes))
+        .is_ok();
+    stats.corrections_skipped = settings.gather_corrections > 0 && !fits;
     Ok(HierarchySolution {
         leaves,
         radiosity,
@@ -626,7 +642,7 @@ fn attempt(
         stats,
         typical_edge,
         two_sided: false,
-        kept: Some(Kept {
+        kept: fits.then(|| Kept {
             tree,
             state,
             leaf_elements,
