@@ -164,9 +164,13 @@ fn scene_export_round_trips() {
     assert!(cam.exists());
     let a = t.path().join("a");
     let b = t.path().join("b");
+    // The ray-cast corrections are off: their rays respond to the last digit of the OBJ's
+    // rounded coordinates (2e-4 on a group mean), and this test is about the geometry.
     let oa = run(&[
         "render",
         "cornell-box",
+        "--gather-corrections",
+        "0",
         "--out",
         a.to_str().unwrap(),
         "--patch-size",
@@ -181,6 +185,8 @@ fn scene_export_round_trips() {
         dir.join("cornell-box.obj").to_str().unwrap(),
         "--camera",
         cam.to_str().unwrap(),
+        "--gather-corrections",
+        "0",
         "--out",
         b.to_str().unwrap(),
         "--patch-size",
@@ -675,9 +681,13 @@ fn texture_is_averaged_over_each_patch() {
     );
     let out = dir.join("out");
     let probes = write(dir, "p.json", "[{\"name\": \"white half\", \"p\": [0.25, 0, 0.5], \"n\": [0, 1, 0]}, {\"name\": \"black half\", \"p\": [0.75, 0, 0.5], \"n\": [0, 1, 0]}]");
+    // The ray-cast corrections are off: their sampling noise makes the two halves'
+    // irradiance differ by a few per cent, and this test is about the texture's mean.
     let o = run(&[
         "render",
         dir.join("t.obj").to_str().unwrap(),
+        "--gather-corrections",
+        "0",
         "--patch-size",
         "0.5",
         "--display",

@@ -328,3 +328,63 @@ fn light_through_a_slot_matches_the_path_tracer() {
         "the test must tell a coarse solution apart"
     );
 }
+
+#[test]
+fn the_solution_converges_with_the_tolerance_through_a_slot() {
+    // Issue 11: the mean of the view-independent solution (the smooth display, what the .glb
+    // carries) must approach the path tracer as the tolerance shrinks, in a room lit only
+    // through a slot from the next one (the Veach door's kind, which went +20 %, +2.6 %,
+    // -4.4 %, -10 % at 1e-4 ... 1e-6 before the ray-cast corrections).
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("rooms.obj"), two_rooms_with_a_slot()).unwrap();
+    std::fs::write(
+        dir.path().join("rooms.mtl"),
+        "newmtl white\nKd 0.7 0.7 0.7\nnewmtl light\nKd 0 0 0\nKe 50 50 50\n",
+    )
+    .unwrap();
+    let (scene, _) = radiosity::scene::obj::load_obj(&dir.path().join("rooms.obj")).unwrap();
+    let camera = radiosity::scene::Camera {
+        eye: [1.9, 0.5, 0.95],
+        look_at: [1.0, 0.4, 0.2],
+        up: [0.0, 1.0, 0.0],
+        fov_y_deg: 70.0,
+        width: 64,
+        height: 48,
+    };
+    let mean = |settings: Settings| {
+        let o = pipeline::run(scene.clone(), &settings, &|_| {}).unwrap();
+        let img = o.image.unwrap();
+        img.pixels.iter().map(|p| p[1] as f64).sum::<f64>() / img.pixels.len() as f64
+    };
+    let mut base = Settings::default();
+    base.render.camera = Some(camera);
+    let mut pt = base.clone();
+    pt.render.display = radiosity::render::Display::Pathtrace;
+    pt.render.spp = 256;
+    let pt = mean(pt);
+    let bias: Vec<f64> = [1e-3, 1e-4, 1e-5]
+        .iter()
+        .map(|&tolerance| {
+            let mut s = Settings {
+                solver: Solver::Hierarchical(HierarchySettings {
+                    tolerance,
+                    solve_tolerance: tolerance.min(1e-4),
+                    ..HierarchySettings::default()
+                }),
+                ..base.clone()
+            };
+            s.render.display = radiosity::render::Display::Smooth;
+            mean(s) / pt - 1.0
+        })
+        .collect();
+    eprintln!("slot rooms, smooth display against the path tracer at tolerance 1e-3, 1e-4, 1e-5: {bias:?}");
+    // Measured: +8.0 %, +3.6 %, +0.06 % (the links alone: +11.5 %, +1.2 %, -7.1 %, crossing
+    // the reference and going on: their direct light through the slot rests on a few
+    // shadow rays per link; the corrections' light samples do not).
+    assert!(bias[2].abs() < 0.02, "{bias:?}");
+    // Each step closer, up to the path tracer's and the gathers' noise (about 0.5 % here).
+    assert!(
+        bias[1].abs() <= bias[0].abs() + 0.005 && bias[2].abs() <= bias[1].abs() + 0.005,
+        "not converging: {bias:?}"
+    );
+}

@@ -46,7 +46,7 @@ pub struct RegatherSettings {
     pub points: u32,
     /// Gather rays per point (rounded up to a square).
     pub rays: u32,
-    /// Light samples per point.
+    /// Light samples per point (combined with the cosine rays' hits on emitters by MIS).
     pub light_samples: u32,
 }
 
@@ -85,9 +85,10 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
                 // their sample counts (Veach & Guibas 1995): light samples alone have
                 // unbounded variance where an emitter meets the patch (1/r^2 at a shared
                 // edge: a furnace's corners), cosine rays alone miss a small bright emitter.
-                let (nl, nc) = (s.light_samples as f64, (side * side) as f64);
+                let nl = s.light_samples as f64;
+                let nc = (side * side) as f64;
                 let mut direct = DVec3::ZERO;
-                for _ in 0..s.light_samples {
+                for _ in 0..nl as u32 {
                     direct += light_sample_mis(view, x, n, (nl, nc), &mut rng);
                 }
                 let mut indirect = DVec3::ZERO;
@@ -103,7 +104,9 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
                                 let q = hit.patch as usize;
                                 let pq = &mesh.patches[q];
                                 indirect += (view.patch_b[q] - pq.emission * PI).max(DVec3::ZERO);
-                                if pq.emission.max_element() > 0.0 && nl > 0.0 {
+                                if pq.emission.max_element() > 0.0 {
+                                    // The emission this ray hits, weighted against the
+                                    // light samples that could have chosen the same point.
                                     let p_cos = n.dot(d) / PI;
                                     let p_light = light_pdf(
                                         view,
@@ -111,11 +114,8 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
                                         hit.t * hit.t,
                                         -pq.normal.dot(d),
                                     );
-                                    indirect += pq.emission
-                                        * PI
-                                        * (nc * p_cos / (nc * p_cos + nl * p_light));
-                                } else if nl == 0.0 {
-                                    indirect += pq.emission * PI;
+                                    let w = nc * p_cos / (nc * p_cos + nl * p_light).max(1e-300);
+                                    indirect += pq.emission * PI * w;
                                 }
                             }
                             _ => missed += 1,

@@ -196,7 +196,8 @@ struct Kept {
 }
 
 /// One ray-cast gather over a solution on the leaves' mesh: per patch (leaf), the irradiance
-/// H and the share of its gather rays that hit nothing or a back side.
+/// H (direct and reflected light) and the share of its gather rays that hit nothing or a
+/// back side.
 pub type Gather<'a> = &'a dyn Fn(&PatchMesh, &Solution, usize) -> Vec<(DVec3, f64)>;
 
 impl Kept {
@@ -642,7 +643,7 @@ fn attempt(
         stats,
         typical_edge,
         two_sided: false,
-        kept: fits.then(|| Kept {
+        kept: fits.then_some(Kept {
             tree,
             state,
             leaf_elements,
