@@ -293,10 +293,30 @@ fn closed_box_with_panels() -> Scene {
 
 #[test]
 fn a_closed_two_sided_scene_absorbs_what_it_emits() {
+    // The links alone: the bookkeeping is exact (escaped is what left and did not arrive),
+    // and what escapes is the links' leak.
     let mut settings = Settings::default();
     settings.mesh.two_sided = true;
     settings.render.enabled = false;
-    let o = pipeline::run(closed_box_with_panels(), &settings, &|_| {}).unwrap();
+    settings.solver =
+        radiosity::solve::Solver::Hierarchical(radiosity::solve::hierarchical::HierarchySettings {
+            gather_corrections: 0,
+            ..Default::default()
+        });
+    closed_box_balance(&settings, 1e-6);
+    // With the ray-cast corrections (the default) the balance is the gathers', within their
+    // noise (measured 0.085 %), and nothing escapes: the box is closed on both sides.
+    let mut settings = Settings::default();
+    settings.mesh.two_sided = true;
+    settings.render.enabled = false;
+    let escaped = closed_box_balance(&settings, 5e-3);
+    assert!(escaped < 1e-3, "corrected: escaped {escaped}");
+}
+
+/// Runs the closed two-sided box: the power balance within `tolerance` of the emitted power,
+/// the panel's two sides' absorption; returns the escaped share.
+fn closed_box_balance(settings: &Settings, tolerance: f64) -> f64 {
+    let o = pipeline::run(closed_box_with_panels(), settings, &|_| {}).unwrap();
     assert_shaped_like_make_two_sided(&o);
     let e = &o.report.energy;
     let (emitted, absorbed, escaped) = (e.emitted_w[0], e.absorbed_w[0], e.escaped_w[0]);
@@ -305,7 +325,7 @@ fn a_closed_two_sided_scene_absorbs_what_it_emits() {
     let want = 2.0 * PI * 0.24;
     assert!((emitted - want).abs() < 1e-9 * want, "{emitted} vs {want}");
     assert!(
-        (emitted - absorbed - escaped).abs() < 1e-6 * emitted,
+        (emitted - absorbed - escaped).abs() < tolerance * emitted,
         "emitted {emitted} != absorbed {absorbed} + escaped {escaped}"
     );
     // Closed: only what the links leak escapes. Measured 1.8 %; the one-sided twin of this
@@ -325,6 +345,7 @@ fn a_closed_two_sided_scene_absorbs_what_it_emits() {
     }
     eprintln!("panel absorbs {absorbed_side:?}");
     assert!(absorbed_side[0] > 0.03 * emitted && absorbed_side[1] > 0.004 * emitted);
+    escaped / emitted
 }
 
 /// A lamp (1 x 1, facing +z) at z = 0 and a wall at z = 1 facing +z: only its back side sees

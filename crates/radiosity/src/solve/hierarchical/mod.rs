@@ -180,9 +180,11 @@ pub struct HierarchySolution {
     pub stats: HierarchyStats,
     /// Typical leaf edge (for the node anchoring grid).
     pub typical_edge: f64,
-    /// The element tree and links, kept for the ray-cast corrections (one-sided solves; a
-    /// two-sided output's patches are not the tree's leaves one to one).
+    /// The element tree and links, kept for the ray-cast corrections (None when they do not
+    /// fit the memory budget).
     kept: Option<Kept>,
+    /// Two-sided, while the output is assembled: the tree leaf behind each output patch.
+    patch_leaf: Vec<u32>,
 }
 
 /// What the corrections need of the solve: the tree, its links and B, the leaves' element
@@ -190,7 +192,8 @@ pub struct HierarchySolution {
 struct Kept {
     tree: Tree,
     state: State,
-    leaf_elements: Vec<u32>,
+    /// The tree leaf behind each output patch (one-sided: one to one, in element order).
+    patch_leaf: Vec<u32>,
     settings: HierarchySettings,
     p_emit: f64,
 }
@@ -209,14 +212,27 @@ impl Kept {
     /// by about rho |T_ray - T|, the links' own error (a few per cent), where a plain ray-cast
     /// Jacobi step would shrink it only by rho. Reflected radiosity stays >= 0 (noise).
     /// Returns (B, H) per leaf, with B = E + rho H (H = H_ray + H_d).
-    fn correct(&mut self, h_ray: &[DVec3]) -> (Vec<DVec3>, Vec<DVec3>) {
+    fn correct(&mut self, h_ray: &[DVec3], area: &[f64]) -> (Vec<DVec3>, Vec<DVec3>) {
         let (tree, state) = (&self.tree, &mut self.state);
         let ne = tree.elements.len();
+        // Per tree leaf, the area-weighted mean of the gathered H over the patches it stands
+        // behind (one patch one-sided; two-sided, a leaf may cover several).
+        let (mut h_sum, mut a_sum) = (vec![DVec3::ZERO; ne], vec![0.0f64; ne]);
+        for ((&i, h), a) in self.patch_leaf.iter().zip(h_ray).zip(area) {
+            h_sum[i as usize] += *h * *a;
+            a_sum[i as usize] += *a;
+        }
+        let h_leaf: Vec<DVec3> = h_sum
+            .iter()
+            .zip(&a_sum)
+            .map(|(h, a)| if *a > 0.0 { *h / *a } else { DVec3::ZERO })
+            .collect();
         let mut source = vec![DVec3::ZERO; ne];
-        for (k, &i) in self.leaf_elements.iter().enumerate() {
-            let e = &tree.elements[i as usize];
-            let emit = tree.prims.emit[e.prim as usize];
-            source[i as usize] = emit + e.rho * h_ray[k] - state.b_e[i as usize];
+        for (i, e) in tree.elements.iter().enumerate() {
+            if a_sum[i] > 0.0 {
+                let emit = tree.prims.emit[e.prim as usize];
+                source[i] = emit + e.rho * h_leaf[i] - state.b_e[i];
+            }
         }
         let b_saved = std::mem::take(&mut state.b_e);
         // The correction's own solve starts from d = r (the first Jacobi term).
@@ -241,15 +257,17 @@ impl Kept {
             Vec::with_capacity(h_ray.len()),
             Vec::with_capacity(h_ray.len()),
         );
-        for (k, &i) in self.leaf_elements.iter().enumerate() {
+        for (i, e) in tree.elements.iter().enumerate() {
+            if a_sum[i] > 0.0 {
+                let emit = tree.prims.emit[e.prim as usize];
+                state.b_e[i] = (state.b_e[i] + d[i]).max(emit);
+            }
+        }
+        for &i in &self.patch_leaf {
             let i = i as usize;
-            let e = &tree.elements[i];
-            let emit = tree.prims.emit[e.prim as usize];
-            let bi = (state.b_e[i] + d[i]).max(emit);
-            state.b_e[i] = bi;
-            b.push(bi);
+            b.push(state.b_e[i]);
             // B + d = E + rho (H_ray + H_d): the irradiance that goes with the new B.
-            h.push((h_ray[k] + h_d[i]).max(DVec3::ZERO));
+            h.push((h_leaf[i] + h_d[i]).max(DVec3::ZERO));
         }
         sweep::pull_elements(tree, &mut state.b_e);
         sweep::pull_clusters(tree, state);
@@ -265,7 +283,7 @@ impl HierarchySolution {
     /// two-sided by `PatchMesh::make_two_sided`, as the patch solvers' two-sided mesh is.
     ///
     /// `gather`, when given, runs the `gather_corrections` ray-cast corrections on that mesh
-    /// (see `Kept::correct`; one-sided solves only, for now); the power bookkeeping then
+    /// (see `Kept::correct`); the power bookkeeping then
     /// comes from the last gather (escaped: each leaf's B A times the share of its gather
     /// rays that found no front side).
     pub fn into_mesh(
@@ -300,7 +318,8 @@ impl HierarchySolution {
             for k in 0..kept.settings.gather_corrections {
                 let g = gather(&mesh, &solution, k);
                 let h_ray: Vec<DVec3> = g.iter().map(|x| x.0).collect();
-                let (b, h) = kept.correct(&h_ray);
+                let area: Vec<f64> = mesh.patches.iter().map(|p| p.area).collect();
+                let (b, h) = kept.correct(&h_ray, &area);
                 solution.escaped_w = b
                     .iter()
                     .zip(&g)
@@ -584,9 +603,23 @@ fn attempt(
     }
 
     if two_sided {
-        return Ok(two_sided_output(
-            tree, &state, &h_leaf, stats, peak, residual, scale,
-        ));
+        let mut out = two_sided_output(&tree, &state, &h_leaf, stats, peak, residual, scale);
+        let correction_bytes = (out.radiosity.len() as u64)
+            .saturating_mul(CORRECTION_PER_LEAF)
+            .saturating_add((tree.elements.len() as u64).saturating_mul(CORRECTION_PER_ELEMENT));
+        let fits = budget
+            .check(budget.used(&tree, &state).saturating_add(correction_bytes))
+            .is_ok();
+        out.stats.corrections_skipped = settings.gather_corrections > 0 && !fits;
+        let patch_leaf = std::mem::take(&mut out.patch_leaf);
+        out.kept = fits.then_some(Kept {
+            tree,
+            state,
+            patch_leaf,
+            settings: *settings,
+            p_emit,
+        });
+        return Ok(out);
     }
     // Leaves in element order, in vectors of their exact size (the budget counted them so).
     let n_leaves = tree
@@ -646,10 +679,11 @@ fn attempt(
         kept: fits.then_some(Kept {
             tree,
             state,
-            leaf_elements,
+            patch_leaf: leaf_elements,
             settings: *settings,
             p_emit,
         }),
+        patch_leaf: Vec::new(),
     })
 }
 
@@ -659,7 +693,7 @@ fn attempt(
 /// `into_mesh`'s `make_two_sided` expects). The power bookkeeping is over the tree's leaves,
 /// both sides, as one-sided.
 fn two_sided_output(
-    tree: Tree,
+    tree: &Tree,
     state: &State,
     h_leaf: &[DVec3],
     mut stats: HierarchyStats,
@@ -678,7 +712,7 @@ fn two_sided_output(
     let half = tree.order.len() / 2;
     let mut common = Vec::new();
     for k in 0..half as u32 {
-        common_leaves(&tree, k, true, k + half as u32, true, &mut common);
+        common_leaves(tree, k, true, k + half as u32, true, &mut common);
     }
     let n = common.len();
     let mut leaves = Vec::with_capacity(n);
@@ -708,13 +742,20 @@ fn two_sided_output(
         radiosity.push(state.b_e[t as usize]);
         irradiance.push(h_leaf[t as usize]);
     }
+    // The tree leaf behind each output patch: fronts, then back sides (a leaf may stand
+    // behind several patches where the other side is split finer).
+    let patch_leaf: Vec<u32> = common
+        .iter()
+        .map(|c| c.0)
+        .chain(common.iter().map(|c| c.1))
+        .collect();
     edges.sort_by(f64::total_cmp);
     let typical_edge = edges.get(edges.len() / 2).copied().unwrap_or(scale * 0.01);
     stats.elements = tree.elements.len();
     stats.leaves = radiosity.len();
     stats.clusters = tree.clusters.len();
     stats.links = state.link_count();
-    stats.peak_bytes = peak.max(memory(&tree, stats.links));
+    stats.peak_bytes = peak.max(memory(tree, stats.links));
     HierarchySolution {
         leaves,
         radiosity,
@@ -725,6 +766,7 @@ fn two_sided_output(
         typical_edge,
         two_sided: true,
         kept: None,
+        patch_leaf,
     }
 }
 
