@@ -364,8 +364,15 @@ pub(crate) fn light_pdf(view: &SceneView, patch: u32, r2: f64, cos_e: f64) -> f6
 
 /// One light sample of the direct irradiance at `x` (normal `n`), an emitting patch chosen by
 /// power and a uniform point on it, weighted by the balance heuristic against cosine
-/// sampling of the same direction.
-fn mis_light_sample(view: &SceneView, x: DVec3, n: DVec3, rng: &mut impl Rng) -> DVec3 {
+/// sampling of the same direction; `(nl, nc)` are the two strategies' sample counts (the
+/// meter's second bounce takes one of each, the solver's gathers several).
+pub(crate) fn mis_light_sample(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    (nl, nc): (f64, f64),
+    rng: &mut impl Rng,
+) -> DVec3 {
     if view.emitters.is_empty() {
         return DVec3::ZERO;
     }
@@ -391,7 +398,9 @@ fn mis_light_sample(view: &SceneView, x: DVec3, n: DVec3, rng: &mut impl Rng) ->
     }
     let p_light = prob / pe.area * r2 / cos_y;
     let p_cos = cos_x / std::f64::consts::PI;
-    pe.emission * (cos_x * cos_y / r2 * pe.area / prob) * (p_light / (p_light + p_cos))
+    pe.emission
+        * (cos_x * cos_y / r2 * pe.area / prob)
+        * (nl * p_light / (nl * p_light + nc * p_cos))
 }
 
 /// Running sums of the cosine gather.
@@ -427,7 +436,7 @@ impl Gather {
                         // ray's lookup of the solution (pi L = B_reflected there).
                         let pj = &view.mesh.patches[h.patch as usize];
                         let (y, ny) = (o + d * h.t, pj.normal);
-                        let direct = mis_light_sample(view, y, ny, rng);
+                        let direct = mis_light_sample(view, y, ny, (1.0, 1.0), rng);
                         let d2 = cosine_dir(ny, rng.gen(), rng.gen());
                         let o2 = y + ny * view.epsilon();
                         let second = match view.hit(o2, d2, 0.0, f64::INFINITY) {

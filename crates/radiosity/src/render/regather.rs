@@ -1,14 +1,14 @@
-//! Final gather of the solution itself: a view-independent correction of B on every patch.
+//! Gather of every patch's irradiance over a solution: what the hierarchical solver's
+//! ray-cast corrections read (`solve::hierarchical`, `HierarchySolution::into_mesh`).
 //!
-//! Method: for each patch, at `points` stratified points, the direct irradiance is sampled on
-//! the emitters (`light_samples` shadow rays, the final-gather display's light sample) and
-//! the indirect irradiance gathered over the current solution (`rays` stratified cosine rays
-//! that read the smooth reflected radiosity B - pi Ke where they hit); the patch's new
-//! irradiance H is their mean and B = pi Ke + rho H. `passes` such gathers run in turn, each
-//! over the previous one's B (a Jacobi iteration whose transport is ray cast, not a link or a
-//! form factor). This is the element-level final gather of Lischinski, Tampieri and
-//! Greenberg 1993 ("Combining hierarchical radiosity and discontinuity meshing"), applied to
-//! whatever the solver produced.
+//! Method: for each patch, at `points` stratified points, the direct irradiance from
+//! `light_samples` light samples and the emission the cosine rays hit, combined by the
+//! balance heuristic with their counts (Veach & Guibas 1995), and the indirect irradiance
+//! from `rays` stratified cosine rays that read the patches' reflected radiosity B - pi Ke
+//! where they hit (the piecewise-constant operator, whose reciprocity makes the power
+//! bookkeeping balance); the patch's H is the mean over its points. This is the element-level
+//! final gather of Lischinski, Tampieri and Greenberg 1993 ("Combining hierarchical radiosity
+//! and discontinuity meshing").
 //!
 //! Why: the hierarchical solver's links average the source's B over the whole source node,
 //! and where a link is partly occluded, the visible part of a source is usually its lit part
@@ -18,17 +18,14 @@
 //! sees the B of the point it hits, so the transport it estimates has no such covariance;
 //! its error is Monte Carlo noise, which is zero in the mean.
 //!
-//! Inputs: the patch mesh and its solution (any solver), the materials for textured
-//! reflectance, the settings, the seed. Outputs: a new solution on the same patches (B and H
-//! replaced; the solver's power bookkeeping replaced by the gather's: absorbed = sum A (1 -
-//! rho) H, escaped = sum over patches of B A times the share of the patch's gather rays that
-//! hit nothing or a back side).
+//! Inputs: the patch mesh and a solution on it, the settings, the seed and the pass (each
+//! pass draws its own rays). Outputs: per patch, H and the share of its gather rays that hit
+//! nothing or a back side (what the solver reports as escaped: B A times that share).
 //!
 //! Invariants: deterministic for a seed and independent of the thread count (every patch
-//! seeds its own generator); emitting patches keep their emission; reflectance is the
-//! patch's (its texture's mean over the patch, as the solver used).
+//! seeds its own generator from the seed, its index and the pass).
 
-use super::meter::light_pdf;
+use super::meter::{light_pdf, mis_light_sample};
 use super::view::SceneView;
 use crate::mesh::PatchMesh;
 use crate::sample::{self, cosine_dir, stratum, stream};
@@ -60,8 +57,8 @@ impl Default for RegatherSettings {
     }
 }
 
-/// One pass: the new (B, H, escaped share) per patch.
-fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DVec3, DVec3, f64)> {
+/// One pass: (H, escaped share) per patch.
+fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DVec3, f64)> {
     let mesh = view.mesh;
     let side = ((s.rays.max(1) as f64).sqrt().ceil() as usize).max(1);
     let points = s.points.max(1) as usize;
@@ -89,7 +86,7 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
                 let nc = (side * side) as f64;
                 let mut direct = DVec3::ZERO;
                 for _ in 0..nl as u32 {
-                    direct += light_sample_mis(view, x, n, (nl, nc), &mut rng);
+                    direct += mis_light_sample(view, x, n, (nl, nc), &mut rng);
                 }
                 let mut indirect = DVec3::ZERO;
                 for ci in 0..side {
@@ -125,9 +122,10 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
                 let direct = direct / nl.max(1.0);
                 h += direct + indirect / (side * side) as f64;
             }
-            let h = h / points as f64;
-            let b = p.emission * PI + p.rho * h;
-            (b, h, missed as f64 / (points * side * side) as f64)
+            (
+                h / points as f64,
+                missed as f64 / (points * side * side) as f64,
+            )
         })
         .collect()
 }
@@ -145,47 +143,4 @@ pub fn gather(
 ) -> Vec<(DVec3, f64)> {
     let view = SceneView::new(mesh, solution, two_sided, scale);
     pass(&view, s, seed, pass_index as u32)
-        .into_iter()
-        .map(|(_, h, miss)| (h, miss))
-        .collect()
-}
-
-/// One light sample of the direct irradiance at `x` (normal `n`): an emitting patch chosen by
-/// power, a uniform point on it, a shadow ray; weighted by the balance heuristic against the
-/// cosine rays, `counts` = (light samples, cosine rays) per point.
-fn light_sample_mis(
-    view: &SceneView,
-    x: DVec3,
-    n: DVec3,
-    (nl, nc): (f64, f64),
-    rng: &mut impl rand::Rng,
-) -> DVec3 {
-    if view.emitters.is_empty() {
-        return DVec3::ZERO;
-    }
-    let k = sample::cdf_pick(&view.emitter_cdf, rng.gen());
-    let e = view.emitters[k];
-    let prob = sample::cdf_step(&view.emitter_cdf, k);
-    let pe = &view.mesh.patches[e as usize];
-    let corners = pe.corner_positions(view.mesh);
-    let y = sample::point_in_polygon(&corners[..pe.n as usize], rng.gen(), rng.gen());
-    let w = y - x;
-    let r2 = w.length_squared();
-    if r2 <= 0.0 || prob <= 0.0 {
-        return DVec3::ZERO;
-    }
-    let dir = w / r2.sqrt();
-    let (cos_x, cos_y) = (n.dot(dir), -pe.normal.dot(dir));
-    if cos_x <= 0.0 || cos_y <= 0.0 {
-        return DVec3::ZERO;
-    }
-    let eps = view.epsilon();
-    if !view.visible(x + n * eps, y + pe.normal * eps) {
-        return DVec3::ZERO;
-    }
-    let p_light = prob / pe.area * r2 / cos_y;
-    let p_cos = cos_x / PI;
-    pe.emission
-        * (cos_x * cos_y / r2 * pe.area / prob)
-        * (nl * p_light / (nl * p_light + nc * p_cos))
 }
