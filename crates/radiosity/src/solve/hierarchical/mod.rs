@@ -183,8 +183,6 @@ pub struct HierarchySolution {
     /// The element tree and links, kept for the ray-cast corrections (None when they do not
     /// fit the memory budget).
     kept: Option<Kept>,
-    /// Two-sided, while the output is assembled: the tree leaf behind each output patch.
-    patch_leaf: Vec<u32>,
 }
 
 /// What the corrections need of the solve: the tree, its links and B, the leaves' element
@@ -602,25 +600,41 @@ fn attempt(
         stats.sweep_s += t.elapsed().as_secs_f64();
     }
 
-    if two_sided {
-        let mut out = two_sided_output(&tree, &state, &h_leaf, stats, peak, residual, scale);
-        let correction_bytes = (out.radiosity.len() as u64)
-            .saturating_mul(CORRECTION_PER_LEAF)
-            .saturating_add((tree.elements.len() as u64).saturating_mul(CORRECTION_PER_ELEMENT));
-        let fits = budget
-            .check(budget.used(&tree, &state).saturating_add(correction_bytes))
-            .is_ok();
-        out.stats.corrections_skipped = settings.gather_corrections > 0 && !fits;
-        let patch_leaf = std::mem::take(&mut out.patch_leaf);
-        out.kept = fits.then_some(Kept {
-            tree,
-            state,
-            patch_leaf,
-            settings: *settings,
-            p_emit,
-        });
-        return Ok(out);
-    }
+    let (mut out, patch_leaf) = if two_sided {
+        two_sided_output(&tree, &state, &h_leaf, stats, peak, residual, scale)
+    } else {
+        one_sided_output(&tree, &state, &h_leaf, stats, peak, residual, scale)
+    };
+    // The corrections keep the tree and links alive beside the leaves' mesh and the gather's
+    // view: only when that fits the budget too.
+    let correction_bytes = (patch_leaf.len() as u64)
+        .saturating_mul(CORRECTION_PER_LEAF)
+        .saturating_add((tree.elements.len() as u64).saturating_mul(CORRECTION_PER_ELEMENT));
+    let fits = budget
+        .check(budget.used(&tree, &state).saturating_add(correction_bytes))
+        .is_ok();
+    out.stats.corrections_skipped = settings.gather_corrections > 0 && !fits;
+    out.kept = fits.then_some(Kept {
+        tree,
+        state,
+        patch_leaf,
+        settings: *settings,
+        p_emit,
+    });
+    Ok(out)
+}
+
+/// The output of a one-sided solve: the leaves in element order, each its own patch; and the
+/// tree leaf behind each patch (itself).
+fn one_sided_output(
+    tree: &Tree,
+    state: &State,
+    h_leaf: &[DVec3],
+    mut stats: HierarchyStats,
+    peak: u64,
+    residual: f64,
+    scale: f64,
+) -> (HierarchySolution, Vec<u32>) {
     // Leaves in element order, in vectors of their exact size (the budget counted them so).
     let n_leaves = tree
         .elements
@@ -657,41 +671,29 @@ fn attempt(
     stats.leaves = leaves.len();
     stats.clusters = tree.clusters.len();
     stats.links = state.link_count();
-    stats.peak_bytes = peak.max(memory(&tree, stats.links));
-    // The corrections keep the tree and links alive beside the leaves' mesh and the gather's
-    // view: only when that fits the budget too.
-    let correction_bytes = (leaves.len() as u64)
-        .saturating_mul(CORRECTION_PER_LEAF)
-        .saturating_add((tree.elements.len() as u64).saturating_mul(CORRECTION_PER_ELEMENT));
-    let fits = budget
-        .check(budget.used(&tree, &state).saturating_add(correction_bytes))
-        .is_ok();
-    stats.corrections_skipped = settings.gather_corrections > 0 && !fits;
-    Ok(HierarchySolution {
-        leaves,
-        radiosity,
-        irradiance,
-        residual,
-        lost_w: (out_power - in_power).max(DVec3::ZERO),
-        stats,
-        typical_edge,
-        two_sided: false,
-        kept: fits.then_some(Kept {
-            tree,
-            state,
-            patch_leaf: leaf_elements,
-            settings: *settings,
-            p_emit,
-        }),
-        patch_leaf: Vec::new(),
-    })
+    stats.peak_bytes = peak.max(memory(tree, stats.links));
+    (
+        HierarchySolution {
+            leaves,
+            radiosity,
+            irradiance,
+            residual,
+            lost_w: (out_power - in_power).max(DVec3::ZERO),
+            stats,
+            typical_edge,
+            two_sided: false,
+            kept: None,
+        },
+        leaf_elements,
+    )
 }
 
 /// The output of a two-sided solve: per front root, the leaves of its tree and of its twin's
 /// together (`common_leaves`), each with the B and H of the front leaf and of the twin leaf
 /// that cover it; the fronts first, then the back sides in the same order (what
-/// `into_mesh`'s `make_two_sided` expects). The power bookkeeping is over the tree's leaves,
-/// both sides, as one-sided.
+/// `into_mesh`'s `make_two_sided` expects), and the tree leaf behind each patch (a leaf may
+/// stand behind several where the other side is split finer). The power bookkeeping is over
+/// the tree's leaves, both sides, as one-sided.
 fn two_sided_output(
     tree: &Tree,
     state: &State,
@@ -700,7 +702,7 @@ fn two_sided_output(
     peak: u64,
     residual: f64,
     scale: f64,
-) -> HierarchySolution {
+) -> (HierarchySolution, Vec<u32>) {
     let (mut out_power, mut in_power) = (DVec3::ZERO, DVec3::ZERO);
     for (i, e) in tree.elements.iter().enumerate() {
         if e.first_child == NONE {
@@ -742,8 +744,7 @@ fn two_sided_output(
         radiosity.push(state.b_e[t as usize]);
         irradiance.push(h_leaf[t as usize]);
     }
-    // The tree leaf behind each output patch: fronts, then back sides (a leaf may stand
-    // behind several patches where the other side is split finer).
+    // The tree leaf behind each output patch: fronts, then back sides.
     let patch_leaf: Vec<u32> = common
         .iter()
         .map(|c| c.0)
@@ -756,18 +757,20 @@ fn two_sided_output(
     stats.clusters = tree.clusters.len();
     stats.links = state.link_count();
     stats.peak_bytes = peak.max(memory(tree, stats.links));
-    HierarchySolution {
-        leaves,
-        radiosity,
-        irradiance,
-        residual,
-        lost_w: (out_power - in_power).max(DVec3::ZERO),
-        stats,
-        typical_edge,
-        two_sided: true,
-        kept: None,
+    (
+        HierarchySolution {
+            leaves,
+            radiosity,
+            irradiance,
+            residual,
+            lost_w: (out_power - in_power).max(DVec3::ZERO),
+            stats,
+            typical_edge,
+            two_sided: true,
+            kept: None,
+        },
         patch_leaf,
-    }
+    )
 }
 
 /// The leaves of front element `f`'s tree and twin element `t`'s together, depth first, as
