@@ -260,15 +260,9 @@ fn two_rooms_with_a_slot() -> String {
     obj
 }
 
-#[test]
-fn light_through_a_slot_matches_the_path_tracer() {
-    // The Veach door's case in miniature: the room we look at gets its light only through a
-    // slot from the next room. The hierarchical solution (final gather over it) must agree
-    // with the built-in path tracer in the image mean; uniform patches do not (they spread
-    // the slot's light over whole patches; measured +27 % at 5,833 patches, +35 % at 1,461).
-    // Stated tolerance 8 %: the slot's transport rests on a few visibility rays per link, and
-    // the hierarchical mean moves with them: -0.9 % to +2.0 % over seeds 1-4 at 160 x 120 and
-    // 80 x 60 from the command line, -5.8 % here (39,249 leaves).
+/// The two rooms joined by a slot (`two_rooms_with_a_slot` with its materials) and default
+/// settings whose camera looks into the room lit only through the slot.
+fn slot_rooms(width: u32, height: u32) -> (radiosity::scene::Scene, Settings) {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("rooms.obj"), two_rooms_with_a_slot()).unwrap();
     std::fs::write(
@@ -277,21 +271,37 @@ fn light_through_a_slot_matches_the_path_tracer() {
     )
     .unwrap();
     let (scene, _) = radiosity::scene::obj::load_obj(&dir.path().join("rooms.obj")).unwrap();
-    let camera = radiosity::scene::Camera {
+    let mut settings = Settings::default();
+    settings.render.camera = Some(radiosity::scene::Camera {
         eye: [1.9, 0.5, 0.95],
         look_at: [1.0, 0.4, 0.2],
         up: [0.0, 1.0, 0.0],
         fov_y_deg: 70.0,
-        width: 80,
-        height: 60,
-    };
-    let mean = |settings: Settings| {
-        let o = pipeline::run(scene.clone(), &settings, &|_| {}).unwrap();
-        let img = o.image.unwrap();
-        img.pixels.iter().map(|p| p[1] as f64).sum::<f64>() / img.pixels.len() as f64
-    };
-    let mut base = Settings::default();
-    base.render.camera = Some(camera);
+        width,
+        height,
+    });
+    (scene, settings)
+}
+
+/// The green channel's mean over the image of a run.
+fn green_mean(scene: &radiosity::scene::Scene, settings: &Settings) -> f64 {
+    let o = pipeline::run(scene.clone(), settings, &|_| {}).unwrap();
+    let img = o.image.unwrap();
+    img.pixels.iter().map(|p| p[1] as f64).sum::<f64>() / img.pixels.len() as f64
+}
+
+#[test]
+fn light_through_a_slot_matches_the_path_tracer() {
+    // The Veach door's case in miniature: the room we look at gets its light only through a
+    // slot from the next room. The hierarchical solution (final gather over it) must agree
+    // with the built-in path tracer in the image mean; uniform patches do not (they spread
+    // the slot's light over whole patches; measured +27 % at 5,833 patches, +35 % at 1,461).
+    // Stated tolerance 8 %: the slot's transport rests on a few visibility rays per link, and
+    // the hierarchical mean moves with them: -0.9 % to +2.0 % over seeds 1-4 at 160 x 120 and
+    // 80 x 60 from the command line, -5.8 % here (39,249 leaves) before the ray-cast
+    // corrections, -0.85 % with them.
+    let (scene, base) = slot_rooms(80, 60);
+    let mean = |settings: Settings| green_mean(&scene, &settings);
     let mut pt = base.clone();
     pt.render.display = radiosity::render::Display::Pathtrace;
     pt.render.spp = 256;
@@ -335,29 +345,8 @@ fn the_solution_converges_with_the_tolerance_through_a_slot() {
     // carries) must approach the path tracer as the tolerance shrinks, in a room lit only
     // through a slot from the next one (the Veach door's kind, which went +20 %, +2.6 %,
     // -4.4 %, -10 % at 1e-4 ... 1e-6 before the ray-cast corrections).
-    let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("rooms.obj"), two_rooms_with_a_slot()).unwrap();
-    std::fs::write(
-        dir.path().join("rooms.mtl"),
-        "newmtl white\nKd 0.7 0.7 0.7\nnewmtl light\nKd 0 0 0\nKe 50 50 50\n",
-    )
-    .unwrap();
-    let (scene, _) = radiosity::scene::obj::load_obj(&dir.path().join("rooms.obj")).unwrap();
-    let camera = radiosity::scene::Camera {
-        eye: [1.9, 0.5, 0.95],
-        look_at: [1.0, 0.4, 0.2],
-        up: [0.0, 1.0, 0.0],
-        fov_y_deg: 70.0,
-        width: 64,
-        height: 48,
-    };
-    let mean = |settings: Settings| {
-        let o = pipeline::run(scene.clone(), &settings, &|_| {}).unwrap();
-        let img = o.image.unwrap();
-        img.pixels.iter().map(|p| p[1] as f64).sum::<f64>() / img.pixels.len() as f64
-    };
-    let mut base = Settings::default();
-    base.render.camera = Some(camera);
+    let (scene, base) = slot_rooms(64, 48);
+    let mean = |settings: Settings| green_mean(&scene, &settings);
     let mut pt = base.clone();
     pt.render.display = radiosity::render::Display::Pathtrace;
     pt.render.spp = 256;
