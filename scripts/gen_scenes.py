@@ -157,6 +157,19 @@ class Mesh:
               f"{tris} triangles, {len(self.objects)} objects")
 
 
+def room_shell(m, W, H, D, far_wall, far_mtl):
+    """A closed W x H x D room, faces inward: floor, ceiling, three walls of material "wall"
+    and the x = W wall as its own object `far_wall` of material `far_mtl`."""
+    m.obj("floor", "floor"); m.rect(1, 1, 0, (0, D), (0, W))
+    m.obj("ceiling", "ceiling"); m.rect(1, -1, H, (0, D), (0, W))
+    m.obj("walls", "wall")
+    m.rect(0, 1, 0, (0, H), (0, D))
+    m.rect(2, 1, 0, (0, W), (0, H))
+    m.rect(2, -1, D, (0, W), (0, H))
+    m.obj(far_wall, far_mtl)
+    m.rect(0, -1, W, (0, H), (0, D))
+
+
 def table(m, name, x, z, w, d, h=0.76, top=0.04, leg=0.04, mtl="wood"):
     """A table at (x, z) (corner), w along x, d along z: a top and four thin legs."""
     m.obj(f"{name}_top", mtl, closed="out")
@@ -275,14 +288,7 @@ def furnished_room(out):
     m.material("box", (0.6, 0.5, 0.3))
     m.material("panel", (0, 0, 0), (30.0, 29.0, 26.0))
     W, H, D = 8.0, 3.0, 6.0
-    m.obj("floor", "floor"); m.rect(1, 1, 0, (0, D), (0, W))
-    m.obj("ceiling", "ceiling"); m.rect(1, -1, H, (0, D), (0, W))
-    m.obj("walls", "wall")
-    m.rect(0, 1, 0, (0, H), (0, D))
-    m.rect(2, 1, 0, (0, W), (0, H))
-    m.rect(2, -1, D, (0, W), (0, H))
-    m.obj("accent_wall", "accent")
-    m.rect(0, -1, W, (0, H), (0, D))
+    room_shell(m, W, H, D, "accent_wall", "accent")
     m.obj("panels", "panel")
     for px in (1.5, 3.7, 5.9):
         for pz in (1.6, 4.0):
@@ -377,13 +383,7 @@ def bright_cube(out):
     m.material("sofa", (0.55, 0.2, 0.15))
     m.material("lamp", (0, 0, 0), (16000.0, 14000.0, 10000.0))
     W, H, D = 5.0, 2.7, 4.0
-    m.obj("floor", "floor"); m.rect(1, 1, 0, (0, D), (0, W))
-    m.obj("ceiling", "ceiling"); m.rect(1, -1, H, (0, D), (0, W))
-    m.obj("walls", "wall")
-    m.rect(0, 1, 0, (0, H), (0, D))
-    m.rect(2, 1, 0, (0, W), (0, H))
-    m.rect(2, -1, D, (0, W), (0, H))
-    m.obj("blue_wall", "blue"); m.rect(0, -1, W, (0, H), (0, D))
+    room_shell(m, W, H, D, "blue_wall", "blue")
     table(m, "table", 1.8, 1.5, 1.4, 0.9)
     m.obj("sofa_base", "sofa", closed=None)
     m.box((0.3, 0, 0.4), (2.3, 0.42, 1.2), skip=("-y",))
