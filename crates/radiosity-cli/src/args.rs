@@ -26,7 +26,7 @@ pub struct Cli {
 #[derive(Subcommand)]
 pub enum Command {
     /// Solve a scene and write NAME.png, NAME.exr, NAME.glb and NAME.json into the output folder.
-    Render(RenderArgs),
+    Render(Box<RenderArgs>),
     /// Write a built-in scene (or a loaded file) as OBJ + MTL + camera JSON.
     Scene {
         /// Built-in scene name or scene file (.obj, Mitsuba .xml, glTF .gltf/.glb).
@@ -210,6 +210,13 @@ pub struct RenderArgs {
     /// insist on a surface)
     #[arg(long)]
     pub probes: Option<PathBuf>,
+    /// Luminaire file JSON (repeatable): point, spot and IES LM-63 luminaires, a list of
+    /// `{"name": "...", "type": "point"|"spot"|"ies", "position": [x,y,z], "direction": [x,y,z]
+    /// or "aim": [x,y,z], "rotation": deg, "intensity": cd or "lumens": lm, "dimming": f,
+    /// "color": [r,g,b], "inner_angle"/"outer_angle": deg (spot), "file": "x.ies" (ies)}`;
+    /// candela are converted at 683 lm/W unless `--photometric`
+    #[arg(long)]
+    pub luminaires: Vec<PathBuf>,
     /// Calculation grids JSON: a list of `{"name": "desk", "rectangle": {"corner": [x,y,z],
     /// "u": [..], "v": [..]}, "spacing": 0.25}` (a work plane; "normal" defaults to u x v) or
     /// `{"name": "floor", "group": "floor", "spacing": 0.25}` (a group's surfaces). Writes

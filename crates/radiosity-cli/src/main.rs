@@ -51,7 +51,10 @@ fn refuse_inputs_in_the_way(scenes: &[String], out: &std::path::Path) -> Result<
 
 fn render(a: RenderArgs) -> Result<()> {
     let settings = settings_from(&a)?;
-    let source = Source::parse_all(&a.scene);
+    let mut source = Source::parse_all(&a.scene);
+    if !a.luminaires.is_empty() {
+        source = Source::WithLuminaires(Box::new(source), a.luminaires.clone());
+    }
     let progress = progress::Progress::new();
     refuse_inputs_in_the_way(&a.scene, &a.out)?;
     // The folder is checked (and locked against a concurrent run) before any work starts.
@@ -147,7 +150,7 @@ fn main() -> ExitCode {
                 export::remove_partial_outputs(&out);
                 std::process::exit(130);
             });
-            render(a)
+            render(*a)
         }
         Command::Scene { scene, out } => scene_cmd(&scene, &out),
         Command::Bench(b) => bench::run(b),

@@ -66,6 +66,11 @@ pub mod stream {
     pub const GROUP_MEAN: u64 = 0x3b9a_ca07_e1f2_4d55;
     /// The solution's final gather (`render::regather`), per patch and pass.
     pub const REGATHER: u64 = 0x6a09_e667_f3bc_c909;
+    /// The luminaires' first shot (`solve::first_shot`), per patch (patch, 0) or hierarchical
+    /// element (element, 1): the jittered points.
+    pub const FIRST_SHOT: u64 = 0x3c6e_f372_fe94_f82b;
+    /// The luminaires' flux bookkeeping (`solve::first_shot::escape`), per luminaire.
+    pub const LUMINAIRE_ESCAPE: u64 = 0xa54f_f53a_5f1d_36f1;
 }
 
 /// Seed of the generator for the item (i, j) of a run with `seed` (a patch pair, a pixel, a

@@ -292,14 +292,16 @@ impl Solved {
     /// stream of probe k, so the values equal the report's for the same list of probes.
     pub fn measure_many(&self, queries: &[(DVec3, DVec3)]) -> Vec<crate::render::meter::Measured> {
         use rayon::prelude::*;
-        // With the materials, as the pipeline's view: the same albedo at gather hits.
+        // With the materials and luminaires, as the pipeline's view: the same albedo at
+        // gather hits, the same direct light.
         let view = SceneView::new(
             &self.mesh,
             &self.solution,
             self.settings.mesh.two_sided,
             stages::scale(&self.scene),
         )
-        .with_materials(&self.scene.materials);
+        .with_materials(&self.scene.materials)
+        .with_luminaires(stages::luminaires(&self.scene, &self.settings));
         let m = crate::measure::meter(&self.settings);
         queries
             .par_iter()

@@ -189,6 +189,7 @@ fn two_sided_back_faces_receive_light() {
     use radiosity::settings::{ProbeSpec, Settings};
     let mk = polygon;
     let scene = Scene {
+        luminaires: Vec::new(),
         name: "panel".into(),
         polygons: vec![
             mk(rect(DVec3::new(-0.5, -0.5, 0.0), DVec3::X, DVec3::Y), 0, 0),

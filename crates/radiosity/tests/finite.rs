@@ -30,6 +30,7 @@ fn sliver_scene() -> Scene {
     };
     let (x, z) = (0.3, 0.3);
     Scene {
+        luminaires: Vec::new(),
         name: "sliver".into(),
         polygons: vec![
             // Floor y = 0, front up, 1 x 1.

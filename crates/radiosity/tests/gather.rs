@@ -20,6 +20,7 @@ fn gather_direct_illuminance_matches_the_closed_form() {
     // irradiance is pi Ke F(dA -> rectangle), all of it direct.
     let mk = polygon;
     let scene = Scene {
+        luminaires: Vec::new(),
         name: "lamp".into(),
         polygons: vec![
             mk(

@@ -53,6 +53,7 @@ fn scene_strategy() -> impl Strategy<Value = Scene> {
             materials.push(m);
         }
         Scene {
+            luminaires: Vec::new(),
             name: "random".into(),
             polygons,
             materials,

@@ -47,6 +47,7 @@ const EXITANCE: f64 = 1000.0;
 fn panel_scene() -> Scene {
     let (x0, x1, z0, z1) = PANEL;
     Scene {
+        luminaires: Vec::new(),
         name: "panel".into(),
         materials: vec![
             Material::diffuse("black", [0.0; 3]),
@@ -225,6 +226,7 @@ fn glowing_cube(rho: f64, ke: f64) -> Scene {
         [c(0., 0., 1.), c(1., 0., 1.), c(1., 1., 1.), c(0., 1., 1.)],
     ];
     Scene {
+        luminaires: Vec::new(),
         name: "cube".into(),
         materials: vec![Material {
             emission: DVec3::splat(ke),

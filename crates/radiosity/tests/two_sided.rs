@@ -27,6 +27,7 @@ fn material(name: &str, rho: f64, emission: [f64; 3]) -> Material {
 /// its own lamp (one-sided, the back would be black).
 fn panel_between_lamps() -> Scene {
     Scene {
+        luminaires: Vec::new(),
         name: "panel".into(),
         polygons: vec![
             // Floor, facing up, in two halves: x > 0 and x < 0.
@@ -279,6 +280,7 @@ fn closed_box_with_panels() -> Scene {
         2,
     ));
     Scene {
+        luminaires: Vec::new(),
         name: "closed box".into(),
         polygons,
         materials: vec![
@@ -352,6 +354,7 @@ fn closed_box_balance(settings: &Settings, tolerance: f64) -> f64 {
 /// the lamp.
 fn wall_lit_from_behind() -> Scene {
     Scene {
+        luminaires: Vec::new(),
         name: "wall".into(),
         polygons: vec![
             polygon(rect(DVec3::new(-0.5, -0.5, 0.0), DVec3::X, DVec3::Y), 0, 0),
@@ -451,6 +454,7 @@ fn tiled_floor() -> Scene {
     );
     let mut scene = tiled(
         Scene {
+            luminaires: Vec::new(),
             name: "tiles".into(),
             polygons: vec![polygon(floor, 0, 0)],
             materials: vec![

@@ -111,6 +111,12 @@ pub struct PatchMesh {
     /// Number of front patches; in a two-sided mesh, patch `i + front_patches` is the back
     /// side (twin) of patch `i`.
     pub front_patches: usize,
+    /// The luminaires' first shot per patch (`solve::first_shot`): the direct illuminance from
+    /// point, spot and IES luminaires, W/m^2, which the patch solvers add to the source term
+    /// (B = pi Ke + rho (direct + F B)). Empty when the scene has no luminaires, or for the
+    /// hierarchical solver's leaves (it keeps its own per element).
+    #[serde(default)]
+    pub direct: Vec<DVec3>,
 }
 
 /// A primitive ready to be gridded: a planar convex quad or a triangle, with texture coordinates.

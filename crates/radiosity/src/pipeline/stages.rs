@@ -20,6 +20,7 @@ use crate::export::report::{
 use crate::formfactor::{Context, FormFactorMatrix, Method};
 use crate::mesh::{self, PatchMesh, Subdivision};
 use crate::render::{self, CacheStats, Image, SceneView};
+use crate::scene::luminaire::Luminaire;
 use crate::scene::{Camera, Scene};
 use crate::settings::{MeshSettings, Settings};
 use crate::solve::hierarchical::HierarchyStats;
@@ -77,6 +78,29 @@ pub struct SolvedPatches {
     pub hierarchy: Option<HierarchyStats>,
     /// Warnings of this stage (also sent through `progress`).
     pub warnings: Vec<String>,
+}
+
+/// The scene's luminaires in the run's unit (W/sr, or cd with `measure.photometric`): what
+/// the solvers, the displays and the meter evaluate.
+pub fn luminaires(scene: &Scene, settings: &Settings) -> Vec<Luminaire> {
+    crate::scene::luminaire::in_run_units(&scene.luminaires, settings.measure.photometric)
+}
+
+/// Adds the luminaires' flux that reaches no front side to the solution's bookkeeping:
+/// escaped, or absorbed by black back sides (`solve::first_shot::escape`).
+fn luminaire_bookkeeping(
+    solution: &mut Solution,
+    lums: &[Luminaire],
+    occluders: &Bvh,
+    settings: &Settings,
+) {
+    if lums.is_empty() {
+        return;
+    }
+    let (_, back, out) =
+        solve::first_shot::escape(lums, occluders, settings.mesh.two_sided, settings.seed);
+    solution.escaped_w += out;
+    solution.back_absorbed_w += back;
 }
 
 /// The scene's diagonal: the length scale of ray offsets.
@@ -243,8 +267,10 @@ fn solve_on_patches(
         name: "mesh",
         total: 0,
     });
-    let mesh = discretize(scene, &settings.mesh, progress, &mut warnings)?;
+    let mut mesh = discretize(scene, &settings.mesh, progress, &mut warnings)?;
     let occluders = occluders(scene);
+    let lums = luminaires(scene, settings);
+    mesh.direct = solve::first_shot::patches(&mesh, &lums, &occluders, scale(scene), settings.seed);
     let mesh_s = t.elapsed().as_secs_f64();
 
     let ctx = Context {
@@ -272,7 +298,7 @@ fn solve_on_patches(
         name: "solve",
         total: 0,
     });
-    let solution = solve_on_mesh(
+    let mut solution = solve_on_mesh(
         &settings.solver,
         settings.form_factors,
         &ctx,
@@ -280,6 +306,7 @@ fn solve_on_patches(
         &|it, r| progress(Event::Residual(it, r)),
     );
     drop(matrix);
+    luminaire_bookkeeping(&mut solution, &lums, &occluders, settings);
     let solve_s = t.elapsed().as_secs_f64();
     Ok(SolvedPatches {
         mesh,
@@ -359,8 +386,10 @@ fn solve_hierarchical(
             "the patch budget (`mesh.patches`) is ignored by the hierarchical solver: the tolerance decides the elements (`solver.tolerance`, `solver.min_area`, `mesh.patch_size` as the smallest edge)".to_string(),
         );
     }
+    let lums = luminaires(scene, settings);
     let sol = hierarchical::solve(
         scene,
+        &lums,
         &occluders,
         &hs,
         settings.mesh.two_sided,
@@ -398,6 +427,7 @@ fn solve_hierarchical(
         let g = render::regather::gather(
             mesh,
             solution,
+            &lums,
             two_sided,
             scene_scale,
             &sampling,
@@ -414,7 +444,8 @@ fn solve_hierarchical(
             "the ray-cast corrections (`solver.gather_corrections`) do not fit the memory budget beside the solver's links and were skipped: the solution is the links' alone, a few per cent too dark among occluders; raise `memory_budget_bytes` or the `solver.tolerance`".to_string(),
         );
     }
-    let (mesh, solution, stats) = sol.into_mesh(scene, Some(&gather))?;
+    let (mesh, mut solution, stats) = sol.into_mesh(scene, Some(&gather))?;
+    luminaire_bookkeeping(&mut solution, &lums, &occluders, settings);
     let gather_s = *gather_s.lock().unwrap_or_else(|p| p.into_inner());
     let mesh_s = mesh_s + t.elapsed().as_secs_f64() - gather_s;
     let solve_s = solve_s + gather_s;
@@ -463,7 +494,8 @@ pub fn scene_view<'a>(
 ) -> SceneView<'a> {
     let r = &settings.render;
     let mut view = SceneView::new(mesh, solution, settings.mesh.two_sided, scale(scene))
-        .with_materials(&scene.materials);
+        .with_materials(&scene.materials)
+        .with_luminaires(luminaires(scene, settings));
     if r.display == render::Display::Gather && r.sampling.node_gather_rays > 0 {
         view.node_indirect = Some(render::gather::node_indirect(
             &view,
@@ -667,7 +699,8 @@ pub fn report(
     warnings: Vec<String>,
 ) -> Report {
     let (mesh, solution) = (&solved.mesh, &solved.solution);
-    let emitted = solve::emitted_power(mesh);
+    let emitted =
+        solve::emitted_power(mesh) + solve::first_shot::flux(&luminaires(scene, settings));
     let absorbed = solve::absorbed_front(mesh, &solution.irradiance) + solution.back_absorbed_w;
     Report {
         format_version: crate::export::report::FORMAT_VERSION,

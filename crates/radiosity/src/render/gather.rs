@@ -196,7 +196,13 @@ fn direct_irradiance(
     for k in 0..l {
         direct += light_sample(view, x, n, (k, l), rng);
     }
-    direct / l.max(1) as f64
+    let direct = direct / l.max(1) as f64;
+    if view.has_luminaires() {
+        // Point sources: exact, one shadow ray each.
+        direct + view.luminaire_irradiance(x, n)
+    } else {
+        direct
+    }
 }
 
 /// Direct and indirect irradiance at x (front normal n) by light sampling and by gathering the
@@ -380,7 +386,11 @@ pub(crate) fn path_radiance(
             l += throughput * p.emission;
         }
         let rho = view.albedo(&h);
-        l += throughput * rho / PI * light_sample(view, x, p.normal, (0, 1), rng);
+        let mut direct = light_sample(view, x, p.normal, (0, 1), rng);
+        if view.has_luminaires() {
+            direct += view.luminaire_irradiance(x, p.normal);
+        }
+        l += throughput * rho / PI * direct;
         throughput *= rho;
         if depth >= 3 {
             let q = throughput.max_element().clamp(0.05, 0.95);

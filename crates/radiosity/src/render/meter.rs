@@ -217,11 +217,19 @@ pub fn measure(
     for (k, src) in sources.iter_mut().enumerate() {
         shadow_rays += src.shoot(view, x, n, count[k], &mut rng);
     }
+    // Point, spot and IES luminaires: exact (one shadow ray each, no variance).
+    let luminaires = if view.has_luminaires() {
+        shadow_rays += view.luminaire_count() as u64;
+        view.luminaire_irradiance(x, n)
+    } else {
+        DVec3::ZERO
+    };
     let direct_of = |sources: &[Source]| {
-        sources
-            .iter()
-            .map(|s| s.e0 * s.vis.fraction())
-            .sum::<DVec3>()
+        luminaires
+            + sources
+                .iter()
+                .map(|s| s.e0 * s.vis.fraction())
+                .sum::<DVec3>()
     };
     let direct_var_of = |sources: &[Source]| {
         sources
@@ -436,7 +444,10 @@ impl Gather {
                         // ray's lookup of the solution (pi L = B_reflected there).
                         let pj = &view.mesh.patches[h.patch as usize];
                         let (y, ny) = (o + d * h.t, pj.normal);
-                        let direct = mis_light_sample(view, y, ny, (1.0, 1.0), rng);
+                        let mut direct = mis_light_sample(view, y, ny, (1.0, 1.0), rng);
+                        if view.has_luminaires() {
+                            direct += view.luminaire_irradiance(y, ny);
+                        }
                         let d2 = cosine_dir(ny, rng.gen(), rng.gen());
                         let o2 = y + ny * view.epsilon();
                         let second = match view.hit(o2, d2, 0.0, f64::INFINITY) {

@@ -119,7 +119,11 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
                         }
                     }
                 }
-                let direct = direct / nl.max(1.0);
+                let mut direct = direct / nl.max(1.0);
+                if view.has_luminaires() {
+                    // Point sources: exact at the point.
+                    direct += view.luminaire_irradiance(x, n);
+                }
                 h += direct + indirect / (side * side) as f64;
             }
             (
@@ -132,15 +136,18 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
 
 /// One gather over `solution` on `mesh`: per patch, the irradiance H and the share of its
 /// gather rays that hit nothing or a back side.
+#[allow(clippy::too_many_arguments)]
 pub fn gather(
     mesh: &PatchMesh,
     solution: &Solution,
+    luminaires: &[crate::scene::luminaire::Luminaire],
     two_sided: bool,
     scale: f64,
     s: &RegatherSettings,
     seed: u64,
     pass_index: usize,
 ) -> Vec<(DVec3, f64)> {
-    let view = SceneView::new(mesh, solution, two_sided, scale);
+    let view =
+        SceneView::new(mesh, solution, two_sided, scale).with_luminaires(luminaires.to_vec());
     pass(&view, s, seed, pass_index as u32)
 }

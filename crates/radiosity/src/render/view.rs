@@ -43,6 +43,8 @@ pub struct SceneView<'a> {
     /// The scene's materials, when the sampled displays should look textures up per pixel
     /// (see [`SceneView::with_materials`]).
     materials: Option<&'a [crate::scene::Material]>,
+    /// Point, spot and IES luminaires in the run's unit (see [`SceneView::with_luminaires`]).
+    luminaires: Vec<crate::scene::luminaire::Luminaire>,
 }
 
 /// A ray's nearest surface.
@@ -156,7 +158,41 @@ impl<'a> SceneView<'a> {
             two_sided,
             scale,
             materials: None,
+            luminaires: Vec::new(),
         }
+    }
+
+    /// Lets the sampled displays, the meter and the gather add the direct light of
+    /// `luminaires` (in the run's unit, `scene::luminaire::in_run_units`), evaluated exactly
+    /// at every shaded point with one shadow ray each. The solution already holds their
+    /// reflected light (their first shot).
+    pub fn with_luminaires(mut self, luminaires: Vec<crate::scene::luminaire::Luminaire>) -> Self {
+        self.luminaires = luminaires;
+        self
+    }
+
+    /// Whether the view has luminaires.
+    pub(crate) fn has_luminaires(&self) -> bool {
+        !self.luminaires.is_empty()
+    }
+
+    /// How many luminaires the view has.
+    pub(crate) fn luminaire_count(&self) -> usize {
+        self.luminaires.len()
+    }
+
+    /// Direct illuminance from the luminaires at `x` (unit normal `n`), with shadows.
+    pub(crate) fn luminaire_irradiance(&self, x: DVec3, n: DVec3) -> DVec3 {
+        let o = x + n * self.epsilon();
+        let mut e = DVec3::ZERO;
+        for l in &self.luminaires {
+            if let Some(v) = l.unoccluded(x, n) {
+                if self.visible(o, l.position) {
+                    e += v;
+                }
+            }
+        }
+        e
     }
 
     /// Lets the final gather and the path tracer use the reflectance of `materials`' textures

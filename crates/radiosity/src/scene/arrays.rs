@@ -90,6 +90,7 @@ impl IndexedMesh {
             });
         }
         Ok(Scene {
+            luminaires: Vec::new(),
             name,
             polygons,
             groups: self.materials.iter().map(|m| m.name.clone()).collect(),

@@ -248,6 +248,7 @@ pub fn cornell_box() -> Scene {
         add(q, white, 7, None, Some(tall_c));
     }
     Scene {
+        luminaires: Vec::new(),
         name: "cornell-box".into(),
         polygons,
         materials,

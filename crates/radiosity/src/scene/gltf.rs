@@ -234,6 +234,7 @@ fn load_bytes(
     } = l;
     Ok((
         Scene {
+            luminaires: Vec::new(),
             name,
             polygons,
             materials,

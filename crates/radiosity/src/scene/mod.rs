@@ -10,7 +10,9 @@ pub mod arrays;
 pub mod builtin;
 pub mod camera;
 pub mod gltf;
+pub mod ies;
 pub mod image;
+pub mod luminaire;
 pub mod mitsuba;
 pub mod obj;
 pub mod procedural;
@@ -145,6 +147,9 @@ pub struct Scene {
     pub groups: Vec<String>,
     /// The scene's own camera, if it has one.
     pub camera: Option<Camera>,
+    /// Point, spot and photometric (IES) luminaires.
+    #[serde(default)]
+    pub luminaires: Vec<luminaire::Luminaire>,
 }
 
 /// Problems that do not stop the run but that the user should hear about.
@@ -208,6 +213,7 @@ impl Scene {
         if self.camera.is_none() {
             self.camera = other.camera;
         }
+        self.luminaires.extend(other.luminaires);
         self
     }
 
@@ -398,9 +404,16 @@ impl Scene {
             .polygons
             .iter()
             .any(|p| self.materials[p.material].emission.max_element() > 0.0);
-        if !emits {
+        for l in &self.luminaires {
+            l.validate()?;
+        }
+        let lit = self
+            .luminaires
+            .iter()
+            .any(|l| l.scale > 0.0 && l.color.max_element() > 0.0);
+        if !emits && !lit {
             warnings.push(Warning(format!(
-                "scene '{}' has no emitter (no material with Ke > 0): the result is black",
+                "scene '{}' has no emitter (no material with Ke > 0, no luminaire): the result is black",
                 self.name
             )));
         }

@@ -193,6 +193,7 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         .unwrap_or_else(|| "scene".into());
     Ok((
         Scene {
+            luminaires: Vec::new(),
             name,
             polygons,
             materials: scene_materials,

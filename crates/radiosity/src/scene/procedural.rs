@@ -134,6 +134,7 @@ pub fn boxes_room(n: usize, seed: u64) -> Scene {
         );
     }
     Scene {
+        luminaires: Vec::new(),
         name: "boxes-540".into(),
         polygons,
         materials: vec![
@@ -217,6 +218,7 @@ pub fn terrain(n: usize, grid: usize, seed: u64) -> Scene {
         "sky",
     ));
     Scene {
+        luminaires: Vec::new(),
         name: "terrain-1080".into(),
         polygons,
         materials: vec![

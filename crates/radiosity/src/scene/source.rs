@@ -22,6 +22,9 @@ pub enum Source {
     /// Several OBJ files (or built-ins) merged into one scene: a data set plus the lights
     /// a user adds in a file of their own, without editing the data.
     Many(Vec<Source>),
+    /// A scene with the luminaires of these luminaire files (JSON, `scene::luminaire`)
+    /// added; the scene keeps its name.
+    WithLuminaires(Box<Source>, Vec<PathBuf>),
 }
 
 impl Source {
@@ -69,6 +72,15 @@ impl Source {
                 }
                 Ok((scene, warnings))
             }
+            Source::WithLuminaires(inner, files) => {
+                let (mut scene, warnings) = inner.load()?;
+                for f in files {
+                    scene
+                        .luminaires
+                        .extend(crate::scene::luminaire::read_json(f)?);
+                }
+                Ok((scene, warnings))
+            }
             Source::Builtin(name) => Ok((builtin::builtin(name)?, Vec::new())),
             Source::Obj(p) => {
                 let ext = p.extension().map(|e| e.to_string_lossy().to_lowercase());
@@ -76,6 +88,18 @@ impl Source {
                     Some("obj") => obj::load_obj(p),
                     Some("xml") => crate::scene::mitsuba::load_mitsuba(p),
                     Some("gltf" | "glb") => crate::scene::gltf::load_gltf(p),
+                    // A luminaire file: a scene of luminaires only, to merge with the rest.
+                    Some("json") => Ok((
+                        Scene {
+                            name: p
+                                .file_stem()
+                                .map(|s| s.to_string_lossy().to_string())
+                                .unwrap_or_default(),
+                            luminaires: crate::scene::luminaire::read_json(p)?,
+                            ..Scene::default()
+                        },
+                        Vec::new(),
+                    )),
                     _ if !p.exists() => Err(Error::input(
                         p.display().to_string(),
                         format!(
@@ -85,7 +109,7 @@ impl Source {
                     )),
                     _ => Err(Error::input(
                         p.display().to_string(),
-                        "unsupported scene format; use a Wavefront .obj file (with its .mtl), a Mitsuba scene .xml or a glTF 2.0 .gltf/.glb",
+                        "unsupported scene format; use a Wavefront .obj file (with its .mtl), a Mitsuba scene .xml or a glTF 2.0 .gltf/.glb (and luminaire files .json beside one)",
                     )),
                 }
             }

@@ -4,7 +4,7 @@
 //! Both stop when sum_i A_i |B_i^new - B_i^old| (summed over channels) falls below `tolerance`
 //! times the emitted power, or after `max_sweeps` sweeps (0 = 1000).
 
-use super::{emitted, emitted_power, Iterative, Solution};
+use super::{source, source_power, Iterative, Solution};
 use crate::formfactor::FormFactorMatrix;
 use crate::mesh::PatchMesh;
 use glam::DVec3;
@@ -29,8 +29,9 @@ pub fn solve(
     progress: &(dyn Fn(usize, f64) + Sync),
 ) -> Solution {
     let n = mesh.patches.len();
-    let e0 = emitted(mesh);
-    let power = emitted_power(mesh).element_sum().max(1e-300);
+    // pi Ke, plus the reflected first shot of the luminaires.
+    let e0 = source(mesh);
+    let power = source_power(mesh).element_sum().max(1e-300);
     let mut b = e0.clone();
     let max = if settings.max_sweeps == 0 {
         1000
@@ -72,7 +73,7 @@ pub fn solve(
     }
     let irradiance: Vec<DVec3> = (0..n)
         .into_par_iter()
-        .map(|i| gather(ff.row(i), &b))
+        .map(|i| gather(ff.row(i), &b) + mesh.direct.get(i).copied().unwrap_or(DVec3::ZERO))
         .collect();
     // Power bookkeeping from the columns, the way the solution moves power: of the A_i B_i
     // leaving patch i, sum_j A_j F_ji B_i arrives at the other fronts (F_ji is what j's row

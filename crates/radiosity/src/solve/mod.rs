@@ -12,6 +12,7 @@
 //! power (unshot power, or for gathering the power changed by the last sweep) relative to the
 //! emitted power.
 
+pub mod first_shot;
 pub mod gathering;
 pub mod hierarchical;
 pub mod shooting;
@@ -156,6 +157,29 @@ pub fn emitted(mesh: &PatchMesh) -> Vec<DVec3> {
         .iter()
         .map(|p| p.emission * std::f64::consts::PI)
         .collect()
+}
+
+/// The source term per patch: pi Ke, plus rho times the luminaires' first shot
+/// (`PatchMesh::direct`) where there is one.
+pub fn source(mesh: &PatchMesh) -> Vec<DVec3> {
+    let mut s = emitted(mesh);
+    for ((s, p), d) in s.iter_mut().zip(&mesh.patches).zip(&mesh.direct) {
+        *s += p.rho * *d;
+    }
+    s
+}
+
+/// Power of the source term, W: what the solvers' residuals are relative to (the emitted
+/// power, plus the reflected part of the luminaires' first shot).
+pub fn source_power(mesh: &PatchMesh) -> DVec3 {
+    if mesh.direct.is_empty() {
+        return emitted_power(mesh);
+    }
+    source(mesh)
+        .iter()
+        .zip(&mesh.patches)
+        .map(|(s, p)| *s * p.area)
+        .sum()
 }
 
 /// Total emitted power, W.

@@ -9,7 +9,7 @@
 //! gives a plausible early display; it is reported and added only when `ambient` is set.
 //! Ties in the shooter choice go to the lower index, so the result is deterministic.
 
-use super::{emitted, emitted_power, Shooting, Solution};
+use super::{source, source_power, Shooting, Solution};
 use crate::formfactor::{Context, Method};
 use crate::mesh::PatchMesh;
 use glam::DVec3;
@@ -23,11 +23,16 @@ pub fn solve(
     progress: &(dyn Fn(usize, f64) + Sync),
 ) -> Solution {
     let n = mesh.patches.len();
-    let e0 = emitted(mesh);
-    let power = emitted_power(mesh).element_sum();
+    // pi Ke, plus the reflected first shot of the luminaires (already arrived: irradiance).
+    let e0 = source(mesh);
+    let power = source_power(mesh).element_sum();
     let mut b = e0.clone();
     let mut unshot = e0;
-    let mut irradiance = vec![DVec3::ZERO; n];
+    let mut irradiance = if mesh.direct.len() == n {
+        mesh.direct.clone()
+    } else {
+        vec![DVec3::ZERO; n]
+    };
     let mut escaped = DVec3::ZERO;
     let mut back = DVec3::ZERO;
     let mut row = vec![0f32; n];

@@ -55,6 +55,7 @@ pub fn scene_grouped(
 ) -> Scene {
     let n = group_of.iter().max().map_or(0, |g| g + 1);
     Scene {
+        luminaires: Vec::new(),
         name: "test".into(),
         polygons: polys
             .into_iter()

@@ -77,6 +77,7 @@
 //! per-node state, and `solve`, which runs the passes and collects the leaves.
 
 mod budget;
+mod lights;
 mod oracle;
 mod refine;
 mod sweep;
@@ -84,6 +85,7 @@ mod tree;
 
 use crate::accel::Bvh;
 use crate::mesh::{PatchMesh, RawPatch};
+use crate::scene::luminaire::Luminaire;
 use crate::scene::Scene;
 use crate::solve::Solution;
 use budget::{
@@ -427,10 +429,13 @@ pub enum HierarchyError {
 }
 
 /// Solves `scene` (validated) hierarchically; `two_sided`: both sides of every primitive
-/// reflect (and emit, where it emits), each side an element tree of its own.
+/// reflect (and emit, where it emits), each side an element tree of its own. `luminaires`:
+/// the scene's point, spot and IES luminaires in the run's unit
+/// (`scene::luminaire::in_run_units`), shot to the elements first (`lights`).
 #[allow(clippy::too_many_arguments)]
 pub fn solve(
     scene: &Scene,
+    luminaires: &[Luminaire],
     bvh: &Bvh,
     settings: &HierarchySettings,
     two_sided: bool,
@@ -442,6 +447,7 @@ pub fn solve(
     loop {
         match attempt(
             scene,
+            luminaires,
             bvh,
             settings,
             two_sided,
@@ -487,6 +493,7 @@ enum Failed {
 #[allow(clippy::too_many_arguments)]
 fn attempt(
     scene: &Scene,
+    luminaires: &[Luminaire],
     bvh: &Bvh,
     settings: &HierarchySettings,
     two_sided: bool,
@@ -507,29 +514,48 @@ fn attempt(
         .filter(|e| !tree.prims.is_back(e.prim))
         .map(|e| e.area)
         .sum();
-    let emitted: DVec3 = tree
-        .elements
-        .iter()
-        .map(|e| tree.prims.emit[e.prim as usize] * e.area)
-        .sum();
-    let p_emit = emitted.max_element().max(1e-300);
     let min_area = if settings.min_area > 0.0 {
         settings.min_area
     } else {
         front_area * 1e-6
     };
-    let eps = tolerance * p_emit;
-    // Ambient estimate of the irradiance for the first pass's oracle.
     let rho_mean: DVec3 =
         tree.elements.iter().map(|e| e.rho * e.area).sum::<DVec3>() / total_area.max(1e-300);
+    let ray_eps = 1e-5 * scale;
+    if !luminaires.is_empty() {
+        // The roots' first shot gives the source power the threshold is a share of; then
+        // the trees are split where the luminaires' light varies (`lights`).
+        lights::shoot_new(&mut tree, luminaires, bvh, ray_eps, seed);
+        let p: DVec3 = (0..tree.elements.len())
+            .map(|i| tree.source(i) * tree.elements[i].area)
+            .sum();
+        let max_elements =
+            ((memory_budget / 2 / CORRECTION_PER_LEAF.max(1)) as usize).max(tree.elements.len());
+        lights::pre_split(
+            &mut tree,
+            luminaires,
+            bvh,
+            ray_eps,
+            tolerance * p.max_element().max(1e-300),
+            min_area,
+            max_elements,
+            seed,
+        );
+    }
+    // Over the leaves (without luminaires every element is a root and a leaf here).
+    let emitted: DVec3 = (0..tree.elements.len())
+        .filter(|&i| tree.elements[i].first_child == NONE)
+        .map(|i| tree.source(i) * tree.elements[i].area)
+        .sum();
+    let p_emit = emitted.max_element().max(1e-300);
+    let eps = tolerance * p_emit;
+    // Ambient estimate of the irradiance for the first pass's oracle.
     let ambient_h =
         emitted / total_area.max(1e-300) / (DVec3::ONE - rho_mean).max(DVec3::splat(1e-3));
 
     let mut state = State {
-        b_e: tree
-            .elements
-            .iter()
-            .map(|e| tree.prims.emit[e.prim as usize] + e.rho * ambient_h)
+        b_e: (0..tree.elements.len())
+            .map(|i| tree.source(i) + tree.elements[i].rho * ambient_h)
             .collect(),
         b_c: Vec::new(),
         db_e: vec![0.0; tree.elements.len()],
@@ -588,6 +614,9 @@ fn attempt(
             Err(_) => return Err(Failed::Coarsen(splits.coarsen_factor())),
         };
         peak = peak.max(pass_peak);
+        if !luminaires.is_empty() {
+            lights::shoot_new(&mut tree, luminaires, bvh, ray_eps, seed);
+        }
         stats.refine_s += t.elapsed().as_secs_f64();
 
         // Sweeps.
@@ -600,6 +629,10 @@ fn attempt(
         stats.sweep_s += t.elapsed().as_secs_f64();
     }
 
+    // The irradiance includes the luminaires' first shot (the links carry the rest).
+    for (h, l) in h_leaf.iter_mut().zip(&tree.lum) {
+        *h += *l;
+    }
     let (mut out, patch_leaf) = if two_sided {
         two_sided_output(&tree, &state, &h_leaf, stats, peak, residual, scale)
     } else {
@@ -662,7 +695,8 @@ fn one_sided_output(
         irradiance.push(h_leaf[i]);
         leaf_elements.push(i as u32);
         out_power += state.b_e[i] * e.area;
-        in_power += h_leaf[i] * e.area;
+        // Without the luminaires' first shot: the bookkeeping is of the links' light.
+        in_power += (h_leaf[i] - tree.lum.get(i).copied().unwrap_or(DVec3::ZERO)) * e.area;
         edges.push(e.area.sqrt());
     }
     edges.sort_by(f64::total_cmp);
@@ -707,7 +741,7 @@ fn two_sided_output(
     for (i, e) in tree.elements.iter().enumerate() {
         if e.first_child == NONE {
             out_power += state.b_e[i] * e.area;
-            in_power += h_leaf[i] * e.area;
+            in_power += (h_leaf[i] - tree.lum.get(i).copied().unwrap_or(DVec3::ZERO)) * e.area;
         }
     }
     // Roots are the first elements, the twins' after all the fronts'.

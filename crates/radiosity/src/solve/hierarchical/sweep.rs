@@ -151,7 +151,7 @@ pub(super) fn sweeps_with(
         for i in (0..ne).rev() {
             let e = &tree.elements[i];
             b_new[i] = if e.first_child == NONE {
-                source.map_or(tree.prims.emit[e.prim as usize], |s| s[i]) + e.rho * h_down[i]
+                source.map_or_else(|| tree.source(i), |s| s[i]) + e.rho * h_down[i]
             } else {
                 let f = e.first_child as usize;
                 (f..f + 4)

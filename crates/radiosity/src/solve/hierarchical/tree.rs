@@ -118,6 +118,9 @@ pub(super) struct Tree {
     pub(super) order: Vec<u32>,
     pub(super) prefix: Vec<f64>,
     pub(super) root_cluster: u32,
+    /// The luminaires' first shot per element (`solve::first_shot`, the mean illuminance
+    /// over it), for the elements made so far; empty when the scene has no luminaires.
+    pub(super) lum: Vec<DVec3>,
 }
 
 fn make_element(prims: &Prims, prim: u32, n: u8, dom: [DVec2; 4], parent: u32) -> Element {
@@ -344,6 +347,7 @@ impl Tree {
             order,
             prefix,
             root_cluster,
+            lum: Vec::new(),
         }
     }
 
@@ -372,6 +376,17 @@ impl Tree {
     }
 
     /// Children of an element (4, created on demand by `split_element`).
+    /// The source term of element `i`: its emitted radiosity pi Ke, plus the reflected first
+    /// shot of the luminaires (rho H_lum) where there is one.
+    pub(super) fn source(&self, i: usize) -> DVec3 {
+        let e = &self.elements[i];
+        let emit = self.prims.emit[e.prim as usize];
+        match self.lum.get(i) {
+            Some(h) => emit + e.rho * *h,
+            None => emit,
+        }
+    }
+
     pub(super) fn element_children(&self, e: u32) -> Option<[u32; 4]> {
         let f = self.elements[e as usize].first_child;
         (f != NONE).then(|| [f, f + 1, f + 2, f + 3])

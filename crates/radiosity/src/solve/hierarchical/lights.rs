@@ -1,0 +1,132 @@
+//! The luminaires' first shot in the hierarchical solver: every element's mean illuminance
+//! from the point, spot and IES luminaires (`Tree::lum`), which enters the sweeps as the
+//! source term pi Ke + rho H_lum (`Tree::source`), and the subdivision of the element trees
+//! where that illuminance varies.
+//!
+//! Links carry light between elements; a point luminaire is no element, so its light would
+//! reach a surface only at the resolution the links happen to give it. Before the first
+//! refinement pass each root is therefore split (recursively, `split_element`) while the
+//! power its constant value would get wrong, luminance(rho (H_max - H_min)) A over its 4 x 4
+//! stratified points, exceeds the oracle's link threshold eps, down to the smallest element
+//! area: spot-light pools and the shadow edges of point sources get elements of their own,
+//! as the oracle gives them to area lights' shadows. Elements made later by link refinement
+//! get their means after each pass ([`shoot_new`]).
+//!
+//! Inputs: the tree, the luminaires in the run's unit, the occluders' BVH. Outputs: `lum` for
+//! every element. Deterministic: each element's points come from its own stream.
+
+use super::tree::{Tree, NONE};
+use crate::accel::Bvh;
+use crate::sample::{self, stream};
+use crate::scene::luminaire::Luminaire;
+use crate::solve::first_shot;
+use glam::DVec3;
+use rand::Rng;
+use rayon::prelude::*;
+
+/// Stratified points per element side (16 points).
+const SIDE: u32 = 4;
+
+/// CIE Y of a linear RGB value.
+fn luminance(c: DVec3) -> f64 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
+/// Element `i`'s mean illuminance from `lums` and the spread (max - min) of its point
+/// values.
+fn evaluate(
+    tree: &Tree,
+    i: usize,
+    lums: &[Luminaire],
+    bvh: &Bvh,
+    eps: f64,
+    seed: u64,
+) -> (DVec3, DVec3) {
+    let e = &tree.elements[i];
+    let corners = &e.p[..e.n as usize];
+    let mut rng = sample::rng(seed, i, 1, stream::FIRST_SHOT);
+    let (mut sum, mut weight) = (DVec3::ZERO, 0.0);
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for j in 0..SIDE {
+        for k in 0..SIDE {
+            let a = (k as f64 + rng.gen::<f64>()) / SIDE as f64;
+            let b = (j as f64 + rng.gen::<f64>()) / SIDE as f64;
+            let x = sample::square_to_patch(corners, a, b);
+            let w = if corners.len() == 4 {
+                let da = (corners[1] - corners[0]) * (1.0 - b) + (corners[2] - corners[3]) * b;
+                let db = (corners[3] - corners[0]) * (1.0 - a) + (corners[2] - corners[1]) * a;
+                da.cross(db).length()
+            } else {
+                1.0
+            };
+            let h = first_shot::at_point(x, e.normal, lums, bvh, eps);
+            sum += h * w;
+            weight += w;
+            lo = lo.min(h);
+            hi = hi.max(h);
+        }
+    }
+    let mean = if weight > 0.0 {
+        sum / weight
+    } else {
+        DVec3::ZERO
+    };
+    (mean, (hi - lo).max(DVec3::ZERO))
+}
+
+/// Splits the element trees where the luminaires' light varies (see the module doc) and
+/// sets `tree.lum` for every element. `power_eps`: the oracle's threshold, W; `min_area`: no
+/// element below it; `max_elements`: the most elements the tree may reach here (the memory
+/// budget's share). `eps`: ray-origin offset.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn pre_split(
+    tree: &mut Tree,
+    lums: &[Luminaire],
+    bvh: &Bvh,
+    eps: f64,
+    power_eps: f64,
+    min_area: f64,
+    max_elements: usize,
+    seed: u64,
+) {
+    tree.lum.clear();
+    // Level by level: evaluate the level in parallel, then split sequentially (children are
+    // appended in order, so the result does not depend on the thread count).
+    let mut level: Vec<u32> = (0..tree.elements.len() as u32).collect();
+    while !level.is_empty() {
+        let values: Vec<(DVec3, DVec3)> = level
+            .par_iter()
+            .map(|&i| evaluate(tree, i as usize, lums, bvh, eps, seed))
+            .collect();
+        if tree.lum.len() < tree.elements.len() {
+            tree.lum.resize(tree.elements.len(), DVec3::ZERO);
+        }
+        let mut next = Vec::new();
+        for (&i, &(mean, spread)) in level.iter().zip(&values) {
+            tree.lum[i as usize] = mean;
+            let e = &tree.elements[i as usize];
+            let wrong = luminance(e.rho * spread) * e.area;
+            if wrong > power_eps
+                && e.area * 0.25 >= min_area
+                && e.first_child == NONE
+                && tree.elements.len() + 4 <= max_elements
+            {
+                tree.split_element(i);
+                let f = tree.elements[i as usize].first_child;
+                next.extend(f..f + 4);
+            }
+        }
+        tree.lum.resize(tree.elements.len(), DVec3::ZERO);
+        level = next;
+    }
+}
+
+/// Sets `tree.lum` for the elements made since the last call (by link refinement).
+pub(super) fn shoot_new(tree: &mut Tree, lums: &[Luminaire], bvh: &Bvh, eps: f64, seed: u64) {
+    let start = tree.lum.len();
+    let new: Vec<DVec3> = (start..tree.elements.len())
+        .into_par_iter()
+        .map(|i| evaluate(tree, i, lums, bvh, eps, seed).0)
+        .collect();
+    tree.lum.extend(new);
+}
