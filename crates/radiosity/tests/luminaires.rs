@@ -1,0 +1,322 @@
+//! Point and spot luminaires through every stage: their direct light exact at probes, their
+//! first shot conserved by every solver, and the images against the built-in path tracer.
+//!
+//! The scene: a closed grey room (4 x 3 x 4 m, fronts inward) with a 1 m box on the floor, a
+//! spot light aimed past the box and an isotropic point light in a corner, photometric (so a
+//! candela at a metre gives a lux). Closed, so every lumen emitted is absorbed: the report's
+//! balance must close, the area-mean irradiance over the whole enclosure must satisfy
+//! sum A (1 - rho) E = Phi, and the probes' direct parts are I cos(theta) / d^2 exactly.
+
+use glam::DVec3;
+use radiosity::scene::luminaire::{frame, Distribution, Luminaire};
+use radiosity::scene::{Material, Polygon, Scene};
+use radiosity::settings::{ProbeSpec, Settings};
+use radiosity::solve::{Iterative, Shooting, Solver};
+
+const RHO: f64 = 0.5;
+const SPOT: [f64; 3] = [1.0, 2.8, 1.0];
+const BULB: [f64; 3] = [3.5, 2.5, 3.5];
+
+fn quad(v: [DVec3; 4], group: usize) -> Polygon {
+    Polygon {
+        vertices: v.to_vec(),
+        uvs: None,
+        material: 0,
+        group,
+        origin: format!("g{group}"),
+    }
+}
+
+/// The faces of the box [lo, hi]: outward (`inward` false) or inward; the bottom face only
+/// when `bottom`.
+fn box_faces(lo: DVec3, hi: DVec3, inward: bool, bottom: bool) -> Vec<[DVec3; 4]> {
+    let (x0, y0, z0, x1, y1, z1) = (lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
+    let v = DVec3::new;
+    let mut f = vec![
+        [v(x0, y1, z0), v(x0, y1, z1), v(x1, y1, z1), v(x1, y1, z0)],
+        [v(x0, y0, z1), v(x1, y0, z1), v(x1, y1, z1), v(x0, y1, z1)],
+        [v(x1, y0, z0), v(x0, y0, z0), v(x0, y1, z0), v(x1, y1, z0)],
+        [v(x1, y0, z1), v(x1, y0, z0), v(x1, y1, z0), v(x1, y1, z1)],
+        [v(x0, y0, z0), v(x0, y0, z1), v(x0, y1, z1), v(x0, y1, z0)],
+    ];
+    if bottom {
+        f.push([v(x0, y0, z0), v(x1, y0, z0), v(x1, y0, z1), v(x0, y0, z1)]);
+    }
+    if inward {
+        for q in &mut f {
+            q.reverse();
+        }
+    }
+    f
+}
+
+fn spot() -> Luminaire {
+    let pos = DVec3::from(SPOT);
+    Luminaire {
+        name: "spot".into(),
+        origin: "test".into(),
+        position: pos,
+        world_from_luminaire: frame(DVec3::new(2.5, 0.0, 1.0) - pos, 0.0).unwrap(),
+        distribution: Distribution::Spot {
+            inner_deg: 20.0,
+            outer_deg: 30.0,
+        },
+        scale: 2000.0,
+        color: DVec3::new(0.9, 1.0, 1.2) / (0.2126 * 0.9 + 0.7152 + 0.0722 * 1.2),
+    }
+}
+
+fn bulb() -> Luminaire {
+    Luminaire {
+        name: "bulb".into(),
+        origin: "test".into(),
+        position: DVec3::from(BULB),
+        world_from_luminaire: frame(DVec3::NEG_Y, 0.0).unwrap(),
+        distribution: Distribution::Isotropic,
+        scale: 100.0,
+        color: DVec3::ONE,
+    }
+}
+
+/// The room (groups: 0 the room's six faces, 1 the box), the two luminaires.
+fn room() -> Scene {
+    let mut polygons: Vec<Polygon> = box_faces(DVec3::ZERO, DVec3::new(4.0, 3.0, 4.0), true, true)
+        .into_iter()
+        .map(|q| quad(q, 0))
+        .collect();
+    polygons.extend(
+        box_faces(
+            DVec3::new(1.5, 0.0, 1.5),
+            DVec3::new(2.5, 1.0, 2.5),
+            false,
+            false,
+        )
+        .into_iter()
+        .map(|q| quad(q, 1)),
+    );
+    Scene {
+        name: "room".into(),
+        polygons,
+        materials: vec![Material::diffuse("grey", [RHO; 3])],
+        groups: vec!["room".into(), "box".into()],
+        camera: None,
+        luminaires: vec![spot(), bulb()],
+    }
+}
+
+fn settings(solver: Solver) -> Settings {
+    let mut s = Settings::default();
+    s.solver = solver;
+    s.measure.photometric = true;
+    s.render.enabled = false;
+    s
+}
+
+fn gauss_seidel() -> Solver {
+    Solver::GaussSeidel(Iterative {
+        tolerance: 1e-5,
+        max_sweeps: 0,
+    })
+}
+
+/// Total flux of the room's luminaires, lm (photometric: the run's unit).
+fn flux() -> f64 {
+    spot().flux_lm() + bulb().flux_lm()
+}
+
+/// CIE Y of an RGB triple.
+fn y(c: [f64; 3]) -> f64 {
+    0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
+}
+
+#[test]
+fn every_solver_closes_the_balance_of_a_closed_room() {
+    let mut results = Vec::new();
+    for (name, solver) in [
+        ("hierarchical", Settings::default().solver),
+        ("gauss-seidel", gauss_seidel()),
+        (
+            "shooting",
+            Solver::Shooting(Shooting {
+                tolerance: 1e-4,
+                max_shots: 0,
+                ambient: false,
+            }),
+        ),
+    ] {
+        let mut s = settings(solver);
+        match name {
+            "gauss-seidel" => s.mesh.patches = Some(3000),
+            "shooting" => s.mesh.patches = Some(800),
+            _ => {}
+        }
+        let o = radiosity::run(room(), &s, &|_| {}).unwrap();
+        assert!(
+            !o.warnings.iter().any(|w| w.contains("no emitter")),
+            "{:?}",
+            o.warnings
+        );
+        let e = &o.report.energy;
+        let emitted = y(e.emitted_w);
+        assert!(
+            (emitted - flux()).abs() < 1e-9 * flux(),
+            "{name}: emitted {emitted} lm, the luminaires give {} lm",
+            flux()
+        );
+        // Closed: nothing escapes, everything emitted is absorbed.
+        let balance = (y(e.absorbed_w) + y(e.escaped_w) - emitted) / emitted;
+        // Area-mean over the enclosure: sum A (1 - rho) E = Phi (uniform rho).
+        let (mut ae, mut area) = (0.0, 0.0);
+        for (p, h) in o.mesh.patches.iter().zip(&o.solution.irradiance) {
+            ae += p.area * y(h.to_array());
+            area += p.area;
+        }
+        let expected = emitted / (area * (1.0 - RHO));
+        let mean = ae / area;
+        println!(
+            "{name}: balance {:+.3} %, escaped {:.2} lm, mean E {mean:.3} lx (Phi / (A (1 - rho)) = {expected:.3}), {} patches",
+            balance * 100.0,
+            y(e.escaped_w),
+            o.mesh.patches.len()
+        );
+        assert!(balance.abs() < 5e-3, "{name}: balance {balance}");
+        // The hierarchical solver's escape comes from its gather, the patch solvers' from
+        // their rows' deficits (point-sampled form factors).
+        let escape = if name == "hierarchical" { 1e-3 } else { 5e-3 };
+        assert!(y(e.escaped_w) < escape * emitted, "{name}: {e:?}");
+        // The patch solvers' point-sampled form factors lose a few tenths of a per cent
+        // (rows that do not sum to one near the box's edges); a first shot that were not
+        // reflected would be 50 % off, one counted twice 50 % over.
+        assert!(
+            (mean / expected - 1.0).abs() < 1e-2,
+            "{name}: mean E {mean} against {expected}"
+        );
+        let floor_mean = o
+            .report
+            .groups
+            .iter()
+            .find(|g| g.name == "box")
+            .map(|g| y(g.irradiance))
+            .unwrap();
+        results.push((name, mean, floor_mean));
+    }
+    // The solvers agree on the box's mean irradiance (the spot pool lies on its side).
+    let reference = results[1].2;
+    for (name, _, m) in &results {
+        assert!(
+            (m / reference - 1.0).abs() < 0.03,
+            "{name}: box mean {m} against Gauss-Seidel's {reference}"
+        );
+    }
+}
+
+#[test]
+fn probes_get_the_direct_light_exactly_and_shadows_and_cones_hold() {
+    let mut s = settings(Settings::default().solver);
+    let floor = |x: f64, z: f64, name: &str| ProbeSpec {
+        name: name.into(),
+        p: [x, 0.0, z],
+        n: [0.0, 1.0, 0.0],
+        surface: None,
+    };
+    s.probes = vec![
+        // Lit by both, inside the spot's inner cone (its axis meets the floor at (2.5, 0, 1)).
+        floor(2.5, 1.0, "in the spot"),
+        // Outside the spot's cone, lit by the bulb only.
+        floor(0.5, 3.5, "bulb only"),
+        // Behind the box as seen from the bulb (the box spans 1.5..2.5 and is 1 m tall).
+        floor(1.2, 1.2, "bulb shadow"),
+        // A free-standing meter, facing up at 0.8 m.
+        floor(3.0, 3.0, "work plane"),
+    ];
+    s.probes[3].p[1] = 0.8;
+    let o = radiosity::run(room(), &s, &|_| {}).unwrap();
+    let exact =
+        |l: &Luminaire, p: DVec3| l.unoccluded(p, DVec3::Y).map_or(0.0, |e| y(e.to_array()));
+    for probe in &o.report.probes {
+        let p = DVec3::from(probe.p);
+        let (es, eb) = (exact(&spot(), p), exact(&bulb(), p));
+        let want = match probe.name.as_str() {
+            "in the spot" => es + eb,
+            "bulb only" => {
+                assert_eq!(es, 0.0, "outside the cone");
+                eb
+            }
+            // The box hides the bulb; the edge of the spot's cone reaches the point.
+            "bulb shadow" => {
+                assert!(eb > 1.0 && es > 1.0, "{eb} {es}");
+                es
+            }
+            _ => es + eb,
+        };
+        let got = y(probe.direct);
+        println!(
+            "{}: direct {got:.6} lx, exact {want:.6} lx, total {:.3} lx +- {:.3}",
+            probe.name, probe.irradiance_y, probe.error_y
+        );
+        assert!(
+            (got - want).abs() <= 1e-9 * want.max(1.0),
+            "{}: direct {got} against {want}",
+            probe.name
+        );
+        // Interreflection: every point gets indirect light from the lit room.
+        assert!(probe.indirect[1] > 0.0, "{}", probe.name);
+    }
+    assert!(
+        exact(&bulb(), DVec3::new(1.2, 0.0, 1.2)) > 1.0,
+        "the shadow probe faces the bulb"
+    );
+}
+
+#[test]
+fn the_final_gather_and_the_smooth_display_agree_with_the_path_tracer() {
+    let mut s = settings(Settings::default().solver);
+    s.render.enabled = true;
+    s.render.width = Some(48);
+    s.render.height = Some(36);
+    s.render.camera = Some(radiosity::scene::Camera {
+        eye: [3.8, 2.6, 3.8],
+        look_at: [1.5, 0.5, 1.0],
+        up: [0.0, 1.0, 0.0],
+        fov_y_deg: 70.0,
+        width: 48,
+        height: 36,
+    });
+    let solved = radiosity::Solved::solve(room(), &s, &|_| {}).unwrap();
+    let camera = solved.camera(&s).unwrap();
+    let mean = |display: radiosity::render::Display, spp: u32| {
+        let mut r = s.clone();
+        r.render.display = display;
+        r.render.spp = spp;
+        let img = solved.render(&camera, &r, &|_| {}).unwrap();
+        img.pixels.iter().map(|p| y(p.map(f64::from))).sum::<f64>() / img.pixels.len() as f64
+    };
+    let reference = mean(radiosity::render::Display::Pathtrace, 256);
+    for (display, spp) in [
+        (radiosity::render::Display::Gather, 16),
+        (radiosity::render::Display::Smooth, 1),
+    ] {
+        let m = mean(display, spp);
+        let bias = m / reference - 1.0;
+        println!(
+            "{display:?}: image mean {m:.5}, path tracer {reference:.5}: {:+.2} %",
+            bias * 100.0
+        );
+        assert!(bias.abs() < 0.015, "{display:?}: {bias}");
+    }
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let o = radiosity::run(room(), &settings(Settings::default().solver), &|_| {}).unwrap();
+            o.solution.radiosity
+        })
+    };
+    assert_eq!(run(1), run(3));
+}
