@@ -707,3 +707,95 @@ fn cornell_box_as_gltf_gives_the_same_solution() {
         assert!(rel(a.report.energy.absorbed_w[c], b.report.energy.absorbed_w[c]) < 1e-9);
     }
 }
+
+/// `KHR_lights_punctual`: a point light and a spot light become luminaires at their nodes'
+/// world positions (the spot aimed along its node's -Z, here turned to point down), with RGB
+/// intensity = intensity x color in candela; a directional light is ignored with a warning.
+/// The probes then read the inverse-square cosine law exactly.
+#[test]
+fn punctual_lights_become_luminaires() {
+    let dir = tempfile::tempdir().unwrap();
+    // A quarter turn about +x takes -Z to -Y: the spot looks straight down.
+    let down = DQuat::from_rotation_x(-std::f64::consts::FRAC_PI_2);
+    let doc = json!({
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1, 2, 3]}],
+        "nodes": [
+            {"name": "Floor", "mesh": 0},
+            {"name": "Bulb", "translation": [1.0, 2.0, 1.0],
+             "extensions": {"KHR_lights_punctual": {"light": 0}}},
+            {"name": "Spot", "translation": [3.0, 2.0, 3.0],
+             "rotation": [down.x as f32, down.y as f32, down.z as f32, down.w as f32],
+             "extensions": {"KHR_lights_punctual": {"light": 1}}},
+            {"name": "Sun", "extensions": {"KHR_lights_punctual": {"light": 2}}}
+        ],
+        "materials": [{"name": "floor", "pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.5, 0.5, 1.0], "metallicFactor": 0.0}}],
+        "extensionsUsed": ["KHR_lights_punctual"],
+        "extensions": {"KHR_lights_punctual": {"lights": [
+            {"name": "bulb", "type": "point", "intensity": 100.0, "color": [1.0, 0.5, 0.25]},
+            {"name": "spot", "type": "spot", "intensity": 400.0, "range": 10.0,
+             "spot": {"innerConeAngle": 0.2, "outerConeAngle": 0.4}},
+            {"name": "sun", "type": "directional", "intensity": 3.0}
+        ]}}
+    });
+    let path = write_embedded(
+        dir.path(),
+        "lights.gltf",
+        build(&[("floor", vec![quad_prim(quad(4.0, 0.0, true), 0)])], doc),
+    );
+    let (scene, warnings) = load(&path).unwrap();
+    let text: Vec<&str> = warnings.iter().map(|w| w.0.as_str()).collect();
+    assert!(
+        text.iter().any(|w| w.contains("1 directional light")),
+        "{text:?}"
+    );
+    assert!(text.iter().any(|w| w.contains("`range`")), "{text:?}");
+    assert_eq!(scene.luminaires.len(), 2);
+    let (bulb, spot) = (&scene.luminaires[0], &scene.luminaires[1]);
+    assert!((bulb.position - DVec3::new(1.0, 2.0, 1.0)).length() < 1e-6);
+    // RGB intensity toward any direction = 100 x color.
+    let rgb = bulb.color * bulb.candela(DVec3::NEG_Y);
+    assert!(
+        (rgb - DVec3::new(100.0, 50.0, 25.0)).length() < 1e-4,
+        "{rgb}"
+    );
+    assert!((spot.position - DVec3::new(3.0, 2.0, 3.0)).length() < 1e-6);
+    assert!((spot.candela(DVec3::NEG_Y) - 400.0).abs() < 1e-3);
+    // 0.3 rad off the axis is between the cones, 0.5 rad outside.
+    let off = |a: f64| DVec3::new(a.sin(), -a.cos(), 0.0);
+    let mid = spot.candela(off(0.3));
+    assert!(mid > 0.0 && mid < 400.0, "{mid}");
+    assert_eq!(spot.candela(off(0.5)), 0.0);
+
+    // Probes on the floor: the direct light is I cos / d^2 from both (photometric: lux).
+    let mut settings = Settings::default();
+    settings.measure.photometric = true;
+    settings.render.enabled = false;
+    settings.probes = vec![
+        radiosity::settings::ProbeSpec {
+            name: "under the bulb".into(),
+            p: [1.0, 0.0, 1.0],
+            n: [0.0, 1.0, 0.0],
+            surface: None,
+        },
+        radiosity::settings::ProbeSpec {
+            name: "under the spot".into(),
+            p: [3.0, 0.0, 3.0],
+            n: [0.0, 1.0, 0.0],
+            surface: None,
+        },
+    ];
+    let o = pipeline::run(scene, &settings, &|_| {}).unwrap();
+    let y = |c: [f64; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+    let bulb_y = 0.2126 * 100.0 + 0.7152 * 50.0 + 0.0722 * 25.0;
+    // Under the bulb: the bulb at d = 2 (cos 1), the spot at d = sqrt(8 + 4) far outside
+    // its cone.
+    let want = [
+        bulb_y / 4.0,
+        400.0 / 4.0 + bulb_y * (2.0 / 12f64.sqrt()) / 12.0,
+    ];
+    for (p, w) in o.report.probes.iter().zip(want) {
+        let got = y(p.direct);
+        assert!((got - w).abs() < 1e-6 * w, "{}: {got} against {w}", p.name);
+    }
+}

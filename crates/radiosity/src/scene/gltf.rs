@@ -42,8 +42,14 @@
 //!   (radians) to `fov_y_deg`, the aspect ratio from the camera (default 4:3 at 512 pixels
 //!   high), and eye, look direction (-Z) and up (+Y) from its node's world transform.
 //!   Orthographic cameras and further cameras are ignored with a warning.
-//! - Ignored with one warning each: skins, morph targets, animations, `KHR_lights_punctual`
-//!   lights (light comes from emissive surfaces), `KHR_texture_transform`, and required
+//! - `KHR_lights_punctual`: point and spot lights become luminaires (`scene::luminaire`) at
+//!   their node's world origin, spots aimed along its -Z, with RGB intensity `intensity` x
+//!   `color` in candela (the spec's unit; the luminaire keeps `color` normalized to CIE Y = 1
+//!   and the rest as its scale) and the spec's cone angles (the falloff between them is the
+//!   luminaires' smoothstep). `range` is ignored (light falls off as 1/d^2 without a cut-off);
+//!   directional lights are ignored with a warning (no sun yet).
+//! - Ignored with one warning each: skins, morph targets, animations, directional lights,
+//!   `KHR_texture_transform`, and required
 //!   extensions the reader does not know (they are removed before validation so that the rest
 //!   of the file still loads). Sparse accessors are resolved by the crate.
 //!
@@ -102,6 +108,9 @@ struct Loader<'a> {
     groups: Vec<String>,
     polygons: Vec<Polygon>,
     camera: Option<Camera>,
+    luminaires: Vec<super::luminaire::Luminaire>,
+    directional: usize,
+    ranged: usize,
     other_cameras: usize,
     orthographic: usize,
     other_modes: usize,
@@ -199,6 +208,9 @@ fn load_bytes(
         groups: Vec::new(),
         polygons: Vec::new(),
         camera: None,
+        luminaires: Vec::new(),
+        directional: 0,
+        ranged: 0,
         other_cameras: 0,
         orthographic: 0,
         other_modes: 0,
@@ -230,11 +242,12 @@ fn load_bytes(
         groups,
         polygons,
         camera,
+        luminaires,
         ..
     } = l;
     Ok((
         Scene {
-            luminaires: Vec::new(),
+            luminaires,
             name,
             polygons,
             materials,
@@ -290,12 +303,82 @@ impl Loader<'_> {
         if let Some(cam) = node.camera() {
             self.camera(&cam, node, world)?;
         }
+        if let Some(light) = node.light() {
+            self.light(&light, node, world)?;
+        }
         if let Some(mesh) = node.mesh() {
             self.mesh(node, &mesh, world)?;
         }
         for c in node.children() {
             self.node(&c, world, depth + 1)?;
         }
+        Ok(())
+    }
+
+    /// A `KHR_lights_punctual` light of `node` (see the module doc).
+    fn light(
+        &mut self,
+        light: &gltf::khr_lights_punctual::Light,
+        node: &gltf::Node,
+        world: DMat4,
+    ) -> Result<()> {
+        use super::luminaire::{frame, Distribution, Luminaire};
+        use gltf::khr_lights_punctual::Kind;
+        let name = light
+            .name()
+            .or(node.name())
+            .map_or_else(|| format!("light {}", light.index()), str::to_string);
+        let origin = format!(
+            "{}: light {} ('{name}') of node {}",
+            self.file,
+            light.index(),
+            node.index()
+        );
+        let distribution = match light.kind() {
+            Kind::Directional => {
+                self.directional += 1;
+                return Ok(());
+            }
+            Kind::Point => Distribution::Isotropic,
+            Kind::Spot {
+                inner_cone_angle,
+                outer_cone_angle,
+            } => Distribution::Spot {
+                inner_deg: (inner_cone_angle as f64).to_degrees(),
+                outer_deg: (outer_cone_angle as f64).to_degrees(),
+            },
+        };
+        if light.range().is_some() {
+            self.ranged += 1;
+        }
+        let color = DVec3::from(light.color().map(f64::from));
+        let y = 0.2126 * color.x + 0.7152 * color.y + 0.0722 * color.z;
+        let intensity = light.intensity() as f64;
+        let bad = |m: String| Error::input(origin.clone(), m);
+        if !(color.is_finite()
+            && color.min_element() >= 0.0
+            && intensity.is_finite()
+            && intensity >= 0.0)
+        {
+            return Err(bad(format!(
+                "color {color} and intensity {intensity} must be finite and non-negative"
+            )));
+        }
+        let position = world.transform_point3(DVec3::ZERO);
+        let axis = world.transform_vector3(-DVec3::Z);
+        let world_from_luminaire = frame(axis, 0.0)
+            .ok_or_else(|| bad("the node's transform collapses the light's direction".into()))?;
+        let l = Luminaire {
+            name,
+            origin: origin.clone(),
+            position,
+            world_from_luminaire,
+            distribution,
+            scale: if y > 0.0 { intensity * y } else { 0.0 },
+            color: if y > 0.0 { color / y } else { DVec3::ONE },
+        };
+        l.validate()?;
+        self.luminaires.push(l);
         Ok(())
     }
 
@@ -741,8 +824,17 @@ impl Loader<'_> {
             ));
         }
         let used: Vec<&str> = self.doc.extensions_used().collect();
-        if used.contains(&"KHR_lights_punctual") {
-            w("KHR_lights_punctual lights ignored: light comes from emissive surfaces (give a mesh an emissiveFactor)".into());
+        if self.directional > 0 {
+            w(format!(
+                "{} directional light(s) (KHR_lights_punctual) ignored: there is no sun light yet; use an emissive sky panel",
+                self.directional
+            ));
+        }
+        if self.ranged > 0 {
+            w(format!(
+                "the `range` of {} punctual light(s) ignored: their light falls off as 1/d^2 without a cut-off",
+                self.ranged
+            ));
         }
         if used.contains(&"KHR_texture_transform") {
             w("KHR_texture_transform ignored (textures are read untransformed)".into());
