@@ -206,3 +206,54 @@ fn mtl_materials_diffuse_transport_cannot_represent_are_named() {
         .iter()
         .any(|w| w.0.contains("d 0.2") && w.0.contains("glass: reflection")));
 }
+
+/// `point` and `spot` emitters become luminaires: W/sr intensities kept in a radiometric run
+/// (candela at 683 lm/W), the spot aimed along its `to_world` +z, its cone from
+/// `cutoff_angle` and `beam_width`.
+#[test]
+fn point_and_spot_emitters_become_luminaires() {
+    let t = tempfile::tempdir().unwrap();
+    write(t.path(), "quad.obj", QUAD);
+    let xml = write(
+        t.path(),
+        "scene.xml",
+        r#"<?xml version="1.0"?>
+<scene version="3.0.0">
+  <emitter type="point" id="bulb">
+    <point name="position" x="0.5" y="2" z="0.5"/>
+    <rgb name="intensity" value="10, 5, 2"/>
+  </emitter>
+  <emitter type="spot" id="spot">
+    <transform name="to_world"><lookat origin="0, 3, 0" target="0, 0, 0" up="0, 0, 1"/></transform>
+    <rgb name="intensity" value="20"/>
+    <float name="cutoff_angle" value="30"/>
+    <float name="beam_width" value="30"/>
+  </emitter>
+  <shape type="obj"><string name="filename" value="quad.obj"/></shape>
+</scene>"#,
+    );
+    let (scene, warnings) = load_mitsuba(&xml).unwrap();
+    assert!(
+        !warnings.iter().any(|w| w.0.contains("not supported")),
+        "{warnings:?}"
+    );
+    assert_eq!(scene.luminaires.len(), 2);
+    let unit = radiosity::scene::luminaire::unit_scale(false);
+    let bulb = &scene.luminaires[0];
+    assert_eq!(bulb.name, "bulb");
+    assert!((bulb.position - glam::DVec3::new(0.5, 2.0, 0.5)).length() < 1e-12);
+    let rgb = bulb.color * bulb.candela(glam::DVec3::X) * unit;
+    assert!(
+        (rgb - glam::DVec3::new(10.0, 5.0, 2.0)).length() < 1e-9,
+        "{rgb}"
+    );
+    let spot = &scene.luminaires[1];
+    assert!((spot.position - glam::DVec3::new(0.0, 3.0, 0.0)).length() < 1e-12);
+    let w = |deg: f64| {
+        let a = deg.to_radians();
+        spot.candela(glam::DVec3::new(a.sin(), -a.cos(), 0.0)) * unit
+    };
+    assert!((w(0.0) - 20.0).abs() < 1e-9);
+    assert!((w(29.0) - 20.0).abs() < 1e-9);
+    assert_eq!(w(31.0), 0.0);
+}

@@ -39,6 +39,9 @@ use std::path::Path;
 /// Lumens per watt at 555 nm: what a radiometric run converts candela with.
 pub const LUMENS_PER_WATT: f64 = 683.0;
 
+/// CIE Y weights of linear RGB (Rec. 709 primaries): what `color` is normalized with.
+pub const LUMINANCE_WEIGHTS: [f64; 3] = [0.2126, 0.7152, 0.0722];
+
 /// How a luminaire's intensity varies with direction, before its scale.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub enum Distribution {
@@ -101,7 +104,7 @@ pub fn in_run_units(lums: &[Luminaire], photometric: bool) -> Vec<Luminaire> {
 
 /// CIE Y of a linear RGB colour (Rec. 709 primaries).
 fn luminance(c: DVec3) -> f64 {
-    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+    DVec3::from(LUMINANCE_WEIGHTS).dot(c)
 }
 
 /// The luminaire frame for photometric axis `axis` (pointing away from the luminaire, toward

@@ -11,6 +11,8 @@
 //!   (with a warning: faces stay one-sided). Conductors get reflectance 0.5 and dielectrics are
 //!   left out (a diffuse renderer cannot pass light through glass), each with a warning.
 //! - Area emitters: `radiance` (W/(sr m^2), linear RGB).
+//! - `point` and `spot` emitters become luminaires (`scene::luminaire`): `intensity` in W/sr,
+//!   `position` or `to_world`, a spot's `cutoff_angle` and `beam_width` (see [`luminaire`]).
 //! - The `perspective` sensor: `to_world`, `fov` and `fov_axis`, the film size.
 //! - Shape groups, instances and other shape types are skipped with a warning; a missing OBJ
 //!   file is a warning (the rest of the scene loads), a malformed XML file is an error naming
@@ -290,6 +292,90 @@ fn warn_once(warnings: &mut Vec<Warning>, w: String) {
 }
 
 /// Value of a child property `<TAG name="name" value="..."/>`.
+/// A `point` or `spot` emitter as a luminaire: `intensity` (W/sr, linear RGB) becomes candela
+/// at 683 lm/W so that a radiometric run gets the file's W/sr back; the position from
+/// `position` or `to_world`, a spot aimed along its `to_world`'s +z (Mitsuba's convention)
+/// with `cutoff_angle` (default 20 degrees) and `beam_width` (default 3/4 of it) as the outer
+/// and inner half-angles. Mitsuba's falloff between them is linear in the angle, this one a
+/// smoothstep in its cosine: a warning says so when the two differ.
+fn luminaire(
+    d: &Doc,
+    node: roxmltree::Node,
+    warnings: &mut Vec<Warning>,
+) -> Result<super::luminaire::Luminaire> {
+    use super::luminaire::{frame, Distribution, Luminaire, LUMENS_PER_WATT, LUMINANCE_WEIGHTS};
+    let kind = node.attribute("type").unwrap_or("point");
+    let to_world = d.to_world(node, warnings)?;
+    let mut position = to_world.transform_point3(DVec3::ZERO);
+    if let Some(p) = prop(node, "position") {
+        position = match d.vec3(p, "value")? {
+            Some(v) => v,
+            None => DVec3::new(
+                d.number(p, "x", 0.0)?,
+                d.number(p, "y", 0.0)?,
+                d.number(p, "z", 0.0)?,
+            ),
+        };
+    }
+    let intensity = match prop(node, "intensity") {
+        Some(p) => d.colour(p)?.ok_or_else(|| {
+            Error::input(
+                d.at(p),
+                "emitter intensity needs value=\"r, g, b\" (or one number)",
+            )
+        })?,
+        None => DVec3::ONE,
+    };
+    if !(intensity.is_finite() && intensity.min_element() >= 0.0 && position.is_finite()) {
+        return Err(Error::input(
+            d.at(node),
+            "emitter intensity and position must be finite, the intensity non-negative",
+        ));
+    }
+    let distribution = if kind == "spot" {
+        let outer = match prop(node, "cutoff_angle") {
+            Some(p) => d.value(p)?.unwrap_or(20.0),
+            None => 20.0,
+        };
+        let inner = match prop(node, "beam_width") {
+            Some(p) => d.value(p)?.unwrap_or(outer * 0.75),
+            None => outer * 0.75,
+        };
+        if inner < outer {
+            warnings.push(Warning(format!(
+                "{}: the spot's falloff between beam_width {inner} and cutoff_angle {outer} degrees is a smoothstep in cos(theta) here, linear in the angle in Mitsuba (equal angles give the same hard-edged cone)",
+                d.at(node)
+            )));
+        }
+        Distribution::Spot {
+            inner_deg: inner.min(outer),
+            outer_deg: outer,
+        }
+    } else {
+        Distribution::Isotropic
+    };
+    let axis = to_world.transform_vector3(DVec3::Z);
+    let world_from_luminaire = frame(if kind == "spot" { axis } else { DVec3::NEG_Y }, 0.0)
+        .ok_or_else(|| {
+            Error::input(
+                d.at(node),
+                "the to_world transform collapses the spot's direction",
+            )
+        })?;
+    let y = DVec3::from(LUMINANCE_WEIGHTS).dot(intensity);
+    let l = Luminaire {
+        name: node.attribute("id").unwrap_or(kind).to_string(),
+        origin: d.at(node),
+        position,
+        world_from_luminaire,
+        distribution,
+        scale: y * LUMENS_PER_WATT,
+        color: if y > 0.0 { intensity / y } else { DVec3::ONE },
+    };
+    l.validate()?;
+    Ok(l)
+}
+
 fn prop<'a>(node: roxmltree::Node<'a, 'a>, name: &str) -> Option<roxmltree::Node<'a, 'a>> {
     node.children()
         .find(|c| c.is_element() && c.attribute("name") == Some(name))
@@ -472,6 +558,7 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         .filter_map(|c| c.attribute("id").map(|id| (id.to_string(), c)))
         .collect();
     // What this reader does not follow is named once each, never dropped silently.
+    let mut scene_luminaires = Vec::new();
     for c in root.children().filter(|c| c.is_element()) {
         match c.tag_name().name() {
             "include" => warnings.push(Warning(format!(
@@ -479,6 +566,9 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
                 d.at(c),
                 c.attribute("filename").unwrap_or("")
             ))),
+            "emitter" if matches!(c.attribute("type"), Some("point" | "spot")) => {
+                scene_luminaires.push(luminaire(&d, c, &mut warnings)?);
+            }
             "emitter" if c.attribute("type") != Some("area") => {
                 warnings.push(Warning(format!(
                     "{}: emitter of type '{}' is not supported (only area emitters on obj shapes light the scene); ignored",
@@ -496,6 +586,7 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         .unwrap_or_else(|| "scene".into());
     let mut scene = Scene {
         name: stem,
+        luminaires: scene_luminaires,
         ..Scene::default()
     };
     for shape in elements(root, "shape") {
