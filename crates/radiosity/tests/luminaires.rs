@@ -105,8 +105,10 @@ fn room() -> Scene {
 }
 
 fn settings(solver: Solver) -> Settings {
-    let mut s = Settings::default();
-    s.solver = solver;
+    let mut s = Settings {
+        solver,
+        ..Settings::default()
+    };
     s.measure.photometric = true;
     s.render.enabled = false;
     s
