@@ -187,7 +187,14 @@ impl<'a> SceneView<'a> {
         let mut e = DVec3::ZERO;
         for l in &self.luminaires {
             if let Some(v) = l.unoccluded(x, n) {
-                if self.visible(o, l.position) {
+                // As `visible`, but the start capped in length for a distant luminaire
+                // (`first_shot::shadow_t_min`).
+                let d = l.position - o;
+                let t_min = crate::solve::first_shot::shadow_t_min(d.length(), self.epsilon());
+                if !self
+                    .bvh
+                    .occluded(o.as_vec3(), d.as_vec3(), t_min, 1.0 - 1e-4)
+                {
                     e += v;
                 }
             }

@@ -82,12 +82,28 @@ pub fn at_point(x: DVec3, n: DVec3, lums: &[Luminaire], bvh: &Bvh, eps: f64) -> 
     for l in lums {
         if let Some(v) = l.unoccluded(x, n) {
             let d = l.position - o;
-            if !bvh.occluded(o.as_vec3(), d.as_vec3(), 1e-4, 1.0 - 1e-4) {
+            let t_min = shadow_t_min(d.length(), eps);
+            if !bvh.occluded(o.as_vec3(), d.as_vec3(), t_min, 1.0 - 1e-4) {
                 e += v;
             }
         }
     }
     e
+}
+
+/// Where the shadow ray from a shaded point (lifted by `eps`, 1e-5 of the scene's size)
+/// toward a luminaire `distance` away starts, as a share of the way: 1e-4, as every shadow
+/// ray here, but no more than 10 `eps` (1e-4 of the scene's size) in length. Without the cap
+/// a luminaire far outside the scene (a sun-like one 10 km away) would skip the first metre
+/// of every shadow ray, so that an occluder near the point cast no shadow. Luminaires within
+/// the scene's size get exactly 1e-4.
+pub(crate) fn shadow_t_min(distance: f64, eps: f64) -> f32 {
+    let gap = 10.0 * eps;
+    if 1e-4 * distance > gap {
+        (gap / distance) as f32
+    } else {
+        1e-4
+    }
 }
 
 /// Per patch of `mesh`, the mean illuminance from `lums` ([`mean_over`] with
