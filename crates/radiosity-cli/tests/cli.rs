@@ -1002,3 +1002,81 @@ fn an_input_in_the_output_folder_is_not_overwritten() {
     );
     assert_eq!(std::fs::read_to_string(&input).unwrap(), "not really a glb");
 }
+
+/// A scene lit only by a luminaire file: `--luminaires` and a `.json` among the scene files
+/// give the same run (the scene keeps its name with the flag); the report's emitted power is
+/// the luminaire's flux; bad luminaire files are refused naming the file and the entry or line.
+#[test]
+fn luminaire_files_light_the_scene_and_bad_ones_are_named() {
+    let t = tempfile::tempdir().unwrap();
+    // The floor only (Ke 0 on the lamp quad): light comes from the bulb.
+    let scene = good_obj(t.path(), "0.5 0.5 0.5", "0 0 0");
+    let lights = write(
+        t.path(),
+        "lights.json",
+        r#"[{"name": "bulb", "position": [0.5, 0.5, 0.5], "lumens": 683}]"#,
+    );
+    let out = t.path().join("out");
+    let mut args = vec![
+        "render",
+        scene.to_str().unwrap(),
+        "--luminaires",
+        lights.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend(QUICK);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("no emitter"), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("s.json")).unwrap()).unwrap();
+    // 683 lm at 683 lm/W: 1 W per channel.
+    let emitted = report["energy"]["emitted_w"][1].as_f64().unwrap();
+    assert!((emitted - 1.0).abs() < 1e-9, "{emitted}");
+    // As a scene file, merged with the OBJ.
+    let out2 = t.path().join("out2");
+    let mut args = vec![
+        "render",
+        scene.to_str().unwrap(),
+        lights.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+    ];
+    args.extend(QUICK);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    for (name, text, needle) in [
+        (
+            "syntax.json",
+            "[{\"position\": [0, 1, 0],\n \"lumens\": }]",
+            "syntax.json:2",
+        ),
+        (
+            "entry.json",
+            r#"[{"position": [0, 1, 0], "lumens": 1}, {"name": "spot", "type": "spot", "position": [0, 1, 0], "intensity": 1}]"#,
+            "luminaire 'spot' (entry 2)",
+        ),
+        (
+            "ies.json",
+            r#"[{"type": "ies", "position": [0, 1, 0], "file": "nowhere.ies"}]"#,
+            "nowhere.ies",
+        ),
+    ] {
+        let bad = write(t.path(), name, text);
+        let out = t.path().join(format!("out-{name}"));
+        assert_fails(
+            &run(&[
+                "render",
+                scene.to_str().unwrap(),
+                "--luminaires",
+                bad.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ]),
+            needle,
+            &out,
+        );
+    }
+}
