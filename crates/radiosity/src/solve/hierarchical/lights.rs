@@ -7,7 +7,9 @@
 //! reach a surface only at the resolution the links happen to give it. Before the first
 //! refinement pass each root is therefore split (recursively, `split_element`) while the
 //! power its constant value would get wrong, luminance(rho (H_max - H_min)) A over its 4 x 4
-//! stratified points, exceeds the oracle's link threshold eps, down to the smallest element
+//! stratified points, exceeds the oracle's link threshold eps (or the light arriving there,
+//! luminance(H_max - H_min) A, exceeds the same share of the luminaires' arriving power: the
+//! reported illuminance of a black surface needs it too), down to the smallest element
 //! area: spot-light pools and the shadow edges of point sources get elements of their own,
 //! as the oracle gives them to area lights' shadows. Elements made later by link refinement
 //! get their means after each pass ([`shoot_new`]).
@@ -75,9 +77,12 @@ fn evaluate(
 }
 
 /// Splits the element trees where the luminaires' light varies (see the module doc) and
-/// sets `tree.lum` for every element. `power_eps`: the oracle's threshold, W; `min_area`: no
-/// element below it; `max_elements`: the most elements the tree may reach here (the memory
-/// budget's share). `eps`: ray-origin offset.
+/// sets `tree.lum` for every element. `power_eps`: the oracle's threshold, W, for the
+/// reflected power an element's constant value may get wrong; `arriving_eps`: the same for the
+/// arriving power (the tolerance's share of the luminaires' power reaching the roots), so
+/// that a black surface's reported illuminance is right too; `min_area`: no element below it;
+/// `max_elements`: the most elements the tree may reach here (the memory budget's share).
+/// `eps`: ray-origin offset.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn pre_split(
     tree: &mut Tree,
@@ -85,6 +90,7 @@ pub(super) fn pre_split(
     bvh: &Bvh,
     eps: f64,
     power_eps: f64,
+    arriving_eps: f64,
     min_area: f64,
     max_elements: usize,
     seed: u64,
@@ -105,8 +111,12 @@ pub(super) fn pre_split(
         for (&i, &(mean, spread)) in level.iter().zip(&values) {
             tree.lum[i as usize] = mean;
             let e = &tree.elements[i as usize];
-            let wrong = luminance(e.rho * spread) * e.area;
-            if wrong > power_eps
+            // The reflected power a constant value gets wrong (what the transport sees), and
+            // the arriving power (what the irradiance reported for the surface sees, also
+            // on black surfaces).
+            let reflected = luminance(e.rho * spread) * e.area;
+            let arriving = luminance(spread) * e.area;
+            if (reflected > power_eps || arriving > arriving_eps)
                 && e.area * 0.25 >= min_area
                 && e.first_child == NONE
                 && tree.elements.len() + 4 <= max_elements

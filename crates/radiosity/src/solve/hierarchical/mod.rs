@@ -529,6 +529,10 @@ fn attempt(
         let p: DVec3 = (0..tree.elements.len())
             .map(|i| tree.source(i) * tree.elements[i].area)
             .sum();
+        let arriving: DVec3 = (0..tree.elements.len())
+            .map(|i| tree.lum[i] * tree.elements[i].area)
+            .sum();
+        let y = |c: DVec3| 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
         let max_elements =
             ((memory_budget / 2 / CORRECTION_PER_LEAF.max(1)) as usize).max(tree.elements.len());
         lights::pre_split(
@@ -537,6 +541,7 @@ fn attempt(
             bvh,
             ray_eps,
             tolerance * p.max_element().max(1e-300),
+            tolerance * y(arriving).max(1e-300),
             min_area,
             max_elements,
             seed,
