@@ -10,6 +10,7 @@ pub mod arrays;
 pub mod builtin;
 pub mod camera;
 pub mod gltf;
+pub mod ies;
 pub mod image;
 pub mod mitsuba;
 pub mod obj;
