@@ -322,3 +322,110 @@ fn results_do_not_depend_on_the_thread_count() {
     };
     assert_eq!(run(1), run(3));
 }
+
+/// An IES luminaire over a plane against the inverse-square cosine law: the corpus's bilateral
+/// wall washer (I = 189 cos t (1 + 0.5 sin t cos phi) cd, sampled every 5 x 30 degrees) hung
+/// 2 m over a black floor, aimed down, first with C0 along world x, then turned 90 degrees
+/// (C0 along world -z). Probes read I(theta, phi) cos / d^2 of the file's own interpolation
+/// exactly, and of the closed form within the table's sampling (2 %); `lumens` rescales the file's flux.
+#[test]
+fn an_ies_luminaire_follows_the_inverse_square_cosine_law_and_its_orientation() {
+    let dir = tempfile::tempdir().unwrap();
+    let ies = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/corpus/ies/wallwasher-tilt-1995.ies");
+    let photometry = radiosity::scene::ies::Photometry::read(&ies).unwrap();
+    let closed_form =
+        |t: f64, p: f64| 400.0 * 0.5 * 0.9 * 1.05 * t.cos() * (1.0 + 0.5 * t.sin() * p.cos());
+    for (rotation, c0) in [(0.0, DVec3::X), (90.0, DVec3::NEG_Z)] {
+        let json = dir.path().join(format!("ies-{rotation}.json"));
+        std::fs::write(
+            &json,
+            format!(
+                r#"[{{"name": "washer", "type": "ies", "file": "{}", "position": [0, 2, 0], "direction": [0, -1, 0], "rotation": {rotation}}}]"#,
+                ies.display()
+            ),
+        )
+        .unwrap();
+        let luminaires = radiosity::scene::luminaire::read_json(&json).unwrap();
+        let mut scene = room();
+        // Only the floor (black) and the washer: a plane under a point source.
+        scene.polygons = vec![quad(
+            [
+                DVec3::new(-4.0, 0.0, -4.0),
+                DVec3::new(-4.0, 0.0, 4.0),
+                DVec3::new(4.0, 0.0, 4.0),
+                DVec3::new(4.0, 0.0, -4.0),
+            ],
+            0,
+        )];
+        scene.materials = vec![Material::diffuse("black", [0.0; 3])];
+        scene.groups = vec!["floor".into()];
+        scene.luminaires = luminaires;
+        let c90 = DVec3::Y.cross(c0);
+        let points: Vec<(f64, f64)> = vec![
+            (0.0, 0.0),
+            (1.0, 0.0),
+            (-1.0, 0.0),
+            (0.0, 1.5),
+            (2.5, -2.0),
+            (-3.0, 3.5),
+        ];
+        let mut s = settings(Settings::default().solver);
+        s.probes = points
+            .iter()
+            .enumerate()
+            .map(|(k, &(a, b))| {
+                let p = c0 * a + c90 * b;
+                ProbeSpec {
+                    name: format!("p{k}"),
+                    p: [p.x, 0.0, p.z],
+                    n: [0.0, 1.0, 0.0],
+                    surface: None,
+                }
+            })
+            .collect();
+        let o = radiosity::run(scene, &s, &|_| {}).unwrap();
+        for (probe, &(a, b)) in o.report.probes.iter().zip(&points) {
+            // In the luminaire's frame: theta from the nadir, phi from C0 toward C90.
+            let d = (a * a + b * b + 4.0).sqrt();
+            let theta = (2.0 / d).acos();
+            let phi = b.atan2(a).rem_euclid(std::f64::consts::TAU);
+            let cos = 2.0 / d;
+            let table = photometry.candela(theta, phi) * cos / (d * d);
+            let exact = closed_form(theta, phi) * cos / (d * d);
+            let got = y(probe.direct);
+            println!(
+                "rotation {rotation}: ({a}, {b}) theta {:.1} phi {:.1}: {got:.4} lx, table {table:.4}, closed form {exact:.4} ({:+.3} %)",
+                theta.to_degrees(),
+                phi.to_degrees(),
+                (got / exact - 1.0) * 100.0
+            );
+            assert!(
+                (got - table).abs() <= 1e-9 * table.max(1e-3),
+                "{got} {table}"
+            );
+            // The file samples the closed form every 5 x 30 degrees: its bilinear
+            // interpolation is within 1.5 % of it here (the grazing point between two C
+            // planes), and a turned or mirrored distribution would be off by up to 60 %.
+            assert!((got / exact - 1.0).abs() < 0.02, "{got} {exact}");
+        }
+        // The emitted flux is the table's.
+        let emitted = y(o.report.energy.emitted_w);
+        assert!(
+            (emitted / photometry.flux() - 1.0).abs() < 1e-9,
+            "{emitted}"
+        );
+    }
+    // `lumens` rescales the file to that flux.
+    let json = dir.path().join("scaled.json");
+    std::fs::write(
+        &json,
+        format!(
+            r#"[{{"type": "ies", "file": "{}", "position": [0, 2, 0], "lumens": 1000, "dimming": 0.5}}]"#,
+            ies.display()
+        ),
+    )
+    .unwrap();
+    let l = radiosity::scene::luminaire::read_json(&json).unwrap();
+    assert!((l[0].flux_lm() - 500.0).abs() < 1e-9, "{}", l[0].flux_lm());
+}

@@ -21,7 +21,8 @@
 //! horizontal plane (an IES file's C0, the luminaire's length), +y the C90 plane. A luminaire
 //! file gives the axis as `direction` (or a point to `aim` at) and `rotation` in degrees about
 //! it; C0 is then the world x axis projected onto the plane across the axis (the world z axis
-//! when the axis is along x), turned by `rotation` counter-clockwise seen from below.
+//! when the axis is along x), turned by `rotation` degrees about the luminaire's up axis,
+//! C0 toward C90 (counter-clockwise seen from above, as LM-63's horizontal angles run).
 //!
 //! Invariants after [`Luminaire::validate`]: finite position, an orthonormal right-handed
 //! frame, finite non-negative scale and colour, spot angles with 0 <= inner <= outer <= 180.
@@ -109,7 +110,8 @@ fn luminance(c: DVec3) -> f64 {
 
 /// The luminaire frame for photometric axis `axis` (pointing away from the luminaire, toward
 /// its nadir) turned by `rotation_deg` about it (see the module doc); None for a zero or
-/// non-finite axis.
+/// non-finite axis. The columns are right-handed (x = C0, y = C90 = z x x, z = up), so the
+/// horizontal angle runs from C0 to C90 counter-clockwise seen from above, as in LM-63.
 pub fn frame(axis: DVec3, rotation_deg: f64) -> Option<DMat3> {
     let down = axis.try_normalize()?;
     let z = -down;
@@ -121,8 +123,7 @@ pub fn frame(axis: DVec3, rotation_deg: f64) -> Option<DMat3> {
     };
     let x0 = (reference - z * reference.dot(z)).normalize();
     let y0 = z.cross(x0);
-    // Counter-clockwise seen from below (looking up the axis toward the luminaire, i.e. along
-    // +z): about +z.
+    // A positive turn about +z (up): C0 toward C90, counter-clockwise seen from above.
     let (s, c) = rotation_deg.to_radians().sin_cos();
     let x = x0 * c + y0 * s;
     let y = z.cross(x);
@@ -281,14 +282,6 @@ struct RawLuminaire {
     file: Option<String>,
 }
 
-/// The shape of a luminaire file: a list of entries, or `{"luminaires": [...]}`.
-#[derive(Deserialize)]
-#[serde(untagged)]
-enum RawFile {
-    List(Vec<RawLuminaire>),
-    Wrapped { luminaires: Vec<RawLuminaire> },
-}
-
 const FORMAT: &str = "a luminaire file is a JSON list (or {\"luminaires\": [...]}) of {\"name\": \"...\", \"type\": \"point\"|\"spot\"|\"ies\", \"position\": [x,y,z], \"direction\": [x,y,z] or \"aim\": [x,y,z], \"rotation\": deg, \"intensity\": cd or \"lumens\": lm, \"dimming\": f, \"color\": [r,g,b], \"inner_angle\"/\"outer_angle\": deg (spot), \"file\": \"x.ies\" (ies)}";
 
 /// Reads a luminaire file (JSON; IES files named in it are read relative to its folder).
@@ -300,15 +293,42 @@ pub fn read_json(path: &Path) -> Result<Vec<Luminaire>> {
 /// Parses luminaire JSON `text`; `path` names it in messages and anchors relative IES paths.
 pub fn parse_json(text: &str, path: &Path) -> Result<Vec<Luminaire>> {
     let loc = path.display().to_string();
-    let raw: RawFile = serde_json::from_str(text)
+    // A list of entries, or {"luminaires": [...]}: read as JSON values first, so that a
+    // syntax error names its line and an entry's error names the entry.
+    let value: serde_json::Value = serde_json::from_str(text)
         .map_err(|e| Error::input(format!("{loc}:{}", e.line()), format!("{e}; {FORMAT}")))?;
-    let list = match raw {
-        RawFile::List(l) | RawFile::Wrapped { luminaires: l } => l,
+    let list = match value {
+        serde_json::Value::Array(l) => l,
+        serde_json::Value::Object(mut m) if m.len() == 1 && m.contains_key("luminaires") => {
+            match m.remove("luminaires") {
+                Some(serde_json::Value::Array(l)) => l,
+                _ => {
+                    return Err(Error::input(
+                        loc,
+                        format!("`luminaires` is not a list; {FORMAT}"),
+                    ))
+                }
+            }
+        }
+        _ => return Err(Error::input(loc, FORMAT)),
     };
     let dir = path.parent().unwrap_or(Path::new("."));
     list.into_iter()
         .enumerate()
-        .map(|(k, r)| build(r, k, &loc, dir))
+        .map(|(k, v)| {
+            let name = v.get("name").and_then(|n| n.as_str()).map(str::to_string);
+            let r: RawLuminaire = serde_json::from_value(v).map_err(|e| {
+                Error::input(
+                    format!(
+                        "{loc}: luminaire '{}' (entry {})",
+                        name.unwrap_or_else(|| format!("luminaire {}", k + 1)),
+                        k + 1
+                    ),
+                    format!("{e}; {FORMAT}"),
+                )
+            })?;
+            build(r, k, &loc, dir)
+        })
         .collect()
 }
 
@@ -444,7 +464,8 @@ fn build(r: RawLuminaire, k: usize, loc: &str, dir: &Path) -> Result<Luminaire> 
                 ));
             }
             let p = dir.join(file);
-            let photometry = Photometry::read(&p)?;
+            let photometry = Photometry::read(&p)
+                .map_err(|e| bad(format!("its IES file cannot be used: {e}")))?;
             let table_flux = photometry.flux();
             lum.scale = match r.lumens {
                 Some(l) => {
@@ -535,7 +556,7 @@ mod tests {
         assert!((f.x_axis - DVec3::X).length() < 1e-12);
         assert!((f.z_axis - DVec3::Y).length() < 1e-12);
         let f = frame(DVec3::NEG_Y, 90.0).unwrap();
-        // C0 turned a quarter counter-clockwise seen from below (about +y): x -> -z.
+        // C0 turned a quarter toward C90 (about +y, counter-clockwise from above): x -> -z.
         assert!((f.x_axis - DVec3::NEG_Z).length() < 1e-12, "{}", f.x_axis);
         assert!((f.determinant() - 1.0).abs() < 1e-12);
         let f = frame(DVec3::X, 0.0).unwrap();

@@ -12,7 +12,8 @@
 //!   left out (a diffuse renderer cannot pass light through glass), each with a warning.
 //! - Area emitters: `radiance` (W/(sr m^2), linear RGB).
 //! - `point` and `spot` emitters become luminaires (`scene::luminaire`): `intensity` in W/sr,
-//!   `position` or `to_world`, a spot's `cutoff_angle` and `beam_width` (see [`luminaire`]).
+//!   `position` or `to_world`, a spot's `cutoff_angle` and `beam_width` (outer and inner half-angles; Mitsuba's
+//!   falloff between them is linear in the angle, this one a smoothstep, a warning says so).
 //! - The `perspective` sensor: `to_world`, `fov` and `fov_axis`, the film size.
 //! - Shape groups, instances and other shape types are skipped with a warning; a missing OBJ
 //!   file is a warning (the rest of the scene loads), a malformed XML file is an error naming
