@@ -11,8 +11,12 @@ use std::path::Path;
 
 fn scene(loaded: radiosity::Result<(Scene, Vec<Warning>)>) -> Result<Vec<String>, String> {
     let (scene, mut w) = loaded.map_err(|e| e.to_string())?;
-    let (_, w2) = scene.validate().map_err(|e| e.to_string())?;
+    let (scene, w2) = scene.validate().map_err(|e| e.to_string())?;
     w.extend(w2);
+    if !scene.luminaires.is_empty() {
+        // Not a warning: lets the manifest check that lights were read.
+        w.push(Warning(format!("{} luminaire(s)", scene.luminaires.len())));
+    }
     Ok(w.into_iter().map(|w| w.0).collect())
 }
 
@@ -46,6 +50,14 @@ fn load(path: &Path) -> Result<Vec<String>, String> {
                 .map(|_| Vec::new())
                 .map_err(|e| e.to_string())
         }
+        "ies" | "luminaires" if path.extension().is_some_and(|e| e == "ies") => {
+            radiosity::scene::ies::Photometry::read(path)
+                .map(|_| Vec::new())
+                .map_err(|e| e.to_string())
+        }
+        "luminaires" => radiosity::scene::luminaire::read_json(path)
+            .map(|l| vec![format!("{} luminaire(s)", l.len())])
+            .map_err(|e| e.to_string()),
         other => panic!("no loader for corpus folder {other}"),
     }
 }
@@ -80,10 +92,20 @@ fn every_corpus_file_gives_the_expected_result_without_a_panic() {
         }
     }
     // Every input file is listed (MTL files and the shared quad are loaded through others).
-    for dir in ["obj", "mitsuba", "gltf", "camera", "probes"] {
+    for dir in [
+        "obj",
+        "mitsuba",
+        "gltf",
+        "camera",
+        "probes",
+        "luminaires",
+        "ies",
+    ] {
         for entry in std::fs::read_dir(root.join(dir)).unwrap() {
             let name = format!("{dir}/{}", entry.unwrap().file_name().to_string_lossy());
-            let input = !name.ends_with(".mtl") && name != "mitsuba/quad.obj";
+            let input = !name.ends_with(".mtl")
+                && !name.ends_with("README.md")
+                && name != "mitsuba/quad.obj";
             if input && !listed.contains(&name) {
                 failures.push(format!("{name} is not in expected.txt"));
             }
