@@ -204,11 +204,12 @@ fn an_invalid_sensor_is_an_error_naming_its_line() {
 #[test]
 fn includes_and_unsupported_emitters_give_one_warning_each() {
     let (_, w) = mitsuba_ok(
-        "<include filename=\"more.xml\"/>\n<emitter type=\"point\"/><emitter type=\"envmap\"/>",
+        "<include filename=\"more.xml\"/>\n<emitter type=\"envmap\"/><emitter type=\"directional\"/>",
         "",
     );
     let w: Vec<&str> = w.iter().map(|w| w.0.as_str()).collect();
-    for needle in ["<include filename=\"more.xml\">", "'point'", "'envmap'"] {
+    // (point and spot emitters are luminaires now: tests/mitsuba.rs)
+    for needle in ["<include filename=\"more.xml\">", "'envmap'", "'directional'"] {
         assert_eq!(
             w.iter().filter(|w| w.contains(needle)).count(),
             1,
