@@ -209,7 +209,11 @@ fn includes_and_unsupported_emitters_give_one_warning_each() {
     );
     let w: Vec<&str> = w.iter().map(|w| w.0.as_str()).collect();
     // (point and spot emitters are luminaires now: tests/mitsuba.rs)
-    for needle in ["<include filename=\"more.xml\">", "'envmap'", "'directional'"] {
+    for needle in [
+        "<include filename=\"more.xml\">",
+        "'envmap'",
+        "'directional'",
+    ] {
         assert_eq!(
             w.iter().filter(|w| w.contains(needle)).count(),
             1,

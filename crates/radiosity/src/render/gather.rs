@@ -198,8 +198,8 @@ fn direct_irradiance(
     }
     let direct = direct / l.max(1) as f64;
     if view.has_luminaires() {
-        // Point sources: exact, one shadow ray each.
-        direct + view.luminaire_irradiance(x, n)
+        // Point sources: one shadow ray each (the weaker ones sampled when there are many).
+        direct + view.luminaire_irradiance_sampled(x, n, rng)
     } else {
         direct
     }
@@ -388,7 +388,7 @@ pub(crate) fn path_radiance(
         let rho = view.albedo(&h);
         let mut direct = light_sample(view, x, p.normal, (0, 1), rng);
         if view.has_luminaires() {
-            direct += view.luminaire_irradiance(x, p.normal);
+            direct += view.luminaire_irradiance_sampled(x, p.normal, rng);
         }
         l += throughput * rho / PI * direct;
         throughput *= rho;

@@ -9,6 +9,12 @@ use crate::solve::Solution;
 use glam::DVec3;
 use std::f64::consts::PI;
 
+/// Luminaires up to which the images evaluate every one at every sample.
+pub(crate) const EXACT_LUMINAIRES: usize = 8;
+/// Shadow rays shared by the weaker luminaires beyond that (see
+/// [`SceneView::luminaire_irradiance_sampled`]).
+pub(crate) const SAMPLED_LUMINAIRES: usize = 4;
+
 /// A solved scene prepared for camera rays and probes.
 pub struct SceneView<'a> {
     /// The patches.
@@ -187,16 +193,82 @@ impl<'a> SceneView<'a> {
         let mut e = DVec3::ZERO;
         for l in &self.luminaires {
             if let Some(v) = l.unoccluded(x, n) {
-                // As `visible`, but the start capped in length for a distant luminaire
-                // (`first_shot::shadow_t_min`).
-                let d = l.position - o;
-                let t_min = crate::solve::first_shot::shadow_t_min(d.length(), self.epsilon());
-                if !self
-                    .bvh
-                    .occluded(o.as_vec3(), d.as_vec3(), t_min, 1.0 - 1e-4)
-                {
+                if self.sees_luminaire(o, l) {
                     e += v;
                 }
+            }
+        }
+        e
+    }
+
+    /// True when nothing blocks the segment from `o` to luminaire `l`: as
+    /// [`SceneView::visible`], the start capped in length for a distant luminaire
+    /// (`first_shot::shadow_t_min`).
+    fn sees_luminaire(&self, o: DVec3, l: &crate::scene::luminaire::Luminaire) -> bool {
+        let d = l.position - o;
+        let t_min = crate::solve::first_shot::shadow_t_min(d.length(), self.epsilon());
+        !self
+            .bvh
+            .occluded(o.as_vec3(), d.as_vec3(), t_min, 1.0 - 1e-4)
+    }
+
+    /// An unbiased estimate of [`SceneView::luminaire_irradiance`] for the images, where
+    /// there are many luminaires: up to [`EXACT_LUMINAIRES`] the sum itself; beyond, the
+    /// luminaires that give at least 1/16 of the unoccluded total each get their shadow ray,
+    /// and the rest share [`SAMPLED_LUMINAIRES`] rays, each luminaire picked with probability
+    /// proportional to its unoccluded share of the rest (weighted reservoir sampling, one
+    /// pass, no allocation). The meter keeps the exact sum.
+    pub(crate) fn luminaire_irradiance_sampled(
+        &self,
+        x: DVec3,
+        n: DVec3,
+        rng: &mut impl rand::Rng,
+    ) -> DVec3 {
+        if self.luminaires.len() <= EXACT_LUMINAIRES {
+            return self.luminaire_irradiance(x, n);
+        }
+        let y = |c: DVec3| 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
+        let total: f64 = self
+            .luminaires
+            .iter()
+            .filter_map(|l| l.unoccluded(x, n))
+            .map(y)
+            .sum();
+        if total <= 0.0 {
+            return DVec3::ZERO;
+        }
+        let o = x + n * self.epsilon();
+        let strong = total / 16.0;
+        let mut e = DVec3::ZERO;
+        // One weighted reservoir per sampled ray: (chosen luminaire, its value, weight sum).
+        let mut chosen: [Option<(usize, DVec3, f64)>; SAMPLED_LUMINAIRES] =
+            [None; SAMPLED_LUMINAIRES];
+        let mut rest = 0.0;
+        for (k, l) in self.luminaires.iter().enumerate() {
+            let Some(v) = l.unoccluded(x, n) else {
+                continue;
+            };
+            let w = y(v);
+            if w >= strong {
+                if self.sees_luminaire(o, l) {
+                    e += v;
+                }
+                continue;
+            }
+            if w <= 0.0 {
+                continue;
+            }
+            rest += w;
+            for slot in chosen.iter_mut() {
+                if rng.gen::<f64>() * rest < w {
+                    *slot = Some((k, v, w));
+                }
+            }
+        }
+        for (k, v, w) in chosen.iter().flatten() {
+            if self.sees_luminaire(o, &self.luminaires[*k]) {
+                // v / (w / rest), averaged over the rays.
+                e += *v * (rest / (w * SAMPLED_LUMINAIRES as f64));
             }
         }
         e
@@ -329,5 +401,95 @@ impl<'a> SceneView<'a> {
             radiosity: interp(&self.node_b),
             irradiance: interp(&self.node_e),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::scene::luminaire::{frame, Distribution, Luminaire};
+    use crate::scene::{Material, Polygon, Scene};
+    use glam::DVec3;
+    use rand::SeedableRng;
+
+    /// A grey floor with a wall across it and 40 point lights of mixed strength: the sampled
+    /// estimate averages to the exact sum (shadows of the wall included), with far fewer rays.
+    #[test]
+    fn sampled_luminaires_average_to_the_exact_sum() {
+        let v = DVec3::new;
+        let quad = |p: [DVec3; 4]| Polygon {
+            vertices: p.to_vec(),
+            uvs: None,
+            material: 0,
+            group: 0,
+            origin: "test".into(),
+        };
+        let luminaires: Vec<Luminaire> = (0..40)
+            .map(|k| Luminaire {
+                name: format!("l{k}"),
+                origin: "test".into(),
+                position: v(
+                    (k % 8) as f64 - 3.5,
+                    1.0 + (k / 8) as f64 * 0.4,
+                    (k / 8) as f64 - 2.0,
+                ),
+                world_from_luminaire: frame(DVec3::NEG_Y, 0.0).unwrap(),
+                distribution: Distribution::Isotropic,
+                scale: 1.0 + (k * 7 % 11) as f64 * 10.0,
+                color: DVec3::ONE,
+            })
+            .collect();
+        let scene = Scene {
+            name: "floor".into(),
+            polygons: vec![
+                quad([
+                    v(-5., 0., -5.),
+                    v(-5., 0., 5.),
+                    v(5., 0., 5.),
+                    v(5., 0., -5.),
+                ]),
+                // A wall at x = 0.5, both ways (two quads back to back).
+                quad([
+                    v(0.5, 0., -5.),
+                    v(0.5, 2., -5.),
+                    v(0.5, 2., 5.),
+                    v(0.5, 0., 5.),
+                ]),
+                quad([
+                    v(0.5, 0., -5.),
+                    v(0.5, 0., 5.),
+                    v(0.5, 2., 5.),
+                    v(0.5, 2., -5.),
+                ]),
+            ],
+            materials: vec![Material::diffuse("grey", [0.5; 3])],
+            groups: vec!["all".into()],
+            camera: None,
+            luminaires,
+        };
+        let mut settings = crate::Settings::default();
+        settings.render.enabled = false;
+        let solved = crate::Solved::solve(scene, &settings, &|_| {}).unwrap();
+        let view = solved.view(&settings);
+        let mut rng = rand_pcg::Pcg32::seed_from_u64(7);
+        for x in [v(0.2, 0.0, 0.3), v(2.0, 0.0, -1.0), v(-3.0, 0.0, 2.5)] {
+            let exact = view.luminaire_irradiance(x, DVec3::Y);
+            let n = 40_000;
+            let (mut sum, mut sum2) = (0.0, 0.0);
+            for _ in 0..n {
+                let e = view.luminaire_irradiance_sampled(x, DVec3::Y, &mut rng).y;
+                sum += e;
+                sum2 += e * e;
+            }
+            let mean = sum / n as f64;
+            let sigma = ((sum2 / n as f64 - mean * mean).max(0.0) / n as f64).sqrt();
+            assert!(exact.y > 0.0);
+            assert!(
+                (mean - exact.y).abs() <= 4.0 * sigma + 1e-12 * exact.y,
+                "{x}: sampled mean {mean} +- {sigma}, exact {}",
+                exact.y
+            );
+            // The noise is a modest share of the value: the strong lights are exact.
+            assert!(sigma * (n as f64).sqrt() < 0.5 * exact.y, "{sigma}");
+        }
     }
 }
