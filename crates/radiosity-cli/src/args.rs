@@ -27,7 +27,7 @@ pub struct Cli {
 pub enum Command {
     /// Solve a scene and write NAME.png, NAME.exr, NAME.glb and NAME.json into the output folder.
     Render(Box<RenderArgs>),
-    /// Write a built-in scene (or a loaded file) as OBJ + MTL + camera JSON.
+    /// Write a built-in scene (or a loaded file) as OBJ + MTL + camera JSON (and its luminaires as a luminaire JSON file).
     Scene {
         /// Built-in scene name or scene file (.obj, Mitsuba .xml, glTF .gltf/.glb).
         #[arg(default_value = "cornell-box")]

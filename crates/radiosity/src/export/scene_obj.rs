@@ -10,7 +10,8 @@ use crate::scene::{Camera, Scene};
 use std::fmt::Write;
 use std::path::Path;
 
-/// Writes `dir/NAME.obj`, `dir/NAME.mtl` and (when there is a camera) `dir/NAME.camera.json`.
+/// Writes `dir/NAME.obj`, `dir/NAME.mtl`, (when there is a camera) `dir/NAME.camera.json` and
+/// (when there are luminaires) `dir/NAME.luminaires.json`.
 pub fn write_scene(
     dir: &Path,
     scene: &Scene,
@@ -83,6 +84,14 @@ pub fn write_scene(
             serde_json::to_string_pretty(c)
                 .expect("plain data")
                 .as_bytes(),
+        )?;
+        written.push(p);
+    }
+    if !scene.luminaires.is_empty() {
+        let p = dir.join(format!("{name}.luminaires.json"));
+        write_atomic(
+            &p,
+            crate::scene::luminaire::to_json(&scene.luminaires).as_bytes(),
         )?;
         written.push(p);
     }

@@ -284,6 +284,57 @@ struct RawLuminaire {
 
 const FORMAT: &str = "a luminaire file is a JSON list (or {\"luminaires\": [...]}) of {\"name\": \"...\", \"type\": \"point\"|\"spot\"|\"ies\", \"position\": [x,y,z], \"direction\": [x,y,z] or \"aim\": [x,y,z], \"rotation\": deg, \"intensity\": cd or \"lumens\": lm, \"dimming\": f, \"color\": [r,g,b], \"inner_angle\"/\"outer_angle\": deg (spot), \"file\": \"x.ies\" (ies)}";
 
+/// The luminaire file (JSON) that reads back as `lums` ([`parse_json`]): what `radiosity
+/// scene` writes beside the OBJ, so that a scene's lights travel with it. IES files are named
+/// by their absolute paths; an IES luminaire's scale is written as its `dimming`.
+pub fn to_json(lums: &[Luminaire]) -> String {
+    let entries: Vec<serde_json::Value> = lums
+        .iter()
+        .map(|l| {
+            let f = l.world_from_luminaire;
+            let axis = -f.z_axis;
+            // The rotation that `frame` turns C0 by from its reference.
+            let f0 = frame(axis, 0.0).unwrap_or(f);
+            let rotation = f
+                .x_axis
+                .dot(f0.y_axis)
+                .atan2(f.x_axis.dot(f0.x_axis))
+                .to_degrees();
+            let mut e = serde_json::json!({
+                "name": l.name,
+                "position": l.position.to_array(),
+                "direction": axis.to_array(),
+                "rotation": rotation,
+                "color": l.color.to_array(),
+            });
+            match &l.distribution {
+                Distribution::Isotropic => {
+                    e["type"] = "point".into();
+                    e["intensity"] = l.scale.into();
+                }
+                Distribution::Spot {
+                    inner_deg,
+                    outer_deg,
+                } => {
+                    e["type"] = "spot".into();
+                    e["intensity"] = l.scale.into();
+                    e["inner_angle"] = (*inner_deg).into();
+                    e["outer_angle"] = (*outer_deg).into();
+                }
+                Distribution::Ies(p) => {
+                    let path = Path::new(&p.path);
+                    let abs = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
+                    e["type"] = "ies".into();
+                    e["file"] = abs.display().to_string().into();
+                    e["dimming"] = l.scale.into();
+                }
+            }
+            e
+        })
+        .collect();
+    serde_json::to_string_pretty(&serde_json::json!({ "luminaires": entries })).unwrap_or_default()
+}
+
 /// Reads a luminaire file (JSON; IES files named in it are read relative to its folder).
 pub fn read_json(path: &Path) -> Result<Vec<Luminaire>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
@@ -562,6 +613,34 @@ mod tests {
         let f = frame(DVec3::X, 0.0).unwrap();
         assert!((f.z_axis + DVec3::X).length() < 1e-12);
         assert!(frame(DVec3::ZERO, 0.0).is_none());
+    }
+
+    #[test]
+    fn luminaire_files_round_trip() {
+        let mut spot = point(250.0);
+        spot.name = "spot".into();
+        spot.world_from_luminaire = frame(DVec3::new(1.0, -2.0, 0.5), 33.0).unwrap();
+        spot.distribution = Distribution::Spot {
+            inner_deg: 12.0,
+            outer_deg: 31.0,
+        };
+        spot.color = DVec3::new(1.0, 0.8, 0.6) / luminance(DVec3::new(1.0, 0.8, 0.6));
+        let lums = vec![point(80.0), spot];
+        let back = parse_json(&to_json(&lums), Path::new("/x/lights.json")).unwrap();
+        assert_eq!(back.len(), 2);
+        for (a, b) in lums.iter().zip(&back) {
+            assert_eq!(a.name, b.name);
+            assert!((a.position - b.position).length() < 1e-12);
+            assert!((a.color - b.color).length() < 1e-12);
+            let f = a.world_from_luminaire - b.world_from_luminaire;
+            assert!(f.to_cols_array().iter().all(|v| v.abs() < 1e-9), "{f}");
+            for k in 0..50 {
+                let t = k as f64 * 0.37;
+                let d =
+                    DVec3::new(t.sin() * t.cos(), -(t * 0.7).cos(), (t * 1.3).sin()).normalize();
+                assert!((a.candela(d) - b.candela(d)).abs() < 1e-9 * a.scale);
+            }
+        }
     }
 
     #[test]
