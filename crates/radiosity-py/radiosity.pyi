@@ -15,7 +15,9 @@ oracle's tolerance, as shares of the emitted power), ``patches`` (patch budget o
 solvers), ``patch_size`` (largest patch edge; hierarchical: smallest element edge),
 ``form_factors`` ("raycast" or "hemicube"), ``hemicube_resolution``, ``hemicube_points``,
 ``raycast_samples``, ``max_iterations``, ``min_element_area``, ``ambient`` (shooting's
-ambient term, True), ``two_sided`` (False), ``memory_budget`` (bytes or "4G").
+ambient term, True), ``two_sided`` (False), ``memory_budget`` (bytes or "4G"),
+``photometric`` (False: Ke in W/(sr m^2) and luminaires' candela at 683 lm/W; True: Ke in
+cd/m^2, results in lux).
 
 Image settings: ``seed`` (1), ``display`` ("gather" (default), "smooth", "flat",
 "pathtrace"), ``spp`` (16), ``width``, ``height`` (None: the camera's), ``camera`` (a dict

@@ -78,6 +78,7 @@ const FIELD_KEYWORDS: &[(&str, &str)] = &[
     ("output.exposure_scale", "exposure_scale"),
     ("memory_budget_bytes", "memory_budget"),
     ("measure.accuracy", "probe_accuracy"),
+    ("measure.photometric", "photometric"),
 ];
 
 /// `message` with each backticked settings field replaced by its keyword (fields without
@@ -131,6 +132,7 @@ const SOLVE_KEYS: &[&str] = &[
     "two_sided",
     "memory_budget",
     "probe_accuracy",
+    "photometric",
 ];
 
 /// Keywords of an image (also accepted by `solve()`, as the defaults of later renders).
@@ -240,6 +242,7 @@ fn options(
             "ambient" => ambient = get(&v, key, func)?,
             "memory_budget" => s.memory_budget_bytes = memory_budget(&v, func)?,
             "probe_accuracy" => s.measure.accuracy = get(&v, key, func)?,
+            "photometric" => s.measure.photometric = get(&v, key, func)?,
             "seed" => s.seed = get(&v, key, func)?,
             "display" => {
                 let d: String = get(&v, key, func)?;

@@ -239,3 +239,23 @@ def test_write_outputs(cornell, tmp_path):
         with open(files[3]) as fh:
             report = json.load(fh)
         assert report["camera"]["width"] == 32
+
+
+def test_a_luminaire_file_lights_a_loaded_scene(tmp_path):
+    # A grey floor facing up and an isotropic 1000 cd bulb 2 m above it, given as a
+    # luminaire file among the scene files: the meter reads 1000 / 4 lux under it.
+    (tmp_path / "floor.mtl").write_text("newmtl grey\nKd 0.5 0.5 0.5\n")
+    (tmp_path / "floor.obj").write_text(
+        "mtllib floor.mtl\nusemtl grey\nv -5 0 -5\nv -5 0 5\nv 5 0 5\nv 5 0 -5\nf 1 2 3 4\n"
+    )
+    (tmp_path / "lights.json").write_text(
+        '[{"name": "bulb", "position": [0, 2, 0], "intensity": 1000}]'
+    )
+    scene = radiosity.load(tmp_path / "floor.obj", tmp_path / "lights.json")
+    solved = radiosity.solve(scene, photometric=True)
+    assert abs(solved.report["energy"]["emitted_w"][1] - 4000 * math.pi) < 1e-6
+    e, err = solved.measure([[0, 0, 0]], [0, 1, 0])
+    assert abs(e[0][1] - 250.0) < 1e-6
+    with pytest.raises(radiosity.RadiosityError, match="lights.json: luminaire 'bulb'"):
+        (tmp_path / "lights.json").write_text('[{"name": "bulb", "position": [0, 2, 0]}]')
+        radiosity.load(tmp_path / "floor.obj", tmp_path / "lights.json")
