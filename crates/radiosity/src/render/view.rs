@@ -227,7 +227,7 @@ impl<'a> SceneView<'a> {
         if self.luminaires.len() <= EXACT_LUMINAIRES {
             return self.luminaire_irradiance(x, n);
         }
-        let y = |c: DVec3| 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
+        let y = crate::scene::luminaire::luminance;
         let total: f64 = self
             .luminaires
             .iter()

@@ -352,7 +352,7 @@ impl Loader<'_> {
             self.ranged += 1;
         }
         let color = DVec3::from(light.color().map(f64::from));
-        let y = 0.2126 * color.x + 0.7152 * color.y + 0.0722 * color.z;
+        let y = super::luminaire::luminance(color);
         let intensity = light.intensity() as f64;
         let bad = |m: String| Error::input(origin.clone(), m);
         if !(color.is_finite()

@@ -104,7 +104,7 @@ pub fn in_run_units(lums: &[Luminaire], photometric: bool) -> Vec<Luminaire> {
 }
 
 /// CIE Y of a linear RGB colour (Rec. 709 primaries).
-fn luminance(c: DVec3) -> f64 {
+pub fn luminance(c: DVec3) -> f64 {
     DVec3::from(LUMINANCE_WEIGHTS).dot(c)
 }
 

@@ -36,6 +36,7 @@ pub const PATCH_SIDE: u32 = 4;
 /// `side` x `side` stratified points, each with a shadow ray per luminaire through `bvh`.
 /// The luminaires are in the run's unit ([`crate::scene::luminaire::in_run_units`]); `eps`
 /// lifts the ray origins off the surface; `rng` jitters the points.
+#[allow(clippy::too_many_arguments)]
 pub fn mean_over(
     corners: &[DVec3],
     normal: DVec3,
@@ -45,8 +46,23 @@ pub fn mean_over(
     side: u32,
     rng: &mut impl Rng,
 ) -> DVec3 {
+    mean_and_spread(corners, normal, lums, bvh, eps, side, rng).0
+}
+
+/// As [`mean_over`], with the spread (max - min per channel) of the point values, which the
+/// hierarchical solver splits elements by.
+pub(crate) fn mean_and_spread(
+    corners: &[DVec3],
+    normal: DVec3,
+    lums: &[Luminaire],
+    bvh: &Bvh,
+    eps: f64,
+    side: u32,
+    rng: &mut impl Rng,
+) -> (DVec3, DVec3) {
     let side = side.max(1);
     let (mut sum, mut weight) = (DVec3::ZERO, 0.0);
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
     for j in 0..side {
         for i in 0..side {
             let a = (i as f64 + rng.gen::<f64>()) / side as f64;
@@ -61,17 +77,19 @@ pub fn mean_over(
             } else {
                 1.0
             };
+            let h = at_point(x, normal, lums, bvh, eps);
+            sum += h * w;
             weight += w;
-            if w > 0.0 {
-                sum += at_point(x, normal, lums, bvh, eps) * w;
-            }
+            lo = lo.min(h);
+            hi = hi.max(h);
         }
     }
-    if weight > 0.0 {
+    let mean = if weight > 0.0 {
         sum / weight
     } else {
         DVec3::ZERO
-    }
+    };
+    (mean, (hi - lo).max(DVec3::ZERO))
 }
 
 /// Illuminance from `lums` at `x` (unit normal `n`), shadow rays through `bvh` from `x`

@@ -20,22 +20,16 @@
 use super::tree::{Tree, NONE};
 use crate::accel::Bvh;
 use crate::sample::{self, stream};
-use crate::scene::luminaire::Luminaire;
+use crate::scene::luminaire::{luminance, Luminaire};
 use crate::solve::first_shot;
 use glam::DVec3;
-use rand::Rng;
 use rayon::prelude::*;
 
 /// Stratified points per element side (16 points).
 const SIDE: u32 = 4;
 
-/// CIE Y of a linear RGB value.
-fn luminance(c: DVec3) -> f64 {
-    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
-}
-
 /// Element `i`'s mean illuminance from `lums` and the spread (max - min) of its point
-/// values.
+/// values (`first_shot::mean_and_spread`, from the element's own stream).
 fn evaluate(
     tree: &Tree,
     i: usize,
@@ -45,35 +39,16 @@ fn evaluate(
     seed: u64,
 ) -> (DVec3, DVec3) {
     let e = &tree.elements[i];
-    let corners = &e.p[..e.n as usize];
     let mut rng = sample::rng(seed, i, 1, stream::FIRST_SHOT);
-    let (mut sum, mut weight) = (DVec3::ZERO, 0.0);
-    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-    for j in 0..SIDE {
-        for k in 0..SIDE {
-            let a = (k as f64 + rng.gen::<f64>()) / SIDE as f64;
-            let b = (j as f64 + rng.gen::<f64>()) / SIDE as f64;
-            let x = sample::square_to_patch(corners, a, b);
-            let w = if corners.len() == 4 {
-                let da = (corners[1] - corners[0]) * (1.0 - b) + (corners[2] - corners[3]) * b;
-                let db = (corners[3] - corners[0]) * (1.0 - a) + (corners[2] - corners[1]) * a;
-                da.cross(db).length()
-            } else {
-                1.0
-            };
-            let h = first_shot::at_point(x, e.normal, lums, bvh, eps);
-            sum += h * w;
-            weight += w;
-            lo = lo.min(h);
-            hi = hi.max(h);
-        }
-    }
-    let mean = if weight > 0.0 {
-        sum / weight
-    } else {
-        DVec3::ZERO
-    };
-    (mean, (hi - lo).max(DVec3::ZERO))
+    first_shot::mean_and_spread(
+        &e.p[..e.n as usize],
+        e.normal,
+        lums,
+        bvh,
+        eps,
+        SIDE,
+        &mut rng,
+    )
 }
 
 /// Splits the element trees where the luminaires' light varies (see the module doc) and

@@ -532,7 +532,7 @@ fn attempt(
         let arriving: DVec3 = (0..tree.elements.len())
             .map(|i| tree.lum[i] * tree.elements[i].area)
             .sum();
-        let y = |c: DVec3| 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
+        let y = crate::scene::luminaire::luminance;
         let max_elements =
             ((memory_budget / 2 / CORRECTION_PER_LEAF.max(1)) as usize).max(tree.elements.len());
         lights::pre_split(
