@@ -429,3 +429,20 @@ fn an_ies_luminaire_follows_the_inverse_square_cosine_law_and_its_orientation() 
     let l = radiosity::scene::luminaire::read_json(&json).unwrap();
     assert!((l[0].flux_lm() - 500.0).abs() < 1e-9, "{}", l[0].flux_lm());
 }
+
+/// A saved solution keeps its luminaires: the reloaded scene measures the same direct light.
+#[test]
+fn a_saved_solution_keeps_its_luminaires() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = settings(Settings::default().solver);
+    let solved = radiosity::Solved::solve(room(), &s, &|_| {}).unwrap();
+    let path = dir.path().join("room.solved");
+    solved.save(&path).unwrap();
+    let again = radiosity::Solved::load(&path).unwrap();
+    assert_eq!(again.scene().luminaires.len(), 2);
+    let q = [(DVec3::new(2.5, 0.0, 1.0), DVec3::Y)];
+    let (a, b) = (solved.measure_many(&q), again.measure_many(&q));
+    assert!(a[0].direct.y > 1.0);
+    assert_eq!(a[0].direct, b[0].direct);
+    assert_eq!(a[0].irradiance, b[0].irradiance);
+}
