@@ -446,3 +446,31 @@ fn a_saved_solution_keeps_its_luminaires() {
     assert_eq!(a[0].direct, b[0].direct);
     assert_eq!(a[0].irradiance, b[0].irradiance);
 }
+
+/// A luminaire above the room's ceiling (its light meets only the ceiling's black back side
+/// or nothing) is named in a warning, and its flux is booked as back-absorbed and escaped.
+#[test]
+fn a_luminaire_that_lights_nothing_is_named() {
+    let mut scene = room();
+    let mut outside = bulb();
+    outside.name = "attic".into();
+    outside.origin = "lights.json: luminaire 'attic' (entry 3)".into();
+    outside.position = DVec3::new(2.0, 5.0, 2.0);
+    scene.luminaires.push(outside.clone());
+    let o = radiosity::run(scene, &settings(Settings::default().solver), &|_| {}).unwrap();
+    let w: Vec<&String> = o
+        .warnings
+        .iter()
+        .filter(|w| w.contains("luminaire 'attic'"))
+        .collect();
+    assert_eq!(w.len(), 1, "{:?}", o.warnings);
+    assert!(w[0].contains("less than 1 %"), "{}", w[0]);
+    // The room's own luminaires are not named.
+    assert!(!o.warnings.iter().any(|w| w.contains("'bulb'")));
+    // The 4 m x 4 m ceiling 2 m below it subtends 4 asin(16 / 32) = 2 pi / 3 sr: a sixth of
+    // its flux meets the ceiling's back, five sixths escape (the room itself is closed).
+    let e = &o.report.energy;
+    let escaped = y(e.escaped_w);
+    let want = outside.flux_lm() * 5.0 / 6.0;
+    assert!((escaped / want - 1.0).abs() < 0.01, "{escaped} {want}");
+}

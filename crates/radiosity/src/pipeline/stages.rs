@@ -87,20 +87,37 @@ pub fn luminaires(scene: &Scene, settings: &Settings) -> Vec<Luminaire> {
 }
 
 /// Adds the luminaires' flux that reaches no front side to the solution's bookkeeping:
-/// escaped, or absorbed by black back sides (`solve::first_shot::escape`).
+/// escaped, or absorbed by black back sides (`solve::first_shot::escape`); warns about a
+/// luminaire that lights (almost) nothing, enclosed in geometry or facing away from the scene.
 fn luminaire_bookkeeping(
     solution: &mut Solution,
     lums: &[Luminaire],
     occluders: &Bvh,
     settings: &Settings,
+    progress: Progress,
+    warnings: &mut Vec<String>,
 ) {
     if lums.is_empty() {
         return;
     }
-    let (_, back, out) =
-        solve::first_shot::escape(lums, occluders, settings.mesh.two_sided, settings.seed);
-    solution.escaped_w += out;
-    solution.back_absorbed_w += back;
+    let splits = solve::first_shot::escape(lums, occluders, settings.mesh.two_sided, settings.seed);
+    for (l, s) in lums.iter().zip(&splits) {
+        solution.escaped_w += s.escaped;
+        solution.back_absorbed_w += s.back;
+        let all = (s.front + s.back + s.escaped).element_sum();
+        if all > 0.0 && s.front.element_sum() < 0.01 * all {
+            warn(
+                progress,
+                warnings,
+                format!(
+                    "{}: less than 1 % of its flux reaches a front surface ({:.0} % a black back side, {:.0} % nothing): is it inside an object, or behind the surfaces it should light? Move it, or use `mesh.two_sided`",
+                    l.origin,
+                    100.0 * s.back.element_sum() / all,
+                    100.0 * s.escaped.element_sum() / all
+                ),
+            );
+        }
+    }
 }
 
 /// The scene's diagonal: the length scale of ray offsets.
@@ -306,7 +323,14 @@ fn solve_on_patches(
         &|it, r| progress(Event::Residual(it, r)),
     );
     drop(matrix);
-    luminaire_bookkeeping(&mut solution, &lums, &occluders, settings);
+    luminaire_bookkeeping(
+        &mut solution,
+        &lums,
+        &occluders,
+        settings,
+        progress,
+        &mut warnings,
+    );
     let solve_s = t.elapsed().as_secs_f64();
     Ok(SolvedPatches {
         mesh,
@@ -445,7 +469,14 @@ fn solve_hierarchical(
         );
     }
     let (mesh, mut solution, stats) = sol.into_mesh(scene, Some(&gather))?;
-    luminaire_bookkeeping(&mut solution, &lums, &occluders, settings);
+    luminaire_bookkeeping(
+        &mut solution,
+        &lums,
+        &occluders,
+        settings,
+        progress,
+        &mut warnings,
+    );
     let gather_s = *gather_s.lock().unwrap_or_else(|p| p.into_inner());
     let mesh_s = mesh_s + t.elapsed().as_secs_f64() - gather_s;
     let solve_s = solve_s + gather_s;

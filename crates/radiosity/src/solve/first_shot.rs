@@ -156,13 +156,23 @@ pub fn patches(
         .collect()
 }
 
-/// Where the luminaires' flux goes: (reaching fronts, reaching black back sides, escaping),
-/// W (or lm) per channel, estimated with 64 x 128 stratified directions per luminaire through
-/// `bvh` (the input triangles); `two_sided`: every side is a front.
-pub fn escape(lums: &[Luminaire], bvh: &Bvh, two_sided: bool, seed: u64) -> (DVec3, DVec3, DVec3) {
+/// Where one luminaire's flux goes, W (or lm) per channel.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FluxSplit {
+    /// Reaching front sides (what the solution receives).
+    pub front: DVec3,
+    /// Reaching black back sides (one-sided scenes).
+    pub back: DVec3,
+    /// Reaching nothing.
+    pub escaped: DVec3,
+}
+
+/// Where each luminaire's flux goes ([`FluxSplit`]), estimated with 64 x 128 stratified
+/// directions per luminaire through `bvh` (the input triangles); `two_sided`: every side is a
+/// front.
+pub fn escape(lums: &[Luminaire], bvh: &Bvh, two_sided: bool, seed: u64) -> Vec<FluxSplit> {
     let (nt, np) = (64usize, 128usize);
-    let per: Vec<(DVec3, DVec3, DVec3)> = lums
-        .par_iter()
+    lums.par_iter()
         .enumerate()
         .map(|(k, l)| {
             let mut rng = sample::rng(seed, k, 0, stream::LUMINAIRE_ESCAPE);
@@ -196,13 +206,13 @@ pub fn escape(lums: &[Luminaire], bvh: &Bvh, two_sided: bool, seed: u64) -> (DVe
                 0.0
             };
             let c = l.color * s;
-            (c * front, c * back, c * out)
+            FluxSplit {
+                front: c * front,
+                back: c * back,
+                escaped: c * out,
+            }
         })
-        .collect();
-    per.iter().fold(
-        (DVec3::ZERO, DVec3::ZERO, DVec3::ZERO),
-        |(a, b, c), (x, y, z)| (a + *x, b + *y, c + *z),
-    )
+        .collect()
 }
 
 /// Total flux of `lums`, W (or lm) per channel.
