@@ -118,6 +118,7 @@ impl Budget {
     pub(super) fn used(&self, tree: &Tree, state: &State) -> u64 {
         self.fixed
             .saturating_add(cap_bytes(&tree.elements))
+            .saturating_add(cap_bytes(&tree.lum))
             .saturating_add(cap_bytes(&state.b_e))
             .saturating_add(cap_bytes(&state.db_e))
             .saturating_add(cap_bytes(&state.links_e))
