@@ -710,13 +710,16 @@ fn cornell_box_as_gltf_gives_the_same_solution() {
 
 /// `KHR_lights_punctual`: a point light and a spot light become luminaires at their nodes'
 /// world positions (the spot aimed along its node's -Z, here turned to point down), with RGB
-/// intensity = intensity x color in candela; a directional light is ignored with a warning.
-/// The probes then read the inverse-square cosine law exactly.
+/// intensity = intensity x color in candela; a directional light (3 lux, turned 60 degrees
+/// down) becomes a sun. The probes then read the inverse-square cosine law exactly, plus the
+/// sun's E cos(theta).
 #[test]
 fn punctual_lights_become_luminaires() {
     let dir = tempfile::tempdir().unwrap();
     // A quarter turn about +x takes -Z to -Y: the spot looks straight down.
     let down = DQuat::from_rotation_x(-std::f64::consts::FRAC_PI_2);
+    // -Z turned 60 degrees down: the sun travels along (0, -sin 60, -cos 60).
+    let sun = DQuat::from_rotation_x(-std::f64::consts::FRAC_PI_3);
     let doc = json!({
         "scene": 0,
         "scenes": [{"nodes": [0, 1, 2, 3]}],
@@ -727,7 +730,8 @@ fn punctual_lights_become_luminaires() {
             {"name": "Spot", "translation": [3.0, 2.0, 3.0],
              "rotation": [down.x as f32, down.y as f32, down.z as f32, down.w as f32],
              "extensions": {"KHR_lights_punctual": {"light": 1}}},
-            {"name": "Sun", "extensions": {"KHR_lights_punctual": {"light": 2}}}
+            {"name": "Sun", "rotation": [sun.x as f32, sun.y as f32, sun.z as f32, sun.w as f32],
+             "extensions": {"KHR_lights_punctual": {"light": 2}}}
         ],
         "materials": [{"name": "floor", "pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.5, 0.5, 1.0], "metallicFactor": 0.0}}],
         "extensionsUsed": ["KHR_lights_punctual"],
@@ -745,12 +749,9 @@ fn punctual_lights_become_luminaires() {
     );
     let (scene, warnings) = load(&path).unwrap();
     let text: Vec<&str> = warnings.iter().map(|w| w.0.as_str()).collect();
-    assert!(
-        text.iter().any(|w| w.contains("1 directional light")),
-        "{text:?}"
-    );
+    assert!(!text.iter().any(|w| w.contains("directional")), "{text:?}");
     assert!(text.iter().any(|w| w.contains("`range`")), "{text:?}");
-    assert_eq!(scene.luminaires.len(), 2);
+    assert_eq!(scene.luminaires.len(), 3);
     let (bulb, spot) = (&scene.luminaires[0], &scene.luminaires[1]);
     assert!((bulb.position - DVec3::new(1.0, 2.0, 1.0)).length() < 1e-6);
     // RGB intensity toward any direction = 100 x color.
@@ -790,12 +791,19 @@ fn punctual_lights_become_luminaires() {
     let bulb_y = 0.2126 * 100.0 + 0.7152 * 50.0 + 0.0722 * 25.0;
     // Under the bulb: the bulb at d = 2 (cos 1), the spot at d = sqrt(8 + 4) far outside
     // its cone.
+    // The sun adds 3 cos(30 degrees) lux everywhere on the open floor (to 0.02 %: it is a
+    // far spot whose 1/d^2 varies over the scene's depth).
+    let sun_e = 3.0 * std::f64::consts::FRAC_PI_6.cos();
     let want = [
-        bulb_y / 4.0,
-        400.0 / 4.0 + bulb_y * (2.0 / 12f64.sqrt()) / 12.0,
+        bulb_y / 4.0 + sun_e,
+        400.0 / 4.0 + bulb_y * (2.0 / 12f64.sqrt()) / 12.0 + sun_e,
     ];
     for (p, w) in o.report.probes.iter().zip(want) {
         let got = y(p.direct);
-        assert!((got - w).abs() < 1e-6 * w, "{}: {got} against {w}", p.name);
+        assert!(
+            (got - w).abs() < 2e-4 * sun_e,
+            "{}: {got} against {w}",
+            p.name
+        );
     }
 }

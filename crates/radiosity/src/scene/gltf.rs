@@ -46,9 +46,10 @@
 //!   their node's world origin, spots aimed along its -Z, with RGB intensity `intensity` x
 //!   `color` in candela (the spec's unit; the luminaire keeps `color` normalized to CIE Y = 1
 //!   and the rest as its scale) and the spec's cone angles (the falloff between them is the
-//!   luminaires' smoothstep). `range` is ignored (light falls off as 1/d^2 without a cut-off);
-//!   directional lights are ignored with a warning (no sun yet).
-//! - Ignored with one warning each: skins, morph targets, animations, directional lights,
+//!   luminaires' smoothstep). `range` is ignored (light falls off as 1/d^2 without a cut-off).
+//!   Directional lights (`intensity` in lux) become suns: a hard-edged spot far away whose
+//!   cone just covers the scene (`Loader::place_suns`).
+//! - Ignored with one warning each: skins, morph targets, animations,
 //!   `KHR_texture_transform`, and required
 //!   extensions the reader does not know (they are removed before validation so that the rest
 //!   of the file still loads). Sparse accessors are resolved by the crate.
@@ -109,6 +110,8 @@ struct Loader<'a> {
     polygons: Vec<Polygon>,
     camera: Option<Camera>,
     luminaires: Vec<super::luminaire::Luminaire>,
+    /// Directional lights: (name, origin, direction of travel, illuminance in lux, colour).
+    suns: Vec<(String, String, DVec3, f64, DVec3)>,
     directional: usize,
     ranged: usize,
     other_cameras: usize,
@@ -209,6 +212,7 @@ fn load_bytes(
         polygons: Vec::new(),
         camera: None,
         luminaires: Vec::new(),
+        suns: Vec::new(),
         directional: 0,
         ranged: 0,
         other_cameras: 0,
@@ -235,6 +239,7 @@ fn load_bytes(
     for n in roots {
         l.node(&n, DMat4::IDENTITY, 0)?;
     }
+    l.place_suns()?;
     l.finish_warnings();
     let Loader {
         warnings,
@@ -315,6 +320,57 @@ impl Loader<'_> {
         Ok(())
     }
 
+    /// The directional lights as suns: a hard-edged spot 10^4 scene radii away, aimed at the
+    /// centre of the scene's bounds, whose cone just covers them and whose intensity
+    /// E D^2 gives the light's illuminance E (lux) across the scene: parallel to within
+    /// 1e-4 rad, and within 0.02 % of E (the 1/d^2 over the scene's depth). Its flux is
+    /// E times the cone's cross-section, about pi R^2 E.
+    fn place_suns(&mut self) -> Result<()> {
+        use super::luminaire::{frame, luminance, Distribution, Luminaire};
+        if self.suns.is_empty() {
+            return Ok(());
+        }
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for p in &self.polygons {
+            for v in &p.vertices {
+                lo = lo.min(*v);
+                hi = hi.max(*v);
+            }
+        }
+        let radius = 0.5 * (hi - lo).length();
+        if !(radius.is_finite() && radius > 0.0) {
+            self.directional += self.suns.len();
+            return Ok(());
+        }
+        let centre = 0.5 * (lo + hi);
+        let distance = 1e4 * radius;
+        for (name, origin, dir, lux, color) in std::mem::take(&mut self.suns) {
+            let y = luminance(color);
+            let half_angle = (1.01 * radius / distance).atan().to_degrees();
+            let l = Luminaire {
+                name,
+                origin: origin.clone(),
+                position: centre - dir * distance,
+                world_from_luminaire: frame(dir, 0.0).ok_or_else(|| {
+                    Error::input(origin.clone(), "the light's direction is not finite")
+                })?,
+                distribution: Distribution::Spot {
+                    inner_deg: half_angle,
+                    outer_deg: half_angle,
+                },
+                scale: if y > 0.0 {
+                    lux * y * distance * distance
+                } else {
+                    0.0
+                },
+                color: if y > 0.0 { color / y } else { DVec3::ONE },
+            };
+            l.validate()?;
+            self.luminaires.push(l);
+        }
+        Ok(())
+    }
+
     /// A `KHR_lights_punctual` light of `node` (see the module doc).
     fn light(
         &mut self,
@@ -334,9 +390,29 @@ impl Loader<'_> {
             light.index(),
             node.index()
         );
+        let color = DVec3::from(light.color().map(f64::from));
+        let intensity = light.intensity() as f64;
+        if !(color.is_finite()
+            && color.min_element() >= 0.0
+            && intensity.is_finite()
+            && intensity >= 0.0)
+        {
+            return Err(Error::input(
+                origin,
+                format!("color {color} and intensity {intensity} must be finite and non-negative"),
+            ));
+        }
         let distribution = match light.kind() {
             Kind::Directional => {
-                self.directional += 1;
+                // Placed once the scene's bounds are known (`place_suns`).
+                let dir = world.transform_vector3(-DVec3::Z).normalize_or_zero();
+                if dir == DVec3::ZERO {
+                    return Err(Error::input(
+                        origin,
+                        "the node's transform collapses the light's direction",
+                    ));
+                }
+                self.suns.push((name, origin, dir, intensity, color));
                 return Ok(());
             }
             Kind::Point => Distribution::Isotropic,
@@ -351,19 +427,8 @@ impl Loader<'_> {
         if light.range().is_some() {
             self.ranged += 1;
         }
-        let color = DVec3::from(light.color().map(f64::from));
         let y = super::luminaire::luminance(color);
-        let intensity = light.intensity() as f64;
         let bad = |m: String| Error::input(origin.clone(), m);
-        if !(color.is_finite()
-            && color.min_element() >= 0.0
-            && intensity.is_finite()
-            && intensity >= 0.0)
-        {
-            return Err(bad(format!(
-                "color {color} and intensity {intensity} must be finite and non-negative"
-            )));
-        }
         let position = world.transform_point3(DVec3::ZERO);
         let axis = world.transform_vector3(-DVec3::Z);
         let world_from_luminaire = frame(axis, 0.0)
@@ -826,7 +891,7 @@ impl Loader<'_> {
         let used: Vec<&str> = self.doc.extensions_used().collect();
         if self.directional > 0 {
             w(format!(
-                "{} directional light(s) (KHR_lights_punctual) ignored: there is no sun light yet; use an emissive sky panel",
+                "{} directional light(s) (KHR_lights_punctual) ignored: the scene has no geometry to light",
                 self.directional
             ));
         }
