@@ -461,12 +461,13 @@ def main():
         for s in gl:
             by, sol, t, rep = radiosity(exe, d / f"{name}.obj", d / "probes.json", d / "out", s, a.radiosity_args)
             for prog, vals in (("radiosity", by), ("radiosity (solution)", sol)):
-                if not vals:
-                    continue
+                if not vals or all(x is None for x in vals.values()):
+                    continue  # no solution value at free-standing points
                 v = [vals[n] for n, _, _ in pts]
                 rows.append((prog, (s + " " + a.radiosity_args).strip(), t, v))
                 print(row(prog, rows[-1][1], t, stats(v, ref, noise)), flush=True)
-        if len(subsets) > 1:
+        subsets = {k: v for k, v in subsets.items() if v}  # e.g. --grid 0: no floor points
+        if len(subsets) > 2:
             for sub_name, idx in subsets.items():
                 if sub_name == "all":
                     continue

@@ -13,16 +13,17 @@
 //!   consistent in penumbrae). Shadow rays are doubled per polygon where the visibility
 //!   varies, until the error target is met; the cost per point grows with the number of
 //!   emitting polygons, not with how finely they are meshed.
-//! - **Indirect light**: stratified cosine-distributed gather rays. With `bounces` 2 (the
-//!   default) each hit point is shaded: rho (E_direct + E_indirect) there, its direct light
-//!   from one light sample on the emitters and the emission that one more cosine ray hits,
-//!   combined by the balance heuristic (Veach & Guibas 1995; light sampling alone has
-//!   unbounded variance where an emitter meets the hit's surface), its indirect light from
-//!   that ray's lookup of the solution's smooth reflected radiosity B - pi Ke (pi L for cosine
+//! - **Indirect light**: stratified cosine-distributed gather rays, in batches (16 x 16 first
+//!   at 1 % accuracy, fewer at looser targets, then each sized by the predicted need). With
+//!   `bounces` 2 (the default) each hit point is shaded: rho (E_direct + E_indirect) there, its
+//!   direct light from one light sample on the emitters and the emission that one more cosine
+//!   ray hits, combined by the balance heuristic (Veach & Guibas 1995; light sampling alone has
+//!   unbounded variance where an emitter meets the hit's surface), its indirect light from that
+//!   ray's lookup of the solution's smooth reflected radiosity B - pi Ke (pi L for cosine
 //!   sampling). The solution's discretization error (contacts, shadow edges at element
 //!   resolution) then enters only after two reflections: against Radiance, 0.84 -> 0.44 % RMS
-//!   on an empty room's floor and 0.55 -> 0.29 % on a furnished room's work plane, at about
-//!   3x the time. With `bounces` 1 each hit contributes the solution's reflected radiosity
+//!   on an empty room's floor and 0.55 -> 0.29 % on a furnished room's work plane, at about 3x
+//!   the time. With `bounces` 1 each hit contributes the solution's reflected radiosity
 //!   directly. The emission seen by the first rays is the direct part's.
 //! - **Error**: the estimated standard error (1 sigma) of the sampled parts: the ratio
 //!   estimators' variances plus the gather's sample variance over its ray count (conservative
@@ -238,10 +239,19 @@ pub fn measure(
             .sum::<DVec3>()
     };
 
-    // Indirect: stratified cosine gather, doubling.
+    // Indirect: stratified cosine gather, batches sized by the predicted need.
     let mut g = Gather::default();
     let has_reflectors = !view.reflectors.is_empty();
-    let mut g_side = if has_reflectors { 16 } else { 0 };
+    // The first batch: 16 x 16 rays at the default 1 % accuracy; a looser target needs fewer
+    // (rays ~ 1 / accuracy^2), down to 8 x 8, so that the variance estimate still rests on 64
+    // strata.
+    let g_side = if has_reflectors {
+        (16.0 * (0.01 / settings.accuracy).min(1.0))
+            .ceil()
+            .clamp(8.0, 16.0) as u32
+    } else {
+        0
+    };
     if g_side > 0 {
         g.add(view, (o, n), g_side, settings.bounces, &mut rng);
     }
@@ -267,9 +277,22 @@ pub fn measure(
             }
         }
         if iv >= 0.25 * dv && g_side > 0 && g.n * 2 <= settings.max_gather_rays {
-            let next = ((g_side as f64) * std::f64::consts::SQRT_2).ceil() as u32;
+            // The next batch: as many rays as the gather's share of the target (t^2 - dv)
+            // needs, predicted from its variance so far (variance of the mean ~ 1/n), 15 %
+            // spare; at least a quarter and at most twice the rays so far (a side x sqrt 2
+            // schedule added 2.1-3x the rays so far, overshooting the target by up to that).
+            let have = g.n as f64;
+            let room = t * t - dv;
+            let want = if room > 0.0 {
+                have * iv / room * 1.15 - have
+            } else {
+                2.0 * have
+            };
+            let add = want
+                .clamp(0.25 * have, 2.0 * have)
+                .min((settings.max_gather_rays - g.n) as f64);
+            let next = (add.sqrt().ceil() as u32).max(2);
             g.add(view, (o, n), next, settings.bounces, &mut rng);
-            g_side = next;
             refined = true;
         }
         if !refined {
