@@ -213,7 +213,8 @@ pub struct RenderArgs {
     /// Luminaire file JSON (repeatable): point, spot and IES LM-63 luminaires, a list of
     /// `{"name": "...", "type": "point"|"spot"|"ies", "position": [x,y,z], "direction": [x,y,z]
     /// or "aim": [x,y,z], "rotation": deg, "intensity": cd or "lumens": lm, "dimming": f,
-    /// "color": [r,g,b], "inner_angle"/"outer_angle": deg (spot), "file": "x.ies" (ies)}`;
+    /// "color": [r,g,b], "inner_angle"/"outer_angle": deg and "falloff": "smooth"|"linear" (spot),
+    /// "file": "x.ies" (ies)}`;
     /// candela are converted at 683 lm/W unless `--photometric`
     #[arg(long)]
     pub luminaires: Vec<PathBuf>,

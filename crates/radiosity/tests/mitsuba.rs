@@ -209,7 +209,7 @@ fn mtl_materials_diffuse_transport_cannot_represent_are_named() {
 
 /// `point` and `spot` emitters become luminaires: W/sr intensities kept in a radiometric run
 /// (candela at 683 lm/W), the spot aimed along its `to_world` +z, its cone from
-/// `cutoff_angle` and `beam_width`.
+/// `cutoff_angle` and `beam_width` with Mitsuba's falloff (linear in the angle).
 #[test]
 fn point_and_spot_emitters_become_luminaires() {
     let t = tempfile::tempdir().unwrap();
@@ -227,7 +227,7 @@ fn point_and_spot_emitters_become_luminaires() {
     <transform name="to_world"><lookat origin="0, 3, 0" target="0, 0, 0" up="0, 0, 1"/></transform>
     <rgb name="intensity" value="20"/>
     <float name="cutoff_angle" value="30"/>
-    <float name="beam_width" value="30"/>
+    <float name="beam_width" value="20"/>
   </emitter>
   <shape type="obj"><string name="filename" value="quad.obj"/></shape>
 </scene>"#,
@@ -254,6 +254,8 @@ fn point_and_spot_emitters_become_luminaires() {
         spot.candela(glam::DVec3::new(a.sin(), -a.cos(), 0.0)) * unit
     };
     assert!((w(0.0) - 20.0).abs() < 1e-9);
-    assert!((w(29.0) - 20.0).abs() < 1e-9);
+    assert!((w(19.0) - 20.0).abs() < 1e-9);
+    // Mitsuba's falloff: linear in the angle, half-way at 25 degrees.
+    assert!((w(25.0) - 10.0).abs() < 1e-9, "{}", w(25.0));
     assert_eq!(w(31.0), 0.0);
 }

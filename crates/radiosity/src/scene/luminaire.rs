@@ -56,6 +56,14 @@ pub enum Distribution {
         /// Half-angle beyond which nothing is emitted.
         outer_deg: f64,
     },
+    /// As `Spot`, but linear in the angle between the cones (Mitsuba's spot light), half-angles
+    /// in degrees.
+    LinearSpot {
+        /// Half-angle of the full-intensity cone.
+        inner_deg: f64,
+        /// Half-angle beyond which nothing is emitted.
+        outer_deg: f64,
+    },
     /// A measured distribution in candela (the table's own values before the scale).
     Ies(Box<Photometry>),
 }
@@ -143,6 +151,13 @@ impl Luminaire {
                 let axis = -self.world_from_luminaire.z_axis;
                 spot_falloff(axis.dot(dir), *inner_deg, *outer_deg)
             }
+            Distribution::LinearSpot {
+                inner_deg,
+                outer_deg,
+            } => {
+                let axis = -self.world_from_luminaire.z_axis;
+                linear_falloff(axis.dot(dir), *inner_deg, *outer_deg)
+            }
             Distribution::Ies(p) => {
                 let l = self.world_from_luminaire.transpose() * dir;
                 let theta = (-l.z).clamp(-1.0, 1.0).acos();
@@ -175,6 +190,20 @@ impl Luminaire {
                     // interval.
                     let (ci, co) = (inner_deg.to_radians().cos(), outer_deg.to_radians().cos());
                     2.0 * PI * ((1.0 - ci) + 0.5 * (ci - co))
+                }
+                Distribution::LinearSpot {
+                    inner_deg,
+                    outer_deg,
+                } => {
+                    // 2 pi [(1 - cos ti) + integral of (to - t) / (to - ti) sin t dt over
+                    // [ti, to]] = 2 pi [1 + (sin ti - sin to) / (to - ti)]; a hard edge in the
+                    // limit (1 - cos ti).
+                    let (ti, to) = (inner_deg.to_radians(), outer_deg.to_radians());
+                    if to - ti < 1e-9 {
+                        2.0 * PI * (1.0 - ti.cos())
+                    } else {
+                        2.0 * PI * (1.0 + (ti.sin() - to.sin()) / (to - ti))
+                    }
                 }
                 Distribution::Ies(p) => p.flux(),
             }
@@ -231,6 +260,10 @@ impl Luminaire {
         if let Distribution::Spot {
             inner_deg,
             outer_deg,
+        }
+        | Distribution::LinearSpot {
+            inner_deg,
+            outer_deg,
         } = self.distribution
         {
             if !(inner_deg.is_finite()
@@ -261,6 +294,19 @@ fn spot_falloff(c: f64, inner_deg: f64, outer_deg: f64) -> f64 {
     }
 }
 
+/// A linear spot's falloff at cos(theta) = `c` from its axis: 1 inside the inner cone, then
+/// linear in the angle down to 0 at the outer one.
+fn linear_falloff(c: f64, inner_deg: f64, outer_deg: f64) -> f64 {
+    let t = c.clamp(-1.0, 1.0).acos().to_degrees();
+    if t <= inner_deg {
+        1.0
+    } else if t >= outer_deg {
+        0.0
+    } else {
+        (outer_deg - t) / (outer_deg - inner_deg)
+    }
+}
+
 /// One entry of a luminaire file, as written.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -279,10 +325,11 @@ struct RawLuminaire {
     color: Option<[f64; 3]>,
     inner_angle: Option<f64>,
     outer_angle: Option<f64>,
+    falloff: Option<String>,
     file: Option<String>,
 }
 
-const FORMAT: &str = "a luminaire file is a JSON list (or {\"luminaires\": [...]}) of {\"name\": \"...\", \"type\": \"point\"|\"spot\"|\"ies\", \"position\": [x,y,z], \"direction\": [x,y,z] or \"aim\": [x,y,z], \"rotation\": deg, \"intensity\": cd or \"lumens\": lm, \"dimming\": f, \"color\": [r,g,b], \"inner_angle\"/\"outer_angle\": deg (spot), \"file\": \"x.ies\" (ies)}";
+const FORMAT: &str = "a luminaire file is a JSON list (or {\"luminaires\": [...]}) of {\"name\": \"...\", \"type\": \"point\"|\"spot\"|\"ies\", \"position\": [x,y,z], \"direction\": [x,y,z] or \"aim\": [x,y,z], \"rotation\": deg, \"intensity\": cd or \"lumens\": lm, \"dimming\": f, \"color\": [r,g,b], \"inner_angle\"/\"outer_angle\": deg and \"falloff\": \"smooth\"|\"linear\" (spot), \"file\": \"x.ies\" (ies)}";
 
 /// The luminaire file (JSON) that reads back as `lums` ([`parse_json`]): what `radiosity
 /// scene` writes beside the OBJ, so that a scene's lights travel with it. IES files are named
@@ -317,6 +364,16 @@ pub fn to_json(lums: &[Luminaire]) -> String {
                     outer_deg,
                 } => {
                     e["type"] = "spot".into();
+                    e["intensity"] = l.scale.into();
+                    e["inner_angle"] = (*inner_deg).into();
+                    e["outer_angle"] = (*outer_deg).into();
+                }
+                Distribution::LinearSpot {
+                    inner_deg,
+                    outer_deg,
+                } => {
+                    e["type"] = "spot".into();
+                    e["falloff"] = "linear".into();
                     e["intensity"] = l.scale.into();
                     e["inner_angle"] = (*inner_deg).into();
                     e["outer_angle"] = (*outer_deg).into();
@@ -473,11 +530,22 @@ fn build(r: RawLuminaire, k: usize, loc: &str, dir: &Path) -> Result<Luminaire> 
                     bad("a spot light needs `outer_angle` (half-angle of its cone, degrees)".into())
                 })?;
                 let inner = r.inner_angle.unwrap_or(outer);
-                lum.distribution = Distribution::Spot {
-                    inner_deg: inner,
-                    outer_deg: outer,
+                lum.distribution = match r.falloff.as_deref() {
+                    None | Some("smooth") => Distribution::Spot {
+                        inner_deg: inner,
+                        outer_deg: outer,
+                    },
+                    Some("linear") => Distribution::LinearSpot {
+                        inner_deg: inner,
+                        outer_deg: outer,
+                    },
+                    Some(other) => {
+                        return Err(bad(format!(
+                            "unknown `falloff` '{other}'; expected \"smooth\" (a smoothstep in cos(theta), the default) or \"linear\" (in the angle, as Mitsuba's spot)"
+                        )))
+                    }
                 };
-            } else if r.inner_angle.is_some() || r.outer_angle.is_some() {
+            } else if r.inner_angle.is_some() || r.outer_angle.is_some() || r.falloff.is_some() {
                 return Err(bad(
                     "a point light has no cone angles; use \"type\": \"spot\"".into(),
                 ));
@@ -602,6 +670,34 @@ mod tests {
     }
 
     #[test]
+    fn linear_spot_falloff_and_flux() {
+        let mut l = point(100.0);
+        l.distribution = Distribution::LinearSpot {
+            inner_deg: 15.0,
+            outer_deg: 35.0,
+        };
+        let at = |deg: f64| {
+            let t = f64::to_radians(deg);
+            l.candela(DVec3::new(t.sin(), -t.cos(), 0.0))
+        };
+        assert_eq!(at(10.0), 100.0);
+        assert!((at(25.0) - 50.0).abs() < 1e-9, "{}", at(25.0));
+        assert_eq!(at(36.0), 0.0);
+        let n = 200_000;
+        let mut sum = 0.0;
+        for k in 0..n {
+            let t = (k as f64 + 0.5) / n as f64 * PI;
+            sum += linear_falloff(t.cos(), 15.0, 35.0) * t.sin() * (PI / n as f64);
+        }
+        let numeric = 100.0 * 2.0 * PI * sum;
+        assert!(
+            (l.flux_lm() - numeric).abs() < 1e-6 * numeric,
+            "{} {numeric}",
+            l.flux_lm()
+        );
+    }
+
+    #[test]
     fn frame_axes() {
         let f = frame(DVec3::NEG_Y, 0.0).unwrap();
         assert!((f.x_axis - DVec3::X).length() < 1e-12);
@@ -625,9 +721,15 @@ mod tests {
             outer_deg: 31.0,
         };
         spot.color = DVec3::new(1.0, 0.8, 0.6) / luminance(DVec3::new(1.0, 0.8, 0.6));
-        let lums = vec![point(80.0), spot];
+        let mut linear = spot.clone();
+        linear.name = "linear".into();
+        linear.distribution = Distribution::LinearSpot {
+            inner_deg: 5.0,
+            outer_deg: 20.0,
+        };
+        let lums = vec![point(80.0), spot, linear];
         let back = parse_json(&to_json(&lums), Path::new("/x/lights.json")).unwrap();
-        assert_eq!(back.len(), 2);
+        assert_eq!(back.len(), 3);
         for (a, b) in lums.iter().zip(&back) {
             assert_eq!(a.name, b.name);
             assert!((a.position - b.position).length() < 1e-12);
@@ -652,6 +754,15 @@ mod tests {
         )
         .unwrap();
         assert!((ok[0].flux_lm() - 1000.0).abs() < 1e-9);
+        let linear = parse_json(
+            r#"[{"type": "spot", "position": [0, 3, 0], "intensity": 1, "inner_angle": 10, "outer_angle": 30, "falloff": "linear"}]"#,
+            p,
+        )
+        .unwrap();
+        assert!(matches!(
+            linear[0].distribution,
+            Distribution::LinearSpot { .. }
+        ));
         assert!((luminance(ok[0].color) - 1.0).abs() < 1e-12);
         for (text, needle) in [
             (r#"[{"position": [0, 3, 0]}]"#, "exactly one of"),
@@ -685,6 +796,14 @@ mod tests {
                 "unknown luminaire type",
             ),
             (r#"{"lights": []}"#, "luminaire file"),
+            (
+                r#"[{"type": "spot", "position": [0, 3, 0], "intensity": 1, "outer_angle": 30, "falloff": "cubic"}]"#,
+                "unknown `falloff` 'cubic'",
+            ),
+            (
+                r#"[{"position": [0, 3, 0], "intensity": 1, "falloff": "linear"}]"#,
+                "no cone angles",
+            ),
         ] {
             let e = parse_json(text, p).unwrap_err().to_string();
             assert!(e.contains(needle), "{text}: {e}");

@@ -12,8 +12,8 @@
 //!   left out (a diffuse renderer cannot pass light through glass), each with a warning.
 //! - Area emitters: `radiance` (W/(sr m^2), linear RGB).
 //! - `point` and `spot` emitters become luminaires (`scene::luminaire`): `intensity` in W/sr,
-//!   `position` or `to_world`, a spot's `cutoff_angle` and `beam_width` (outer and inner half-angles; Mitsuba's
-//!   falloff between them is linear in the angle, this one a smoothstep, a warning says so).
+//!   `position` or `to_world`, a spot's `cutoff_angle` and `beam_width` (outer and inner half-angles, with
+//!   Mitsuba's falloff between them, linear in the angle).
 //! - The `perspective` sensor: `to_world`, `fov` and `fov_axis`, the film size.
 //! - Shape groups, instances and other shape types are skipped with a warning; a missing OBJ
 //!   file is a warning (the rest of the scene loads), a malformed XML file is an error naming
@@ -297,8 +297,8 @@ fn warn_once(warnings: &mut Vec<Warning>, w: String) {
 /// at 683 lm/W so that a radiometric run gets the file's W/sr back; the position from
 /// `position` or `to_world`, a spot aimed along its `to_world`'s +z (Mitsuba's convention)
 /// with `cutoff_angle` (default 20 degrees) and `beam_width` (default 3/4 of it) as the outer
-/// and inner half-angles. Mitsuba's falloff between them is linear in the angle, this one a
-/// smoothstep in its cosine: a warning says so when the two differ.
+/// and inner half-angles, with Mitsuba's falloff between them, linear in the angle
+/// (`Distribution::LinearSpot`).
 fn luminaire(
     d: &Doc,
     node: roxmltree::Node,
@@ -342,13 +342,8 @@ fn luminaire(
             Some(p) => d.value(p)?.unwrap_or(outer * 0.75),
             None => outer * 0.75,
         };
-        if inner < outer {
-            warnings.push(Warning(format!(
-                "{}: the spot's falloff between beam_width {inner} and cutoff_angle {outer} degrees is a smoothstep in cos(theta) here, linear in the angle in Mitsuba (equal angles give the same hard-edged cone)",
-                d.at(node)
-            )));
-        }
-        Distribution::Spot {
+        // Mitsuba's falloff: linear in the angle between beam_width and cutoff_angle.
+        Distribution::LinearSpot {
             inner_deg: inner.min(outer),
             outer_deg: outer,
         }
