@@ -330,13 +330,11 @@ impl Loader<'_> {
         if self.suns.is_empty() {
             return Ok(());
         }
-        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-        for p in &self.polygons {
-            for v in &p.vertices {
-                lo = lo.min(*v);
-                hi = hi.max(*v);
-            }
-        }
+        let (lo, hi) = crate::geom::bounds(
+            self.polygons
+                .iter()
+                .flat_map(|p| p.vertices.iter().copied()),
+        );
         let radius = 0.5 * (hi - lo).length();
         if !(radius.is_finite() && radius > 0.0) {
             self.directional += self.suns.len();

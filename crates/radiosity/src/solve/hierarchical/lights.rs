@@ -52,10 +52,10 @@ fn evaluate(
 }
 
 /// Splits the element trees where the luminaires' light varies (see the module doc) and
-/// sets `tree.lum` for every element. `power_eps`: the oracle's threshold, W, for the
-/// reflected power an element's constant value may get wrong; `arriving_eps`: the same for the
-/// arriving power (the tolerance's share of the luminaires' power reaching the roots), so
-/// that a black surface's reported illuminance is right too; `min_area`: no element below it;
+/// sets `tree.lum` for every element. The thresholds are `tolerance` times the roots' source
+/// power (the reflected power an element's constant value may get wrong, as the oracle's
+/// link threshold) and times the luminaires' power arriving at the roots (so that a black
+/// surface's reported illuminance is right too); `min_area`: no element below it;
 /// `max_elements`: the most elements the tree may reach here (the memory budget's share).
 /// `eps`: ray-origin offset.
 #[allow(clippy::too_many_arguments)]
@@ -64,24 +64,32 @@ pub(super) fn pre_split(
     lums: &[Luminaire],
     bvh: &Bvh,
     eps: f64,
-    power_eps: f64,
-    arriving_eps: f64,
+    tolerance: f64,
     min_area: f64,
     max_elements: usize,
     seed: u64,
 ) {
-    tree.lum.clear();
-    // Level by level: evaluate the level in parallel, then split sequentially (children are
-    // appended in order, so the result does not depend on the thread count).
-    let mut level: Vec<u32> = (0..tree.elements.len() as u32).collect();
-    while !level.is_empty() {
-        let values: Vec<(DVec3, DVec3)> = level
+    let evaluate_level = |tree: &Tree, level: &[u32]| -> Vec<(DVec3, DVec3)> {
+        level
             .par_iter()
             .map(|&i| evaluate(tree, i as usize, lums, bvh, eps, seed))
-            .collect();
-        if tree.lum.len() < tree.elements.len() {
-            tree.lum.resize(tree.elements.len(), DVec3::ZERO);
-        }
+            .collect()
+    };
+    // The roots first: their first shot gives the powers the thresholds are shares of.
+    let mut level: Vec<u32> = (0..tree.elements.len() as u32).collect();
+    let mut values = evaluate_level(tree, &level);
+    tree.lum = values.iter().map(|v| v.0).collect();
+    let roots = 0..tree.elements.len();
+    let source: DVec3 = roots
+        .clone()
+        .map(|i| tree.source(i) * tree.elements[i].area)
+        .sum();
+    let arriving: DVec3 = roots.map(|i| tree.lum[i] * tree.elements[i].area).sum();
+    let power_eps = tolerance * source.max_element().max(1e-300);
+    let arriving_eps = tolerance * luminance(arriving).max(1e-300);
+    // Level by level: evaluate the level in parallel, then split sequentially (children are
+    // appended in order, so the result does not depend on the thread count).
+    loop {
         let mut next = Vec::new();
         for (&i, &(mean, spread)) in level.iter().zip(&values) {
             tree.lum[i as usize] = mean;
@@ -102,7 +110,11 @@ pub(super) fn pre_split(
             }
         }
         tree.lum.resize(tree.elements.len(), DVec3::ZERO);
+        if next.is_empty() {
+            break;
+        }
         level = next;
+        values = evaluate_level(tree, &level);
     }
 }
 

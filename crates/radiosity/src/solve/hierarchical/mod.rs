@@ -523,16 +523,7 @@ fn attempt(
         tree.elements.iter().map(|e| e.rho * e.area).sum::<DVec3>() / total_area.max(1e-300);
     let ray_eps = 1e-5 * scale;
     if !luminaires.is_empty() {
-        // The roots' first shot gives the source power the threshold is a share of; then
-        // the trees are split where the luminaires' light varies (`lights`).
-        lights::shoot_new(&mut tree, luminaires, bvh, ray_eps, seed);
-        let p: DVec3 = (0..tree.elements.len())
-            .map(|i| tree.source(i) * tree.elements[i].area)
-            .sum();
-        let arriving: DVec3 = (0..tree.elements.len())
-            .map(|i| tree.lum[i] * tree.elements[i].area)
-            .sum();
-        let y = crate::scene::luminaire::luminance;
+        // The trees split where the luminaires' light varies (`lights`).
         let max_elements =
             ((memory_budget / 2 / CORRECTION_PER_LEAF.max(1)) as usize).max(tree.elements.len());
         lights::pre_split(
@@ -540,8 +531,7 @@ fn attempt(
             luminaires,
             bvh,
             ray_eps,
-            tolerance * p.max_element().max(1e-300),
-            tolerance * y(arriving).max(1e-300),
+            tolerance,
             min_area,
             max_elements,
             seed,
@@ -634,10 +624,6 @@ fn attempt(
         stats.sweep_s += t.elapsed().as_secs_f64();
     }
 
-    // The irradiance includes the luminaires' first shot (the links carry the rest).
-    for (h, l) in h_leaf.iter_mut().zip(&tree.lum) {
-        *h += *l;
-    }
     let (mut out, patch_leaf) = if two_sided {
         two_sided_output(&tree, &state, &h_leaf, stats, peak, residual, scale)
     } else {
@@ -697,11 +683,12 @@ fn one_sided_output(
             polygon: tree.prims.polygon[e.prim as usize],
         });
         radiosity.push(state.b_e[i]);
-        irradiance.push(h_leaf[i]);
+        // The links' irradiance and the luminaires' first shot.
+        irradiance.push(h_leaf[i] + tree.lum_at(i));
         leaf_elements.push(i as u32);
         out_power += state.b_e[i] * e.area;
-        // Without the luminaires' first shot: the bookkeeping is of the links' light.
-        in_power += (h_leaf[i] - tree.lum.get(i).copied().unwrap_or(DVec3::ZERO)) * e.area;
+        // The bookkeeping is of the links' light.
+        in_power += h_leaf[i] * e.area;
         edges.push(e.area.sqrt());
     }
     edges.sort_by(f64::total_cmp);
@@ -746,7 +733,7 @@ fn two_sided_output(
     for (i, e) in tree.elements.iter().enumerate() {
         if e.first_child == NONE {
             out_power += state.b_e[i] * e.area;
-            in_power += (h_leaf[i] - tree.lum.get(i).copied().unwrap_or(DVec3::ZERO)) * e.area;
+            in_power += h_leaf[i] * e.area;
         }
     }
     // Roots are the first elements, the twins' after all the fronts'.
@@ -776,12 +763,12 @@ fn two_sided_output(
             polygon: tree.prims.polygon[prim as usize],
         });
         radiosity.push(state.b_e[f as usize]);
-        irradiance.push(h_leaf[f as usize]);
+        irradiance.push(h_leaf[f as usize] + tree.lum_at(f as usize));
         edges.push(g.area.sqrt());
     }
     for &(_, t, _) in &common {
         radiosity.push(state.b_e[t as usize]);
-        irradiance.push(h_leaf[t as usize]);
+        irradiance.push(h_leaf[t as usize] + tree.lum_at(t as usize));
     }
     // The tree leaf behind each output patch: fronts, then back sides.
     let patch_leaf: Vec<u32> = common

@@ -380,11 +380,12 @@ impl Tree {
     /// shot of the luminaires (rho H_lum) where there is one.
     pub(super) fn source(&self, i: usize) -> DVec3 {
         let e = &self.elements[i];
-        let emit = self.prims.emit[e.prim as usize];
-        match self.lum.get(i) {
-            Some(h) => emit + e.rho * *h,
-            None => emit,
-        }
+        self.prims.emit[e.prim as usize] + e.rho * self.lum_at(i)
+    }
+
+    /// The luminaires' first shot at element `i` (zero without luminaires).
+    pub(super) fn lum_at(&self, i: usize) -> DVec3 {
+        self.lum.get(i).copied().unwrap_or(DVec3::ZERO)
     }
 
     pub(super) fn element_children(&self, e: u32) -> Option<[u32; 4]> {
