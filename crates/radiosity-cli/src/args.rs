@@ -27,6 +27,9 @@ pub struct Cli {
 pub enum Command {
     /// Solve a scene and write NAME.png, NAME.exr, NAME.glb and NAME.json into the output folder.
     Render(Box<RenderArgs>),
+    /// Bake a glTF scene's light into lightmaps on its own meshes: NAME.glb (the input with
+    /// TEXCOORD_1 and the lightmap), NAME-lightmap.exr/.png, NAME.json and NAME-bake.json.
+    Bake(Box<crate::bake::BakeArgs>),
     /// Write a built-in scene (or a loaded file) as OBJ + MTL + camera JSON (and its luminaires as a luminaire JSON file).
     Scene {
         /// Built-in scene name or scene file (.obj, Mitsuba .xml, glTF .gltf/.glb).

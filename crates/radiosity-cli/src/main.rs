@@ -11,6 +11,7 @@ macro_rules! say {
 }
 
 mod args;
+mod bake;
 mod bench;
 mod compare;
 mod progress;
@@ -26,7 +27,7 @@ use std::process::ExitCode;
 /// An input scene file in the output folder with an extension this run writes (a baked
 /// `NAME.glb` rendered again into its own folder) could be replaced by the run's outputs:
 /// refused before any work, naming the file.
-fn refuse_inputs_in_the_way(scenes: &[String], out: &std::path::Path) -> Result<()> {
+pub(crate) fn refuse_inputs_in_the_way(scenes: &[String], out: &std::path::Path) -> Result<()> {
     let Ok(out) = std::fs::canonicalize(out) else {
         return Ok(()); // The folder does not exist yet: nothing in it can be in the way.
     };
@@ -125,6 +126,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let threads = match &cli.command {
         Command::Render(a) => a.threads,
+        Command::Bake(a) => a.render.threads,
         Command::Bench(b) => b.threads,
         _ => None,
     };
@@ -151,6 +153,14 @@ fn main() -> ExitCode {
                 std::process::exit(130);
             });
             render(*a)
+        }
+        Command::Bake(a) => {
+            let out = a.render.out.clone();
+            let _ = ctrlc::set_handler(move || {
+                export::remove_partial_outputs(&out);
+                std::process::exit(130);
+            });
+            bake::run(*a)
         }
         Command::Scene { scene, out } => scene_cmd(&scene, &out),
         Command::Bench(b) => bench::run(b),

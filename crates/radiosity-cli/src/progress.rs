@@ -30,7 +30,7 @@ impl Progress {
                 let b = if total > 0 {
                     ProgressBar::new(total).with_style(
                         ProgressStyle::with_template(
-                            "{prefix:>13} [{bar:40}] {pos}/{len} {msg} ({elapsed})",
+                            "{prefix:>13} [{bar:40}] {pos}/{len} {msg} ({elapsed}, eta {eta})",
                         )
                         .unwrap()
                         .progress_chars("=> "),

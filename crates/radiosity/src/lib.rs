@@ -44,6 +44,7 @@
 #![warn(missing_docs)]
 
 pub mod accel;
+pub mod bake;
 pub mod error;
 pub mod export;
 pub mod formfactor;

@@ -292,16 +292,7 @@ impl Solved {
     /// stream of probe k, so the values equal the report's for the same list of probes.
     pub fn measure_many(&self, queries: &[(DVec3, DVec3)]) -> Vec<crate::render::meter::Measured> {
         use rayon::prelude::*;
-        // With the materials and luminaires, as the pipeline's view: the same albedo at
-        // gather hits, the same direct light.
-        let view = SceneView::new(
-            &self.mesh,
-            &self.solution,
-            self.settings.mesh.two_sided,
-            stages::scale(&self.scene),
-        )
-        .with_materials(&self.scene.materials)
-        .with_luminaires(stages::luminaires(&self.scene, &self.settings));
+        let view = self.meter_view();
         let m = crate::measure::meter(&self.settings);
         queries
             .par_iter()
@@ -311,6 +302,38 @@ impl Solved {
                 crate::render::meter::measure(&view, p, n, &m, self.settings.seed, k)
             })
             .collect()
+    }
+
+    /// The view the meter measures in: with the materials and luminaires, as the pipeline's
+    /// view (the same albedo at gather hits, the same direct light).
+    fn meter_view(&self) -> SceneView<'_> {
+        SceneView::new(
+            &self.mesh,
+            &self.solution,
+            self.settings.mesh.two_sided,
+            stages::scale(&self.scene),
+        )
+        .with_materials(&self.scene.materials)
+        .with_luminaires(stages::luminaires(&self.scene, &self.settings))
+    }
+
+    /// Bakes a lightmap of `input` (the glTF this scene was loaded from, read with
+    /// [`crate::scene::gltf::load_bake_input`]) by final gather over the solution: see
+    /// [`crate::bake`]. Texels draw from the solve's seed; the error floor is a tenth of the
+    /// scene's mean irradiance.
+    pub fn bake_lightmap(
+        &self,
+        input: &crate::scene::gltf::BakeInput,
+        settings: &crate::bake::LightmapSettings,
+        progress: crate::bake::BakeProgress,
+    ) -> Result<(
+        crate::bake::Layout,
+        crate::bake::Lightmap,
+        Vec<crate::scene::Warning>,
+    )> {
+        let view = self.meter_view();
+        let floor = crate::bake::default_floor(&view);
+        crate::bake::bake(input, &view, settings, self.settings.seed, floor, progress)
     }
 
     /// Irradiance E (W/m^2) at every vertex of the scene's polygons, in polygon order and

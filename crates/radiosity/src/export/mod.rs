@@ -8,6 +8,7 @@
 pub mod gltf;
 pub mod grid;
 pub mod image;
+pub mod lightmap;
 pub mod report;
 pub mod scene_obj;
 pub mod solved;

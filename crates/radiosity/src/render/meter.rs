@@ -71,6 +71,11 @@ pub struct MeterSettings {
     /// ray into the solution (the solution's discretization error then enters only after
     /// two reflections).
     pub bounces: u32,
+    /// An absolute error floor, in the irradiance's unit (CIE Y): sampling also stops when
+    /// twice the estimated standard error is within `accuracy` times this, so that points in
+    /// deep shadow, whose relative error converges slowly and matters little, do not run to
+    /// the ray limits (a lightmap's texels under furniture). 0 (the default): relative only.
+    pub floor: f64,
 }
 
 impl Default for MeterSettings {
@@ -80,6 +85,7 @@ impl Default for MeterSettings {
             max_gather_rays: 1 << 16,
             max_shadow_rays: 1 << 14,
             bounces: 2,
+            floor: 0.0,
         }
     }
 }
@@ -202,7 +208,7 @@ pub fn measure(
     }
     let total_unoccluded: f64 = sources.iter().map(|s| luminance(s.e0)).sum();
     let mut shadow_rays = 0u64;
-    let target = |total: f64| 0.5 * settings.accuracy * total;
+    let target = |total: f64| 0.5 * settings.accuracy * total.max(settings.floor);
     // Start: 16 rays for sources that matter (more than 1 % of the unoccluded total), 4 for
     // the rest.
     let mut count: Vec<u32> = sources

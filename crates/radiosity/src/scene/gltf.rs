@@ -124,12 +124,18 @@ struct Loader<'a> {
     double_sided: Vec<String>,
 }
 
-fn load_bytes(
+/// Parses a glTF file's bytes: the document (required extensions the reader does not know
+/// are warned and removed, so the rest loads) and every buffer's data, checked for length.
+fn open(
     bytes: &[u8],
     base: &Path,
     file: &str,
-    name: String,
-) -> Result<(Scene, Vec<Warning>)> {
+) -> Result<(
+    gltf::Document,
+    Vec<gltf::buffer::Data>,
+    Vec<Warning>,
+    Vec<u8>,
+)> {
     let mut warnings = Vec::new();
     let malformed = |what: &str, e: &dyn std::fmt::Display| {
         Error::input(
@@ -165,6 +171,7 @@ fn load_bytes(
         root.extensions_required
             .retain(|e| known.contains(&e.as_str()));
     }
+    let original_json = json.clone();
     let doc = gltf::Document::from_json(root).map_err(|e| malformed("validation", &e))?;
     let mut buffers = Vec::new();
     for b in doc.buffers() {
@@ -199,6 +206,16 @@ fn load_bytes(
         }
         buffers.push(data);
     }
+    Ok((doc, buffers, warnings, original_json))
+}
+
+fn load_bytes(
+    bytes: &[u8],
+    base: &Path,
+    file: &str,
+    name: String,
+) -> Result<(Scene, Vec<Warning>)> {
+    let (doc, buffers, warnings, _) = open(bytes, base, file)?;
     let mut l = Loader {
         file,
         base,
@@ -224,19 +241,7 @@ fn load_bytes(
         lowered: Vec::new(),
         double_sided: Vec::new(),
     };
-    let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
-        Some(s) => s.nodes().collect(),
-        None => {
-            let mut child = vec![false; doc.nodes().len()];
-            for n in doc.nodes() {
-                for c in n.children() {
-                    child[c.index()] = true;
-                }
-            }
-            doc.nodes().filter(|n| !child[n.index()]).collect()
-        }
-    };
-    for n in roots {
+    for n in scene_roots(&doc) {
         l.node(&n, DMat4::IDENTITY, 0)?;
     }
     l.place_suns()?;
@@ -261,6 +266,23 @@ fn load_bytes(
         },
         warnings,
     ))
+}
+
+/// The root nodes walked: the default scene's, else the first scene's, else every node that
+/// is no other node's child.
+fn scene_roots(doc: &gltf::Document) -> Vec<gltf::Node<'_>> {
+    match doc.default_scene().or_else(|| doc.scenes().next()) {
+        Some(s) => s.nodes().collect(),
+        None => {
+            let mut child = vec![false; doc.nodes().len()];
+            for n in doc.nodes() {
+                for c in n.children() {
+                    child[c.index()] = true;
+                }
+            }
+            doc.nodes().filter(|n| !child[n.index()]).collect()
+        }
+    }
 }
 
 /// A node's local transform in f64.
@@ -617,46 +639,7 @@ impl Loader<'_> {
     /// Refuses an accessor whose elements lie outside its buffer view, or a view outside its
     /// buffer (the crate would panic on them).
     fn check_accessor(&self, acc: &gltf::Accessor, at: &str) -> Result<()> {
-        let bad = |what: String| {
-            Err(Error::input(
-                at,
-                format!(
-                    "accessor {} {what}: the file is truncated or malformed; re-export it",
-                    acc.index()
-                ),
-            ))
-        };
-        let Some(view) = acc.view() else {
-            return Ok(());
-        };
-        let buffer = self
-            .buffers
-            .get(view.buffer().index())
-            .map_or(0, |b| b.len());
-        let view_end = view.offset().checked_add(view.length());
-        if view_end.is_none_or(|end| end > buffer) {
-            return bad(format!(
-                "uses buffer view {}, which lies outside buffer {}",
-                view.index(),
-                view.buffer().index()
-            ));
-        }
-        let size = acc.size();
-        let stride = view.stride().unwrap_or(size);
-        if acc.count() > 0 {
-            let end = (acc.count() - 1)
-                .checked_mul(stride)
-                .and_then(|x| x.checked_add(size))
-                .and_then(|x| x.checked_add(acc.offset()));
-            if end.is_none_or(|end| end > view.length()) {
-                return bad(format!(
-                    "holds {} elements, more than its buffer view {} has room for",
-                    acc.count(),
-                    view.index()
-                ));
-            }
-        }
-        Ok(())
+        check_accessor(self.buffers, acc, at)
     }
 
     fn material(&mut self, m: &gltf::Material) -> Result<usize> {
@@ -905,6 +888,48 @@ impl Loader<'_> {
     }
 }
 
+/// Refuses an accessor whose elements lie outside its buffer view, or a view outside its
+/// buffer (the crate would panic on them).
+fn check_accessor(buffers: &[gltf::buffer::Data], acc: &gltf::Accessor, at: &str) -> Result<()> {
+    let bad = |what: String| {
+        Err(Error::input(
+            at,
+            format!(
+                "accessor {} {what}: the file is truncated or malformed; re-export it",
+                acc.index()
+            ),
+        ))
+    };
+    let Some(view) = acc.view() else {
+        return Ok(());
+    };
+    let buffer = buffers.get(view.buffer().index()).map_or(0, |b| b.len());
+    let view_end = view.offset().checked_add(view.length());
+    if view_end.is_none_or(|end| end > buffer) {
+        return bad(format!(
+            "uses buffer view {}, which lies outside buffer {}",
+            view.index(),
+            view.buffer().index()
+        ));
+    }
+    let size = acc.size();
+    let stride = view.stride().unwrap_or(size);
+    if acc.count() > 0 {
+        let end = (acc.count() - 1)
+            .checked_mul(stride)
+            .and_then(|x| x.checked_add(size))
+            .and_then(|x| x.checked_add(acc.offset()));
+        if end.is_none_or(|end| end > view.length()) {
+            return bad(format!(
+                "holds {} elements, more than its buffer view {} has room for",
+                acc.count(),
+                view.index()
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Refuses a relative URI whose percent-encoding does not decode to UTF-8 (the crate would
 /// panic on it).
 fn check_uri(uri: &str, file: &str, what: &str) -> Result<()> {
@@ -990,5 +1015,207 @@ fn to_texture(data: &gltf::image::Data, path: &str) -> std::result::Result<Textu
         width,
         height,
         texels,
+    })
+}
+
+/// A glTF file as a lightmap baker needs it: the document as it is (to be written back with
+/// lightmaps added, unchanged otherwise), its buffers, and every drawn triangle primitive in
+/// world space (see [`load_bake_input`]).
+#[derive(Clone, Debug)]
+pub struct BakeInput {
+    /// The file, for messages.
+    pub file: String,
+    /// Its folder (external buffers and images are relative to it).
+    pub base: std::path::PathBuf,
+    /// The document's JSON as in the file (every extension and extra kept).
+    pub json: serde_json::Value,
+    /// Each buffer's bytes, in the document's order.
+    pub buffers: Vec<Vec<u8>>,
+    /// Every TRIANGLES primitive of every mesh node of the scene walked, once per node that
+    /// draws it.
+    pub instances: Vec<PrimitiveInstance>,
+    /// What was ignored (other primitive modes, ...), one warning each.
+    pub warnings: Vec<Warning>,
+}
+
+/// One triangle primitive as drawn by one node.
+#[derive(Clone, Debug)]
+pub struct PrimitiveInstance {
+    /// Node, mesh and primitive index in the document.
+    pub node: usize,
+    /// Mesh index.
+    pub mesh: usize,
+    /// Primitive index within the mesh.
+    pub primitive: usize,
+    /// `FILE: node 'N' mesh 'M' primitive P`, for messages.
+    pub name: String,
+    /// Vertex positions in world space (metres).
+    pub positions: Vec<DVec3>,
+    /// Triangle list into `positions`, in the file's order and winding.
+    pub indices: Vec<u32>,
+    /// The node's transform mirrors (negative determinant): the front side of a triangle is
+    /// then clockwise in world space, as glTF specifies.
+    pub mirrored: bool,
+    /// TEXCOORD_1, when the primitive has it (glTF convention: v down).
+    pub lightmap_uvs: Option<Vec<[f32; 2]>>,
+}
+
+impl PrimitiveInstance {
+    /// World-space unit normal of triangle `t` (its front side), or zero for a degenerate one.
+    pub fn face_normal(&self, t: usize) -> DVec3 {
+        let [a, b, c] = self.triangle(t);
+        let n = (b - a).cross(c - a);
+        let n = if self.mirrored { -n } else { n };
+        n.normalize_or_zero()
+    }
+
+    /// The corners of triangle `t` in world space.
+    pub fn triangle(&self, t: usize) -> [DVec3; 3] {
+        let i = &self.indices[3 * t..3 * t + 3];
+        [0, 1, 2].map(|k| self.positions[i[k] as usize])
+    }
+
+    /// Number of triangles.
+    pub fn triangle_count(&self) -> usize {
+        self.indices.len() / 3
+    }
+}
+
+/// Reads `path` (`.gltf` or `.glb`) for baking: the same walk and checks as [`load_gltf`]
+/// (default scene, node transforms in f64, accessors inside their buffers, indices in range,
+/// finite positions), keeping the document and buffers so the file can be written back.
+pub fn load_bake_input(path: &Path) -> Result<BakeInput> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        bake_input_from_bytes(&bytes, &base, &file)
+    })) {
+        Ok(r) => r,
+        Err(_) => Err(Error::input(
+            &file,
+            "the glTF reader failed on this file (it is malformed: an accessor, buffer view or \
+             image outside its buffer?); check it with the Khronos glTF validator",
+        )),
+    }
+}
+
+fn bake_input_from_bytes(bytes: &[u8], base: &Path, file: &str) -> Result<BakeInput> {
+    let (doc, buffers, mut warnings, json) = open(bytes, base, file)?;
+    let json: serde_json::Value = serde_json::from_slice(&json)
+        .map_err(|e| Error::input(file, format!("not a valid glTF 2.0 file (JSON: {e})")))?;
+    let mut instances = Vec::new();
+    let mut other_modes = 0usize;
+    let mut stack: Vec<(gltf::Node, DMat4, usize)> = scene_roots(&doc)
+        .into_iter()
+        .rev()
+        .map(|n| (n, DMat4::IDENTITY, 0))
+        .collect();
+    while let Some((node, parent, depth)) = stack.pop() {
+        if depth > 256 {
+            return Err(Error::input(
+                file,
+                format!(
+                    "node {} is nested more than 256 deep (a cycle?)",
+                    node.index()
+                ),
+            ));
+        }
+        let world = parent * local_matrix(&node);
+        if let Some(mesh) = node.mesh() {
+            for prim in mesh.primitives() {
+                if prim.mode() != gltf::mesh::Mode::Triangles {
+                    other_modes += 1;
+                    continue;
+                }
+                let name = format!(
+                    "{file}: node '{}' mesh '{}' primitive {}",
+                    node.name().map_or(node.index().to_string(), str::to_string),
+                    mesh.name().map_or(mesh.index().to_string(), str::to_string),
+                    prim.index()
+                );
+                for (_, acc) in prim.attributes() {
+                    check_accessor(&buffers, &acc, &name)?;
+                }
+                if let Some(acc) = prim.indices() {
+                    check_accessor(&buffers, &acc, &name)?;
+                }
+                let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+                let Some(positions) = reader.read_positions() else {
+                    return Err(Error::input(
+                        name,
+                        "has no POSITION attribute (or its buffer is missing); every triangle primitive needs positions",
+                    ));
+                };
+                let positions: Vec<DVec3> = positions
+                    .map(|v| world.transform_point3(DVec3::from(v.map(|x| x as f64))))
+                    .collect();
+                if let Some((i, v)) = positions.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                    return Err(Error::input(
+                        name,
+                        format!("vertex {i} is {v} after the node transforms, not a finite number; fix the positions or the transforms"),
+                    ));
+                }
+                let indices: Vec<u32> = match reader.read_indices() {
+                    Some(i) => i.into_u32().collect(),
+                    None => (0..positions.len() as u32).collect(),
+                };
+                let whole = indices.len() - indices.len() % 3;
+                if let Some(t) = indices[..whole]
+                    .iter()
+                    .position(|&i| i as usize >= positions.len())
+                {
+                    return Err(Error::input(
+                        format!("{name} triangle {}", t / 3),
+                        format!(
+                            "index {} is out of range ({} vertices)",
+                            indices[t],
+                            positions.len()
+                        ),
+                    ));
+                }
+                let lightmap_uvs: Option<Vec<[f32; 2]>> =
+                    reader.read_tex_coords(1).map(|t| t.into_f32().collect());
+                if let Some(uv) = &lightmap_uvs {
+                    if uv.len() != positions.len() {
+                        return Err(Error::input(
+                            name,
+                            format!(
+                                "has {} TEXCOORD_1 values for {} positions",
+                                uv.len(),
+                                positions.len()
+                            ),
+                        ));
+                    }
+                }
+                instances.push(PrimitiveInstance {
+                    node: node.index(),
+                    mesh: mesh.index(),
+                    primitive: prim.index(),
+                    name,
+                    positions,
+                    indices: indices[..whole].to_vec(),
+                    mirrored: world.determinant() < 0.0,
+                    lightmap_uvs,
+                });
+            }
+        }
+        let children: Vec<gltf::Node> = node.children().collect();
+        for c in children.into_iter().rev() {
+            stack.push((c, world, depth + 1));
+        }
+    }
+    if other_modes > 0 {
+        warnings.push(Warning(format!(
+            "{file}: {other_modes} primitive(s) are points, lines, strips or fans; they get no lightmap"
+        )));
+    }
+    Ok(BakeInput {
+        file: file.to_string(),
+        base: base.to_path_buf(),
+        json,
+        buffers: buffers.into_iter().map(|d| d.0).collect(),
+        instances,
+        warnings,
     })
 }

@@ -1,0 +1,175 @@
+//! `radiosity bake`: solve a glTF scene, bake a lightmap over its own meshes by final gather,
+//! and write the same glTF with TEXCOORD_1 and the lightmap (NAME.glb), the lightmap as HDR
+//! (NAME-lightmap.exr, irradiance) and 8-bit sRGB with a stated scale (NAME-lightmap.png),
+//! the solve's report (NAME.json) and the bake's (NAME-bake.json).
+
+use crate::args::{settings_from, RenderArgs};
+use anyhow::{bail, Context as _, Result};
+use radiosity::bake::LightmapSettings;
+use radiosity::export;
+use radiosity::pipeline::{Event, Source};
+use std::time::Instant;
+
+/// Arguments of `radiosity bake`.
+#[derive(clap::Args)]
+pub struct BakeArgs {
+    /// Scene and solver options, as for `radiosity render` (the image options are not used);
+    /// the first .gltf/.glb among the scene files is the one lightmapped.
+    #[command(flatten)]
+    pub render: RenderArgs,
+    /// World size of a lightmap texel in metres (a fixed density; the page grows to fit).
+    /// Without it, the highest density that fits --lightmap-size.
+    #[arg(long)]
+    pub texel_size: Option<f64>,
+    /// Lightmap page size in texels when --texel-size is not given.
+    #[arg(long, default_value_t = 1024)]
+    pub lightmap_size: u32,
+    /// Empty texels around each chart (filled by dilation after the bake).
+    #[arg(long, default_value_t = 2)]
+    pub padding: u32,
+    /// Target accuracy per texel (2 sigma, relative).
+    #[arg(long, default_value_t = 0.02)]
+    pub bake_accuracy: f64,
+    /// Most gather rays per texel.
+    #[arg(long, default_value_t = 4096)]
+    pub bake_max_rays: u32,
+    /// Unwrap even where the input has a valid TEXCOORD_1.
+    #[arg(long)]
+    pub unwrap: bool,
+}
+
+/// Runs `radiosity bake`.
+pub fn run(a: BakeArgs) -> Result<()> {
+    let start = Instant::now();
+    let settings = settings_from(&a.render)?;
+    let lm = LightmapSettings {
+        texel_size: a.texel_size,
+        size: a.lightmap_size,
+        padding: a.padding,
+        keep_uvs: !a.unwrap,
+        accuracy: a.bake_accuracy,
+        max_gather_rays: a.bake_max_rays,
+        ..LightmapSettings::default()
+    };
+    lm.validate()
+        .map_err(|e| anyhow::anyhow!(bake_flags(&e.to_string())))?;
+    let Some(gltf_path) = a.render.scene.iter().find(|s| {
+        let l = s.to_ascii_lowercase();
+        l.ends_with(".gltf") || l.ends_with(".glb")
+    }) else {
+        bail!(
+            "radiosity bake writes lightmaps onto a glTF file: give a .gltf or .glb scene (an OBJ or Mitsuba scene can be rendered with `radiosity render`)"
+        );
+    };
+    let gltf_path = std::path::PathBuf::from(gltf_path);
+    let mut source = Source::parse_all(&a.render.scene);
+    if !a.render.luminaires.is_empty() {
+        source = Source::WithLuminaires(Box::new(source), a.render.luminaires.clone());
+    }
+    crate::refuse_inputs_in_the_way(&a.render.scene, &a.render.out)?;
+    let mut set = export::OutputSet::begin(&a.render.out)?;
+    let progress = crate::progress::Progress::new();
+    let (scene, warnings) = source.load()?;
+    for w in warnings {
+        progress.event(Event::Warning(w.0));
+    }
+    let input = radiosity::scene::gltf::load_bake_input(&gltf_path)?;
+    for w in &input.warnings {
+        progress.event(Event::Warning(w.0.clone()));
+    }
+    let solved = radiosity::Solved::solve(scene, &settings, &|e| progress.event(e))?;
+    let t_bake = Instant::now();
+    let (layout, lightmap, warnings) =
+        solved.bake_lightmap(&input, &lm, &|stage, done, total| {
+            if done == 0 {
+                progress.event(Event::Stage { name: stage, total });
+            } else {
+                progress.event(Event::Advance(done));
+            }
+        })?;
+    progress.finish();
+    for w in warnings {
+        eprintln!("warning: {}", w.0);
+    }
+    let bake_s = t_bake.elapsed().as_secs_f64();
+    let name = solved.scene().name.clone();
+    let unit = if settings.measure.photometric {
+        "lx"
+    } else {
+        "W/m^2"
+    };
+    let scale = export::lightmap::srgb_scale(&lightmap.irradiance, &lightmap.covered);
+    let rgb = export::lightmap::encode_srgb8(&lightmap.irradiance, scale);
+    let png = export::lightmap::png_bytes(&rgb, lightmap.width, lightmap.height, "lightmap")?;
+    let exr_name = format!("{name}-lightmap.exr");
+    let info = export::lightmap::LightmapInfo {
+        png: png.clone(),
+        scale,
+        unit: unit.into(),
+        exr_name: exr_name.clone(),
+    };
+    let glb = export::lightmap::lightmapped_glb(&input, &layout, &info)?;
+    export::write_atomic(&set.stage(&format!("{name}.glb")), &glb)?;
+    export::write_atomic(&set.stage(&format!("{name}-lightmap.png")), &png)?;
+    let image = radiosity::Image {
+        width: lightmap.width,
+        height: lightmap.height,
+        pixels: lightmap
+            .irradiance
+            .iter()
+            .map(|v| v.as_vec3().to_array())
+            .collect(),
+    };
+    export::image::write_exr(&set.stage(&exr_name), &image)?;
+    export::report::write_report(&set.stage(&format!("{name}.json")), solved.report())?;
+    let covered_share =
+        lightmap.stats.texels as f64 / (lightmap.width as f64 * lightmap.height as f64);
+    let bake_report = serde_json::json!({
+        "scene": name,
+        "input": gltf_path.display().to_string(),
+        "width": lightmap.width,
+        "height": lightmap.height,
+        "texels_per_metre": layout.texels_per_unit,
+        "charts": layout.charts,
+        "kept_input_uvs": layout.kept_input_uvs,
+        "utilization": layout.utilization,
+        "texels_baked_share": covered_share,
+        "unit": unit,
+        "png_scale": scale,
+        "settings": lm,
+        "stats": lightmap.stats,
+        "timings_s": {"solve": solved.report().timings_s.solve, "bake": bake_s, "total": start.elapsed().as_secs_f64()},
+    });
+    let text = serde_json::to_vec_pretty(&bake_report).context("bake report")?;
+    export::write_atomic(&set.stage(&format!("{name}-bake.json")), &text)?;
+    let written = set.commit()?;
+    let s = &lightmap.stats;
+    eprintln!(
+        "lightmap {} x {} ({:.0} % used by charts, {} texels baked, {} pushed out of geometry), {:.0} gather rays per texel; {} seam edges stitched (largest jump {:.2} % -> {:.2} %); bake {:.2}s, total {:.2}s",
+        lightmap.width,
+        lightmap.height,
+        100.0 * layout.utilization,
+        s.texels,
+        s.pushed_out,
+        s.gather_rays as f64 / s.texels.max(1) as f64,
+        s.seam_edges,
+        100.0 * s.seam_jump_before,
+        100.0 * s.seam_jump_after,
+        bake_s,
+        start.elapsed().as_secs_f64()
+    );
+    eprintln!("wrote:");
+    for p in &written {
+        say!("  {}", p.display());
+    }
+    Ok(())
+}
+
+/// Settings fields of the lightmap named as the flags that set them.
+fn bake_flags(m: &str) -> String {
+    m.replace("`lightmap.texel_size`", "--texel-size")
+        .replace("`lightmap.size`", "--lightmap-size")
+        .replace("`lightmap.padding`", "--padding")
+        .replace("`lightmap.accuracy`", "--bake-accuracy")
+        .replace("`lightmap.max_gather_rays`", "--bake-max-rays")
+}

@@ -1,0 +1,220 @@
+//! After the bake: dilation into the padding and seam stitching.
+//!
+//! - [`dilate`]: rings of empty texels next to baked ones take the mean of their baked (or
+//!   already dilated) 8-neighbours, ring by ring, so bilinear filtering and mip-maps at a
+//!   chart's border read the chart's own values, not black.
+//! - [`seams`]: the edges the instances share in space (same world positions, to f32) whose two
+//!   sides lie apart in the lightmap, between faces whose normals differ by less than the
+//!   stitch angle (across a sharper crease the irradiance really jumps).
+//! - [`stitch`]: along each seam, sample points two per texel of the longer side; at each the
+//!   bilinear lookups of the two sides should agree. Kaczmarz projections onto these linear
+//!   constraints, started from the baked values, converge to the nearest texel values (least
+//!   squares change) that satisfy them; a fixed number of sweeps in a fixed order keeps the
+//!   result deterministic.
+//! - [`seam_jump`]: the largest relative difference of the two sides' lookups over the seam
+//!   samples (the quantity stitching drives to zero; tests and the report read it).
+
+use super::layout::Layout;
+use crate::scene::gltf::PrimitiveInstance;
+use glam::{DVec2, DVec3};
+
+/// Fills up to `rings` rings of empty texels around the baked ones (`covered` is updated to
+/// include them).
+pub fn dilate(width: u32, height: u32, values: &mut [DVec3], covered: &mut [bool], rings: u32) {
+    let (w, h) = (width as i64, height as i64);
+    for _ in 0..rings {
+        let mut fill: Vec<(usize, DVec3)> = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                let k = (y * w + x) as usize;
+                if covered[k] {
+                    continue;
+                }
+                let (mut sum, mut n) = (DVec3::ZERO, 0);
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let (xx, yy) = (x + dx, y + dy);
+                        if (dx, dy) != (0, 0) && xx >= 0 && yy >= 0 && xx < w && yy < h {
+                            let j = (yy * w + xx) as usize;
+                            if covered[j] {
+                                sum += values[j];
+                                n += 1;
+                            }
+                        }
+                    }
+                }
+                if n > 0 {
+                    fill.push((k, sum / n as f64));
+                }
+            }
+        }
+        if fill.is_empty() {
+            break;
+        }
+        for (k, v) in fill {
+            values[k] = v;
+            covered[k] = true;
+        }
+    }
+}
+
+/// A seam edge: the same world edge on two sides of the lightmap, as UV endpoints in texel
+/// units (`a[0]` and `b[0]` at the same world point).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Seam {
+    /// One side's endpoints.
+    pub a: [DVec2; 2],
+    /// The other side's.
+    pub b: [DVec2; 2],
+}
+
+/// The seams of `layout` between faces within `angle_deg` of each other.
+pub fn seams(instances: &[PrimitiveInstance], layout: &Layout, angle_deg: f64) -> Vec<Seam> {
+    use std::collections::BTreeMap;
+    let size = DVec2::new(layout.width as f64, layout.height as f64);
+    let key = |p: DVec3| p.as_vec3().to_array().map(f32::to_bits);
+    // World edge (ordered endpoint keys) -> sides: (uv at the lower key, uv at the higher, normal).
+    let mut edges: BTreeMap<([u32; 3], [u32; 3]), Vec<(DVec2, DVec2, DVec3)>> = BTreeMap::new();
+    for (inst, lo) in instances.iter().zip(&layout.meshes) {
+        for t in 0..lo.indices.len() / 3 {
+            let n = inst.face_normal(t);
+            if n == DVec3::ZERO {
+                continue;
+            }
+            let idx = &lo.indices[3 * t..3 * t + 3];
+            for e in 0..3 {
+                let (i, j) = (idx[e] as usize, idx[(e + 1) % 3] as usize);
+                let (pi, pj) = (
+                    inst.positions[lo.xref[i] as usize],
+                    inst.positions[lo.xref[j] as usize],
+                );
+                let (ki, kj) = (key(pi), key(pj));
+                if ki == kj {
+                    continue;
+                }
+                let (ui, uj) = (
+                    DVec2::from(lo.uv[i].map(|x| x as f64)) * size,
+                    DVec2::from(lo.uv[j].map(|x| x as f64)) * size,
+                );
+                let side = if ki < kj { (ui, uj, n) } else { (uj, ui, n) };
+                edges
+                    .entry(if ki < kj { (ki, kj) } else { (kj, ki) })
+                    .or_default()
+                    .push(side);
+            }
+        }
+    }
+    let cos_max = angle_deg.to_radians().cos();
+    let mut out = Vec::new();
+    for sides in edges.values() {
+        if sides.len() != 2 {
+            continue; // a boundary, or a non-manifold edge
+        }
+        let (s, t) = (sides[0], sides[1]);
+        let apart = (s.0 - t.0).length() > 1e-3 || (s.1 - t.1).length() > 1e-3;
+        if apart && s.2.dot(t.2) >= cos_max {
+            out.push(Seam {
+                a: [s.0, s.1],
+                b: [t.0, t.1],
+            });
+        }
+    }
+    out
+}
+
+/// The bilinear lookup's texels and weights at `p` (texel units; texel centres at +0.5),
+/// clamped to the page.
+fn bilinear(p: DVec2, width: u32, height: u32) -> [(usize, f64); 4] {
+    let q = p - DVec2::splat(0.5);
+    let x0 = q.x.floor();
+    let y0 = q.y.floor();
+    let (fx, fy) = (q.x - x0, q.y - y0);
+    let c = |x: f64, y: f64| {
+        let xi = (x as i64).clamp(0, width as i64 - 1) as usize;
+        let yi = (y as i64).clamp(0, height as i64 - 1) as usize;
+        yi * width as usize + xi
+    };
+    [
+        (c(x0, y0), (1.0 - fx) * (1.0 - fy)),
+        (c(x0 + 1.0, y0), fx * (1.0 - fy)),
+        (c(x0, y0 + 1.0), (1.0 - fx) * fy),
+        (c(x0 + 1.0, y0 + 1.0), fx * fy),
+    ]
+}
+
+/// The seam samples: per sample the (texel, coefficient) pairs of lookup(a) - lookup(b).
+fn constraints(seams: &[Seam], width: u32, height: u32) -> Vec<Vec<(usize, f64)>> {
+    let mut out = Vec::new();
+    for s in seams {
+        let len = (s.a[1] - s.a[0]).length().max((s.b[1] - s.b[0]).length());
+        let n = ((2.0 * len).ceil() as usize).clamp(1, 1 << 16);
+        for i in 0..n {
+            let t = (i as f64 + 0.5) / n as f64;
+            let pa = s.a[0].lerp(s.a[1], t);
+            let pb = s.b[0].lerp(s.b[1], t);
+            let mut row: Vec<(usize, f64)> = Vec::with_capacity(8);
+            for (k, w) in bilinear(pa, width, height) {
+                row.push((k, w));
+            }
+            for (k, w) in bilinear(pb, width, height) {
+                row.push((k, -w));
+            }
+            row.sort_by_key(|e| e.0);
+            row.dedup_by(|later, first| {
+                if later.0 == first.0 {
+                    first.1 += later.1;
+                    true
+                } else {
+                    false
+                }
+            });
+            if row.iter().any(|e| e.1.abs() > 1e-12) {
+                out.push(row);
+            }
+        }
+    }
+    out
+}
+
+/// Makes the two sides of every seam agree (see the module doc); `sweeps` passes.
+pub fn stitch(width: u32, height: u32, values: &mut [DVec3], seams: &[Seam], sweeps: u32) {
+    let rows = constraints(seams, width, height);
+    for _ in 0..sweeps {
+        for row in &rows {
+            let norm: f64 = row.iter().map(|e| e.1 * e.1).sum();
+            if norm <= 0.0 {
+                continue;
+            }
+            let r: DVec3 = row.iter().map(|&(k, c)| values[k] * c).sum();
+            for &(k, c) in row {
+                values[k] -= r * (c / norm);
+            }
+        }
+    }
+}
+
+/// The largest difference between the two sides' bilinear lookups over all seam samples,
+/// relative to their mean luminance (samples darker than `floor` count against `floor`).
+pub fn seam_jump(width: u32, height: u32, values: &[DVec3], seams: &[Seam], floor: f64) -> f64 {
+    let mut worst: f64 = 0.0;
+    for s in seams {
+        let len = (s.a[1] - s.a[0]).length().max((s.b[1] - s.b[0]).length());
+        let n = ((2.0 * len).ceil() as usize).clamp(1, 1 << 16);
+        for i in 0..n {
+            let t = (i as f64 + 0.5) / n as f64;
+            let look = |p: DVec2| -> DVec3 {
+                bilinear(p, width, height)
+                    .iter()
+                    .map(|&(k, w)| values[k] * w)
+                    .sum()
+            };
+            let va = crate::render::meter::luminance(look(s.a[0].lerp(s.a[1], t)));
+            let vb = crate::render::meter::luminance(look(s.b[0].lerp(s.b[1], t)));
+            let mean = (0.5 * (va + vb)).max(floor);
+            if mean > 0.0 {
+                worst = worst.max((va - vb).abs() / mean);
+            }
+        }
+    }
+    worst
+}

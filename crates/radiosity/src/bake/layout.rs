@@ -1,0 +1,269 @@
+//! Lightmap UVs: the input's own TEXCOORD_1 when it is valid, else an unwrap and packing of
+//! every primitive instance into one atlas page with the `uvunwrap` crate.
+//!
+//! Input: the glTF's primitive instances in world space (a mesh drawn by two nodes is two
+//! instances: each needs its own texels) and [`LightmapSettings`]. Output: a [`Layout`]: the
+//! page size and, per instance, its vertices (each an input vertex `xref` with a lightmap
+//! `uv` in [0, 1] page coordinates, v down as in glTF: (0, 0) is the top-left corner of
+//! texel row 0) and triangles (the input's, in order, indexing the new vertices).
+//!
+//! Validity of an input TEXCOORD_1 (every instance must have one, and each mesh may be drawn
+//! once only, since instances need distinct texels): finite, within [0, 1], and no texel
+//! centre inside two triangles at the chosen page size. Otherwise the warning says why and the
+//! meshes are unwrapped.
+//!
+//! Unwrapping runs on world positions, so the texel density is the same everywhere (a scaled
+//! node gets texels by its world size); `uvunwrap` is built without its `faer` solver, so the
+//! atlas is bit-identical on every machine and thread count.
+
+use super::LightmapSettings;
+use crate::error::{Error, Result};
+use crate::scene::gltf::PrimitiveInstance;
+use crate::scene::Warning;
+
+/// The lightmap UVs of every instance.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layout {
+    /// Page width in texels.
+    pub width: u32,
+    /// Page height in texels.
+    pub height: u32,
+    /// Per instance, in the input's order.
+    pub meshes: Vec<LaidOut>,
+    /// Share of the page's texels covered by charts (0..1).
+    pub utilization: f64,
+    /// Texels per metre.
+    pub texels_per_unit: f64,
+    /// Charts in the page (0 when the input's UVs were kept).
+    pub charts: u32,
+    /// The input's TEXCOORD_1 was kept (vertices and triangles unchanged).
+    pub kept_input_uvs: bool,
+}
+
+/// One instance's vertices and triangles with lightmap UVs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LaidOut {
+    /// Per new vertex: the input vertex it copies.
+    pub xref: Vec<u32>,
+    /// Per new vertex: the lightmap UV in [0, 1] page coordinates (v down).
+    pub uv: Vec<[f32; 2]>,
+    /// Triangles into the new vertices (the input's triangles, in order).
+    pub indices: Vec<u32>,
+}
+
+/// The layout for `instances`: their TEXCOORD_1 if `settings.keep_uvs` and it is valid, else
+/// an unwrap; warnings say which and why.
+pub fn layout(
+    instances: &[PrimitiveInstance],
+    settings: &LightmapSettings,
+    file: &str,
+) -> Result<(Layout, Vec<Warning>)> {
+    let mut warnings = Vec::new();
+    if instances.is_empty() {
+        return Err(Error::input(
+            file,
+            "has no triangle primitive to bake a lightmap on (no mesh node in its scene)",
+        ));
+    }
+    if settings.keep_uvs {
+        match kept(instances, settings) {
+            Ok(l) => return Ok((l, warnings)),
+            Err(Some(why)) => warnings.push(Warning(format!(
+                "{file}: its TEXCOORD_1 cannot serve as lightmap UVs ({why}); the meshes are unwrapped"
+            ))),
+            Err(None) => {}
+        }
+    }
+    Ok((unwrap(instances, settings, file)?, warnings))
+}
+
+/// The input's TEXCOORD_1 as the layout; Err(None) when some instance has none, Err(Some)
+/// with the reason when they are there but invalid.
+fn kept(
+    instances: &[PrimitiveInstance],
+    settings: &LightmapSettings,
+) -> std::result::Result<Layout, Option<String>> {
+    if instances.iter().any(|i| i.lightmap_uvs.is_none()) {
+        return Err(None);
+    }
+    let mut seen = std::collections::HashMap::new();
+    for i in instances {
+        if let Some(other) = seen.insert((i.mesh, i.primitive), &i.name) {
+            return Err(Some(format!(
+                "mesh {} is drawn by two nodes ({other} and {}), which need texels of their own",
+                i.mesh, i.name
+            )));
+        }
+    }
+    for i in instances {
+        let uv = i.lightmap_uvs.as_ref().unwrap();
+        for &k in &i.indices {
+            let [u, v] = uv[k as usize];
+            if !(u.is_finite()
+                && v.is_finite()
+                && (0.0..=1.0).contains(&u)
+                && (0.0..=1.0).contains(&v))
+            {
+                return Err(Some(format!(
+                    "{}: vertex {k} has ({u}, {v}), outside [0, 1]",
+                    i.name
+                )));
+            }
+        }
+    }
+    // The page: the set size, or the texel size's density over the UV area used.
+    let (width, height, texels_per_unit) = match settings.texel_size {
+        None => {
+            let s = settings.size;
+            let (area, uv_area) = areas(instances);
+            (
+                s,
+                s,
+                (uv_area * (s as f64).powi(2) / area.max(1e-300)).sqrt(),
+            )
+        }
+        Some(ts) => {
+            let (area, uv_area) = areas(instances);
+            let s = ((area / uv_area.max(1e-300)).sqrt() / ts)
+                .ceil()
+                .clamp(8.0, 16384.0) as u32;
+            (s, s, 1.0 / ts)
+        }
+    };
+    // Overlaps: a texel centre inside triangles of two different instances, or of two
+    // triangles of one instance that share no vertex position.
+    let mut owner: Vec<u32> = vec![u32::MAX; width as usize * height as usize];
+    let mut covered = 0usize;
+    for (ii, inst) in instances.iter().enumerate() {
+        let uv = inst.lightmap_uvs.as_ref().unwrap();
+        for t in 0..inst.triangle_count() {
+            let p = [0, 1, 2].map(|c| {
+                let [u, v] = uv[inst.indices[3 * t + c] as usize];
+                [u as f64 * width as f64, v as f64 * height as f64]
+            });
+            let mut overlap = false;
+            super::texels::for_centres_inside(p, width, height, |x, y| {
+                let k = y as usize * width as usize + x as usize;
+                if owner[k] != u32::MAX {
+                    overlap = true;
+                }
+                owner[k] = ii as u32;
+                covered += 1;
+            });
+            if overlap {
+                return Err(Some(format!(
+                    "{}: triangle {t} overlaps another triangle in TEXCOORD_1",
+                    inst.name
+                )));
+            }
+        }
+    }
+    Ok(Layout {
+        width,
+        height,
+        meshes: instances
+            .iter()
+            .map(|i| LaidOut {
+                xref: (0..i.positions.len() as u32).collect(),
+                uv: i.lightmap_uvs.clone().unwrap(),
+                indices: i.indices.clone(),
+            })
+            .collect(),
+        utilization: covered as f64 / (width as f64 * height as f64),
+        texels_per_unit,
+        charts: 0,
+        kept_input_uvs: true,
+    })
+}
+
+/// World area and TEXCOORD_1 area of all instances' triangles.
+fn areas(instances: &[PrimitiveInstance]) -> (f64, f64) {
+    let (mut a, mut b) = (0.0, 0.0);
+    for i in instances {
+        let uv = i.lightmap_uvs.as_ref();
+        for t in 0..i.triangle_count() {
+            let [p, q, r] = i.triangle(t);
+            a += 0.5 * (q - p).cross(r - p).length();
+            if let Some(uv) = uv {
+                let c = [0, 1, 2].map(|k| uv[i.indices[3 * t + k] as usize].map(|x| x as f64));
+                b += 0.5
+                    * ((c[1][0] - c[0][0]) * (c[2][1] - c[0][1])
+                        - (c[2][0] - c[0][0]) * (c[1][1] - c[0][1]))
+                        .abs();
+            }
+        }
+    }
+    (a, b)
+}
+
+/// Unwraps and packs every instance into one page.
+fn unwrap(
+    instances: &[PrimitiveInstance],
+    settings: &LightmapSettings,
+    file: &str,
+) -> Result<Layout> {
+    let positions: Vec<Vec<[f32; 3]>> = instances
+        .iter()
+        .map(|i| i.positions.iter().map(|p| p.as_vec3().to_array()).collect())
+        .collect();
+    let inputs: Vec<uvunwrap::MeshInput> = instances
+        .iter()
+        .zip(&positions)
+        .map(|(i, p)| uvunwrap::MeshInput::new(p, &i.indices))
+        .collect();
+    let density = match settings.texel_size {
+        Some(ts) => uvunwrap::Density::Fixed {
+            texels_per_unit: (1.0 / ts) as f32,
+            page_size: None,
+        },
+        None => uvunwrap::Density::Auto {
+            page_size: settings.size,
+        },
+    };
+    let options = uvunwrap::Options {
+        density,
+        padding: settings.padding,
+        ..uvunwrap::Options::default()
+    };
+    let atlas = uvunwrap::generate(&inputs, &options).map_err(|e| {
+        Error::input(
+            file,
+            format!("the lightmap UVs could not be made: {e}; try another --texel-size or --lightmap-size"),
+        )
+    })?;
+    if atlas.page_count > 1 {
+        return Err(Error::input(
+            file,
+            format!(
+                "the lightmap charts need {} pages of {} x {} texels; give a larger --lightmap-size or --texel-size",
+                atlas.page_count, atlas.width, atlas.height
+            ),
+        ));
+    }
+    if atlas.width as u64 * atlas.height as u64 > 16384 * 16384 {
+        return Err(Error::input(
+            file,
+            format!(
+                "the lightmap would be {} x {} texels; give a larger --texel-size",
+                atlas.width, atlas.height
+            ),
+        ));
+    }
+    Ok(Layout {
+        width: atlas.width,
+        height: atlas.height,
+        meshes: atlas
+            .meshes
+            .iter()
+            .map(|m| LaidOut {
+                xref: m.vertices.iter().map(|v| v.xref).collect(),
+                uv: m.vertices.iter().map(|v| v.uv).collect(),
+                indices: m.indices.clone(),
+            })
+            .collect(),
+        utilization: atlas.utilization as f64,
+        texels_per_unit: atlas.texels_per_unit as f64,
+        charts: atlas.chart_count,
+        kept_input_uvs: false,
+    })
+}

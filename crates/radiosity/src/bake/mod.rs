@@ -1,0 +1,316 @@
+//! Lightmap baking: a solved scene's irradiance written into a texture over a second UV set of
+//! the input's own meshes, as game engines and glTF viewers use it.
+//!
+//! Stages (each a plain function on plain data):
+//! 1. [`layout`]: the lightmap UVs. A primitive's TEXCOORD_1 is kept when every primitive has
+//!    one and together they are valid (finite, in [0, 1], no two triangles over one texel);
+//!    otherwise every primitive instance is unwrapped and packed into one atlas page with
+//!    `uvunwrap` (chart segmentation, LSCM, shape packing; pure Rust and deterministic), at a
+//!    texel density (`texel_size`) or a page size, with padding.
+//! 2. [`texels`]: conservative rasterization of every triangle into the page (a texel touched
+//!    by a triangle gets a sample, so thin triangles are not lost), each texel's sample point
+//!    the nearest point of its nearest triangle to the texel centre, with the triangle's
+//!    front normal.
+//! 3. [`bake_texels`]: each sample point is pushed out of nearby geometry (rays along the
+//!    surface that hit a back face within the texel move the point past it: light cannot leak
+//!    through a wall that crosses the texel, nor under an object standing on the surface),
+//!    then measured by the final gather of [`crate::render::meter`]: exact direct light with
+//!    soft shadows, indirect light gathered from the solution, to `accuracy`, with an absolute
+//!    floor so texels in deep shadow stop early. Irradiance E without albedo, in the run's
+//!    unit (W/m^2, or lux with photometric emission).
+//! 4. [`filter`]: dilation into the padding (so bilinear filtering and mip-maps at chart
+//!    borders read valid values), then seam stitching: along every edge the meshes share in
+//!    space but not in the lightmap (a UV seam) between faces within `stitch_angle_deg`, the
+//!    texels on both sides are changed least (in the L2 sense) so that bilinear lookups agree
+//!    along the edge (Kaczmarz projections on the seam samples' constraints; Sloan,
+//!    "Stupid spherical harmonics tricks", 2008, and Liu, Ferguson & Grunschloss' "Seamless"
+//!    2017 for the idea).
+//!
+//! Inputs: a [`crate::scene::gltf::BakeInput`] (the glTF's drawn primitives in world space), a
+//! [`SceneView`] of the solved scene (with its materials and luminaires, as the meter's) and
+//! [`LightmapSettings`]. Output: a [`Lightmap`]. Deterministic for a seed whatever the thread
+//! count (texel k draws from stream k).
+
+pub mod filter;
+pub mod layout;
+pub mod texels;
+
+use crate::render::meter::{self, MeterSettings};
+use crate::render::SceneView;
+use glam::DVec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+pub use layout::Layout;
+pub use texels::Texel;
+
+/// How lightmaps are laid out and baked.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LightmapSettings {
+    /// World size of a texel (metres): a fixed density, the page grows to fit. None: the
+    /// highest density that fits `size`.
+    pub texel_size: Option<f64>,
+    /// Page size in texels when `texel_size` is None (the page is cropped to the rows used).
+    pub size: u32,
+    /// Empty texels around each chart (dilated into after the bake).
+    pub padding: u32,
+    /// Keep valid TEXCOORD_1 sets of the input instead of unwrapping.
+    pub keep_uvs: bool,
+    /// Target accuracy per texel (2 sigma, relative), as the meter's.
+    pub accuracy: f64,
+    /// Most gather rays per texel.
+    pub max_gather_rays: u32,
+    /// Seams between faces whose normals differ by less than this are stitched (degrees);
+    /// across sharper creases the irradiance really jumps.
+    pub stitch_angle_deg: f64,
+}
+
+impl Default for LightmapSettings {
+    fn default() -> Self {
+        LightmapSettings {
+            texel_size: None,
+            size: 1024,
+            padding: 2,
+            keep_uvs: true,
+            accuracy: 0.02,
+            max_gather_rays: 4096,
+            stitch_angle_deg: 30.0,
+        }
+    }
+}
+
+impl LightmapSettings {
+    /// Refuses values that cannot bake, naming the field.
+    pub fn validate(&self) -> crate::Result<()> {
+        let bad = |m: String| Err(crate::Error::Setting(m));
+        if let Some(s) = self.texel_size {
+            if !(s > 0.0 && s.is_finite()) {
+                return bad(format!(
+                    "`lightmap.texel_size` is {s}; it must be a positive size in metres"
+                ));
+            }
+        }
+        if !(8..=16384).contains(&self.size) {
+            return bad(format!(
+                "`lightmap.size` is {}; it must be 8 to 16384 texels",
+                self.size
+            ));
+        }
+        if self.padding > 64 || 2 * self.padding >= self.size {
+            return bad(format!(
+                "`lightmap.padding` is {}; it must be 0 to 64 and under half the page",
+                self.padding
+            ));
+        }
+        if !(self.accuracy > 0.0 && self.accuracy < 1.0) {
+            return bad(format!(
+                "`lightmap.accuracy` is {}; it must lie in (0, 1)",
+                self.accuracy
+            ));
+        }
+        if self.max_gather_rays < 64 {
+            return bad(format!(
+                "`lightmap.max_gather_rays` is {}; it must be at least 64",
+                self.max_gather_rays
+            ));
+        }
+        if !(0.0..=180.0).contains(&self.stitch_angle_deg) {
+            return bad(format!(
+                "`lightmap.stitch_angle_deg` is {}; it must be 0 to 180",
+                self.stitch_angle_deg
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A baked lightmap page.
+#[derive(Clone, Debug)]
+pub struct Lightmap {
+    /// Width in texels.
+    pub width: u32,
+    /// Height in texels.
+    pub height: u32,
+    /// Irradiance per texel, row 0 first (the glTF v = 0 edge), W/m^2 or lux; padding texels
+    /// hold dilated values, texels beyond them 0.
+    pub irradiance: Vec<DVec3>,
+    /// Texels some triangle touches (the baked ones).
+    pub covered: Vec<bool>,
+    /// Statistics of the bake.
+    pub stats: BakeStats,
+}
+
+/// What a bake did.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct BakeStats {
+    /// Texels baked (touched by a triangle).
+    pub texels: usize,
+    /// Sample points moved out of geometry (a back face within the texel).
+    pub pushed_out: usize,
+    /// Gather rays, all texels.
+    pub gather_rays: u64,
+    /// Shadow rays, all texels.
+    pub shadow_rays: u64,
+    /// Seam edges stitched.
+    pub seam_edges: usize,
+    /// Largest relative irradiance jump across a stitched seam before and after stitching.
+    pub seam_jump_before: f64,
+    /// After stitching.
+    pub seam_jump_after: f64,
+}
+
+/// Measures every texel's sample point (pushed out of nearby geometry first) with the meter;
+/// `advance` is called with the number of texels done so far. Returns the irradiance per
+/// texel in `texels`' order, and the statistics.
+pub fn bake_texels(
+    view: &SceneView,
+    texels: &[Texel],
+    settings: &LightmapSettings,
+    seed: u64,
+    floor: f64,
+    advance: &(dyn Fn(u64) + Sync),
+) -> (Vec<DVec3>, BakeStats) {
+    let m = MeterSettings {
+        accuracy: settings.accuracy,
+        max_gather_rays: settings.max_gather_rays,
+        floor,
+        ..MeterSettings::default()
+    };
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let results: Vec<(DVec3, bool, u64, u64)> = texels
+        .par_iter()
+        .enumerate()
+        .map(|(k, t)| {
+            let (x, pushed) = push_out(view, t);
+            let r = meter::measure(view, x, t.normal, &m, seed, k);
+            let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            if d % 256 == 0 || d as usize == texels.len() {
+                advance(d);
+            }
+            (r.irradiance, pushed, r.gather_rays as u64, r.shadow_rays)
+        })
+        .collect();
+    let mut stats = BakeStats {
+        texels: texels.len(),
+        ..BakeStats::default()
+    };
+    let mut e = Vec::with_capacity(results.len());
+    for (v, pushed, g, s) in results {
+        e.push(v);
+        stats.pushed_out += pushed as usize;
+        stats.gather_rays += g;
+        stats.shadow_rays += s;
+    }
+    (e, stats)
+}
+
+/// Directions along the surface tested for back faces around a sample point.
+const PUSH_DIRECTIONS: usize = 8;
+
+/// Moves `t`'s sample point past the nearest back face that a ray along the surface meets
+/// within the texel (a wall crossing the texel, the inside of an object standing on the
+/// surface): the point then lies on the lit side, as the texel's visible part does. Returns
+/// the point and whether it moved. Two-sided scenes have no back faces: nothing moves.
+pub fn push_out(view: &SceneView, t: &Texel) -> (DVec3, bool) {
+    let n = t.normal;
+    let (u, v) = crate::sample::basis(n);
+    let eps = view.epsilon();
+    let o = t.position + n * eps;
+    let reach = t.world_size * std::f64::consts::FRAC_1_SQRT_2;
+    let mut best: Option<(f64, DVec3)> = None;
+    for k in 0..PUSH_DIRECTIONS {
+        let a = std::f64::consts::TAU * k as f64 / PUSH_DIRECTIONS as f64;
+        let d = u * a.cos() + v * a.sin();
+        if let Some(h) = view.hit(o, d, 0.0, reach) {
+            if !h.front && best.is_none_or(|(bt, _)| h.t < bt) {
+                best = Some((h.t, d));
+            }
+        }
+    }
+    match best {
+        Some((tt, d)) => (
+            t.position + d * (tt + 1e-3 * t.world_size + 2.0 * eps),
+            true,
+        ),
+        None => (t.position, false),
+    }
+}
+
+/// Progress of a bake: `(stage, done, total)` with stages "unwrap", "bake" (texels) and
+/// "stitch".
+pub type BakeProgress<'a> = &'a (dyn Fn(&'static str, u64, u64) + Sync);
+
+/// Lays out, rasterizes, bakes, dilates and stitches the lightmap of `input` over the solved
+/// `view` (see the module doc). `floor`: the irradiance (CIE Y) below which texel errors are
+/// absolute (see [`MeterSettings::floor`]); [`default_floor`] gives a tenth of the scene's
+/// mean.
+pub fn bake(
+    input: &crate::scene::gltf::BakeInput,
+    view: &SceneView,
+    settings: &LightmapSettings,
+    seed: u64,
+    floor: f64,
+    progress: BakeProgress,
+) -> crate::Result<(Layout, Lightmap, Vec<crate::scene::Warning>)> {
+    settings.validate()?;
+    progress("unwrap", 0, 0);
+    let (layout, warnings) = layout::layout(&input.instances, settings, &input.file)?;
+    let texels = texels::rasterize(&input.instances, &layout);
+    let n = texels.len() as u64;
+    progress("bake", 0, n);
+    let (values, mut stats) = bake_texels(view, &texels, settings, seed, floor, &|d| {
+        progress("bake", d, n)
+    });
+    progress("stitch", 0, 0);
+    let (w, h) = (layout.width, layout.height);
+    let mut irradiance = vec![DVec3::ZERO; w as usize * h as usize];
+    let mut covered = vec![false; irradiance.len()];
+    for (t, v) in texels.iter().zip(values) {
+        irradiance[t.index as usize] = v;
+        covered[t.index as usize] = true;
+    }
+    let baked = covered.clone();
+    dilate_all(w, h, &mut irradiance, &mut covered, settings.padding);
+    let seams = filter::seams(&input.instances, &layout, settings.stitch_angle_deg);
+    stats.seam_edges = seams.len();
+    stats.seam_jump_before = filter::seam_jump(w, h, &irradiance, &seams, floor);
+    filter::stitch(w, h, &mut irradiance, &seams, 32);
+    stats.seam_jump_after = filter::seam_jump(w, h, &irradiance, &seams, floor);
+    for v in irradiance.iter_mut() {
+        *v = v.max(DVec3::ZERO);
+    }
+    Ok((
+        layout,
+        Lightmap {
+            width: w,
+            height: h,
+            irradiance,
+            covered: baked,
+            stats,
+        },
+        warnings,
+    ))
+}
+
+/// Dilation rings: twice the padding and one more, so the gap between two charts is filled
+/// from both sides.
+fn dilate_all(w: u32, h: u32, values: &mut [DVec3], covered: &mut [bool], padding: u32) {
+    filter::dilate(w, h, values, covered, 2 * padding + 1);
+}
+
+/// A tenth of the area-weighted mean irradiance (CIE Y) of the solution's front patches: the
+/// default absolute error floor of a bake.
+pub fn default_floor(view: &SceneView) -> f64 {
+    let mesh = view.mesh;
+    let (mut sum, mut area) = (0.0, 0.0);
+    for (i, p) in mesh.patches.iter().enumerate().take(mesh.front_patches) {
+        sum += meter::luminance(view.patch_e[i]) * p.area;
+        area += p.area;
+    }
+    if area > 0.0 {
+        0.1 * sum / area
+    } else {
+        0.0
+    }
+}

@@ -1,0 +1,165 @@
+//! Texel sample points: every triangle rasterized conservatively into the lightmap page.
+//!
+//! A texel gets a sample when a triangle comes within half a texel diagonal of its centre (a
+//! superset of the texels the triangle overlaps, so a sliver thinner than a texel still gets
+//! the texels it crosses). Where several triangles touch a texel, the one nearest to the
+//! centre wins (one containing the centre is at distance 0; ties go to the earlier triangle,
+//! so the result does not depend on the order of work). The sample point is that triangle's
+//! point nearest to the texel centre, moved a hair inside it (so that a ray from it does not
+//! start on a shared edge), with the triangle's front normal.
+//!
+//! Inputs: the instances (world positions) and the [`Layout`]. Output: [`Texel`]s in page
+//! order (row by row), each with its world position, normal and world texel size.
+
+use super::Layout;
+use crate::scene::gltf::PrimitiveInstance;
+use glam::{DVec2, DVec3};
+
+/// One baked texel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Texel {
+    /// Index in the page: `y * width + x`.
+    pub index: u32,
+    /// Instance and triangle it samples.
+    pub instance: u32,
+    /// Triangle within the instance.
+    pub triangle: u32,
+    /// Sample point, world space.
+    pub position: DVec3,
+    /// Front normal of the triangle, world space.
+    pub normal: DVec3,
+    /// World size of one texel on this triangle (metres).
+    pub world_size: f64,
+    /// The texel centre lies inside the triangle (not only within reach of it).
+    pub centre_inside: bool,
+}
+
+/// Calls `f(x, y)` for every texel whose centre lies inside the triangle `p` (texel units),
+/// with a top-left style tie rule (a centre on an edge counts for one side only where it is
+/// shared): the overlap test of input UVs.
+pub(crate) fn for_centres_inside(
+    p: [[f64; 2]; 3],
+    width: u32,
+    height: u32,
+    mut f: impl FnMut(u32, u32),
+) {
+    let a = DVec2::from(p[0]);
+    let b = DVec2::from(p[1]);
+    let c = DVec2::from(p[2]);
+    let area = (b - a).perp_dot(c - a);
+    if area == 0.0 || !area.is_finite() {
+        return;
+    }
+    let lo = a.min(b).min(c).floor().max(DVec2::ZERO);
+    let hi = a
+        .max(b)
+        .max(c)
+        .ceil()
+        .min(DVec2::new(width as f64, height as f64));
+    for y in lo.y as u32..hi.y as u32 {
+        for x in lo.x as u32..hi.x as u32 {
+            let q = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
+            let w = [
+                (c - b).perp_dot(q - b),
+                (a - c).perp_dot(q - c),
+                (b - a).perp_dot(q - a),
+            ]
+            .map(|w| w * area.signum());
+            if w.iter().all(|&w| w > 0.0) {
+                f(x, y);
+            }
+        }
+    }
+}
+
+/// Closest point of triangle (a, b, c) to q, as barycentrics (of a, b, c), and its distance.
+fn closest(a: DVec2, b: DVec2, c: DVec2, q: DVec2) -> ([f64; 3], f64) {
+    let area = (b - a).perp_dot(c - a);
+    let w = [
+        (c - b).perp_dot(q - b),
+        (a - c).perp_dot(q - c),
+        (b - a).perp_dot(q - a),
+    ]
+    .map(|w| w / area);
+    if w.iter().all(|&w| w >= 0.0) {
+        return (w, 0.0);
+    }
+    let mut best = ([0.0; 3], f64::INFINITY);
+    for (i, (p0, p1)) in [(a, b), (b, c), (c, a)].into_iter().enumerate() {
+        let e = p1 - p0;
+        let s = ((q - p0).dot(e) / e.length_squared()).clamp(0.0, 1.0);
+        let d = (p0 + e * s - q).length();
+        if d < best.1 {
+            let mut bary = [0.0; 3];
+            bary[i] = 1.0 - s;
+            bary[(i + 1) % 3] = s;
+            best = (bary, d);
+        }
+    }
+    best
+}
+
+/// Reach of a triangle from a texel centre for the texel to count as touched.
+const REACH: f64 = std::f64::consts::FRAC_1_SQRT_2;
+
+/// The texels of `layout` touched by the triangles of `instances`, in page order.
+pub fn rasterize(instances: &[PrimitiveInstance], layout: &Layout) -> Vec<Texel> {
+    let (w, h) = (layout.width as usize, layout.height as usize);
+    // Per texel: (distance, instance, triangle, barycentrics).
+    let mut best: Vec<Option<(f64, u32, u32, [f64; 3])>> = vec![None; w * h];
+    let size = DVec2::new(w as f64, h as f64);
+    for (ii, (inst, lo)) in instances.iter().zip(&layout.meshes).enumerate() {
+        for t in 0..lo.indices.len() / 3 {
+            let idx = &lo.indices[3 * t..3 * t + 3];
+            let [a, b, c] =
+                [0, 1, 2].map(|k| DVec2::from(lo.uv[idx[k] as usize].map(|x| x as f64)) * size);
+            let area = (b - a).perp_dot(c - a);
+            if !(area.abs() > 1e-12) || inst.face_normal(t) == DVec3::ZERO {
+                continue;
+            }
+            let lo_t = (a.min(b).min(c) - REACH).floor().max(DVec2::ZERO);
+            let hi_t = (a.max(b).max(c) + REACH).ceil().min(size);
+            for y in lo_t.y as usize..hi_t.y as usize {
+                for x in lo_t.x as usize..hi_t.x as usize {
+                    let q = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
+                    let (bary, d) = closest(a, b, c, q);
+                    if d > REACH {
+                        continue;
+                    }
+                    let slot = &mut best[y * w + x];
+                    if slot.is_none_or(|(bd, ..)| d < bd) {
+                        *slot = Some((d, ii as u32, t as u32, bary));
+                    }
+                }
+            }
+        }
+    }
+    let mut texels = Vec::new();
+    for (k, slot) in best.iter().enumerate() {
+        let Some((d, ii, t, bary)) = *slot else {
+            continue;
+        };
+        let inst = &instances[ii as usize];
+        let lo = &layout.meshes[ii as usize];
+        let [p0, p1, p2] = inst.triangle(t as usize);
+        // A hair inside the triangle: rays from a shared edge could start on the neighbour.
+        let s = 1e-4;
+        let bary = bary.map(|b| b * (1.0 - s) + s / 3.0);
+        let position = p0 * bary[0] + p1 * bary[1] + p2 * bary[2];
+        let idx = &lo.indices[3 * t as usize..3 * t as usize + 3];
+        let [a, b, c] =
+            [0, 1, 2].map(|k| DVec2::from(lo.uv[idx[k] as usize].map(|x| x as f64)) * size);
+        let uv_area = 0.5 * (b - a).perp_dot(c - a).abs();
+        let world_area = 0.5 * (p1 - p0).cross(p2 - p0).length();
+        texels.push(Texel {
+            index: k as u32,
+            instance: ii,
+            triangle: t,
+            position,
+            normal: inst.face_normal(t as usize),
+            world_size: (world_area / uv_area).sqrt(),
+            centre_inside: d == 0.0,
+        });
+    }
+    texels
+}

@@ -1,0 +1,734 @@
+//! The lightmapped glTF: the input document with a second UV set and the lightmap added,
+//! everything else as it was, in one self-contained binary glTF (.glb); and the lightmap's
+//! 8-bit encoding.
+//!
+//! What changes in the document (nothing else does: node hierarchy, transforms, materials,
+//! textures, animations, extensions and extras are copied as they are):
+//! - Buffers: every buffer becomes part of the one GLB binary chunk (each buffer view's
+//!   offset moved accordingly); external images are embedded as buffer views (with their MIME
+//!   type), so the file is self-contained. Data-URI images stay as they are.
+//! - Primitives with new lightmap UVs: each attribute (and morph target attribute) is copied
+//!   per new vertex from its input vertex (`xref`: byte for byte, so quantized and normalized
+//!   attributes keep their encoding), `TEXCOORD_1` is added (float, [0, 1], v down), and the
+//!   indices are rewritten (16 or 32 bit). Accessors that had min/max get them recomputed.
+//!   When the input's TEXCOORD_1 was kept, primitives are untouched.
+//! - A mesh drawn by several nodes gets one copy per further node (each needs its own
+//!   texels); the further nodes point to their copies.
+//! - The lightmap: an sRGB PNG image, a sampler (linear, clamp to edge) and a texture. Every
+//!   material of a lightmapped primitive gets `extras.radiosity_lightmap` = `{ "index":
+//!   TEXTURE, "texCoord": 1, "encoding": "srgb", "scale": S, "quantity": "irradiance",
+//!   "unit": U }`: the irradiance in unit U at a texel is `S * srgb_to_linear(texel)` per
+//!   channel, without albedo (three.js: `material.lightMap = texture` with
+//!   `lightMap.channel = 1` and `lightMapIntensity = S / pi` gives the diffuse radiance
+//!   `albedo * E / pi`). A primitive without a material gets a default one that carries it.
+//!   The document's root `extras.radiosity` says the same, with the atlas size and the HDR
+//!   (OpenEXR) file written next to the .glb.
+//!
+//! Inputs: the [`BakeInput`], the [`Layout`], the lightmap PNG's bytes and its description.
+//! Output: the GLB's bytes. Errors name the input file and what is in the way (a sparse
+//! accessor, a missing external image).
+
+use crate::bake::Layout;
+use crate::error::{Error, Result};
+use crate::scene::gltf::BakeInput;
+use serde_json::{json, Value};
+
+/// The lightmap's 8-bit encoding: sRGB of E / `scale`, clipped at 1.
+pub fn encode_srgb8(irradiance: &[glam::DVec3], scale: f64) -> Vec<u8> {
+    let mut out = Vec::with_capacity(irradiance.len() * 3);
+    for v in irradiance {
+        for c in v.to_array() {
+            let x = if scale > 0.0 {
+                (c / scale).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            out.push((crate::render::tonemap::linear_to_srgb(x) * 255.0 + 0.5) as u8);
+        }
+    }
+    out
+}
+
+/// The scale of the 8-bit lightmap: the 99.5th percentile of the baked texels' largest channel
+/// (so a few hot texels next to a lamp do not darken the rest into the bottom codes), at
+/// least 1e-12.
+pub fn srgb_scale(irradiance: &[glam::DVec3], covered: &[bool]) -> f64 {
+    let mut v: Vec<f64> = irradiance
+        .iter()
+        .zip(covered)
+        .filter(|(_, &c)| c)
+        .map(|(e, _)| e.max_element())
+        .collect();
+    if v.is_empty() {
+        return 1.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let k = ((v.len() - 1) as f64 * 0.995).round() as usize;
+    v[k].max(1e-12)
+}
+
+/// PNG bytes of 8-bit RGB pixels.
+pub fn png_bytes(rgb: &[u8], width: u32, height: u32, what: &str) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    ::image::ImageEncoder::write_image(
+        ::image::codecs::png::PngEncoder::new(&mut out),
+        rgb,
+        width,
+        height,
+        ::image::ExtendedColorType::Rgb8,
+    )
+    .map_err(|e| Error::Output {
+        path: what.to_string(),
+        message: format!("PNG encoding failed: {e}"),
+    })?;
+    Ok(out)
+}
+
+/// What the glTF says about the lightmap.
+#[derive(Clone, Debug)]
+pub struct LightmapInfo {
+    /// The 8-bit PNG.
+    pub png: Vec<u8>,
+    /// Irradiance per unit of decoded texel value.
+    pub scale: f64,
+    /// "W/m^2" or "lx".
+    pub unit: String,
+    /// The HDR file's name next to the .glb.
+    pub exr_name: String,
+}
+
+/// Byte sizes of glTF component types.
+fn component_size(ct: u64) -> Option<usize> {
+    match ct {
+        5120 | 5121 => Some(1),
+        5122 | 5123 => Some(2),
+        5125 | 5126 => Some(4),
+        _ => None,
+    }
+}
+
+/// Components of glTF accessor types.
+fn components(t: &str) -> Option<usize> {
+    match t {
+        "SCALAR" => Some(1),
+        "VEC2" => Some(2),
+        "VEC3" => Some(3),
+        "VEC4" => Some(4),
+        "MAT2" => Some(4),
+        "MAT3" => Some(9),
+        "MAT4" => Some(16),
+        _ => None,
+    }
+}
+
+/// One component at `b` as f64.
+fn read_component(ct: u64, b: &[u8]) -> f64 {
+    match ct {
+        5120 => b[0] as i8 as f64,
+        5121 => b[0] as f64,
+        5122 => i16::from_le_bytes([b[0], b[1]]) as f64,
+        5123 => u16::from_le_bytes([b[0], b[1]]) as f64,
+        5125 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+        _ => f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+    }
+}
+
+/// The document being rewritten and its one binary chunk.
+struct Writer<'a> {
+    doc: Value,
+    bin: Vec<u8>,
+    file: &'a str,
+}
+
+impl Writer<'_> {
+    fn array(&mut self, key: &str) -> &mut Vec<Value> {
+        if !self.doc.get(key).is_some_and(Value::is_array) {
+            self.doc[key] = json!([]);
+        }
+        self.doc[key].as_array_mut().unwrap()
+    }
+
+    /// Appends `bytes` as a buffer view (4-byte aligned); returns its index.
+    fn view(&mut self, bytes: &[u8], stride: Option<usize>, target: Option<u32>) -> usize {
+        while self.bin.len() % 4 != 0 {
+            self.bin.push(0);
+        }
+        let mut v = json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()});
+        if let Some(s) = stride {
+            v["byteStride"] = json!(s);
+        }
+        if let Some(t) = target {
+            v["target"] = json!(t);
+        }
+        self.bin.extend_from_slice(bytes);
+        let views = self.array("bufferViews");
+        views.push(v);
+        views.len() - 1
+    }
+
+    fn push(&mut self, key: &str, v: Value) -> usize {
+        let a = self.array(key);
+        a.push(v);
+        a.len() - 1
+    }
+
+    fn bad(&self, what: String) -> Error {
+        Error::input(self.file, what)
+    }
+
+    /// A new accessor holding accessor `acc`'s elements at `xref` (byte for byte).
+    fn gather(&mut self, acc: usize, xref: &[u32], at: &str) -> Result<usize> {
+        let a = self.doc["accessors"]
+            .get(acc)
+            .cloned()
+            .ok_or_else(|| self.bad(format!("{at}: accessor {acc} does not exist")))?;
+        if a.get("sparse").is_some() {
+            return Err(self.bad(format!(
+                "{at}: accessor {acc} is sparse, which the lightmap output cannot remap yet; re-export the file without sparse accessors"
+            )));
+        }
+        let ct = a["componentType"].as_u64().unwrap_or(0);
+        let nc = a["type"].as_str().and_then(components);
+        let (Some(cs), Some(nc)) = (component_size(ct), nc) else {
+            return Err(self.bad(format!(
+                "{at}: accessor {acc} has an unknown component type or type"
+            )));
+        };
+        let elem = cs * nc;
+        let count = a["count"].as_u64().unwrap_or(0) as usize;
+        let stride_out = elem.div_ceil(4) * 4;
+        let mut out = vec![0u8; stride_out * xref.len()];
+        if let Some(vi) = a.get("bufferView").and_then(Value::as_u64) {
+            let v = &self.doc["bufferViews"][vi as usize];
+            let start = v["byteOffset"].as_u64().unwrap_or(0) as usize
+                + a.get("byteOffset").and_then(Value::as_u64).unwrap_or(0) as usize;
+            let stride = v
+                .get("byteStride")
+                .and_then(Value::as_u64)
+                .map_or(elem, |s| s as usize);
+            for (k, &x) in xref.iter().enumerate() {
+                let x = x as usize;
+                if x >= count {
+                    return Err(self.bad(format!(
+                        "{at}: accessor {acc} has {count} elements, vertex {x} is beyond them"
+                    )));
+                }
+                let o = start + x * stride;
+                let src = self.bin.get(o..o + elem).ok_or_else(|| {
+                    self.bad(format!("{at}: accessor {acc} lies outside its buffer"))
+                })?;
+                out[k * stride_out..k * stride_out + elem].copy_from_slice(src);
+            }
+        }
+        let mut na = a.clone();
+        if let Some(o) = na.as_object_mut() {
+            o.remove("byteOffset");
+            o.remove("sparse");
+        }
+        na["count"] = json!(xref.len());
+        if a.get("min").is_some() || a.get("max").is_some() {
+            let mut lo = vec![f64::INFINITY; nc];
+            let mut hi = vec![f64::NEG_INFINITY; nc];
+            for k in 0..xref.len() {
+                for c in 0..nc {
+                    let o = k * stride_out + c * cs;
+                    let x = read_component(ct, &out[o..o + cs]);
+                    lo[c] = lo[c].min(x);
+                    hi[c] = hi[c].max(x);
+                }
+            }
+            if xref.is_empty() {
+                lo.fill(0.0);
+                hi.fill(0.0);
+            }
+            na["min"] = json!(lo);
+            na["max"] = json!(hi);
+        }
+        let view = self.view(&out, Some(stride_out), Some(34962));
+        na["bufferView"] = json!(view);
+        Ok(self.push("accessors", na))
+    }
+}
+
+/// The input document with `layout`'s lightmap UVs and the lightmap (see the module doc), as
+/// GLB bytes.
+pub fn lightmapped_glb(input: &BakeInput, layout: &Layout, lm: &LightmapInfo) -> Result<Vec<u8>> {
+    let mut w = Writer {
+        doc: input.json.clone(),
+        bin: Vec::new(),
+        file: &input.file,
+    };
+    // Buffers -> one binary chunk.
+    let mut base = Vec::new();
+    for (k, b) in input.buffers.iter().enumerate() {
+        while w.bin.len() % 8 != 0 {
+            w.bin.push(0);
+        }
+        base.push(w.bin.len());
+        let declared = w.doc["buffers"][k]["byteLength"]
+            .as_u64()
+            .unwrap_or(b.len() as u64) as usize;
+        w.bin.extend_from_slice(&b[..declared.min(b.len())]);
+    }
+    if let Some(views) = w.doc.get_mut("bufferViews").and_then(Value::as_array_mut) {
+        for v in views {
+            let b = v["buffer"].as_u64().unwrap_or(0) as usize;
+            let off = v.get("byteOffset").and_then(Value::as_u64).unwrap_or(0) as usize;
+            v["buffer"] = json!(0);
+            v["byteOffset"] = json!(base.get(b).copied().unwrap_or(0) + off);
+        }
+    }
+    // External images -> embedded.
+    let n_images = w
+        .doc
+        .get("images")
+        .and_then(Value::as_array)
+        .map_or(0, Vec::len);
+    for i in 0..n_images {
+        let Some(uri) = w.doc["images"][i]
+            .get("uri")
+            .and_then(Value::as_str)
+            .map(str::to_string)
+        else {
+            continue;
+        };
+        if uri.starts_with("data:") {
+            continue;
+        }
+        let path = input.base.join(percent_decode(&uri));
+        let bytes = std::fs::read(&path).map_err(|e| {
+            Error::input(
+                &input.file,
+                format!(
+                    "image {i} '{}' cannot be read ({e}); it must be next to the .gltf",
+                    path.display()
+                ),
+            )
+        })?;
+        let mime = if bytes.starts_with(b"\x89PNG") {
+            "image/png"
+        } else if bytes.starts_with(&[0xFF, 0xD8]) {
+            "image/jpeg"
+        } else if bytes.len() > 12 && &bytes[8..12] == b"WEBP" {
+            "image/webp"
+        } else if bytes.starts_with(b"\xABKTX 20") {
+            "image/ktx2"
+        } else {
+            return Err(Error::input(
+                &input.file,
+                format!(
+                    "image {i} '{}' is neither PNG, JPEG, WebP nor KTX2",
+                    path.display()
+                ),
+            ));
+        };
+        let view = w.view(&bytes, None, None);
+        let img = w.doc["images"][i].as_object_mut().unwrap();
+        img.remove("uri");
+        img.insert("bufferView".into(), json!(view));
+        img.insert("mimeType".into(), json!(mime));
+    }
+    // A mesh per node: the first node drawing a mesh keeps it, further ones get copies.
+    let mut mesh_of_node: std::collections::BTreeMap<usize, usize> = Default::default();
+    let mut first_node_of_mesh: std::collections::HashMap<usize, usize> = Default::default();
+    for inst in &input.instances {
+        if mesh_of_node.contains_key(&inst.node) {
+            continue;
+        }
+        let m = match first_node_of_mesh.get(&inst.mesh) {
+            None => {
+                first_node_of_mesh.insert(inst.mesh, inst.node);
+                inst.mesh
+            }
+            Some(_) => {
+                let copy = w.doc["meshes"][inst.mesh].clone();
+                let m = w.push("meshes", copy);
+                w.doc["nodes"][inst.node]["mesh"] = json!(m);
+                m
+            }
+        };
+        mesh_of_node.insert(inst.node, m);
+    }
+    // The lightmap texture.
+    let png_view = w.view(&lm.png, None, None);
+    let image = w.push(
+        "images",
+        json!({"bufferView": png_view, "mimeType": "image/png", "name": "radiosity lightmap"}),
+    );
+    let sampler = w.push(
+        "samplers",
+        json!({"magFilter": 9729, "minFilter": 9729, "wrapS": 33071, "wrapT": 33071}),
+    );
+    let texture = w.push(
+        "textures",
+        json!({"sampler": sampler, "source": image, "name": "radiosity lightmap"}),
+    );
+    let description = json!({
+        "index": texture, "texCoord": 1, "encoding": "srgb", "scale": lm.scale,
+        "quantity": "irradiance", "unit": lm.unit,
+    });
+    // Primitives.
+    let mut lit_materials = std::collections::BTreeSet::new();
+    let mut default_material: Option<usize> = None;
+    for (inst, lo) in input.instances.iter().zip(&layout.meshes) {
+        let m = mesh_of_node[&inst.node];
+        let prim = w.doc["meshes"][m]["primitives"][inst.primitive].clone();
+        let mut prim = prim;
+        if !layout.kept_input_uvs {
+            let at = inst.name.clone();
+            let mut attrs = serde_json::Map::new();
+            if let Some(a) = prim["attributes"].as_object() {
+                for (name, acc) in a.clone() {
+                    if name == "TEXCOORD_1" {
+                        continue;
+                    }
+                    let acc = acc.as_u64().ok_or_else(|| {
+                        w.bad(format!("{at}: attribute {name} is not an accessor index"))
+                    })?;
+                    attrs.insert(name, json!(w.gather(acc as usize, &lo.xref, &at)?));
+                }
+            }
+            let uv: Vec<u8> = lo
+                .uv
+                .iter()
+                .flatten()
+                .flat_map(|x| x.to_le_bytes())
+                .collect();
+            let (mut ulo, mut uhi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+            for p in &lo.uv {
+                for c in 0..2 {
+                    ulo[c] = ulo[c].min(p[c]);
+                    uhi[c] = uhi[c].max(p[c]);
+                }
+            }
+            let view = w.view(&uv, Some(8), Some(34962));
+            let mut acc = json!({"bufferView": view, "componentType": 5126, "count": lo.uv.len(), "type": "VEC2"});
+            if !lo.uv.is_empty() {
+                acc["min"] = json!(ulo);
+                acc["max"] = json!(uhi);
+            }
+            let uv1 = w.push("accessors", acc);
+            attrs.insert("TEXCOORD_1".into(), json!(uv1));
+            // TEXCOORD sets must be numbered from 0 without gaps: a primitive without
+            // TEXCOORD_0 gets the lightmap UVs there too (its material reads no texture).
+            attrs.entry("TEXCOORD_0").or_insert(json!(uv1));
+            prim["attributes"] = Value::Object(attrs);
+            if let Some(targets) = prim.get("targets").and_then(Value::as_array).cloned() {
+                let mut new_targets = Vec::new();
+                for t in targets {
+                    let mut nt = serde_json::Map::new();
+                    if let Some(t) = t.as_object() {
+                        for (name, acc) in t {
+                            let acc = acc.as_u64().unwrap_or(u64::MAX) as usize;
+                            nt.insert(name.clone(), json!(w.gather(acc, &lo.xref, &at)?));
+                        }
+                    }
+                    new_targets.push(Value::Object(nt));
+                }
+                prim["targets"] = json!(new_targets);
+            }
+            let wide = lo.xref.len() >= 65535;
+            let bytes: Vec<u8> = if wide {
+                lo.indices.iter().flat_map(|i| i.to_le_bytes()).collect()
+            } else {
+                lo.indices
+                    .iter()
+                    .flat_map(|&i| (i as u16).to_le_bytes())
+                    .collect()
+            };
+            let view = w.view(&bytes, None, Some(34963));
+            let acc = json!({"bufferView": view, "componentType": if wide { 5125 } else { 5123 }, "count": lo.indices.len(), "type": "SCALAR"});
+            prim["indices"] = json!(w.push("accessors", acc));
+        }
+        match prim.get("material").and_then(Value::as_u64) {
+            Some(mat) => {
+                lit_materials.insert(mat as usize);
+            }
+            None => {
+                let d = match default_material {
+                    Some(d) => d,
+                    None => {
+                        // glTF's default material, made explicit to carry the lightmap.
+                        let k = w.push("materials", json!({"name": "radiosity default material"}));
+                        default_material = Some(k);
+                        k
+                    }
+                };
+                prim["material"] = json!(d);
+                lit_materials.insert(d);
+            }
+        }
+        w.doc["meshes"][m]["primitives"][inst.primitive] = prim;
+    }
+    for m in lit_materials {
+        let mat = &mut w.doc["materials"][m];
+        if !mat.get("extras").is_some_and(Value::is_object) {
+            mat["extras"] = json!({});
+        }
+        mat["extras"]["radiosity_lightmap"] = description.clone();
+    }
+    if !w.doc.get("extras").is_some_and(Value::is_object) {
+        w.doc["extras"] = json!({});
+    }
+    w.doc["extras"]["radiosity"] = json!({
+        "lightmap": description,
+        "width": layout.width, "height": layout.height,
+        "hdr": lm.exr_name,
+        "kept_input_uvs": layout.kept_input_uvs,
+    });
+    collect_garbage(&mut w);
+    while w.bin.len() % 4 != 0 {
+        w.bin.push(0);
+    }
+    w.doc["buffers"] = json!([{"byteLength": w.bin.len()}]);
+    let json = serde_json::to_vec(&w.doc).map_err(|e| Error::Output {
+        path: input.file.clone(),
+        message: format!("glTF JSON encoding failed: {e}"),
+    })?;
+    Ok(glb(json, w.bin))
+}
+
+/// Extensions whose references to accessors and buffer views [`collect_garbage`] knows (or
+/// which hold none): with any other in `extensionsUsed` nothing is removed.
+const KNOWN_EXTENSIONS: &[&str] = &[
+    "KHR_materials_emissive_strength",
+    "KHR_materials_unlit",
+    "KHR_materials_transmission",
+    "KHR_materials_ior",
+    "KHR_materials_volume",
+    "KHR_materials_specular",
+    "KHR_materials_clearcoat",
+    "KHR_materials_sheen",
+    "KHR_materials_iridescence",
+    "KHR_materials_anisotropy",
+    "KHR_materials_dispersion",
+    "KHR_materials_pbrSpecularGlossiness",
+    "KHR_materials_variants",
+    "KHR_texture_transform",
+    "KHR_texture_basisu",
+    "EXT_texture_webp",
+    "KHR_lights_punctual",
+    "KHR_mesh_quantization",
+    "EXT_mesh_gpu_instancing",
+];
+
+/// Every accessor reference the document makes, as mutable slots: primitives' attributes,
+/// indices and morph targets, skins' inverse bind matrices, animation samplers, and
+/// EXT_mesh_gpu_instancing attributes.
+fn accessor_slots(doc: &mut Value) -> Vec<&mut Value> {
+    let mut slots = Vec::new();
+    let Some(root) = doc.as_object_mut() else {
+        return slots;
+    };
+    for (key, v) in root.iter_mut() {
+        let Some(items) = v.as_array_mut() else {
+            continue;
+        };
+        for item in items {
+            match key.as_str() {
+                "meshes" => {
+                    if let Some(prims) = item.get_mut("primitives").and_then(Value::as_array_mut) {
+                        for p in prims {
+                            let Some(p) = p.as_object_mut() else { continue };
+                            for (k, v) in p.iter_mut() {
+                                match k.as_str() {
+                                    "attributes" => slots.extend(
+                                        v.as_object_mut().into_iter().flat_map(|o| o.values_mut()),
+                                    ),
+                                    "indices" => slots.push(v),
+                                    "targets" => {
+                                        for t in v.as_array_mut().into_iter().flatten() {
+                                            slots.extend(
+                                                t.as_object_mut()
+                                                    .into_iter()
+                                                    .flat_map(|o| o.values_mut()),
+                                            );
+                                        }
+                                    }
+                                    _ => {}
+                                }
+                            }
+                        }
+                    }
+                }
+                "skins" => slots.extend(item.get_mut("inverseBindMatrices")),
+                "animations" => {
+                    for s in item
+                        .get_mut("samplers")
+                        .and_then(Value::as_array_mut)
+                        .into_iter()
+                        .flatten()
+                    {
+                        if let Some(s) = s.as_object_mut() {
+                            for (k, v) in s.iter_mut() {
+                                if k == "input" || k == "output" {
+                                    slots.push(v);
+                                }
+                            }
+                        }
+                    }
+                }
+                "nodes" => {
+                    if let Some(a) = item
+                        .pointer_mut("/extensions/EXT_mesh_gpu_instancing/attributes")
+                        .and_then(Value::as_object_mut)
+                    {
+                        slots.extend(a.values_mut());
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    slots
+}
+
+/// Every `"bufferView": N` anywhere in the document (accessors, sparse accessors, images,
+/// and extensions such as Draco's).
+fn view_slots(v: &mut Value, out: &mut Vec<*mut Value>) {
+    match v {
+        Value::Object(o) => {
+            for (k, x) in o.iter_mut() {
+                if k == "bufferView" && x.is_u64() {
+                    out.push(x as *mut Value);
+                } else {
+                    view_slots(x, out);
+                }
+            }
+        }
+        Value::Array(a) => a.iter_mut().for_each(|x| view_slots(x, out)),
+        _ => {}
+    }
+}
+
+/// Drops the accessors no longer referenced (the rewritten primitives' old attributes) and
+/// the buffer views and bytes no longer referenced, renumbering the references. Skipped
+/// when the document uses an extension outside [`KNOWN_EXTENSIONS`] (it might reference
+/// accessors in a way not known here).
+fn collect_garbage(w: &mut Writer) {
+    let used: Vec<String> = w.doc["extensionsUsed"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|x| x.as_str().map(str::to_string))
+                .collect()
+        })
+        .unwrap_or_default();
+    if used.iter().any(|e| !KNOWN_EXTENSIONS.contains(&e.as_str())) {
+        return;
+    }
+    // Accessors.
+    let n = w.doc["accessors"].as_array().map_or(0, Vec::len);
+    let mut keep = vec![false; n];
+    for s in accessor_slots(&mut w.doc) {
+        if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
+            keep[i as usize] = true;
+        }
+    }
+    let mut new_index = vec![u64::MAX; n];
+    let mut k = 0;
+    for i in 0..n {
+        if keep[i] {
+            new_index[i] = k;
+            k += 1;
+        }
+    }
+    for s in accessor_slots(&mut w.doc) {
+        if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
+            *s = json!(new_index[i as usize]);
+        }
+    }
+    if let Some(a) = w.doc.get_mut("accessors").and_then(Value::as_array_mut) {
+        let mut i = 0;
+        a.retain(|_| {
+            i += 1;
+            keep[i - 1]
+        });
+    }
+    // Buffer views and their bytes.
+    let views: Vec<Value> = w.doc["bufferViews"].as_array().cloned().unwrap_or_default();
+    let mut slots = Vec::new();
+    view_slots(&mut w.doc, &mut slots);
+    let mut keep = vec![false; views.len()];
+    for &s in &slots {
+        // SAFETY: the pointers come from `view_slots` on `w.doc`, which is not touched
+        // between collecting and using them.
+        let i = unsafe { (*s).as_u64().unwrap() } as usize;
+        if i < keep.len() {
+            keep[i] = true;
+        }
+    }
+    let mut new_index = vec![u64::MAX; views.len()];
+    let mut bin = Vec::with_capacity(w.bin.len());
+    let mut new_views = Vec::new();
+    for (i, v) in views.iter().enumerate() {
+        if !keep[i] {
+            continue;
+        }
+        while bin.len() % 8 != 0 {
+            bin.push(0);
+        }
+        let off = v["byteOffset"].as_u64().unwrap_or(0) as usize;
+        let len = v["byteLength"].as_u64().unwrap_or(0) as usize;
+        let mut nv = v.clone();
+        nv["byteOffset"] = json!(bin.len());
+        bin.extend_from_slice(w.bin.get(off..off + len).unwrap_or(&[]));
+        new_index[i] = new_views.len() as u64;
+        new_views.push(nv);
+    }
+    for &s in &slots {
+        // SAFETY: as above.
+        unsafe {
+            let i = (*s).as_u64().unwrap() as usize;
+            if i < new_index.len() {
+                *s = json!(new_index[i]);
+            }
+        }
+    }
+    w.doc["bufferViews"] = json!(new_views);
+    w.bin = bin;
+}
+
+/// A GLB container of `json` and `bin` (both chunks padded to 4 bytes: spaces, zeros).
+fn glb(mut json: Vec<u8>, mut bin: Vec<u8>) -> Vec<u8> {
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let total = 12 + 8 + json.len() + 8 + bin.len();
+    let mut out = Vec::with_capacity(total);
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    out.extend_from_slice(&(json.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&json);
+    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"BIN\0");
+    out.extend_from_slice(&bin);
+    out
+}
+
+/// `%20` and the like in a relative URI, decoded.
+fn percent_decode(uri: &str) -> String {
+    let b = uri.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' && i + 2 < b.len() {
+            if let Some(x) = std::str::from_utf8(&b[i + 1..i + 3])
+                .ok()
+                .and_then(|h| u8::from_str_radix(h, 16).ok())
+            {
+                out.push(x);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
