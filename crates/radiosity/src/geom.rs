@@ -2,7 +2,9 @@
 //!
 //! Role: the small formulas that several stages need, kept in one place so that no stage
 //! imports another only for a helper (`scene` and `mesh` both split quads, `mesh`,
-//! `formfactor` and `solve::hierarchical` all interpolate over quads and clip to planes).
+//! `formfactor` and `solve::hierarchical` all interpolate over quads and clip to planes), and
+//! the polygon triangulations (`ear_clip` for the mesh stage, `ear_clip_robust` for the
+//! written glTF scene).
 //! Random points and directions are in `sample` (crate-private); this module does not know them.
 //!
 //! Inputs and outputs are plain `glam` values and slices: polygon corners counter-clockwise
@@ -101,6 +103,101 @@ pub fn clip_to_plane(poly: &[DVec3], origin: DVec3, n: DVec3, out: &mut Vec<DVec
             out.push(a + (b - a) * t);
         }
     }
+}
+
+/// Ear clipping of the polygon `v` (corners counter-clockwise about `normal`, its unit front
+/// normal) in its plane: triangles as corner indices, each counter-clockwise about `normal`,
+/// which tile the polygon for any simple planar polygon, convex or not. Where no ear is found
+/// (a self-intersecting or badly non-planar polygon) the rest is a fan from its first
+/// remaining corner.
+pub fn ear_clip(v: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    let mut tris = Vec::new();
+    let inside = |p: DVec3, a: DVec3, b: DVec3, c: DVec3| {
+        (b - a).cross(p - a).dot(normal) >= 0.0
+            && (c - b).cross(p - b).dot(normal) >= 0.0
+            && (a - c).cross(p - c).dot(normal) >= 0.0
+    };
+    while idx.len() > 3 {
+        let m = idx.len();
+        let mut clipped = false;
+        for k in 0..m {
+            let (ia, ib, ic) = (idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]);
+            let (a, b, c) = (v[ia], v[ib], v[ic]);
+            if (b - a).cross(c - b).dot(normal) <= 0.0 {
+                continue;
+            }
+            if idx
+                .iter()
+                .any(|&j| j != ia && j != ib && j != ic && inside(v[j], a, b, c))
+            {
+                continue;
+            }
+            tris.push([ia, ib, ic]);
+            idx.remove(k);
+            clipped = true;
+            break;
+        }
+        if !clipped {
+            for k in 1..idx.len() - 1 {
+                tris.push([idx[0], idx[k], idx[k + 1]]);
+            }
+            return tris;
+        }
+    }
+    tris.push([idx[0], idx[1], idx[2]]);
+    tris
+}
+
+/// Ear clipping as [`ear_clip`], with a tolerance of `1e-9` of the polygon's size: a corner
+/// within it of a candidate ear (on its diagonal, say) blocks the ear, and a corner within it
+/// of the line through its neighbours is no ear tip. [`ear_clip`] takes exact signs, so that
+/// where rounding puts a corner just outside the diagonal of an ear it clips that ear and
+/// leaves a sliver triangle through the corner (an L-shaped hexagon whose inner corner lies on
+/// the line between two outer ones, once rotated); this one leaves none. It is what a
+/// written mesh uses (`export::scene_gltf`); the mesh stage keeps [`ear_clip`], so that its
+/// patches stay as they were.
+pub fn ear_clip_robust(v: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
+    let (lo, hi) = bounds(v.iter().copied());
+    let eps = 1e-9 * (hi - lo).length();
+    // Signed distance of `p` to the left of the line a -> b (seen from the front).
+    let left = |a: DVec3, b: DVec3, p: DVec3| {
+        (b - a).cross(p - a).dot(normal) / (b - a).length().max(f64::MIN_POSITIVE)
+    };
+    let inside = |p: DVec3, a: DVec3, b: DVec3, c: DVec3| {
+        left(a, b, p) >= -eps && left(b, c, p) >= -eps && left(c, a, p) >= -eps
+    };
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    let mut tris = Vec::new();
+    while idx.len() > 3 {
+        let m = idx.len();
+        let mut clipped = false;
+        for k in 0..m {
+            let (ia, ib, ic) = (idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]);
+            let (a, b, c) = (v[ia], v[ib], v[ic]);
+            if !(left(c, a, b) > eps) {
+                continue;
+            }
+            if idx
+                .iter()
+                .any(|&j| j != ia && j != ib && j != ic && inside(v[j], a, b, c))
+            {
+                continue;
+            }
+            tris.push([ia, ib, ic]);
+            idx.remove(k);
+            clipped = true;
+            break;
+        }
+        if !clipped {
+            for k in 1..idx.len() - 1 {
+                tris.push([idx[0], idx[k], idx[k + 1]]);
+            }
+            return tris;
+        }
+    }
+    tris.push([idx[0], idx[1], idx[2]]);
+    tris
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! Writers: images (PNG, OpenEXR), the baked glTF binary, the JSON report, and the scene as OBJ
-//! with MTL and camera JSON. Every writer goes through [`write_atomic`]: the bytes go to a
-//! temporary file in the target folder, which is renamed over the target only when complete, so
-//! a failed run never leaves half-written output. The files of one run form an
+//! with MTL and camera JSON or as a glTF binary (`scene_gltf`). Every writer goes through
+//! [`write_atomic`]: the bytes go to a temporary file in the target folder, which is renamed
+//! over the target only when complete, so a failed run never leaves half-written output. The files of one run form an
 //! [`OutputSet`]: they are staged next to their targets and renamed only when all were
 //! written, and a lock file in the folder keeps a second run from interleaving its files.
 
@@ -9,6 +9,7 @@ pub mod gltf;
 pub mod grid;
 pub mod image;
 pub mod report;
+pub mod scene_gltf;
 pub mod scene_obj;
 pub mod solved;
 

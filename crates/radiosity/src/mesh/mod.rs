@@ -15,7 +15,7 @@
 mod nodes;
 
 use crate::error::{Error, Result};
-use crate::geom::{bilerp, polygon_area_vector};
+use crate::geom::{bilerp, ear_clip, polygon_area_vector};
 use crate::scene::Scene;
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
@@ -154,46 +154,6 @@ pub(crate) fn primitives(poly: &crate::scene::Polygon) -> Vec<Prim> {
         }
     }
     ear_clip(v, normal).into_iter().map(|t| sub(&t)).collect()
-}
-
-/// Ear clipping in the polygon's plane; falls back to a fan where no ear is found.
-fn ear_clip(v: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
-    let mut idx: Vec<usize> = (0..v.len()).collect();
-    let mut tris = Vec::new();
-    let inside = |p: DVec3, a: DVec3, b: DVec3, c: DVec3| {
-        (b - a).cross(p - a).dot(normal) >= 0.0
-            && (c - b).cross(p - b).dot(normal) >= 0.0
-            && (a - c).cross(p - c).dot(normal) >= 0.0
-    };
-    while idx.len() > 3 {
-        let m = idx.len();
-        let mut clipped = false;
-        for k in 0..m {
-            let (ia, ib, ic) = (idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]);
-            let (a, b, c) = (v[ia], v[ib], v[ic]);
-            if (b - a).cross(c - b).dot(normal) <= 0.0 {
-                continue;
-            }
-            if idx
-                .iter()
-                .any(|&j| j != ia && j != ib && j != ic && inside(v[j], a, b, c))
-            {
-                continue;
-            }
-            tris.push([ia, ib, ic]);
-            idx.remove(k);
-            clipped = true;
-            break;
-        }
-        if !clipped {
-            for k in 1..idx.len() - 1 {
-                tris.push([idx[0], idx[k], idx[k + 1]]);
-            }
-            return tris;
-        }
-    }
-    tris.push([idx[0], idx[1], idx[2]]);
-    tris
 }
 
 /// Grid resolution of a primitive for patch size `h`: (nu, nv) for quads, (m, 0) for triangles.
