@@ -6,11 +6,11 @@
 //! - [`seams`]: the edges the instances share in space (same world positions, to f32) whose two
 //!   sides lie apart in the lightmap, between faces whose normals differ by less than the
 //!   stitch angle (across a sharper crease the irradiance really jumps).
-//! - [`stitch`]: along each seam, sample points two per texel of the longer side; at each the
-//!   bilinear lookups of the two sides should agree. Kaczmarz projections onto these linear
-//!   constraints, started from the baked values, converge to the nearest texel values (least
-//!   squares change) that satisfy them; a fixed number of sweeps in a fixed order keeps the
-//!   result deterministic.
+//! - [`stitch`]: along each seam, sample points four per texel of the longer side; at each the
+//!   bilinear lookups of the two sides should agree. The nearest texel values (least squares
+//!   change from the baked ones) that satisfy these linear constraints, by conjugate gradients
+//!   on the constraints' normal equations (a fixed number of iterations in a fixed order:
+//!   deterministic).
 //! - [`seam_jump`]: the largest relative difference of the two sides' lookups over the seam
 //!   samples (the quantity stitching drives to zero; tests and the report read it).
 
@@ -68,13 +68,19 @@ pub struct Seam {
     pub b: [DVec2; 2],
 }
 
+/// A world position's exact f32 bits (a seam's endpoints are the same vertices on both sides).
+type Key = [u32; 3];
+
+/// One side of a world edge: UV at the lower key's end, at the higher's, face normal.
+type Side = (DVec2, DVec2, DVec3);
+
 /// The seams of `layout` between faces within `angle_deg` of each other.
 pub fn seams(instances: &[PrimitiveInstance], layout: &Layout, angle_deg: f64) -> Vec<Seam> {
     use std::collections::BTreeMap;
     let size = DVec2::new(layout.width as f64, layout.height as f64);
     let key = |p: DVec3| p.as_vec3().to_array().map(f32::to_bits);
     // World edge (ordered endpoint keys) -> sides: (uv at the lower key, uv at the higher, normal).
-    let mut edges: BTreeMap<([u32; 3], [u32; 3]), Vec<(DVec2, DVec2, DVec3)>> = BTreeMap::new();
+    let mut edges: BTreeMap<(Key, Key), Vec<Side>> = BTreeMap::new();
     for (inst, lo) in instances.iter().zip(&layout.meshes) {
         for t in 0..lo.indices.len() / 3 {
             let n = inst.face_normal(t);
@@ -122,6 +128,11 @@ pub fn seams(instances: &[PrimitiveInstance], layout: &Layout, angle_deg: f64) -
     out
 }
 
+/// Seam samples per texel of a seam's longer side: bilinear lookups are piecewise bilinear
+/// between texel centres, so agreement at a few points per texel is agreement along the edge
+/// to within the filter's own curvature.
+const SAMPLES_PER_TEXEL: f64 = 4.0;
+
 /// The bilinear lookup's texels and weights at `p` (texel units; texel centres at +0.5),
 /// clamped to the page.
 fn bilinear(p: DVec2, width: u32, height: u32) -> [(usize, f64); 4] {
@@ -147,7 +158,7 @@ fn constraints(seams: &[Seam], width: u32, height: u32) -> Vec<Vec<(usize, f64)>
     let mut out = Vec::new();
     for s in seams {
         let len = (s.a[1] - s.a[0]).length().max((s.b[1] - s.b[0]).length());
-        let n = ((2.0 * len).ceil() as usize).clamp(1, 1 << 16);
+        let n = ((SAMPLES_PER_TEXEL * len).ceil() as usize).clamp(1, 1 << 16);
         for i in 0..n {
             let t = (i as f64 + 0.5) / n as f64;
             let pa = s.a[0].lerp(s.a[1], t);
@@ -176,19 +187,78 @@ fn constraints(seams: &[Seam], width: u32, height: u32) -> Vec<Vec<(usize, f64)>
     out
 }
 
-/// Makes the two sides of every seam agree (see the module doc); `sweeps` passes.
-pub fn stitch(width: u32, height: u32, values: &mut [DVec3], seams: &[Seam], sweeps: u32) {
-    let rows = constraints(seams, width, height);
-    for _ in 0..sweeps {
-        for row in &rows {
-            let norm: f64 = row.iter().map(|e| e.1 * e.1).sum();
-            if norm <= 0.0 {
-                continue;
+/// Weight of keeping the baked values against meeting the seam constraints (see [`stitch`]).
+const STITCH_LAMBDA: f64 = 1e-4;
+
+/// Makes the two sides of every seam agree (see the module doc): per channel, the texel
+/// values T minimizing |C T|^2 + lambda |T - T0|^2 (C: the seam samples' lookup differences,
+/// T0: the baked values, lambda small), i.e. (C^T C + lambda I) T = lambda T0, by conjugate
+/// gradients from T0 over the texels the seams touch (at most `iterations`, or until the
+/// residual is 1e-10 of the right-hand side's). The small lambda keeps the system well posed
+/// where neighbouring samples' constraints are nearly the same.
+pub fn stitch(width: u32, height: u32, values: &mut [DVec3], seams: &[Seam], iterations: u32) {
+    let mut rows = constraints(seams, width, height);
+    if rows.is_empty() {
+        return;
+    }
+    // Compact the texels the constraints touch.
+    let mut texels: Vec<usize> = rows.iter().flatten().map(|e| e.0).collect();
+    texels.sort_unstable();
+    texels.dedup();
+    for r in rows.iter_mut() {
+        for e in r.iter_mut() {
+            e.0 = texels.binary_search(&e.0).unwrap();
+        }
+    }
+    let n = texels.len();
+    let apply = |x: &[f64], out: &mut [f64]| {
+        for (o, xi) in out.iter_mut().zip(x) {
+            *o = STITCH_LAMBDA * xi;
+        }
+        for r in &rows {
+            let cx: f64 = r.iter().map(|&(k, c)| c * x[k]).sum();
+            for &(k, c) in r {
+                out[k] += c * cx;
             }
-            let r: DVec3 = row.iter().map(|&(k, c)| values[k] * c).sum();
-            for &(k, c) in row {
-                values[k] -= r * (c / norm);
+        }
+    };
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let mut ap = vec![0.0; n];
+    for ch in 0..3 {
+        let t0: Vec<f64> = texels.iter().map(|&k| values[k][ch]).collect();
+        let b: Vec<f64> = t0.iter().map(|x| STITCH_LAMBDA * x).collect();
+        let b2 = dot(&b, &b);
+        if b2 == 0.0 {
+            continue;
+        }
+        let mut t = t0.clone();
+        apply(&t, &mut ap);
+        let mut r: Vec<f64> = b.iter().zip(&ap).map(|(b, a)| b - a).collect();
+        let mut p = r.clone();
+        let mut rs = dot(&r, &r);
+        for _ in 0..iterations {
+            if rs <= 1e-20 * b2 {
+                break;
             }
+            apply(&p, &mut ap);
+            let pap = dot(&p, &ap);
+            if !(pap > 0.0) {
+                break;
+            }
+            let alpha = rs / pap;
+            for i in 0..n {
+                t[i] += alpha * p[i];
+                r[i] -= alpha * ap[i];
+            }
+            let rs_new = dot(&r, &r);
+            let beta = rs_new / rs;
+            for i in 0..n {
+                p[i] = r[i] + beta * p[i];
+            }
+            rs = rs_new;
+        }
+        for (&k, v) in texels.iter().zip(&t) {
+            values[k][ch] = *v;
         }
     }
 }
@@ -199,7 +269,7 @@ pub fn seam_jump(width: u32, height: u32, values: &[DVec3], seams: &[Seam], floo
     let mut worst: f64 = 0.0;
     for s in seams {
         let len = (s.a[1] - s.a[0]).length().max((s.b[1] - s.b[0]).length());
-        let n = ((2.0 * len).ceil() as usize).clamp(1, 1 << 16);
+        let n = ((SAMPLES_PER_TEXEL * len).ceil() as usize).clamp(1, 1 << 16);
         for i in 0..n {
             let t = (i as f64 + 0.5) / n as f64;
             let look = |p: DVec2| -> DVec3 {

@@ -185,7 +185,7 @@ pub fn bake_texels(
             let (x, pushed) = push_out(view, t);
             let r = meter::measure(view, x, t.normal, &m, seed, k);
             let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            if d % 256 == 0 || d as usize == texels.len() {
+            if d.is_multiple_of(256) || d as usize == texels.len() {
                 advance(d);
             }
             (r.irradiance, pushed, r.gather_rays as u64, r.shadow_rays)
@@ -275,7 +275,7 @@ pub fn bake(
     let seams = filter::seams(&input.instances, &layout, settings.stitch_angle_deg);
     stats.seam_edges = seams.len();
     stats.seam_jump_before = filter::seam_jump(w, h, &irradiance, &seams, floor);
-    filter::stitch(w, h, &mut irradiance, &seams, 32);
+    filter::stitch(w, h, &mut irradiance, &seams, 500);
     stats.seam_jump_after = filter::seam_jump(w, h, &irradiance, &seams, floor);
     for v in irradiance.iter_mut() {
         *v = v.max(DVec3::ZERO);

@@ -99,6 +99,9 @@ fn closest(a: DVec2, b: DVec2, c: DVec2, q: DVec2) -> ([f64; 3], f64) {
     best
 }
 
+/// A texel's nearest triangle so far: (distance, instance, triangle, barycentrics).
+type Candidate = (f64, u32, u32, [f64; 3]);
+
 /// Reach of a triangle from a texel centre for the texel to count as touched.
 const REACH: f64 = std::f64::consts::FRAC_1_SQRT_2;
 
@@ -106,7 +109,7 @@ const REACH: f64 = std::f64::consts::FRAC_1_SQRT_2;
 pub fn rasterize(instances: &[PrimitiveInstance], layout: &Layout) -> Vec<Texel> {
     let (w, h) = (layout.width as usize, layout.height as usize);
     // Per texel: (distance, instance, triangle, barycentrics).
-    let mut best: Vec<Option<(f64, u32, u32, [f64; 3])>> = vec![None; w * h];
+    let mut best: Vec<Option<Candidate>> = vec![None; w * h];
     let size = DVec2::new(w as f64, h as f64);
     for (ii, (inst, lo)) in instances.iter().zip(&layout.meshes).enumerate() {
         for t in 0..lo.indices.len() / 3 {

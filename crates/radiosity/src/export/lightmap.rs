@@ -150,7 +150,7 @@ impl Writer<'_> {
 
     /// Appends `bytes` as a buffer view (4-byte aligned); returns its index.
     fn view(&mut self, bytes: &[u8], stride: Option<usize>, target: Option<u32>) -> usize {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let mut v = json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()});
@@ -261,7 +261,7 @@ pub fn lightmapped_glb(input: &BakeInput, layout: &Layout, lm: &LightmapInfo) ->
     // Buffers -> one binary chunk.
     let mut base = Vec::new();
     for (k, b) in input.buffers.iter().enumerate() {
-        while w.bin.len() % 8 != 0 {
+        while !w.bin.len().is_multiple_of(8) {
             w.bin.push(0);
         }
         base.push(w.bin.len());
@@ -477,7 +477,7 @@ pub fn lightmapped_glb(input: &BakeInput, layout: &Layout, lm: &LightmapInfo) ->
         "kept_input_uvs": layout.kept_input_uvs,
     });
     collect_garbage(&mut w);
-    while w.bin.len() % 4 != 0 {
+    while !w.bin.len().is_multiple_of(4) {
         w.bin.push(0);
     }
     w.doc["buffers"] = json!([{"byteLength": w.bin.len()}]);
@@ -691,10 +691,10 @@ fn collect_garbage(w: &mut Writer) {
 
 /// A GLB container of `json` and `bin` (both chunks padded to 4 bytes: spaces, zeros).
 fn glb(mut json: Vec<u8>, mut bin: Vec<u8>) -> Vec<u8> {
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + json.len() + 8 + bin.len();

@@ -438,3 +438,44 @@ pub fn node_indirect(view: &SceneView, rays: u32, seed: u64) -> Vec<DVec3> {
         })
         .collect()
 }
+
+/// Irradiance at the surface point `x` (front normal `n`) by path tracing alone, independent
+/// of the radiosity solution (only the geometry, albedo, emission and luminaires): the direct
+/// part from `paths` stratified light samples on the emitters (plus the luminaires, exact),
+/// the indirect part from `paths` cosine-distributed paths (pi times their mean radiance, the
+/// emission their first hit sees left out since the light samples count it). Unbiased; the
+/// reference the lightmap tests compare texels with. Point `index` draws from its own
+/// stream.
+pub fn path_traced_irradiance(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    paths: u32,
+    seed: u64,
+    index: usize,
+) -> DVec3 {
+    let mut rng = sample::rng(seed, index, 0, stream::PROBE);
+    let o = x + n * view.epsilon();
+    let side = (paths.max(1) as f64).sqrt().ceil() as u32;
+    let mut sum = DVec3::ZERO;
+    for k in 0..side * side {
+        let a = sample::stratum((k / side) as usize, side as usize, &mut rng);
+        let b = sample::stratum((k % side) as usize, side as usize, &mut rng);
+        let d = cosine_dir(n, a, b);
+        let first = view.hit(o, d, 0.0, f64::INFINITY);
+        let seen = match &first {
+            Some(h) if h.front => view.mesh.patches[h.patch as usize].emission,
+            _ => DVec3::ZERO,
+        };
+        sum += path_radiance(view, o, d, first, &mut rng) - seen;
+    }
+    let mut e = sum * (PI / (side * side) as f64);
+    let m = side * side;
+    for k in 0..m {
+        e += light_sample(view, x, n, (k, m), &mut rng) / m as f64;
+    }
+    if view.has_luminaires() {
+        e += view.luminaire_irradiance(x, n);
+    }
+    e
+}

@@ -124,18 +124,17 @@ struct Loader<'a> {
     double_sided: Vec<String>,
 }
 
-/// Parses a glTF file's bytes: the document (required extensions the reader does not know
-/// are warned and removed, so the rest loads) and every buffer's data, checked for length.
-fn open(
-    bytes: &[u8],
-    base: &Path,
-    file: &str,
-) -> Result<(
+/// A parsed glTF: the document, its buffers' data, the warnings, and the JSON as it was.
+type Opened = (
     gltf::Document,
     Vec<gltf::buffer::Data>,
     Vec<Warning>,
     Vec<u8>,
-)> {
+);
+
+/// Parses a glTF file's bytes: the document (required extensions the reader does not know
+/// are warned and removed, so the rest loads) and every buffer's data, checked for length.
+fn open(bytes: &[u8], base: &Path, file: &str) -> Result<Opened> {
     let mut warnings = Vec::new();
     let malformed = |what: &str, e: &dyn std::fmt::Display| {
         Error::input(

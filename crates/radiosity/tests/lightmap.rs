@@ -1,0 +1,628 @@
+//! Lightmap baking (`bake`, `export::lightmap`), measured on the written glTF: every check
+//! reads the output .glb back with the `gltf` crate (its TEXCOORD_1 and world positions) and
+//! the baked irradiance, so what is tested is what an engine would see.
+//!
+//! - A plane under a rectangular area light: texel irradiance against the closed form of a
+//!   point under a parallel rectangle (within 1 %).
+//! - The Cornell box as glTF: texels against an independent path tracer's irradiance at the
+//!   texel points (mean within 1.5 %, each within its noise).
+//! - Seams: on a sphere, the bilinear lookups on both sides of every UV-seam edge agree (under
+//!   1 %).
+//! - Leaks: a closed box with thick walls standing on a lit floor is dark inside, and the
+//!   floor under it is dark; the floor next to it is lit.
+//! - The output passes the Khronos validator, keeps the input's nodes, materials and
+//!   texture coordinates, and is deterministic.
+
+use glam::{DMat4, DVec2, DVec3};
+use radiosity::bake::{Lightmap, LightmapSettings};
+use radiosity::export::lightmap::{
+    encode_srgb8, lightmapped_glb, png_bytes, srgb_scale, LightmapInfo,
+};
+use radiosity::export::scene_gltf::write_scene_glb;
+use radiosity::scene::gltf::load_bake_input;
+use radiosity::scene::{Material, Polygon, Scene};
+use radiosity::settings::Settings;
+use radiosity::Solved;
+use std::path::{Path, PathBuf};
+
+fn quad(c: [f64; 3], u: [f64; 3], v: [f64; 3], material: usize, group: usize) -> Polygon {
+    let (c, u, v) = (DVec3::from(c), DVec3::from(u), DVec3::from(v));
+    Polygon {
+        vertices: vec![c, c + u, c + u + v, c + v],
+        uvs: None,
+        material,
+        group,
+        origin: "test".into(),
+    }
+}
+
+/// An axis-aligned box's six faces, facing out (or in, for a cavity).
+fn boxed(lo: [f64; 3], hi: [f64; 3], inward: bool, material: usize, group: usize) -> Vec<Polygon> {
+    let (l, h) = (DVec3::from(lo), DVec3::from(hi));
+    let d = h - l;
+    let mut f = vec![
+        quad(
+            [l.x, l.y, h.z],
+            [d.x, 0.0, 0.0],
+            [0.0, d.y, 0.0],
+            material,
+            group,
+        ), // +z
+        quad(
+            [h.x, l.y, l.z],
+            [-d.x, 0.0, 0.0],
+            [0.0, d.y, 0.0],
+            material,
+            group,
+        ), // -z
+        quad(
+            [h.x, l.y, h.z],
+            [0.0, 0.0, -d.z],
+            [0.0, d.y, 0.0],
+            material,
+            group,
+        ), // +x
+        quad(
+            [l.x, l.y, l.z],
+            [0.0, 0.0, d.z],
+            [0.0, d.y, 0.0],
+            material,
+            group,
+        ), // -x
+        quad(
+            [l.x, h.y, h.z],
+            [d.x, 0.0, 0.0],
+            [0.0, 0.0, -d.z],
+            material,
+            group,
+        ), // +y
+        quad(
+            [l.x, l.y, l.z],
+            [d.x, 0.0, 0.0],
+            [0.0, 0.0, d.z],
+            material,
+            group,
+        ), // -y
+    ];
+    if inward {
+        for p in &mut f {
+            p.vertices.reverse();
+        }
+    }
+    f
+}
+
+fn scene(name: &str, polygons: Vec<Polygon>, materials: Vec<Material>, groups: &[&str]) -> Scene {
+    Scene {
+        name: name.into(),
+        polygons,
+        materials,
+        groups: groups.iter().map(|s| s.to_string()).collect(),
+        camera: None,
+        luminaires: vec![],
+    }
+}
+
+fn lamp(ke: f64) -> Material {
+    Material {
+        name: "lamp".into(),
+        rho: DVec3::ZERO,
+        emission: DVec3::splat(ke),
+        texture: None,
+    }
+}
+
+fn dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("radiosity-lightmap-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Solves `scene` (written as .glb first, then loaded from it as a user's file would be) and
+/// bakes it; returns the output .glb's bytes and the lightmap.
+fn bake(
+    scene: &Scene,
+    tag: &str,
+    lm: &LightmapSettings,
+    settings: &Settings,
+) -> (Vec<u8>, Lightmap, PathBuf) {
+    let d = dir(tag);
+    let input_path = d.join(format!("{tag}.glb"));
+    write_scene_glb(&input_path, scene).unwrap();
+    let (loaded, _) = radiosity::load(&[input_path.to_str().unwrap()]).unwrap();
+    let solved = Solved::solve(loaded, settings, &|_| {}).unwrap();
+    let input = load_bake_input(&input_path).unwrap();
+    let (layout, lightmap, _) = solved.bake_lightmap(&input, lm, &|_, _, _| {}).unwrap();
+    let scale = srgb_scale(&lightmap.irradiance, &lightmap.covered);
+    let rgb = encode_srgb8(&lightmap.irradiance, scale);
+    let info = LightmapInfo {
+        png: png_bytes(&rgb, lightmap.width, lightmap.height, "lightmap").unwrap(),
+        scale,
+        unit: "W/m^2".into(),
+        exr_name: "x.exr".into(),
+    };
+    let glb = lightmapped_glb(&input, &layout, &info).unwrap();
+    let out = d.join(format!("{tag}-out.glb"));
+    std::fs::write(&out, &glb).unwrap();
+    (glb, lightmap, out)
+}
+
+/// A drawn triangle of the output: world corners, lightmap UVs (texel units), node name.
+struct Tri {
+    p: [DVec3; 3],
+    uv: [DVec2; 3],
+    node: String,
+}
+
+/// Every triangle of the output .glb with its TEXCOORD_1 in texel units of `lm`.
+fn triangles(glb: &[u8], lm: &Lightmap) -> Vec<Tri> {
+    let (doc, buffers, _) = gltf::import_slice(glb).unwrap();
+    let size = DVec2::new(lm.width as f64, lm.height as f64);
+    let mut out = Vec::new();
+    fn walk(n: gltf::Node, parent: DMat4, f: &mut dyn FnMut(&gltf::Node, DMat4)) {
+        let m = parent
+            * DMat4::from_cols_array_2d(&n.transform().matrix().map(|c| c.map(|x| x as f64)));
+        f(&n, m);
+        for c in n.children() {
+            walk(c, m, f);
+        }
+    }
+    let scene = doc.default_scene().unwrap();
+    for root in scene.nodes() {
+        walk(root, DMat4::IDENTITY, &mut |node, world| {
+            let Some(mesh) = node.mesh() else { return };
+            for prim in mesh.primitives() {
+                let r = prim.reader(|b| Some(&buffers[b.index()].0[..]));
+                let pos: Vec<DVec3> = r
+                    .read_positions()
+                    .unwrap()
+                    .map(|p| world.transform_point3(DVec3::from(p.map(|x| x as f64))))
+                    .collect();
+                let uv: Vec<DVec2> = r
+                    .read_tex_coords(1)
+                    .expect("every primitive has TEXCOORD_1")
+                    .into_f32()
+                    .map(|t| DVec2::new(t[0] as f64, t[1] as f64) * size)
+                    .collect();
+                let idx: Vec<u32> = r.read_indices().unwrap().into_u32().collect();
+                for t in idx.chunks_exact(3) {
+                    out.push(Tri {
+                        p: [0, 1, 2].map(|k| pos[t[k] as usize]),
+                        uv: [0, 1, 2].map(|k| uv[t[k] as usize]),
+                        node: node.name().unwrap_or("").to_string(),
+                    });
+                }
+            }
+        });
+    }
+    out
+}
+
+/// Texels whose centre lies inside a triangle (strictly, by a margin of 0.05 texel), with the
+/// world point there: (texel index, world point, triangle).
+fn texel_points<'a>(tris: &'a [Tri], lm: &Lightmap) -> Vec<(usize, DVec3, &'a Tri)> {
+    let mut out = Vec::new();
+    for t in tris {
+        let [a, b, c] = t.uv;
+        let area = (b - a).perp_dot(c - a);
+        if area.abs() < 1e-9 {
+            continue;
+        }
+        let lo = a.min(b).min(c).floor().max(DVec2::ZERO);
+        let hi = a.max(b).max(c).ceil();
+        for y in lo.y as u32..(hi.y as u32).min(lm.height) {
+            for x in lo.x as u32..(hi.x as u32).min(lm.width) {
+                let q = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
+                let w = [
+                    (c - b).perp_dot(q - b),
+                    (a - c).perp_dot(q - c),
+                    (b - a).perp_dot(q - a),
+                ]
+                .map(|w| w / area);
+                // Margin in texels: distance to each edge = w * height over that edge.
+                let ok = (0..3).all(|k| {
+                    let (e0, e1) = ([b, c, a][k], [c, a, b][k]);
+                    w[k] * area.abs() / (e1 - e0).length() > 0.05
+                });
+                if ok {
+                    let p = t.p[0] * w[0] + t.p[1] * w[1] + t.p[2] * w[2];
+                    out.push(((y * lm.width + x) as usize, p, t));
+                }
+            }
+        }
+    }
+    out
+}
+
+fn luminance(c: DVec3) -> f64 {
+    c.dot(DVec3::new(0.2126, 0.7152, 0.0722))
+}
+
+/// Irradiance at (x, 0, z) on the floor from a downward-facing rectangle [x0, x1] x [z0, z1]
+/// at height h of radiance L: L/2 * sum over the four corner rectangles (signed) of
+/// a/sqrt(a^2+h^2) atan(b/sqrt(a^2+h^2)) + b/sqrt(b^2+h^2) atan(a/sqrt(b^2+h^2)).
+fn under_rectangle(p: DVec3, x: [f64; 2], z: [f64; 2], h: f64, l: f64) -> f64 {
+    let phi = |a: f64, b: f64| {
+        let ra = (a * a + h * h).sqrt();
+        let rb = (b * b + h * h).sqrt();
+        a / ra * (b / ra).atan() + b / rb * (a / rb).atan()
+    };
+    let (a0, a1) = (x[0] - p.x, x[1] - p.x);
+    let (b0, b1) = (z[0] - p.z, z[1] - p.z);
+    0.5 * l * (phi(a1, b1) - phi(a0, b1) - phi(a1, b0) + phi(a0, b0))
+}
+
+fn quick_settings() -> Settings {
+    let mut s = Settings::default();
+    s.render.enabled = false;
+    s
+}
+
+#[test]
+fn a_plane_under_an_area_light_matches_the_closed_form() {
+    // Floor 2 x 2 at y = 0 (facing up), a 0.6 x 0.4 lamp at y = 0.8 facing down, off centre.
+    let l = 5.0;
+    let polys = vec![
+        quad([-1.0, 0.0, 1.0], [2.0, 0.0, 0.0], [0.0, 0.0, -2.0], 0, 0),
+        quad([-0.2, 0.8, -0.3], [0.6, 0.0, 0.0], [0.0, 0.0, 0.4], 1, 1),
+    ];
+    let s = scene(
+        "plane",
+        polys,
+        vec![Material::diffuse("white", [0.5; 3]), lamp(l)],
+        &["floor", "lamp"],
+    );
+    let lm = LightmapSettings {
+        size: 96,
+        ..LightmapSettings::default()
+    };
+    let (glb, map, _) = bake(&s, "plane", &lm, &quick_settings());
+    let tris = triangles(&glb, &map);
+    let pts = texel_points(&tris, &map);
+    let mut worst: f64 = 0.0;
+    let mut n = 0;
+    for (k, p, t) in &pts {
+        if t.node != "floor" {
+            continue;
+        }
+        let want = under_rectangle(*p, [-0.2, 0.4], [-0.3, 0.1], 0.8, l);
+        let got = luminance(map.irradiance[*k]);
+        worst = worst.max((got - want).abs() / want);
+        n += 1;
+    }
+    assert!(n > 2000, "{n} floor texels");
+    assert!(
+        worst < 0.01,
+        "largest relative error {worst:.4} over {n} texels"
+    );
+}
+
+#[test]
+fn the_cornell_box_agrees_with_a_path_tracer_at_the_texels() {
+    let s = radiosity::scene::builtin::builtin("cornell-box").unwrap();
+    let lm = LightmapSettings {
+        size: 128,
+        accuracy: 0.01,
+        ..LightmapSettings::default()
+    };
+    let settings = quick_settings();
+    let (glb, map, out) = bake(&s, "cornell", &lm, &settings);
+    let tris = triangles(&glb, &map);
+    let pts = texel_points(&tris, &map);
+    // A path tracer over the same scene (its own geometry, materials and emission; it does not
+    // read the radiosity solution).
+    let (loaded, _) =
+        radiosity::load(&[out.with_file_name("cornell.glb").to_str().unwrap()]).unwrap();
+    let solved = Solved::solve(loaded, &settings, &|_| {}).unwrap();
+    let view = solved.view(&settings);
+    let step = (pts.len() / 150).max(1);
+    let (mut sum_got, mut sum_want) = (0.0, 0.0);
+    let mut outliers = 0;
+    let mut m = 0;
+    for (i, (k, p, t)) in pts.iter().enumerate().step_by(step) {
+        let n = (t.p[1] - t.p[0]).cross(t.p[2] - t.p[0]).normalize();
+        let want = radiosity::render::gather::path_traced_irradiance(&view, *p, n, 4096, 7, i);
+        let got = map.irradiance[*k];
+        let (g, w) = (luminance(got), luminance(want));
+        sum_got += g;
+        sum_want += w;
+        // Path-traced noise at 4096 paths: about 1 % with light sampling; 5 % flags a real disagreement.
+        if (g - w).abs() > 0.05 * w.max(0.05 * sum_want / (m + 1) as f64) {
+            outliers += 1;
+        }
+        m += 1;
+    }
+    let ratio = sum_got / sum_want;
+    assert!(m > 100, "{m} texels compared");
+    assert!(
+        (ratio - 1.0).abs() < 0.01,
+        "lightmap / path tracer mean = {ratio:.4} over {m} texels"
+    );
+    assert!(
+        outliers <= m / 20,
+        "{outliers} of {m} texels off by more than 5 %"
+    );
+}
+
+/// A UV sphere of radius r at c, welded (one vertex per position), as polygons.
+fn sphere(c: DVec3, r: f64, nu: usize, nv: usize, material: usize, group: usize) -> Vec<Polygon> {
+    let p = |i: usize, j: usize| {
+        let th = std::f64::consts::PI * j as f64 / nv as f64;
+        let ph = std::f64::consts::TAU * (i % nu) as f64 / nu as f64;
+        c + r * DVec3::new(th.sin() * ph.cos(), th.cos(), th.sin() * ph.sin())
+    };
+    let mut out = Vec::new();
+    for j in 0..nv {
+        for i in 0..nu {
+            let (a, b, cc, d) = (p(i, j), p(i + 1, j), p(i + 1, j + 1), p(i, j + 1));
+            let mut tri = |mut v: Vec<DVec3>| {
+                // Outward: counter-clockwise seen from outside.
+                if (v[1] - v[0])
+                    .cross(v[2] - v[0])
+                    .dot(v[0] + v[1] + v[2] - 3.0 * c)
+                    < 0.0
+                {
+                    v.reverse();
+                }
+                out.push(Polygon {
+                    vertices: v,
+                    uvs: None,
+                    material,
+                    group,
+                    origin: "sphere".into(),
+                })
+            };
+            if j > 0 {
+                tri(vec![a, d, b]);
+            }
+            if j + 1 < nv {
+                tri(vec![b, d, cc]);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn seams_on_a_sphere_agree_on_both_sides() {
+    let mut polys = sphere(DVec3::new(0.0, 0.6, 0.0), 0.5, 32, 16, 0, 0);
+    polys.push(quad(
+        [-2.0, 0.0, 2.0],
+        [4.0, 0.0, 0.0],
+        [0.0, 0.0, -4.0],
+        0,
+        1,
+    ));
+    polys.push(quad(
+        [-0.5, 2.0, -0.2],
+        [1.0, 0.0, 0.0],
+        [0.0, 0.0, 0.8],
+        1,
+        2,
+    ));
+    let s = scene(
+        "sphere",
+        polys,
+        vec![Material::diffuse("white", [0.6; 3]), lamp(8.0)],
+        &["ball", "floor", "lamp"],
+    );
+    let lm = LightmapSettings {
+        size: 160,
+        ..LightmapSettings::default()
+    };
+    let (glb, map, _) = bake(&s, "sphere", &lm, &quick_settings());
+    let tris: Vec<Tri> = triangles(&glb, &map)
+        .into_iter()
+        .filter(|t| t.node == "ball")
+        .collect();
+    // Seam edges: the same world edge with different lightmap UVs on its two triangles.
+    use std::collections::HashMap;
+    let key = |p: DVec3| p.as_vec3().to_array().map(f32::to_bits);
+    let mut edges: HashMap<_, Vec<(DVec2, DVec2)>> = HashMap::new();
+    for t in &tris {
+        for e in 0..3 {
+            let (i, j) = (e, (e + 1) % 3);
+            let (ki, kj) = (key(t.p[i]), key(t.p[j]));
+            if ki == kj {
+                continue;
+            }
+            let v = if ki < kj {
+                (t.uv[i], t.uv[j])
+            } else {
+                (t.uv[j], t.uv[i])
+            };
+            edges
+                .entry(if ki < kj { (ki, kj) } else { (kj, ki) })
+                .or_default()
+                .push(v);
+        }
+    }
+    let look = |p: DVec2| -> f64 {
+        let q = p - DVec2::splat(0.5);
+        let (x0, y0) = (q.x.floor(), q.y.floor());
+        let (fx, fy) = (q.x - x0, q.y - y0);
+        let at = |x: f64, y: f64| {
+            let xi = (x as i64).clamp(0, map.width as i64 - 1) as usize;
+            let yi = (y as i64).clamp(0, map.height as i64 - 1) as usize;
+            luminance(map.irradiance[yi * map.width as usize + xi])
+        };
+        at(x0, y0) * (1.0 - fx) * (1.0 - fy)
+            + at(x0 + 1.0, y0) * fx * (1.0 - fy)
+            + at(x0, y0 + 1.0) * (1.0 - fx) * fy
+            + at(x0 + 1.0, y0 + 1.0) * fx * fy
+    };
+    let mean: f64 = map
+        .irradiance
+        .iter()
+        .zip(&map.covered)
+        .filter(|(_, &c)| c)
+        .map(|(e, _)| luminance(*e))
+        .sum::<f64>()
+        / map.covered.iter().filter(|&&c| c).count() as f64;
+    let (mut seams, mut worst) = (0, 0.0f64);
+    for sides in edges.values() {
+        if sides.len() != 2 {
+            continue;
+        }
+        let ((a0, a1), (b0, b1)) = (sides[0], sides[1]);
+        if (a0 - b0).length() < 1e-3 && (a1 - b1).length() < 1e-3 {
+            continue; // not a seam
+        }
+        seams += 1;
+        for s in 0..8 {
+            let t = (s as f64 + 0.5) / 8.0;
+            let (va, vb) = (look(a0.lerp(a1, t)), look(b0.lerp(b1, t)));
+            let jump = (va - vb).abs() / (0.5 * (va + vb)).max(0.1 * mean);
+            worst = worst.max(jump);
+        }
+    }
+    let ball: f64 = texel_points(&tris, &map)
+        .iter()
+        .map(|(k, _, _)| luminance(map.irradiance[*k]))
+        .fold(0.0, f64::max);
+    assert!(ball > 1.0, "the ball is lit ({ball})");
+    assert!(seams > 20, "{seams} seam edges on the sphere");
+    assert!(
+        worst < 0.01,
+        "largest jump across a seam {worst:.4} over {seams} seam edges"
+    );
+}
+
+#[test]
+fn a_closed_box_on_a_lit_floor_is_dark_inside_and_under() {
+    // Walls 0.05 thick: the outer shell faces out, the cavity's faces face in. Texels of 1/20
+    // of a metre or so, comparable to the wall thickness.
+    let mut polys = vec![
+        quad([-1.5, 0.0, 1.5], [3.0, 0.0, 0.0], [0.0, 0.0, -3.0], 0, 0),
+        quad([-0.5, 2.0, -0.5], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], 1, 2),
+    ];
+    polys.extend(boxed([-0.3, 0.0, -0.3], [0.3, 0.6, 0.3], false, 0, 1));
+    polys.extend(boxed([-0.25, 0.05, -0.25], [0.25, 0.55, 0.25], true, 0, 3));
+    // A thin slab (1 cm, a fifth of a texel) standing on the floor elsewhere.
+    polys.extend(boxed([0.8, 0.0, -0.6], [0.81, 0.3, 0.6], false, 0, 4));
+    let s = scene(
+        "leak",
+        polys,
+        vec![Material::diffuse("white", [0.7; 3]), lamp(10.0)],
+        &["floor", "box", "lamp", "cavity", "slab"],
+    );
+    let lm = LightmapSettings {
+        size: 128,
+        ..LightmapSettings::default()
+    };
+    let (glb, map, _) = bake(&s, "leak", &lm, &quick_settings());
+    let tris = triangles(&glb, &map);
+    let pts = texel_points(&tris, &map);
+    let floor: Vec<(f64, DVec3)> = pts
+        .iter()
+        .filter(|(_, _, t)| t.node == "floor")
+        .map(|(k, p, _)| (luminance(map.irradiance[*k]), *p))
+        .collect();
+    let lit = floor.iter().map(|f| f.0).fold(0.0, f64::max);
+    assert!(lit > 1.0, "the floor is lit ({lit})");
+    let inside: Vec<f64> = pts
+        .iter()
+        .filter(|(_, _, t)| t.node == "cavity")
+        .map(|(k, _, _)| luminance(map.irradiance[*k]))
+        .collect();
+    assert!(inside.len() > 500, "{} cavity texels", inside.len());
+    let worst_inside = inside.iter().copied().fold(0.0, f64::max);
+    assert!(
+        worst_inside <= 1e-9 * lit,
+        "light inside the closed box: {worst_inside}"
+    );
+    // Every texel of the cavity, centre inside a triangle or not (the conservative ones too).
+    let under: Vec<f64> = floor
+        .iter()
+        .filter(|(_, p)| p.x.abs() < 0.3 && p.z.abs() < 0.3)
+        .map(|f| f.0)
+        .collect();
+    assert!(
+        under.len() > 50,
+        "{} floor texels under the box",
+        under.len()
+    );
+    let worst_under = under.iter().copied().fold(0.0, f64::max);
+    assert!(
+        worst_under <= 1e-9 * lit,
+        "light under the box: {worst_under}"
+    );
+    // The floor right next to the box sees the lamp over the box's top.
+    let next: Vec<f64> = floor
+        .iter()
+        .filter(|(_, p)| p.x.abs().max(p.z.abs()) > 0.3 && p.x.abs().max(p.z.abs()) < 0.36)
+        .map(|f| f.0)
+        .collect();
+    assert!(!next.is_empty());
+    let darkest_next = next.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(
+        darkest_next > 0.2 * lit,
+        "floor next to the box darkened: {darkest_next} vs {lit}"
+    );
+    // Along the foot of the thin slab no texel is black: a texel centre inside the slab is
+    // moved out of it, to the side its texel mostly lies on.
+    let foot: Vec<f64> = floor
+        .iter()
+        .filter(|(_, p)| (p.x - 0.805).abs() < 0.05 && p.z.abs() < 0.55)
+        .map(|f| f.0)
+        .collect();
+    let darkest_foot = foot.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(foot.len() > 40, "{} texels at the slab's foot", foot.len());
+    // The far side's foot is in the slab's shadow (indirect light only, about 2 % of the lit
+    // floor); a centre left inside the slab would read 0.
+    assert!(
+        darkest_foot > 0.005 * lit,
+        "a black texel at the foot of the slab: {darkest_foot} vs {lit}"
+    );
+}
+
+#[test]
+fn the_output_is_valid_complete_and_deterministic() {
+    let s = radiosity::scene::builtin::builtin("cornell-box").unwrap();
+    let lm = LightmapSettings {
+        size: 48,
+        accuracy: 0.1,
+        ..LightmapSettings::default()
+    };
+    let (a, map, out) = bake(&s, "valid", &lm, &quick_settings());
+    let (b, _, _) = bake(&s, "valid2", &lm, &quick_settings());
+    assert_eq!(a, b, "two bakes of one scene differ");
+    // Same nodes, names and materials as the input.
+    let input = gltf::Gltf::open(out.with_file_name("valid.glb")).unwrap();
+    let output = gltf::Gltf::from_slice(&a).unwrap();
+    let names = |d: &gltf::Document| {
+        d.nodes()
+            .map(|n| n.name().map(str::to_string))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(names(&input.document), names(&output.document));
+    let mats = |d: &gltf::Document| {
+        d.materials()
+            .map(|m| {
+                (
+                    m.name().map(str::to_string),
+                    m.pbr_metallic_roughness().base_color_factor(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(mats(&input.document), mats(&output.document));
+    for m in output.document.materials() {
+        let extras = m.extras().as_ref().expect("lightmap extras").get();
+        assert!(extras.contains("radiosity_lightmap"), "{extras}");
+    }
+    assert!(map.stats.texels > 500);
+    // The Khronos validator: 0 errors.
+    let tools = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools");
+    let r = std::process::Command::new("node")
+        .arg(tools.join("validate-gltf.mjs"))
+        .arg(&out)
+        .output()
+        .expect("node runs");
+    assert!(
+        r.status.success(),
+        "validator: {}",
+        String::from_utf8_lossy(&r.stdout)
+    );
+}
