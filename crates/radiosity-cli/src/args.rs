@@ -30,7 +30,7 @@ pub enum Command {
     /// Bake a glTF scene's light into lightmaps on its own meshes: NAME.glb (the input with
     /// TEXCOORD_1 and the lightmap), NAME-lightmap.exr/.png, NAME.json and NAME-bake.json.
     Bake(Box<crate::bake::BakeArgs>),
-    /// Write a built-in scene (or a loaded file) as OBJ + MTL + camera JSON (and its luminaires as a luminaire JSON file).
+    /// Write a built-in scene (or a loaded file) as OBJ + MTL + camera JSON (and its luminaires as a luminaire JSON file), and with --glb as glTF.
     Scene {
         /// Built-in scene name or scene file (.obj, Mitsuba .xml, glTF .gltf/.glb).
         #[arg(default_value = "cornell-box")]
@@ -38,6 +38,10 @@ pub enum Command {
         /// Output folder.
         #[arg(long, default_value = "out")]
         out: PathBuf,
+        /// Also write NAME.glb (glTF 2.0: one node per group, materials, camera, point and
+        /// spot luminaires), the input `radiosity bake` lightmaps.
+        #[arg(long)]
+        glb: bool,
     },
     /// Walk through a baked scene in the browser: serves a viewer for NAME.glb on 127.0.0.1.
     View {

@@ -19,7 +19,7 @@ pub struct BakeArgs {
     pub render: RenderArgs,
     /// World size of a lightmap texel in metres (a fixed density; the page grows to fit).
     /// Without it, the highest density that fits --lightmap-size.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub texel_size: Option<f64>,
     /// Lightmap page size in texels when --texel-size is not given.
     #[arg(long, default_value_t = 1024)]
@@ -28,7 +28,7 @@ pub struct BakeArgs {
     #[arg(long, default_value_t = 2)]
     pub padding: u32,
     /// Target accuracy per texel (2 sigma, relative).
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
     pub bake_accuracy: f64,
     /// Most gather rays per texel.
     #[arg(long, default_value_t = 4096)]

@@ -104,7 +104,7 @@ fn render(a: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-fn scene_cmd(scene: &str, out: &std::path::Path) -> Result<()> {
+fn scene_cmd(scene: &str, out: &std::path::Path, glb: bool) -> Result<()> {
     let (scene, warnings) = Source::parse(scene).load()?;
     for w in warnings {
         eprintln!("warning: {}", w.0);
@@ -114,7 +114,14 @@ fn scene_cmd(scene: &str, out: &std::path::Path) -> Result<()> {
         eprintln!("warning: {}", w.0);
     }
     export::create_dir(out)?;
-    let written = export::scene_obj::write_scene(out, &scene, scene.camera.as_ref())?;
+    let mut written = export::scene_obj::write_scene(out, &scene, scene.camera.as_ref())?;
+    if glb {
+        let path = out.join(format!("{}.glb", scene.name));
+        for w in export::scene_gltf::write_scene_glb(&path, &scene)? {
+            eprintln!("warning: {}", w.0);
+        }
+        written.push(path);
+    }
     eprintln!("wrote:");
     for p in written {
         say!("  {}", p.display());
@@ -162,7 +169,7 @@ fn main() -> ExitCode {
             });
             bake::run(*a)
         }
-        Command::Scene { scene, out } => scene_cmd(&scene, &out),
+        Command::Scene { scene, out, glb } => scene_cmd(&scene, &out, glb),
         Command::Bench(b) => bench::run(b),
         Command::View { glb, port } => view::serve(&glb, port),
         Command::Compare {
