@@ -107,6 +107,10 @@ pub fn run(a: BakeArgs) -> Result<()> {
         scale,
         unit: unit.into(),
         exr_name: exr_name.clone(),
+        camera: solved
+            .camera(&settings)
+            .ok()
+            .and_then(|c| serde_json::to_value(c).ok()),
     };
     let glb = export::lightmap::lightmapped_glb(&input, &layout, &info)?;
     export::write_atomic(&set.stage(&format!("{name}.glb")), &glb)?;

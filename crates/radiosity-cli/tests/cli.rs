@@ -1085,7 +1085,13 @@ fn luminaire_files_light_the_scene_and_bad_ones_are_named() {
 fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
     let t = tempfile::tempdir().unwrap();
     let scene_dir = t.path().join("scene");
-    let o = run(&["scene", "cornell-box", "--glb", "--out", scene_dir.to_str().unwrap()]);
+    let o = run(&[
+        "scene",
+        "cornell-box",
+        "--glb",
+        "--out",
+        scene_dir.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let glb = scene_dir.join("cornell-box.glb");
     assert!(glb.is_file());
@@ -1101,12 +1107,21 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
         "0.1",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    for f in ["cornell-box.glb", "cornell-box-lightmap.exr", "cornell-box-lightmap.png", "cornell-box.json", "cornell-box-bake.json"] {
+    for f in [
+        "cornell-box.glb",
+        "cornell-box-lightmap.exr",
+        "cornell-box-lightmap.png",
+        "cornell-box.json",
+        "cornell-box-bake.json",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("cornell-box-bake.json")).unwrap()).unwrap();
-    assert!(report["stats"]["texels"].as_u64().unwrap() > 500, "{report}");
+    assert!(
+        report["stats"]["texels"].as_u64().unwrap() > 500,
+        "{report}"
+    );
     assert!(report["png_scale"].as_f64().unwrap() > 0.0);
     let tools = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tools");
     let v = Command::new("node")
@@ -1114,20 +1129,36 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
         .arg(out.join("cornell-box.glb"))
         .output()
         .expect("node runs");
-    assert!(v.status.success(), "validator: {}", String::from_utf8_lossy(&v.stdout));
+    assert!(
+        v.status.success(),
+        "validator: {}",
+        String::from_utf8_lossy(&v.stdout)
+    );
     // An OBJ cannot be lightmapped (there is no glTF to write back): refused, nothing written.
     let obj_dir = t.path().join("obj");
     std::fs::create_dir_all(&obj_dir).unwrap();
     let obj = good_obj(&obj_dir, "0.5 0.5 0.5", "5 5 5");
     let none = t.path().join("none");
     assert_fails(
-        &run(&["bake", obj.to_str().unwrap(), "--out", none.to_str().unwrap()]),
+        &run(&[
+            "bake",
+            obj.to_str().unwrap(),
+            "--out",
+            none.to_str().unwrap(),
+        ]),
         "give a .gltf or .glb",
         &none,
     );
     // A bad setting names its flag.
     assert_fails(
-        &run(&["bake", glb.to_str().unwrap(), "--out", none.to_str().unwrap(), "--texel-size", "-1"]),
+        &run(&[
+            "bake",
+            glb.to_str().unwrap(),
+            "--out",
+            none.to_str().unwrap(),
+            "--texel-size",
+            "-1",
+        ]),
         "--texel-size",
         &none,
     );

@@ -834,3 +834,116 @@ fn cross_origin_camera_post_is_refused() {
             .collect();
     assert_eq!(printed.len(), 3, "{printed:?}");
 }
+
+#[test]
+fn viewer_shows_a_baked_lightmap_as_the_gather_still_shows_the_scene() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let tools = root.join("tools");
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    assert!(Path::new(&chromium).exists(), "{chromium} is missing");
+    let t = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let o = bin().args(args).output().unwrap();
+        assert!(
+            o.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    };
+    let s = t.path().join("scene");
+    run(&[
+        "scene",
+        "cornell-box",
+        "--glb",
+        "--out",
+        s.to_str().unwrap(),
+    ]);
+    let input = s.join("cornell-box.glb");
+    let b = t.path().join("baked");
+    run(&[
+        "bake",
+        input.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+        "--lightmap-size",
+        "256",
+        "--bake-accuracy",
+        "0.05",
+    ]);
+    // The exposure and camera the viewer starts with, from the baked file.
+    let glb = std::fs::read(b.join("cornell-box.glb")).unwrap();
+    let json_len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
+    let doc: serde_json::Value = serde_json::from_slice(&glb[20..20 + json_len]).unwrap();
+    let info = &doc["extras"]["radiosity"];
+    let exposure = info["exposure_scale"].as_f64().unwrap();
+    let cam = info["camera"].clone();
+    let (w, h) = (
+        cam["width"].as_u64().unwrap(),
+        cam["height"].as_u64().unwrap(),
+    );
+    // The final-gather still of the same scene, camera and exposure.
+    let r = t.path().join("still");
+    run(&[
+        "render",
+        input.to_str().unwrap(),
+        "--out",
+        r.to_str().unwrap(),
+        "--display",
+        "gather",
+        "--exposure-scale",
+        &exposure.to_string(),
+        "--spp",
+        "4",
+    ]);
+    let server = Server::start(&b.join("cornell-box.glb"));
+    let mut shots = Vec::new();
+    for mode in ["lightmap", "irradiance"] {
+        let png = t.path().join(format!("{mode}.png"));
+        let o = Command::new("node")
+            .arg(tools.join("viewer-shot.mjs"))
+            .args([
+                &server.url(),
+                mode,
+                &w.to_string(),
+                &h.to_string(),
+                png.to_str().unwrap(),
+            ])
+            .env("CHROMIUM", &chromium)
+            .output()
+            .expect("node runs");
+        assert!(
+            o.status.success(),
+            "viewer-shot.mjs failed:\n{}\n{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let result: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(result["errors"], serde_json::json!([]), "page errors");
+        assert_eq!(result["apiError"], serde_json::Value::Null);
+        assert_eq!(result["mode"], mode);
+        shots.push(load_png(&png));
+    }
+    let still = load_png(&r.join("cornell-box.png"));
+    let lit = &shots[0];
+    let (ml, ms) = (lit.mean(), still.mean());
+    let diff = lit.mean_abs_diff(&still);
+    eprintln!("lightmap view {ml:?}, gather still {ms:?}, mean abs diff {diff:.2}");
+    for k in 0..3 {
+        assert!(
+            (ml[k] - ms[k]).abs() < 2.0,
+            "mean colour: lightmap view {ml:?} vs gather still {ms:?}"
+        );
+    }
+    assert!(diff < 4.0, "mean abs difference {diff:.2} of 255");
+    // Colour bleeding is in the lightmap: the red wall, seen as irradiance (white surfaces),
+    // tints the floor next to it red; the raw irradiance view is brighter than the albedo one.
+    let floor_by_red = shots[1].at(project(&cam, [0.5, 0.0, 0.3]));
+    assert!(
+        floor_by_red[0] > floor_by_red[2] * 1.05,
+        "floor by the red wall {floor_by_red:?}"
+    );
+    assert!(
+        luma(shots[1].mean()) > luma(ml),
+        "irradiance view not brighter than the lit view"
+    );
+}

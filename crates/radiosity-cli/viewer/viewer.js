@@ -17,8 +17,11 @@ import { PointerLockControls } from 'three/addons/controls/PointerLockControls.j
 const params = new URLSearchParams(location.search);
 if (params.get('hud') === '0') document.body.classList.add('nohud');
 
-const MODES = ['smooth', 'flat', 'wireframe', 'falsecolour'];
-const MODE_CODE = { smooth: 0, flat: 1, wireframe: 0, falsecolour: 2 };
+const MODES = ['smooth', 'flat', 'wireframe', 'falsecolour', 'lightmap', 'irradiance'];
+const MODE_CODE = { smooth: 0, flat: 1, wireframe: 0, falsecolour: 2, lightmap: 3, irradiance: 4 };
+// Modes drawn with the lightmap (a .glb written by `radiosity bake`); the others show the
+// vertex values (the solution's, or the file's own vertex colours).
+const LIGHTMAP_MODES = ['lightmap', 'irradiance'];
 // False-colour palette, display (sRGB) values; the scale bar uses the same stops.
 const PALETTE = [
   [0.0, [0.07, 0.04, 0.36]],
@@ -108,6 +111,49 @@ void main() {
   gl_FragColor = vec4(toSrgb(x), 1.0);
 }`;
 
+// The lightmapped display (`radiosity bake`'s .glb, see crates/radiosity/src/export/lightmap.rs):
+// irradiance E = scale * texel (the PNG is sRGB, decoded by the GPU), radiosity
+// B = albedo * E + pi Ke (albedo: the material's base colour factor times its base colour
+// texture; Ke its emission); `irradiance` shows E itself, as if every surface were white.
+const lightmapVertex = /* glsl */ `
+attribute vec2 lmUv;
+attribute vec2 baseUv;
+varying vec2 vLmUv;
+varying vec2 vBaseUv;
+void main() {
+  vLmUv = lmUv;
+  vBaseUv = baseUv;
+  gl_Position = projectionMatrix * modelViewMatrix * vec4(position, 1.0);
+}`;
+const lightmapFragment = /* glsl */ `
+uniform int uMode;
+uniform float uScale;
+uniform int uCurve;
+uniform sampler2D uLightmap;
+uniform sampler2D uMap;
+uniform vec3 uColor;
+uniform float uLmScale;
+uniform vec3 uEmission;
+varying vec2 vLmUv;
+varying vec2 vBaseUv;
+vec3 aces(vec3 x) { return (x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14); }
+vec3 toSrgb(vec3 c) {
+  c = clamp(c, 0.0, 1.0);
+  return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
+}
+void main() {
+  vec3 E = uLmScale * texture2D(uLightmap, vLmUv).rgb;
+  vec3 albedo = uColor * texture2D(uMap, vBaseUv).rgb;
+  vec3 B = uMode == 4 ? E : albedo * E + uEmission;
+  vec3 x = max(B * uScale, 0.0);
+  if (uCurve == 1) x = aces(x);
+  gl_FragColor = vec4(toSrgb(x), 1.0);
+}`;
+const whiteTexture = new THREE.DataTexture(new Uint8Array([255, 255, 255, 255]), 1, 1);
+whiteTexture.needsUpdate = true;
+const vertexMeshes = [];
+const lightmapMeshes = [];
+
 const material = new THREE.ShaderMaterial({
   uniforms, vertexShader, fragmentShader, side: THREE.FrontSide,
   polygonOffset: true, polygonOffsetFactor: 1, polygonOffsetUnits: 1,
@@ -178,6 +224,9 @@ function setMode(mode) {
   api.mode = mode;
   $('mode').value = mode;
   uniforms.uMode.value = MODE_CODE[mode];
+  const lit = LIGHTMAP_MODES.includes(mode) && lightmapMeshes.length > 0;
+  for (const m of vertexMeshes) m.visible = !lit;
+  for (const m of lightmapMeshes) m.visible = lit;
   if (lines) lines.visible = mode === 'wireframe';
   $('scale').hidden = mode !== 'falsecolour';
 }
@@ -198,7 +247,7 @@ window.addEventListener('keydown', (e) => {
   const k = e.key.toLowerCase();
   if (['w', 'a', 's', 'd', 'q', 'e'].includes(k)) { keys.add(k); return; }
   if (e.repeat) return;
-  if (k >= '1' && k <= '4') setMode(MODES[Number(k) - 1]);
+  if (k >= '1' && k <= '6') setMode(MODES[Number(k) - 1]);
   else if (k === 'm') setNav(api.nav === 'orbit' ? 'walk' : 'orbit');
   else if (k === 'c') printCamera();
   else if (k === 'r' && sceneCamera) applyCamera(sceneCamera);
@@ -382,8 +431,19 @@ function loop(now) {
 }
 
 function load() {
-  new GLTFLoader().load('/scene.glb', (gltf) => {
+  new GLTFLoader().load('/scene.glb', async (gltf) => {
     info = gltf.userData?.radiosity ?? {};
+    let lightmap = null;
+    if (info.lightmap) {
+      try {
+        lightmap = await gltf.parser.getDependency('texture', info.lightmap.index);
+        lightmap.colorSpace = THREE.SRGBColorSpace;
+        lightmap.flipY = false;
+        lightmap.needsUpdate = true;
+      } catch (e) {
+        api.error = `cannot read the lightmap: ${e?.message ?? e}`;
+      }
+    }
     info.scene = info.scene || gltf.scene.children[0]?.name;
     const meshes = [];
     gltf.scene.traverse((o) => { if (o.isMesh) meshes.push(o); });
@@ -406,6 +466,31 @@ function load() {
       front.applyMatrix4(m.matrixWorld);
       back.applyMatrix4(m.matrixWorld);
       scene.add(front, back);
+      vertexMeshes.push(front);
+      const lmUv = g.attributes.uv1 ?? g.attributes.uv2;
+      if (lightmap && lmUv) {
+        g.setAttribute('lmUv', lmUv);
+        g.setAttribute('baseUv', g.attributes.uv ?? lmUv);
+        const src = m.material;
+        const lm = new THREE.ShaderMaterial({
+          uniforms: {
+            uMode: uniforms.uMode, uScale: uniforms.uScale, uCurve: uniforms.uCurve,
+            uLightmap: { value: lightmap },
+            uMap: { value: src?.map ?? whiteTexture },
+            uColor: { value: src?.color ? src.color.clone() : new THREE.Color(1, 1, 1) },
+            uLmScale: { value: info.lightmap.scale ?? 1.0 },
+            // Emitted radiosity pi Ke (glTF's emissive factor times its strength, as loaded).
+            uEmission: { value: src?.emissive ? src.emissive.clone().multiplyScalar(Math.PI * (src.emissiveIntensity ?? 1)) : new THREE.Color(0, 0, 0) },
+          },
+          vertexShader: lightmapVertex, fragmentShader: lightmapFragment, side: THREE.FrontSide,
+          polygonOffset: true, polygonOffsetFactor: 1, polygonOffsetUnits: 1,
+        });
+        const lit = new THREE.Mesh(g, lm);
+        lit.applyMatrix4(m.matrixWorld);
+        lit.visible = false;
+        scene.add(lit);
+        lightmapMeshes.push(lit);
+      }
       box.expandByObject(front);
       lines = patchOutlines(g);
       lines.applyMatrix4(m.matrixWorld);
@@ -428,7 +513,8 @@ function load() {
     $('title').textContent = `radiosity viewer: ${info.scene ?? 'scene'}`;
     document.title = `${info.scene ?? 'scene'} - radiosity viewer`;
     setExposure(0, info.tone_curve === 'filmic' ? 'filmic' : 'linear');
-    setMode(MODES.includes(params.get('mode')) ? params.get('mode') : 'smooth');
+    const initial = lightmapMeshes.length ? 'lightmap' : 'smooth';
+    setMode(MODES.includes(params.get('mode')) ? params.get('mode') : initial);
     setNav('orbit');
     status('drag to orbit, WASD to move; C prints the camera');
   }, undefined, (err) => {

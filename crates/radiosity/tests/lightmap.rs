@@ -141,6 +141,7 @@ fn bake(
         scale,
         unit: "W/m^2".into(),
         exr_name: "x.exr".into(),
+        camera: None,
     };
     let glb = lightmapped_glb(&input, &layout, &info).unwrap();
     let out = d.join(format!("{tag}-out.glb"));

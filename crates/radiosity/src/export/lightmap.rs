@@ -21,8 +21,8 @@
 //!   channel, without albedo (three.js: `material.lightMap = texture` with
 //!   `lightMap.channel = 1` and `lightMapIntensity = S / pi` gives the diffuse radiance
 //!   `albedo * E / pi`). A primitive without a material gets a default one that carries it.
-//!   The document's root `extras.radiosity` says the same, with the atlas size and the HDR
-//!   (OpenEXR) file written next to the .glb.
+//!   The document's root `extras.radiosity` says the same, with the atlas size, the HDR
+//!   (OpenEXR) file written next to the .glb, and the exposure `radiosity view` starts with.
 //!
 //! Inputs: the [`BakeInput`], the [`Layout`], the lightmap PNG's bytes and its description.
 //! Output: the GLB's bytes. Errors name the input file and what is in the way (a sparse
@@ -95,6 +95,8 @@ pub struct LightmapInfo {
     pub unit: String,
     /// The HDR file's name next to the .glb.
     pub exr_name: String,
+    /// The run's camera JSON (what `radiosity render` would render from), for viewers.
+    pub camera: Option<Value>,
 }
 
 /// Byte sizes of glTF component types.
@@ -474,8 +476,14 @@ pub fn lightmapped_glb(input: &BakeInput, layout: &Layout, lm: &LightmapInfo) ->
         "lightmap": description,
         "width": layout.width, "height": layout.height,
         "hdr": lm.exr_name,
+        // The viewer's exposure: a surface of albedo 0.5 at the PNG's scale irradiance shows
+        // at 0.8 of white (radiance rho E / pi times this).
+        "exposure_scale": 1.6 * std::f64::consts::PI / lm.scale.max(1e-300),
         "kept_input_uvs": layout.kept_input_uvs,
     });
+    if let Some(c) = &lm.camera {
+        w.doc["extras"]["radiosity"]["camera"] = c.clone();
+    }
     collect_garbage(&mut w);
     while !w.bin.len().is_multiple_of(4) {
         w.bin.push(0);
