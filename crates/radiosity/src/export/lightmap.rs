@@ -19,7 +19,7 @@
 //!   TEXTURE, "texCoord": 1, "encoding": "srgb", "scale": S, "quantity": "irradiance",
 //!   "unit": U }`: the irradiance in unit U at a texel is `S * srgb_to_linear(texel)` per
 //!   channel, without albedo (three.js: `material.lightMap = texture` with
-//!   `lightMap.channel = 1` and `lightMapIntensity = S / pi` gives the diffuse radiance
+//!   `lightMap.channel = 1` and `lightMapIntensity = S` gives the diffuse radiance
 //!   `albedo * E / pi`). A primitive without a material gets a default one that carries it.
 //!   The document's root `extras.radiosity` says the same, with the atlas size, the HDR
 //!   (OpenEXR) file written next to the .glb, and the exposure `radiosity view` starts with.
