@@ -13,6 +13,9 @@ use radiosity::solve::{Iterative, Shooting, Solver};
 use rayon::prelude::*;
 use std::time::Instant;
 
+#[path = "bench_bake.rs"]
+mod bench_bake;
+
 /// Arguments of `radiosity bench`.
 #[derive(clap::Args)]
 #[command(args_conflicts_with_subcommands = true)]
@@ -45,6 +48,9 @@ pub enum What {
     /// Load OBJ files: our loader (with its line-numbered checks and validation) against
     /// `tobj` alone on the same bytes, best of several runs each, alternated.
     Load(LoadArgs),
+    /// Lightmap bakes of glTF scenes at several texel sizes: time, texels/s, gather rays, the
+    /// error against a path-traced reference, and the path tracer's time for the same error.
+    Bake(bench_bake::BakeArgs),
 }
 
 /// Arguments of `radiosity bench load`.
@@ -335,6 +341,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         Some(What::Rays(r)) => return run_rays(r),
         Some(What::Hierarchical(h)) => return run_hierarchical(h),
         Some(What::Load(l)) => return run_load(l),
+        Some(What::Bake(b)) => return bench_bake::run(b),
         None => {}
     }
     let scene = builtin::cornell_box();
