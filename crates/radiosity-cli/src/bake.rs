@@ -36,6 +36,21 @@ pub struct BakeArgs {
     /// Unwrap even where the input has a valid TEXCOORD_1.
     #[arg(long)]
     pub unwrap: bool,
+    /// What to bake: a lightmap, per-vertex irradiance on the input's own vertices (the
+    /// attribute _IRRADIANCE), or both.
+    #[arg(long, value_enum, default_value = "lightmap")]
+    pub bake: BakeKind,
+}
+
+/// What `radiosity bake` writes into the glTF.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BakeKind {
+    /// A lightmap on TEXCOORD_1.
+    Lightmap,
+    /// Irradiance per input vertex (_IRRADIANCE).
+    Vertex,
+    /// Both.
+    Both,
 }
 
 /// Runs `radiosity bake`.
@@ -79,18 +94,36 @@ pub fn run(a: BakeArgs) -> Result<()> {
     }
     let solved = radiosity::Solved::solve(scene, &settings, &|e| progress.event(e))?;
     let t_bake = Instant::now();
-    let (layout, lightmap, warnings) =
-        solved.bake_lightmap(&input, &lm, &|stage, done, total| {
-            if done == 0 {
-                progress.event(Event::Stage { name: stage, total });
-            } else {
-                progress.event(Event::Advance(done));
-            }
-        })?;
+    let lightmapped = a.bake != BakeKind::Vertex;
+    let stage_progress = |stage: &'static str, done: u64, total: u64| {
+        if done == 0 {
+            progress.event(Event::Stage { name: stage, total });
+        } else {
+            progress.event(Event::Advance(done));
+        }
+    };
+    let baked = if lightmapped {
+        let (layout, lightmap, warnings) = solved.bake_lightmap(&input, &lm, &stage_progress)?;
+        for w in warnings {
+            progress.event(Event::Warning(w.0));
+        }
+        Some((layout, lightmap))
+    } else {
+        None
+    };
+    let vertex = if a.bake != BakeKind::Lightmap {
+        let n: u64 = input
+            .instances
+            .iter()
+            .map(|i| i.positions.len() as u64)
+            .sum();
+        stage_progress("vertices", 0, n);
+        let v = solved.bake_vertices(&input, &lm, &|d| stage_progress("vertices", d, n))?;
+        Some(v)
+    } else {
+        None
+    };
     progress.finish();
-    for w in warnings {
-        eprintln!("warning: {}", w.0);
-    }
     let bake_s = t_bake.elapsed().as_secs_f64();
     let name = solved.scene().name.clone();
     let unit = if settings.measure.photometric {
@@ -98,12 +131,30 @@ pub fn run(a: BakeArgs) -> Result<()> {
     } else {
         "W/m^2"
     };
-    let scale = export::lightmap::srgb_scale(&lightmap.irradiance, &lightmap.covered);
-    let rgb = export::lightmap::encode_srgb8(&lightmap.irradiance, scale);
-    let png = export::lightmap::png_bytes(&rgb, lightmap.width, lightmap.height, "lightmap")?;
+    let scale = match &baked {
+        Some((_, l)) => export::lightmap::srgb_scale(&l.irradiance, &l.covered),
+        None => {
+            let all: Vec<glam::DVec3> = vertex.iter().flatten().flatten().copied().collect();
+            export::lightmap::srgb_scale(&all, &vec![true; all.len()])
+        }
+    };
+    let png = match &baked {
+        Some((_, l)) => {
+            let rgb = export::lightmap::encode_srgb8(&l.irradiance, scale);
+            Some(export::lightmap::png_bytes(
+                &rgb, l.width, l.height, "lightmap",
+            )?)
+        }
+        None => None,
+    };
     let exr_name = format!("{name}-lightmap.exr");
     let info = export::lightmap::LightmapInfo {
         png: png.clone(),
+        vertex_irradiance: vertex.as_ref().map(|v| {
+            v.iter()
+                .map(|i| i.iter().map(|e| e.as_vec3().to_array()).collect())
+                .collect()
+        }),
         scale,
         unit: unit.into(),
         exr_name: exr_name.clone(),
@@ -112,54 +163,80 @@ pub fn run(a: BakeArgs) -> Result<()> {
             .ok()
             .and_then(|c| serde_json::to_value(c).ok()),
     };
-    let glb = export::lightmap::lightmapped_glb(&input, &layout, &info)?;
-    export::write_atomic(&set.stage(&format!("{name}.glb")), &glb)?;
-    export::write_atomic(&set.stage(&format!("{name}-lightmap.png")), &png)?;
-    let image = radiosity::Image {
-        width: lightmap.width,
-        height: lightmap.height,
-        pixels: lightmap
-            .irradiance
-            .iter()
-            .map(|v| v.as_vec3().to_array())
-            .collect(),
+    let identity;
+    let layout = match &baked {
+        Some((l, _)) => l,
+        None => {
+            identity = radiosity::bake::Layout::identity(&input.instances);
+            &identity
+        }
     };
-    export::image::write_exr(&set.stage(&exr_name), &image)?;
+    let glb = export::lightmap::lightmapped_glb(&input, layout, &info)?;
+    export::write_atomic(&set.stage(&format!("{name}.glb")), &glb)?;
+    if let (Some((_, lightmap)), Some(png)) = (&baked, &png) {
+        export::write_atomic(&set.stage(&format!("{name}-lightmap.png")), png)?;
+        let image = radiosity::Image {
+            width: lightmap.width,
+            height: lightmap.height,
+            pixels: lightmap
+                .irradiance
+                .iter()
+                .map(|v| v.as_vec3().to_array())
+                .collect(),
+        };
+        export::image::write_exr(&set.stage(&exr_name), &image)?;
+    }
     export::report::write_report(&set.stage(&format!("{name}.json")), solved.report())?;
-    let covered_share =
-        lightmap.stats.texels as f64 / (lightmap.width as f64 * lightmap.height as f64);
-    let bake_report = serde_json::json!({
+    let mut bake_report = serde_json::json!({
         "scene": name,
         "input": gltf_path.display().to_string(),
-        "width": lightmap.width,
-        "height": lightmap.height,
-        "texels_per_metre": layout.texels_per_unit,
-        "charts": layout.charts,
-        "kept_input_uvs": layout.kept_input_uvs,
-        "utilization": layout.utilization,
-        "texels_baked_share": covered_share,
         "unit": unit,
-        "png_scale": scale,
         "settings": lm,
-        "stats": lightmap.stats,
         "timings_s": {"solve": solved.report().timings_s.solve, "bake": bake_s, "total": start.elapsed().as_secs_f64()},
     });
+    if let Some((layout, lightmap)) = &baked {
+        let covered_share =
+            lightmap.stats.texels as f64 / (lightmap.width as f64 * lightmap.height as f64);
+        let r = &mut bake_report;
+        r["width"] = serde_json::json!(lightmap.width);
+        r["height"] = serde_json::json!(lightmap.height);
+        r["texels_per_metre"] = serde_json::json!(layout.texels_per_unit);
+        r["charts"] = serde_json::json!(layout.charts);
+        r["kept_input_uvs"] = serde_json::json!(layout.kept_input_uvs);
+        r["utilization"] = serde_json::json!(layout.utilization);
+        r["texels_baked_share"] = serde_json::json!(covered_share);
+        r["png_scale"] = serde_json::json!(scale);
+        r["stats"] = serde_json::json!(lightmap.stats);
+    }
+    if let Some(v) = &vertex {
+        bake_report["vertices"] = serde_json::json!(v.iter().map(Vec::len).sum::<usize>());
+    }
     let text = serde_json::to_vec_pretty(&bake_report).context("bake report")?;
     export::write_atomic(&set.stage(&format!("{name}-bake.json")), &text)?;
     let written = set.commit()?;
-    let s = &lightmap.stats;
+    if let Some((layout, lightmap)) = &baked {
+        let s = &lightmap.stats;
+        eprintln!(
+            "lightmap {} x {} ({:.0} % used by charts, {} texels baked, {} pushed out of geometry), {:.0} gather rays per texel; {} seam edges stitched (largest jump {:.2} % -> {:.2} %)",
+            lightmap.width,
+            lightmap.height,
+            100.0 * layout.utilization,
+            s.texels,
+            s.pushed_out,
+            s.gather_rays as f64 / s.texels.max(1) as f64,
+            s.seam_edges,
+            100.0 * s.seam_jump_before,
+            100.0 * s.seam_jump_after,
+        );
+    }
+    if let Some(v) = &vertex {
+        eprintln!(
+            "{} vertices baked (attribute _IRRADIANCE)",
+            v.iter().map(Vec::len).sum::<usize>()
+        );
+    }
     eprintln!(
-        "lightmap {} x {} ({:.0} % used by charts, {} texels baked, {} pushed out of geometry), {:.0} gather rays per texel; {} seam edges stitched (largest jump {:.2} % -> {:.2} %); bake {:.2}s, total {:.2}s",
-        lightmap.width,
-        lightmap.height,
-        100.0 * layout.utilization,
-        s.texels,
-        s.pushed_out,
-        s.gather_rays as f64 / s.texels.max(1) as f64,
-        s.seam_edges,
-        100.0 * s.seam_jump_before,
-        100.0 * s.seam_jump_after,
-        bake_s,
+        "bake {bake_s:.2}s, total {:.2}s",
         start.elapsed().as_secs_f64()
     );
     eprintln!("wrote:");

@@ -1134,6 +1134,29 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
         "validator: {}",
         String::from_utf8_lossy(&v.stdout)
     );
+    // A vertex bake: the input's own vertices get _IRRADIANCE; no lightmap files.
+    let vout = t.path().join("vertex");
+    let o = run(&[
+        "bake",
+        glb.to_str().unwrap(),
+        "--out",
+        vout.to_str().unwrap(),
+        "--bake",
+        "vertex",
+        "--bake-accuracy",
+        "0.1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(vout.join("cornell-box.glb").is_file());
+    assert!(!vout.join("cornell-box-lightmap.png").exists());
+    let v = Command::new("node")
+        .arg(tools.join("validate-gltf.mjs"))
+        .arg(vout.join("cornell-box.glb"))
+        .output()
+        .expect("node runs");
+    let report = String::from_utf8_lossy(&v.stdout);
+    assert!(v.status.success(), "validator: {report}");
+    assert!(report.contains("\"numErrors\": 0"), "{report}");
     // An OBJ cannot be lightmapped (there is no glTF to write back): refused, nothing written.
     let obj_dir = t.path().join("obj");
     std::fs::create_dir_all(&obj_dir).unwrap();

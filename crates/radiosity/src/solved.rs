@@ -336,6 +336,28 @@ impl Solved {
         crate::bake::bake(input, &view, settings, self.settings.seed, floor, progress)
     }
 
+    /// Irradiance at every vertex of `input`'s primitives (its own vertices, per instance), by
+    /// final gather as the lightmap's texels ([`crate::bake::vertex_irradiance`]; accuracy
+    /// and ray limit from `settings`).
+    pub fn bake_vertices(
+        &self,
+        input: &crate::scene::gltf::BakeInput,
+        settings: &crate::bake::LightmapSettings,
+        advance: &(dyn Fn(u64) + Sync),
+    ) -> Result<Vec<Vec<DVec3>>> {
+        settings.validate()?;
+        let view = self.meter_view();
+        let floor = crate::bake::default_floor(&view);
+        Ok(crate::bake::vertex_irradiance(
+            &input.instances,
+            &view,
+            settings,
+            self.settings.seed,
+            floor,
+            advance,
+        ))
+    }
+
     /// Irradiance E (W/m^2) at every vertex of the scene's polygons, in polygon order and
     /// each polygon's vertex order (the validated scene's: [`Solved::scene`]).
     ///

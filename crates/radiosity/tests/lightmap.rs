@@ -137,7 +137,8 @@ fn bake(
     let scale = srgb_scale(&lightmap.irradiance, &lightmap.covered);
     let rgb = encode_srgb8(&lightmap.irradiance, scale);
     let info = LightmapInfo {
-        png: png_bytes(&rgb, lightmap.width, lightmap.height, "lightmap").unwrap(),
+        png: Some(png_bytes(&rgb, lightmap.width, lightmap.height, "lightmap").unwrap()),
+        vertex_irradiance: None,
         scale,
         unit: "W/m^2".into(),
         exr_name: "x.exr".into(),
@@ -625,5 +626,106 @@ fn the_output_is_valid_complete_and_deterministic() {
         r.status.success(),
         "validator: {}",
         String::from_utf8_lossy(&r.stdout)
+    );
+}
+
+#[test]
+fn a_vertex_bake_matches_the_closed_form_at_the_input_vertices() {
+    // A floor of 6 x 6 quads under the off-centre lamp.
+    let l = 5.0;
+    let mut polys = Vec::new();
+    for i in 0..6 {
+        for j in 0..6 {
+            let (x, z) = (-1.0 + i as f64 / 3.0, 1.0 - j as f64 / 3.0);
+            polys.push(quad(
+                [x, 0.0, z],
+                [1.0 / 3.0, 0.0, 0.0],
+                [0.0, 0.0, -1.0 / 3.0],
+                0,
+                0,
+            ));
+        }
+    }
+    polys.push(quad(
+        [-0.2, 0.8, -0.3],
+        [0.6, 0.0, 0.0],
+        [0.0, 0.0, 0.4],
+        1,
+        1,
+    ));
+    let s = scene(
+        "vertex",
+        polys,
+        vec![Material::diffuse("white", [0.5; 3]), lamp(l)],
+        &["floor", "lamp"],
+    );
+    let d = dir("vertex");
+    let input_path = d.join("vertex.glb");
+    write_scene_glb(&input_path, &s).unwrap();
+    let (loaded, _) = radiosity::load(&[input_path.to_str().unwrap()]).unwrap();
+    let solved = Solved::solve(loaded, &quick_settings(), &|_| {}).unwrap();
+    let input = load_bake_input(&input_path).unwrap();
+    let values = solved
+        .bake_vertices(&input, &LightmapSettings::default(), &|_| {})
+        .unwrap();
+    let info = LightmapInfo {
+        png: None,
+        vertex_irradiance: Some(
+            values
+                .iter()
+                .map(|v| v.iter().map(|e| e.as_vec3().to_array()).collect())
+                .collect(),
+        ),
+        scale: 1.0,
+        unit: "W/m^2".into(),
+        exr_name: String::new(),
+        camera: None,
+    };
+    let layout = radiosity::bake::Layout::identity(&input.instances);
+    let glb = lightmapped_glb(&input, &layout, &info).unwrap();
+    // Read the written attribute back: same vertex count as the input, no other change.
+    let (doc, buffers, _) = gltf::import_slice(&glb).unwrap();
+    let mut n = 0;
+    let mut worst: f64 = 0.0;
+    for node in doc.nodes() {
+        let (Some(mesh), Some("floor")) = (node.mesh(), node.name()) else {
+            continue;
+        };
+        for prim in mesh.primitives() {
+            let acc = prim
+                .get(&gltf::Semantic::Extras("IRRADIANCE".into()))
+                .or_else(|| prim.get(&gltf::Semantic::Extras("_IRRADIANCE".into())))
+                .expect("_IRRADIANCE attribute");
+            let e: Vec<[f32; 3]> =
+                gltf::accessor::Iter::new(acc, |b: gltf::Buffer| Some(&buffers[b.index()].0[..]))
+                    .unwrap()
+                    .collect();
+            let r = prim.reader(|b| Some(&buffers[b.index()].0[..]));
+            let pos: Vec<[f32; 3]> = r.read_positions().unwrap().collect();
+            let floor_in = input
+                .instances
+                .iter()
+                .find(|i| i.name.contains("'floor'"))
+                .unwrap();
+            assert_eq!(
+                pos.len(),
+                floor_in.positions.len(),
+                "the input's own vertices, unchanged"
+            );
+            assert_eq!(e.len(), pos.len());
+            for (p, e) in pos.iter().zip(&e) {
+                let p = DVec3::from(p.map(|x| x as f64));
+                let want = under_rectangle(p, [-0.2, 0.4], [-0.3, 0.1], 0.8, l);
+                let got = luminance(DVec3::from(e.map(|x| x as f64)));
+                worst = worst.max((got - want).abs() / want);
+                n += 1;
+            }
+        }
+    }
+    assert!(n >= 49, "{n} floor vertices");
+    // The measured point sits 1 % of the way towards the vertex's face centroids.
+    assert!(
+        worst < 0.015,
+        "largest relative error {worst:.4} at the vertices"
     );
 }

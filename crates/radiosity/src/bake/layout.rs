@@ -40,6 +40,29 @@ pub struct Layout {
     pub kept_input_uvs: bool,
 }
 
+impl Layout {
+    /// The instances' own vertices and triangles, without lightmap UVs (a vertex bake's
+    /// layout: nothing is remapped).
+    pub fn identity(instances: &[PrimitiveInstance]) -> Layout {
+        Layout {
+            width: 0,
+            height: 0,
+            meshes: instances
+                .iter()
+                .map(|i| LaidOut {
+                    xref: (0..i.positions.len() as u32).collect(),
+                    uv: vec![[0.0; 2]; i.positions.len()],
+                    indices: i.indices.clone(),
+                })
+                .collect(),
+            utilization: 0.0,
+            texels_per_unit: 0.0,
+            charts: 0,
+            kept_input_uvs: true,
+        }
+    }
+}
+
 /// One instance's vertices and triangles with lightmap UVs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LaidOut {

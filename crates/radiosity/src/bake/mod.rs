@@ -314,3 +314,76 @@ pub fn default_floor(view: &SceneView) -> f64 {
         0.0
     }
 }
+
+/// Irradiance at every input vertex of every instance (a vertex bake), measured as texels are:
+/// the vertex normal is the area-weighted mean of its triangles' front normals, and the point
+/// is moved a hundredth of the way towards the mean centroid of its triangles (so that a
+/// vertex on a crease or a contact is measured on its own faces, not exactly on the edge).
+/// Vertices no triangle uses get 0. Per instance, per vertex.
+pub fn vertex_irradiance(
+    instances: &[crate::scene::gltf::PrimitiveInstance],
+    view: &SceneView,
+    settings: &LightmapSettings,
+    seed: u64,
+    floor: f64,
+    advance: &(dyn Fn(u64) + Sync),
+) -> Vec<Vec<DVec3>> {
+    let m = MeterSettings {
+        accuracy: settings.accuracy,
+        max_gather_rays: settings.max_gather_rays,
+        floor,
+        ..MeterSettings::default()
+    };
+    let mut points: Vec<(usize, usize, DVec3, DVec3)> = Vec::new();
+    for (ii, inst) in instances.iter().enumerate() {
+        let n = inst.positions.len();
+        let mut normal = vec![DVec3::ZERO; n];
+        let mut centroid = vec![DVec3::ZERO; n];
+        let mut weight = vec![0.0; n];
+        for t in 0..inst.triangle_count() {
+            let [a, b, c] = inst.triangle(t);
+            let area = 0.5 * (b - a).cross(c - a).length();
+            let nt = inst.face_normal(t);
+            if nt == DVec3::ZERO {
+                continue;
+            }
+            for k in 0..3 {
+                let v = inst.indices[3 * t + k] as usize;
+                normal[v] += nt * area;
+                centroid[v] += (a + b + c) / 3.0 * area;
+                weight[v] += area;
+            }
+        }
+        for v in 0..n {
+            if weight[v] > 0.0 {
+                let nv = normal[v].normalize_or_zero();
+                let x = inst.positions[v];
+                let towards = centroid[v] / weight[v] - x;
+                if nv != DVec3::ZERO {
+                    points.push((ii, v, x + towards * 0.01, nv));
+                }
+            }
+        }
+    }
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let values: Vec<DVec3> = points
+        .par_iter()
+        .enumerate()
+        .map(|(k, &(_, _, x, n))| {
+            let r = meter::measure(view, x, n, &m, seed, k);
+            let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            if d.is_multiple_of(256) || d as usize == points.len() {
+                advance(d);
+            }
+            r.irradiance
+        })
+        .collect();
+    let mut out: Vec<Vec<DVec3>> = instances
+        .iter()
+        .map(|i| vec![DVec3::ZERO; i.positions.len()])
+        .collect();
+    for (&(ii, v, _, _), e) in points.iter().zip(values) {
+        out[ii][v] = e.max(DVec3::ZERO);
+    }
+    out
+}

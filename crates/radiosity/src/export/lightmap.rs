@@ -12,6 +12,9 @@
 //!   attributes keep their encoding), `TEXCOORD_1` is added (float, [0, 1], v down), and the
 //!   indices are rewritten (16 or 32 bit). Accessors that had min/max get them recomputed.
 //!   When the input's TEXCOORD_1 was kept, primitives are untouched.
+//! - A vertex bake (`LightmapInfo::vertex_irradiance`) adds the float VEC3 attribute
+//!   `_IRRADIANCE` (E per vertex, without albedo; custom attributes start with `_`) to every
+//!   primitive, described by the root's `extras.radiosity.vertex_irradiance`.
 //! - A mesh drawn by several nodes gets one copy per further node (each needs its own
 //!   texels); the further nodes point to their copies.
 //! - The lightmap: an sRGB PNG image, a sampler (linear, clamp to edge) and a texture. Every
@@ -87,8 +90,12 @@ pub fn png_bytes(rgb: &[u8], width: u32, height: u32, what: &str) -> Result<Vec<
 /// What the glTF says about the lightmap.
 #[derive(Clone, Debug)]
 pub struct LightmapInfo {
-    /// The 8-bit PNG.
-    pub png: Vec<u8>,
+    /// The 8-bit PNG; None: no lightmap (a vertex bake only; the layout must then be
+    /// [`Layout::identity`]).
+    pub png: Option<Vec<u8>>,
+    /// Irradiance per input vertex of every instance (`--bake vertex`), written as the
+    /// float VEC3 attribute `_IRRADIANCE`.
+    pub vertex_irradiance: Option<Vec<Vec<[f32; 3]>>>,
     /// Irradiance per unit of decoded texel value.
     pub scale: f64,
     /// "W/m^2" or "lx".
@@ -352,31 +359,37 @@ pub fn lightmapped_glb(input: &BakeInput, layout: &Layout, lm: &LightmapInfo) ->
         mesh_of_node.insert(inst.node, m);
     }
     // The lightmap texture.
-    let png_view = w.view(&lm.png, None, None);
-    let image = w.push(
-        "images",
-        json!({"bufferView": png_view, "mimeType": "image/png", "name": "radiosity lightmap"}),
-    );
-    let sampler = w.push(
-        "samplers",
-        json!({"magFilter": 9729, "minFilter": 9729, "wrapS": 33071, "wrapT": 33071}),
-    );
-    let texture = w.push(
-        "textures",
-        json!({"sampler": sampler, "source": image, "name": "radiosity lightmap"}),
-    );
-    let description = json!({
-        "index": texture, "texCoord": 1, "encoding": "srgb", "scale": lm.scale,
-        "quantity": "irradiance", "unit": lm.unit,
-    });
+    let description = match &lm.png {
+        Some(png) => {
+            let png_view = w.view(png, None, None);
+            let image = w.push(
+                "images",
+                json!({"bufferView": png_view, "mimeType": "image/png", "name": "radiosity lightmap"}),
+            );
+            let sampler = w.push(
+                "samplers",
+                json!({"magFilter": 9729, "minFilter": 9729, "wrapS": 33071, "wrapT": 33071}),
+            );
+            let texture = w.push(
+                "textures",
+                json!({"sampler": sampler, "source": image, "name": "radiosity lightmap"}),
+            );
+            Some(json!({
+                "index": texture, "texCoord": 1, "encoding": "srgb", "scale": lm.scale,
+                "quantity": "irradiance", "unit": lm.unit,
+            }))
+        }
+        None => None,
+    };
+    let remap = description.is_some() && !layout.kept_input_uvs;
     // Primitives.
     let mut lit_materials = std::collections::BTreeSet::new();
     let mut default_material: Option<usize> = None;
-    for (inst, lo) in input.instances.iter().zip(&layout.meshes) {
+    for (ii, (inst, lo)) in input.instances.iter().zip(&layout.meshes).enumerate() {
         let m = mesh_of_node[&inst.node];
         let prim = w.doc["meshes"][m]["primitives"][inst.primitive].clone();
         let mut prim = prim;
-        if !layout.kept_input_uvs {
+        if remap {
             let at = inst.name.clone();
             let mut attrs = serde_json::Map::new();
             if let Some(a) = prim["attributes"].as_object() {
@@ -442,6 +455,26 @@ pub fn lightmapped_glb(input: &BakeInput, layout: &Layout, lm: &LightmapInfo) ->
             let acc = json!({"bufferView": view, "componentType": if wide { 5125 } else { 5123 }, "count": lo.indices.len(), "type": "SCALAR"});
             prim["indices"] = json!(w.push("accessors", acc));
         }
+        if let Some(values) = lm.vertex_irradiance.as_ref().and_then(|v| v.get(ii)) {
+            // Per new vertex: its input vertex's value.
+            let bytes: Vec<u8> = lo
+                .xref
+                .iter()
+                .flat_map(|&x| values.get(x as usize).copied().unwrap_or([0.0; 3]))
+                .flat_map(|x| x.to_le_bytes())
+                .collect();
+            let view = w.view(&bytes, Some(12), Some(34962));
+            let acc = json!({"bufferView": view, "componentType": 5126, "count": lo.xref.len(), "type": "VEC3"});
+            let k = w.push("accessors", acc);
+            if !prim["attributes"].is_object() {
+                prim["attributes"] = json!({});
+            }
+            prim["attributes"]["_IRRADIANCE"] = json!(k);
+        }
+        if description.is_none() {
+            w.doc["meshes"][m]["primitives"][inst.primitive] = prim;
+            continue;
+        }
         match prim.get("material").and_then(Value::as_u64) {
             Some(mat) => {
                 lit_materials.insert(mat as usize);
@@ -467,20 +500,29 @@ pub fn lightmapped_glb(input: &BakeInput, layout: &Layout, lm: &LightmapInfo) ->
         if !mat.get("extras").is_some_and(Value::is_object) {
             mat["extras"] = json!({});
         }
-        mat["extras"]["radiosity_lightmap"] = description.clone();
+        mat["extras"]["radiosity_lightmap"] = description.clone().unwrap_or_default();
     }
     if !w.doc.get("extras").is_some_and(Value::is_object) {
         w.doc["extras"] = json!({});
     }
     w.doc["extras"]["radiosity"] = json!({
-        "lightmap": description,
-        "width": layout.width, "height": layout.height,
-        "hdr": lm.exr_name,
         // The viewer's exposure: a surface of albedo 0.5 at the PNG's scale irradiance shows
         // at 0.8 of white (radiance rho E / pi times this).
         "exposure_scale": 1.6 * std::f64::consts::PI / lm.scale.max(1e-300),
-        "kept_input_uvs": layout.kept_input_uvs,
     });
+    if let Some(d) = &description {
+        let r = &mut w.doc["extras"]["radiosity"];
+        r["lightmap"] = d.clone();
+        r["width"] = json!(layout.width);
+        r["height"] = json!(layout.height);
+        r["hdr"] = json!(lm.exr_name);
+        r["kept_input_uvs"] = json!(layout.kept_input_uvs);
+    }
+    if lm.vertex_irradiance.is_some() {
+        w.doc["extras"]["radiosity"]["vertex_irradiance"] = json!({
+            "attribute": "_IRRADIANCE", "quantity": "irradiance", "unit": lm.unit,
+        });
+    }
     if let Some(c) = &lm.camera {
         w.doc["extras"]["radiosity"]["camera"] = c.clone();
     }
