@@ -729,3 +729,61 @@ fn a_vertex_bake_matches_the_closed_form_at_the_input_vertices() {
         "largest relative error {worst:.4} at the vertices"
     );
 }
+
+#[test]
+fn bad_inputs_are_refused_with_their_reason() {
+    let d = dir("bad");
+    let s = radiosity::scene::builtin::builtin("cornell-box").unwrap();
+    let good = d.join("good.glb");
+    write_scene_glb(&good, &s).unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    // Truncated anywhere: an error naming the file, never a panic.
+    for cut in [10, 100, bytes.len() / 2, bytes.len() - 3] {
+        let p = d.join(format!("cut{cut}.glb"));
+        std::fs::write(&p, &bytes[..cut]).unwrap();
+        let e = load_bake_input(&p).expect_err("a truncated file loads");
+        assert!(e.to_string().contains(&format!("cut{cut}.glb")), "{e}");
+    }
+    // No triangles to bake on.
+    let empty = d.join("empty.gltf");
+    std::fs::write(
+        &empty,
+        r#"{"asset":{"version":"2.0"},"scenes":[{"nodes":[]}],"scene":0}"#,
+    )
+    .unwrap();
+    let input = load_bake_input(&empty).unwrap();
+    let e = radiosity::bake::layout::layout(
+        &input.instances,
+        &LightmapSettings::default(),
+        &input.file,
+    )
+    .expect_err("nothing to bake");
+    assert!(e.to_string().contains("no triangle primitive"), "{e}");
+    // Settings out of range name their field.
+    for bad in [
+        LightmapSettings {
+            texel_size: Some(-1.0),
+            ..LightmapSettings::default()
+        },
+        LightmapSettings {
+            size: 1 << 20,
+            ..LightmapSettings::default()
+        },
+        LightmapSettings {
+            accuracy: 0.0,
+            ..LightmapSettings::default()
+        },
+    ] {
+        let e = bad.validate().expect_err("accepted");
+        assert!(e.to_string().contains("`lightmap."), "{e}");
+    }
+    // A density no page can hold is refused by the unwrap, not allocated.
+    let input = load_bake_input(&good).unwrap();
+    let tiny = LightmapSettings {
+        texel_size: Some(1e-6),
+        ..LightmapSettings::default()
+    };
+    let e = radiosity::bake::layout::layout(&input.instances, &tiny, &input.file)
+        .expect_err("a page of 10^12 texels");
+    assert!(e.to_string().contains("--texel-size"), "{e}");
+}

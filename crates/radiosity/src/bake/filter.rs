@@ -10,7 +10,9 @@
 //!   bilinear lookups of the two sides should agree. The nearest texel values (least squares
 //!   change from the baked ones) that satisfy these linear constraints, by conjugate gradients
 //!   on the constraints' normal equations (a fixed number of iterations in a fixed order:
-//!   deterministic).
+//!   deterministic). Every texel stays within four range widths of the baked values it is tied
+//!   to, so that nearly dependent constraints (tiny charts at coarse texels) cannot drive
+//!   values far outside the data.
 //! - [`seam_jump`]: the largest relative difference of the two sides' lookups over the seam
 //!   samples (the quantity stitching drives to zero; tests and the report read it).
 
@@ -163,11 +165,12 @@ fn constraints(seams: &[Seam], width: u32, height: u32) -> Vec<Vec<(usize, f64)>
             let t = (i as f64 + 0.5) / n as f64;
             let pa = s.a[0].lerp(s.a[1], t);
             let pb = s.b[0].lerp(s.b[1], t);
+            let (fa, fb) = (bilinear(pa, width, height), bilinear(pb, width, height));
             let mut row: Vec<(usize, f64)> = Vec::with_capacity(8);
-            for (k, w) in bilinear(pa, width, height) {
+            for (k, w) in fa {
                 row.push((k, w));
             }
-            for (k, w) in bilinear(pb, width, height) {
+            for (k, w) in fb {
                 row.push((k, -w));
             }
             row.sort_by_key(|e| e.0);
@@ -257,8 +260,26 @@ pub fn stitch(width: u32, height: u32, values: &mut [DVec3], seams: &[Seam], ite
             }
             rs = rs_new;
         }
-        for (&k, v) in texels.iter().zip(&t) {
-            values[k][ch] = *v;
+        // Never far outside the baked values the texel is tied to: each texel stays within
+        // four range widths of the range of T0 over the texels of the samples it takes part in.
+        let mut lo = vec![f64::INFINITY; n];
+        let mut hi = vec![f64::NEG_INFINITY; n];
+        for r in &rows {
+            let (rlo, rhi) = r
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &(k, _)| {
+                    (a.min(t0[k]), b.max(t0[k]))
+                });
+            for &(k, _) in r {
+                lo[k] = lo[k].min(rlo);
+                hi[k] = hi[k].max(rhi);
+            }
+        }
+        for (i, (&k, v)) in texels.iter().zip(&t).enumerate() {
+            // A padding texel may need to go past its neighbours for a lookup that mixes it
+            // with an interior texel to meet the other side: four range widths of room.
+            let w = hi[i] - lo[i];
+            values[k][ch] = v.clamp(lo[i] - 4.0 * w, hi[i] + 4.0 * w);
         }
     }
 }

@@ -21,6 +21,10 @@ use crate::error::{Error, Result};
 use crate::scene::gltf::PrimitiveInstance;
 use crate::scene::Warning;
 
+/// The largest lightmap side in texels: a page of 8192 x 8192 texels takes about 8 GB while
+/// it bakes (about 120 bytes per texel: candidates, sample points, values).
+pub const MAX_SIDE: u32 = 8192;
+
 /// The lightmap UVs of every instance.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Layout {
@@ -149,7 +153,7 @@ fn kept(
             let (area, uv_area) = areas(instances);
             let s = ((area / uv_area.max(1e-300)).sqrt() / ts)
                 .ceil()
-                .clamp(8.0, 16384.0) as u32;
+                .clamp(8.0, MAX_SIDE as f64) as u32;
             (s, s, 1.0 / ts)
         }
     };
@@ -263,7 +267,7 @@ fn unwrap(
             ),
         ));
     }
-    if atlas.width as u64 * atlas.height as u64 > 16384 * 16384 {
+    if atlas.width > MAX_SIDE || atlas.height > MAX_SIDE {
         return Err(Error::input(
             file,
             format!(

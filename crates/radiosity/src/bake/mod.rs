@@ -91,10 +91,11 @@ impl LightmapSettings {
                 ));
             }
         }
-        if !(8..=16384).contains(&self.size) {
+        if !(8..=layout::MAX_SIDE).contains(&self.size) {
             return bad(format!(
-                "`lightmap.size` is {}; it must be 8 to 16384 texels",
-                self.size
+                "`lightmap.size` is {}; it must be 8 to {} texels",
+                self.size,
+                layout::MAX_SIDE
             ));
         }
         if self.padding > 64 || 2 * self.padding >= self.size {
