@@ -111,20 +111,32 @@ pub fn clip_to_plane(poly: &[DVec3], origin: DVec3, n: DVec3, out: &mut Vec<DVec
 /// (a self-intersecting or badly non-planar polygon) the rest is a fan from its first
 /// remaining corner.
 pub fn ear_clip(v: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
-    let mut idx: Vec<usize> = (0..v.len()).collect();
-    let mut tris = Vec::new();
     let inside = |p: DVec3, a: DVec3, b: DVec3, c: DVec3| {
         (b - a).cross(p - a).dot(normal) >= 0.0
             && (c - b).cross(p - b).dot(normal) >= 0.0
             && (a - c).cross(p - c).dot(normal) >= 0.0
     };
+    let convex = |a: DVec3, b: DVec3, c: DVec3| (b - a).cross(c - b).dot(normal) > 0.0;
+    ear_clip_with(v, convex, inside)
+}
+
+/// The ear-clipping loop of [`ear_clip`] and [`ear_clip_robust`]: `convex(a, b, c)` says
+/// whether b is a convex corner (an ear tip candidate), `inside(p, a, b, c)` whether corner p
+/// blocks the ear (a, b, c).
+fn ear_clip_with(
+    v: &[DVec3],
+    convex: impl Fn(DVec3, DVec3, DVec3) -> bool,
+    inside: impl Fn(DVec3, DVec3, DVec3, DVec3) -> bool,
+) -> Vec<[usize; 3]> {
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    let mut tris = Vec::new();
     while idx.len() > 3 {
         let m = idx.len();
         let mut clipped = false;
         for k in 0..m {
             let (ia, ib, ic) = (idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]);
             let (a, b, c) = (v[ia], v[ib], v[ic]);
-            if (b - a).cross(c - b).dot(normal) <= 0.0 {
+            if !convex(a, b, c) {
                 continue;
             }
             if idx
@@ -167,37 +179,7 @@ pub fn ear_clip_robust(v: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
     let inside = |p: DVec3, a: DVec3, b: DVec3, c: DVec3| {
         left(a, b, p) >= -eps && left(b, c, p) >= -eps && left(c, a, p) >= -eps
     };
-    let mut idx: Vec<usize> = (0..v.len()).collect();
-    let mut tris = Vec::new();
-    while idx.len() > 3 {
-        let m = idx.len();
-        let mut clipped = false;
-        for k in 0..m {
-            let (ia, ib, ic) = (idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]);
-            let (a, b, c) = (v[ia], v[ib], v[ic]);
-            if !(left(c, a, b) > eps) {
-                continue;
-            }
-            if idx
-                .iter()
-                .any(|&j| j != ia && j != ib && j != ic && inside(v[j], a, b, c))
-            {
-                continue;
-            }
-            tris.push([ia, ib, ic]);
-            idx.remove(k);
-            clipped = true;
-            break;
-        }
-        if !clipped {
-            for k in 1..idx.len() - 1 {
-                tris.push([idx[0], idx[k], idx[k + 1]]);
-            }
-            return tris;
-        }
-    }
-    tris.push([idx[0], idx[1], idx[2]]);
-    tris
+    ear_clip_with(v, |a, b, c| left(c, a, b) > eps, inside)
 }
 
 #[cfg(test)]
