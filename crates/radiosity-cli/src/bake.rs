@@ -141,7 +141,7 @@ pub fn run(a: BakeArgs) -> Result<()> {
     let png = match &baked {
         Some((_, l)) => {
             let rgb = export::lightmap::encode_srgb8(&l.irradiance, scale);
-            Some(export::lightmap::png_bytes(
+            Some(export::image::png_rgb8(
                 &rgb, l.width, l.height, "lightmap",
             )?)
         }

@@ -9,7 +9,7 @@ use anyhow::{bail, Context as _, Result};
 use glam::DVec3;
 use radiosity::bake::{self, LightmapSettings};
 use radiosity::render::gather::path_traced_irradiance;
-use radiosity::render::meter::{self, luminance, MeterSettings};
+use radiosity::render::meter::{self, luminance};
 use radiosity::settings::Settings;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -265,12 +265,7 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
                 .collect();
             // The same texels' gathered values before dilation and stitching: the bake's
             // measurement again (texel k draws from stream k, so it is the same value).
-            let meter = MeterSettings {
-                accuracy: lm.accuracy,
-                max_gather_rays: lm.max_gather_rays,
-                floor: bake::default_floor(&view),
-                ..MeterSettings::default()
-            };
+            let meter = lm.meter(bake::default_floor(&view));
             let gathered: Vec<f64> = picks
                 .par_iter()
                 .enumerate()

@@ -15,9 +15,7 @@
 
 use glam::{DMat4, DVec2, DVec3};
 use radiosity::bake::{Lightmap, LightmapSettings};
-use radiosity::export::lightmap::{
-    encode_srgb8, lightmapped_glb, png_bytes, srgb_scale, LightmapInfo,
-};
+use radiosity::export::lightmap::{encode_srgb8, lightmapped_glb, srgb_scale, LightmapInfo};
 use radiosity::export::scene_gltf::write_scene_glb;
 use radiosity::scene::gltf::load_bake_input;
 use radiosity::scene::{Material, Polygon, Scene};
@@ -137,7 +135,10 @@ fn bake(
     let scale = srgb_scale(&lightmap.irradiance, &lightmap.covered);
     let rgb = encode_srgb8(&lightmap.irradiance, scale);
     let info = LightmapInfo {
-        png: Some(png_bytes(&rgb, lightmap.width, lightmap.height, "lightmap").unwrap()),
+        png: Some(
+            radiosity::export::image::png_rgb8(&rgb, lightmap.width, lightmap.height, "lightmap")
+                .unwrap(),
+        ),
         vertex_irradiance: None,
         scale,
         unit: "W/m^2".into(),

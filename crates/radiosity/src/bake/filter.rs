@@ -76,6 +76,21 @@ type Key = [u32; 3];
 /// One side of a world edge: UV at the lower key's end, at the higher's, face normal.
 type Side = (DVec2, DVec2, DVec3);
 
+impl Seam {
+    /// The seam's sample points: the same fractions along both sides, [`SAMPLES_PER_TEXEL`]
+    /// per texel of the longer side (at least one), as (side a, side b).
+    fn samples(&self) -> impl Iterator<Item = (DVec2, DVec2)> + '_ {
+        let len = (self.a[1] - self.a[0])
+            .length()
+            .max((self.b[1] - self.b[0]).length());
+        let n = ((SAMPLES_PER_TEXEL * len).ceil() as usize).clamp(1, 1 << 16);
+        (0..n).map(move |i| {
+            let t = (i as f64 + 0.5) / n as f64;
+            (self.a[0].lerp(self.a[1], t), self.b[0].lerp(self.b[1], t))
+        })
+    }
+}
+
 /// The seams of `layout` between faces within `angle_deg` of each other.
 pub fn seams(instances: &[PrimitiveInstance], layout: &Layout, angle_deg: f64) -> Vec<Seam> {
     use std::collections::BTreeMap;
@@ -159,12 +174,7 @@ fn bilinear(p: DVec2, width: u32, height: u32) -> [(usize, f64); 4] {
 fn constraints(seams: &[Seam], width: u32, height: u32) -> Vec<Vec<(usize, f64)>> {
     let mut out = Vec::new();
     for s in seams {
-        let len = (s.a[1] - s.a[0]).length().max((s.b[1] - s.b[0]).length());
-        let n = ((SAMPLES_PER_TEXEL * len).ceil() as usize).clamp(1, 1 << 16);
-        for i in 0..n {
-            let t = (i as f64 + 0.5) / n as f64;
-            let pa = s.a[0].lerp(s.a[1], t);
-            let pb = s.b[0].lerp(s.b[1], t);
+        for (pa, pb) in s.samples() {
             let (fa, fb) = (bilinear(pa, width, height), bilinear(pb, width, height));
             let mut row: Vec<(usize, f64)> = Vec::with_capacity(8);
             for (k, w) in fa {
@@ -288,19 +298,16 @@ pub fn stitch(width: u32, height: u32, values: &mut [DVec3], seams: &[Seam], ite
 /// relative to their mean luminance (samples darker than `floor` count against `floor`).
 pub fn seam_jump(width: u32, height: u32, values: &[DVec3], seams: &[Seam], floor: f64) -> f64 {
     let mut worst: f64 = 0.0;
+    let look = |p: DVec2| -> DVec3 {
+        bilinear(p, width, height)
+            .iter()
+            .map(|&(k, w)| values[k] * w)
+            .sum()
+    };
     for s in seams {
-        let len = (s.a[1] - s.a[0]).length().max((s.b[1] - s.b[0]).length());
-        let n = ((SAMPLES_PER_TEXEL * len).ceil() as usize).clamp(1, 1 << 16);
-        for i in 0..n {
-            let t = (i as f64 + 0.5) / n as f64;
-            let look = |p: DVec2| -> DVec3 {
-                bilinear(p, width, height)
-                    .iter()
-                    .map(|&(k, w)| values[k] * w)
-                    .sum()
-            };
-            let va = crate::render::meter::luminance(look(s.a[0].lerp(s.a[1], t)));
-            let vb = crate::render::meter::luminance(look(s.b[0].lerp(s.b[1], t)));
+        for (pa, pb) in s.samples() {
+            let va = crate::render::meter::luminance(look(pa));
+            let vb = crate::render::meter::luminance(look(pb));
             let mean = (0.5 * (va + vb)).max(floor);
             if mean > 0.0 {
                 worst = worst.max((va - vb).abs() / mean);

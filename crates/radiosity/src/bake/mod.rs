@@ -81,6 +81,17 @@ impl Default for LightmapSettings {
 }
 
 impl LightmapSettings {
+    /// The meter settings a texel (or vertex) is measured with: this accuracy and ray limit,
+    /// and the absolute error floor `floor` (see [`MeterSettings::floor`]).
+    pub fn meter(&self, floor: f64) -> MeterSettings {
+        MeterSettings {
+            accuracy: self.accuracy,
+            max_gather_rays: self.max_gather_rays,
+            floor,
+            ..MeterSettings::default()
+        }
+    }
+
     /// Refuses values that cannot bake, naming the field.
     pub fn validate(&self) -> crate::Result<()> {
         let bad = |m: String| Err(crate::Error::Setting(m));
@@ -172,26 +183,24 @@ pub fn bake_texels(
     floor: f64,
     advance: &(dyn Fn(u64) + Sync),
 ) -> (Vec<DVec3>, BakeStats) {
-    let m = MeterSettings {
-        accuracy: settings.accuracy,
-        max_gather_rays: settings.max_gather_rays,
-        floor,
-        ..MeterSettings::default()
-    };
-    let done = std::sync::atomic::AtomicU64::new(0);
-    let results: Vec<(DVec3, bool, u64, u64)> = texels
+    let points: Vec<(DVec3, bool, DVec3)> = texels
         .par_iter()
-        .enumerate()
-        .map(|(k, t)| {
+        .map(|t| {
             let (x, pushed) = push_out(view, t);
-            let r = meter::measure(view, x, t.normal, &m, seed, k);
-            let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            if d.is_multiple_of(256) || d as usize == texels.len() {
-                advance(d);
-            }
-            (r.irradiance, pushed, r.gather_rays as u64, r.shadow_rays)
+            (x, pushed, t.normal)
         })
         .collect();
+    let measured = measure_points(
+        view,
+        points.iter().map(|&(x, _, n)| (x, n)),
+        &settings.meter(floor),
+        seed,
+        advance,
+    );
+    let results = points
+        .iter()
+        .zip(measured)
+        .map(|(&(_, pushed, _), r)| (r.irradiance, pushed, r.gather_rays as u64, r.shadow_rays));
     let mut stats = BakeStats {
         texels: texels.len(),
         ..BakeStats::default()
@@ -204,6 +213,31 @@ pub fn bake_texels(
         stats.shadow_rays += s;
     }
     (e, stats)
+}
+
+/// The meter's measurement at every (point, normal), in parallel, point k from random
+/// stream k; `advance` gets the count done every 256 points and at the end.
+fn measure_points(
+    view: &SceneView,
+    points: impl Iterator<Item = (DVec3, DVec3)>,
+    m: &MeterSettings,
+    seed: u64,
+    advance: &(dyn Fn(u64) + Sync),
+) -> Vec<meter::Measured> {
+    let points: Vec<(DVec3, DVec3)> = points.collect();
+    let done = std::sync::atomic::AtomicU64::new(0);
+    points
+        .par_iter()
+        .enumerate()
+        .map(|(k, &(x, n))| {
+            let r = meter::measure(view, x, n, m, seed, k);
+            let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            if d.is_multiple_of(256) || d as usize == points.len() {
+                advance(d);
+            }
+            r
+        })
+        .collect()
 }
 
 /// Directions along the surface tested for back faces around a sample point.
@@ -272,7 +306,15 @@ pub fn bake(
         covered[t.index as usize] = true;
     }
     let baked = covered.clone();
-    dilate_all(w, h, &mut irradiance, &mut covered, settings.padding);
+    // Twice the padding and one more ring, so the gap between two charts fills from both
+    // sides.
+    filter::dilate(
+        w,
+        h,
+        &mut irradiance,
+        &mut covered,
+        2 * settings.padding + 1,
+    );
     let seams = filter::seams(&input.instances, &layout, settings.stitch_angle_deg);
     stats.seam_edges = seams.len();
     stats.seam_jump_before = filter::seam_jump(w, h, &irradiance, &seams, floor);
@@ -292,12 +334,6 @@ pub fn bake(
         },
         warnings,
     ))
-}
-
-/// Dilation rings: twice the padding and one more, so the gap between two charts is filled
-/// from both sides.
-fn dilate_all(w: u32, h: u32, values: &mut [DVec3], covered: &mut [bool], padding: u32) {
-    filter::dilate(w, h, values, covered, 2 * padding + 1);
 }
 
 /// A tenth of the area-weighted mean irradiance (CIE Y) of the solution's front patches: the
@@ -329,12 +365,6 @@ pub fn vertex_irradiance(
     floor: f64,
     advance: &(dyn Fn(u64) + Sync),
 ) -> Vec<Vec<DVec3>> {
-    let m = MeterSettings {
-        accuracy: settings.accuracy,
-        max_gather_rays: settings.max_gather_rays,
-        floor,
-        ..MeterSettings::default()
-    };
     let mut points: Vec<(usize, usize, DVec3, DVec3)> = Vec::new();
     for (ii, inst) in instances.iter().enumerate() {
         let n = inst.positions.len();
@@ -366,25 +396,19 @@ pub fn vertex_irradiance(
             }
         }
     }
-    let done = std::sync::atomic::AtomicU64::new(0);
-    let values: Vec<DVec3> = points
-        .par_iter()
-        .enumerate()
-        .map(|(k, &(_, _, x, n))| {
-            let r = meter::measure(view, x, n, &m, seed, k);
-            let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            if d.is_multiple_of(256) || d as usize == points.len() {
-                advance(d);
-            }
-            r.irradiance
-        })
-        .collect();
+    let values = measure_points(
+        view,
+        points.iter().map(|&(_, _, x, n)| (x, n)),
+        &settings.meter(floor),
+        seed,
+        advance,
+    );
     let mut out: Vec<Vec<DVec3>> = instances
         .iter()
         .map(|i| vec![DVec3::ZERO; i.positions.len()])
         .collect();
-    for (&(ii, v, _, _), e) in points.iter().zip(values) {
-        out[ii][v] = e.max(DVec3::ZERO);
+    for (&(ii, v, _, _), r) in points.iter().zip(values) {
+        out[ii][v] = r.irradiance.max(DVec3::ZERO);
     }
     out
 }

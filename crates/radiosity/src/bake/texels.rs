@@ -59,12 +59,7 @@ pub(crate) fn for_centres_inside(
     for y in lo.y as u32..hi.y as u32 {
         for x in lo.x as u32..hi.x as u32 {
             let q = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
-            let w = [
-                (c - b).perp_dot(q - b),
-                (a - c).perp_dot(q - c),
-                (b - a).perp_dot(q - a),
-            ]
-            .map(|w| w * area.signum());
+            let w = edge_weights(a, b, c, q).map(|w| w * area.signum());
             if w.iter().all(|&w| w > 0.0) {
                 f(x, y);
             }
@@ -72,15 +67,20 @@ pub(crate) fn for_centres_inside(
     }
 }
 
-/// Closest point of triangle (a, b, c) to q, as barycentrics (of a, b, c), and its distance.
-fn closest(a: DVec2, b: DVec2, c: DVec2, q: DVec2) -> ([f64; 3], f64) {
-    let area = (b - a).perp_dot(c - a);
-    let w = [
+/// Twice the signed areas of the triangles q makes with each edge (b c, c a, a b): the
+/// barycentrics of q times twice the triangle's signed area.
+fn edge_weights(a: DVec2, b: DVec2, c: DVec2, q: DVec2) -> [f64; 3] {
+    [
         (c - b).perp_dot(q - b),
         (a - c).perp_dot(q - c),
         (b - a).perp_dot(q - a),
     ]
-    .map(|w| w / area);
+}
+
+/// Closest point of triangle (a, b, c) to q, as barycentrics (of a, b, c), and its distance.
+fn closest(a: DVec2, b: DVec2, c: DVec2, q: DVec2) -> ([f64; 3], f64) {
+    let area = (b - a).perp_dot(c - a);
+    let w = edge_weights(a, b, c, q).map(|w| w / area);
     if w.iter().all(|&w| w >= 0.0) {
         return (w, 0.0);
     }

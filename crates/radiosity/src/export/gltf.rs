@@ -219,31 +219,42 @@ pub fn glb_bytes(
             "solve_s": t.form_factors + t.solve
         }}
     });
-    let mut json_bytes =
-        serde_json::to_vec(&doc).map_err(|e| format!("GLB encoding failed: {e}"))?;
-    while !json_bytes.len().is_multiple_of(4) {
-        json_bytes.push(b' ');
+    let json_bytes = serde_json::to_vec(&doc).map_err(|e| format!("GLB encoding failed: {e}"))?;
+    glb_container(json_bytes, bin).map_err(|total| {
+        format!(
+            "GLB encoding failed: {total} bytes are more than the 4 GiB a binary glTF can hold; \
+             use fewer patches"
+        )
+    })
+}
+
+/// The binary glTF container of a document's JSON and its binary chunk: the 12-byte header,
+/// the JSON chunk padded with spaces and the BIN chunk padded with zeros to 4 bytes (left
+/// out when `bin` is empty). Err: the total size, when it is more than the 4 GiB a GLB's
+/// 32-bit lengths can hold. Every GLB writer of the crate goes through it.
+pub fn glb_container(mut json: Vec<u8>, mut bin: Vec<u8>) -> std::result::Result<Vec<u8>, usize> {
+    while !json.len().is_multiple_of(4) {
+        json.push(b' ');
     }
     while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
-    let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
+    let total = 12 + 8 + json.len() + if bin.is_empty() { 0 } else { 8 + bin.len() };
     if u32::try_from(total).is_err() {
-        return Err(format!(
-            "GLB encoding failed: {total} bytes are more than the 4 GiB a binary glTF can hold; \
-             use fewer patches"
-        ));
+        return Err(total);
     }
     let mut out = Vec::with_capacity(total);
     out.extend_from_slice(b"glTF");
     out.extend_from_slice(&2u32.to_le_bytes());
     out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
+    out.extend_from_slice(&(json.len() as u32).to_le_bytes());
     out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&json_bytes);
-    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(&bin);
+    out.extend_from_slice(&json);
+    if !bin.is_empty() {
+        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"BIN\0");
+        out.extend_from_slice(&bin);
+    }
     Ok(out)
 }
 

@@ -18,6 +18,14 @@ pub fn write_png(path: &Path, img: &Image, scale: f64, curve: tonemap::Curve) ->
 
 /// Writes 8-bit RGB pixels as PNG.
 pub fn write_png_rgb8(path: &Path, bytes: &[u8], width: u32, height: u32) -> Result<()> {
+    write_atomic(
+        path,
+        &png_rgb8(bytes, width, height, &path.display().to_string())?,
+    )
+}
+
+/// 8-bit RGB pixels as PNG bytes; `what` names the output in an error.
+pub fn png_rgb8(bytes: &[u8], width: u32, height: u32, what: &str) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     ::image::ImageEncoder::write_image(
         ::image::codecs::png::PngEncoder::new(&mut out),
@@ -27,10 +35,10 @@ pub fn write_png_rgb8(path: &Path, bytes: &[u8], width: u32, height: u32) -> Res
         ::image::ExtendedColorType::Rgb8,
     )
     .map_err(|e| Error::Output {
-        path: path.display().to_string(),
+        path: what.to_string(),
         message: format!("PNG encoding failed: {e}"),
     })?;
-    write_atomic(path, &out)
+    Ok(out)
 }
 
 /// Writes `img` as a linear RGB float32 OpenEXR file (radiance, W/(sr m^2)).

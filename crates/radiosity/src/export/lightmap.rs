@@ -70,23 +70,6 @@ pub fn srgb_scale(irradiance: &[glam::DVec3], covered: &[bool]) -> f64 {
     v[k].max(1e-12)
 }
 
-/// PNG bytes of 8-bit RGB pixels.
-pub fn png_bytes(rgb: &[u8], width: u32, height: u32, what: &str) -> Result<Vec<u8>> {
-    let mut out = Vec::new();
-    ::image::ImageEncoder::write_image(
-        ::image::codecs::png::PngEncoder::new(&mut out),
-        rgb,
-        width,
-        height,
-        ::image::ExtendedColorType::Rgb8,
-    )
-    .map_err(|e| Error::Output {
-        path: what.to_string(),
-        message: format!("PNG encoding failed: {e}"),
-    })?;
-    Ok(out)
-}
-
 /// What the glTF says about the lightmap.
 #[derive(Clone, Debug)]
 pub struct LightmapInfo {
@@ -304,7 +287,9 @@ pub fn lightmapped_glb(input: &BakeInput, layout: &Layout, lm: &LightmapInfo) ->
         if uri.starts_with("data:") {
             continue;
         }
-        let path = input.base.join(percent_decode(&uri));
+        let path = input
+            .base
+            .join(String::from_utf8_lossy(&crate::scene::gltf::percent_decode(&uri)).as_ref());
         let bytes = std::fs::read(&path).map_err(|e| {
             Error::input(
                 &input.file,
@@ -535,7 +520,12 @@ pub fn lightmapped_glb(input: &BakeInput, layout: &Layout, lm: &LightmapInfo) ->
         path: input.file.clone(),
         message: format!("glTF JSON encoding failed: {e}"),
     })?;
-    Ok(glb(json, w.bin))
+    super::gltf::glb_container(json, w.bin).map_err(|total| Error::Output {
+        path: input.file.clone(),
+        message: format!(
+            "the lightmapped glTF would be {total} bytes, more than the 4 GiB a binary glTF can hold; give a larger --texel-size"
+        ),
+    })
 }
 
 /// Extensions whose references to accessors and buffer views [`collect_garbage`] knows (or
@@ -737,48 +727,4 @@ fn collect_garbage(w: &mut Writer) {
     }
     w.doc["bufferViews"] = json!(new_views);
     w.bin = bin;
-}
-
-/// A GLB container of `json` and `bin` (both chunks padded to 4 bytes: spaces, zeros).
-fn glb(mut json: Vec<u8>, mut bin: Vec<u8>) -> Vec<u8> {
-    while !json.len().is_multiple_of(4) {
-        json.push(b' ');
-    }
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
-    let total = 12 + 8 + json.len() + 8 + bin.len();
-    let mut out = Vec::with_capacity(total);
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(json.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&json);
-    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(&bin);
-    out
-}
-
-/// `%20` and the like in a relative URI, decoded.
-fn percent_decode(uri: &str) -> String {
-    let b = uri.as_bytes();
-    let mut out = Vec::with_capacity(b.len());
-    let mut i = 0;
-    while i < b.len() {
-        if b[i] == b'%' && i + 2 < b.len() {
-            if let Some(x) = std::str::from_utf8(&b[i + 1..i + 3])
-                .ok()
-                .and_then(|h| u8::from_str_radix(h, 16).ok())
-            {
-                out.push(x);
-                i += 3;
-                continue;
-            }
-        }
-        out.push(b[i]);
-        i += 1;
-    }
-    String::from_utf8_lossy(&out).into_owned()
 }

@@ -594,29 +594,13 @@ pub fn scene_glb(scene: &Scene) -> Result<(Vec<u8>, Vec<Warning>)> {
         path: format!("{name}.glb"),
         message,
     };
-    let mut json_bytes =
+    let json_bytes =
         serde_json::to_vec(&doc).map_err(|e| encoding(format!("GLB encoding failed: {e}")))?;
-    while !json_bytes.len().is_multiple_of(4) {
-        json_bytes.push(b' ');
-    }
-    let total = 12 + 8 + json_bytes.len() + if bytes.is_empty() { 0 } else { 8 + bytes.len() };
-    if u32::try_from(total).is_err() {
-        return Err(encoding(format!(
+    let out = super::gltf::glb_container(json_bytes, bytes).map_err(|total| {
+        encoding(format!(
             "GLB encoding failed: {total} bytes are more than the 4 GiB a binary glTF can hold"
-        )));
-    }
-    let mut out = Vec::with_capacity(total);
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&json_bytes);
-    if !bytes.is_empty() {
-        out.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"BIN\0");
-        out.extend_from_slice(&bytes);
-    }
+        ))
+    })?;
     Ok((out, warnings))
 }
 

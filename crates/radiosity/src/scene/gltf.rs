@@ -935,6 +935,20 @@ fn check_uri(uri: &str, file: &str, what: &str) -> Result<()> {
     if uri.contains(':') {
         return Ok(());
     }
+    if std::str::from_utf8(&percent_decode(uri)).is_err() {
+        return Err(Error::input(
+            file,
+            format!(
+                "{what}: the URI's percent-encoding is not UTF-8; fix the file name in the file"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The bytes a relative URI's percent-encoding stands for (`%20` -> a space; a `%` not
+/// followed by two hex digits stays as it is).
+pub(crate) fn percent_decode(uri: &str) -> Vec<u8> {
     let b = uri.as_bytes();
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;
@@ -955,15 +969,7 @@ fn check_uri(uri: &str, file: &str, what: &str) -> Result<()> {
             }
         }
     }
-    if std::str::from_utf8(&out).is_err() {
-        return Err(Error::input(
-            file,
-            format!(
-                "{what}: the URI's percent-encoding is not UTF-8; fix the file name in the file"
-            ),
-        ));
-    }
-    Ok(())
+    out
 }
 
 /// A decoded glTF image as a linear texture (8- or 16-bit channels taken as sRGB; grey and
