@@ -75,16 +75,22 @@ const CAMERA_HEIGHT: u32 = 512;
 
 /// Loads a `.gltf` or `.glb` file (buffers and images relative to its folder).
 pub fn load_gltf(path: &Path) -> Result<(Scene, Vec<Warning>)> {
-    let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
     let name = path
         .file_stem()
         .map(|s| s.to_string_lossy().to_string())
         .unwrap_or_else(|| "scene".into());
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        load_bytes(&bytes, &base, &file, name)
-    })) {
+    read_guarded(path, |bytes, base, file| {
+        load_bytes(bytes, base, file, name)
+    })
+}
+
+/// Reads `path` and runs `f` on its bytes, folder and display name under `catch_unwind`: a
+/// panic in the `gltf` crate's reading is reported as a malformed file.
+fn read_guarded<T>(path: &Path, f: impl FnOnce(&[u8], &Path, &str) -> Result<T>) -> Result<T> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(&bytes, &base, &file))) {
         Ok(r) => r,
         Err(_) => Err(Error::input(
             &file,
@@ -540,41 +546,9 @@ impl Loader<'_> {
             }
             let at = format!("{here} primitive {}", prim.index());
             let material = self.material(&prim.material())?;
-            for (_, acc) in prim.attributes() {
-                self.check_accessor(&acc, &at)?;
-            }
-            if let Some(acc) = prim.indices() {
-                self.check_accessor(&acc, &at)?;
-            }
+            let (positions, indices) = world_triangles(self.buffers, &prim, world, &at)?;
             let buffers = self.buffers;
             let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
-            let positions: Vec<DVec3> = match reader.read_positions() {
-                Some(p) => p.map(|v| DVec3::from(v.map(|x| x as f64))).collect(),
-                None => {
-                    return Err(Error::input(
-                        at,
-                        "has no POSITION attribute (or its buffer is missing); every triangle primitive needs positions",
-                    ))
-                }
-            };
-            if let Some((i, v)) = positions.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(Error::input(
-                    at,
-                    format!(
-                        "POSITION {i} is {v}, not a finite number; fix the positions in the file"
-                    ),
-                ));
-            }
-            let positions: Vec<DVec3> = positions
-                .iter()
-                .map(|&v| world.transform_point3(v))
-                .collect();
-            if let Some((i, v)) = positions.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(Error::input(
-                    at,
-                    format!("vertex {i} is {v} after the node transforms, not a finite number; fix the positions or the transforms"),
-                ));
-            }
             let tex_set = prim
                 .material()
                 .pbr_metallic_roughness()
@@ -596,10 +570,6 @@ impl Loader<'_> {
                 }
                 _ => None,
             };
-            let indices: Vec<u32> = match reader.read_indices() {
-                Some(i) => i.into_u32().collect(),
-                None => (0..positions.len() as u32).collect(),
-            };
             if let Some(uv) = &uvs {
                 if uv.len() != positions.len() {
                     return Err(Error::input(
@@ -614,12 +584,6 @@ impl Loader<'_> {
             }
             for (t, tri) in indices.chunks_exact(3).enumerate() {
                 let mut idx = [tri[0] as usize, tri[1] as usize, tri[2] as usize];
-                if let Some(&bad) = idx.iter().find(|&&i| i >= positions.len()) {
-                    return Err(Error::input(
-                        format!("{at} triangle {t}"),
-                        format!("index {bad} is out of range ({} vertices)", positions.len()),
-                    ));
-                }
                 if flip {
                     idx.swap(1, 2);
                 }
@@ -633,12 +597,6 @@ impl Loader<'_> {
             }
         }
         Ok(())
-    }
-
-    /// Refuses an accessor whose elements lie outside its buffer view, or a view outside its
-    /// buffer (the crate would panic on them).
-    fn check_accessor(&self, acc: &gltf::Accessor, at: &str) -> Result<()> {
-        check_accessor(self.buffers, acc, at)
     }
 
     fn material(&mut self, m: &gltf::Material) -> Result<usize> {
@@ -887,6 +845,67 @@ impl Loader<'_> {
     }
 }
 
+/// A triangle primitive's vertex positions in world space (`world` applied) and its indices
+/// (whole triangles; sequential without an index accessor), with the checks both the scene
+/// loader and the bake input need: accessors inside their buffers, positions present and
+/// finite before and after the transform, indices in range. Errors are located at `at`
+/// (a triangle's index error at `AT triangle T`).
+fn world_triangles(
+    buffers: &[gltf::buffer::Data],
+    prim: &gltf::Primitive,
+    world: DMat4,
+    at: &str,
+) -> Result<(Vec<DVec3>, Vec<u32>)> {
+    for (_, acc) in prim.attributes() {
+        check_accessor(buffers, &acc, at)?;
+    }
+    if let Some(acc) = prim.indices() {
+        check_accessor(buffers, &acc, at)?;
+    }
+    let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+    let positions: Vec<DVec3> = match reader.read_positions() {
+        Some(p) => p.map(|v| DVec3::from(v.map(|x| x as f64))).collect(),
+        None => {
+            return Err(Error::input(
+                at,
+                "has no POSITION attribute (or its buffer is missing); every triangle primitive needs positions",
+            ))
+        }
+    };
+    if let Some((i, v)) = positions.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(Error::input(
+            at,
+            format!("POSITION {i} is {v}, not a finite number; fix the positions in the file"),
+        ));
+    }
+    let positions: Vec<DVec3> = positions
+        .iter()
+        .map(|&v| world.transform_point3(v))
+        .collect();
+    if let Some((i, v)) = positions.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(Error::input(
+            at,
+            format!("vertex {i} is {v} after the node transforms, not a finite number; fix the positions or the transforms"),
+        ));
+    }
+    let mut indices: Vec<u32> = match reader.read_indices() {
+        Some(i) => i.into_u32().collect(),
+        None => (0..positions.len() as u32).collect(),
+    };
+    indices.truncate(indices.len() - indices.len() % 3);
+    if let Some(k) = indices.iter().position(|&i| i as usize >= positions.len()) {
+        return Err(Error::input(
+            format!("{at} triangle {}", k / 3),
+            format!(
+                "index {} is out of range ({} vertices)",
+                indices[k],
+                positions.len()
+            ),
+        ));
+    }
+    Ok((positions, indices))
+}
+
 /// Refuses an accessor whose elements lie outside its buffer view, or a view outside its
 /// buffer (the crate would panic on them).
 fn check_accessor(buffers: &[gltf::buffer::Data], acc: &gltf::Accessor, at: &str) -> Result<()> {
@@ -1090,19 +1109,7 @@ impl PrimitiveInstance {
 /// (default scene, node transforms in f64, accessors inside their buffers, indices in range,
 /// finite positions), keeping the document and buffers so the file can be written back.
 pub fn load_bake_input(path: &Path) -> Result<BakeInput> {
-    let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        bake_input_from_bytes(&bytes, &base, &file)
-    })) {
-        Ok(r) => r,
-        Err(_) => Err(Error::input(
-            &file,
-            "the glTF reader failed on this file (it is malformed: an accessor, buffer view or \
-             image outside its buffer?); check it with the Khronos glTF validator",
-        )),
-    }
+    read_guarded(path, bake_input_from_bytes)
 }
 
 fn bake_input_from_bytes(bytes: &[u8], base: &Path, file: &str) -> Result<BakeInput> {
@@ -1139,46 +1146,8 @@ fn bake_input_from_bytes(bytes: &[u8], base: &Path, file: &str) -> Result<BakeIn
                     mesh.name().map_or(mesh.index().to_string(), str::to_string),
                     prim.index()
                 );
-                for (_, acc) in prim.attributes() {
-                    check_accessor(&buffers, &acc, &name)?;
-                }
-                if let Some(acc) = prim.indices() {
-                    check_accessor(&buffers, &acc, &name)?;
-                }
+                let (positions, indices) = world_triangles(&buffers, &prim, world, &name)?;
                 let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
-                let Some(positions) = reader.read_positions() else {
-                    return Err(Error::input(
-                        name,
-                        "has no POSITION attribute (or its buffer is missing); every triangle primitive needs positions",
-                    ));
-                };
-                let positions: Vec<DVec3> = positions
-                    .map(|v| world.transform_point3(DVec3::from(v.map(|x| x as f64))))
-                    .collect();
-                if let Some((i, v)) = positions.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                    return Err(Error::input(
-                        name,
-                        format!("vertex {i} is {v} after the node transforms, not a finite number; fix the positions or the transforms"),
-                    ));
-                }
-                let indices: Vec<u32> = match reader.read_indices() {
-                    Some(i) => i.into_u32().collect(),
-                    None => (0..positions.len() as u32).collect(),
-                };
-                let whole = indices.len() - indices.len() % 3;
-                if let Some(t) = indices[..whole]
-                    .iter()
-                    .position(|&i| i as usize >= positions.len())
-                {
-                    return Err(Error::input(
-                        format!("{name} triangle {}", t / 3),
-                        format!(
-                            "index {} is out of range ({} vertices)",
-                            indices[t],
-                            positions.len()
-                        ),
-                    ));
-                }
                 let lightmap_uvs: Option<Vec<[f32; 2]>> =
                     reader.read_tex_coords(1).map(|t| t.into_f32().collect());
                 if let Some(uv) = &lightmap_uvs {
@@ -1199,7 +1168,7 @@ fn bake_input_from_bytes(bytes: &[u8], base: &Path, file: &str) -> Result<BakeIn
                     primitive: prim.index(),
                     name,
                     positions,
-                    indices: indices[..whole].to_vec(),
+                    indices,
                     mirrored: world.determinant() < 0.0,
                     lightmap_uvs,
                 });
