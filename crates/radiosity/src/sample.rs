@@ -41,6 +41,9 @@ pub mod stream {
     /// Hierarchical oracle, hidden-pair test of 4 x 4 rays (`hidden_16`), pair (source,
     /// receiver): the stratified points on the source.
     pub const LINK_HIDDEN: u64 = 0x2545_f491;
+    /// Hierarchical oracle, shadow-edge test of 4 x 4 rays (`mixed_16`), pair (receiver,
+    /// source): the stratified points on the source.
+    pub const LINK_EDGE: u64 = 0x7f4a_7c15_9e37;
     /// Hierarchical oracle, link with a cluster at either end (`mc_factor`), pair (receiver,
     /// source): the area-uniform point pairs.
     pub const CLUSTER_FACTOR: u64 = 0x1405_7b7e;

@@ -99,7 +99,16 @@ fn element_mesh_has_no_cracks() {
         radiosity: rough,
         ..o.solution.clone()
     };
-    let view = SceneView::new(&o.mesh, &sol, false, 1.0);
+    // The leaves' exposure (the floor under the blocks is hidden and reads 0 in the smooth
+    // field) is left out: this walk is about the T-junctions, and relative jumps need the
+    // field away from 0.
+    let mut mesh = o.mesh.clone();
+    assert!(
+        !mesh.exposure.is_empty(),
+        "the floor under the blocks is found hidden"
+    );
+    mesh.exposure.clear();
+    let view = SceneView::new(&mesh, &sol, false, 1.0);
     // Walk across the floor and the back wall in tiny steps: a crack is a jump.
     let mut worst: f64 = 0.0;
     let mut crossings = 0;

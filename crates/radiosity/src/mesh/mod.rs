@@ -117,6 +117,12 @@ pub struct PatchMesh {
     /// hierarchical solver's leaves (it keeps its own per element).
     #[serde(default)]
     pub direct: Vec<DVec3>,
+    /// Per patch, the share of it that is exposed (not inside a closed object, as a floor
+    /// under a box standing on it is), as the hierarchical solver's gathers found it; empty:
+    /// every patch wholly exposed. [`PatchMesh::node_values`] weighs patches by their exposed
+    /// area.
+    #[serde(default)]
+    pub exposure: Vec<f32>,
 }
 
 /// A primitive ready to be gridded: a planar convex quad or a triangle, with texture coordinates.
@@ -382,13 +388,19 @@ impl PatchMesh {
 
     /// Interpolates per-patch values to the nodes: the area-weighted mean of the patches that
     /// share each node, then T-nodes anchored to the edges they lie on.
+    ///
+    /// With an [`exposure`](PatchMesh::exposure), a patch's value is taken as its mean over
+    /// its exposed part (the hidden part holds no light): it adds `value x area` over
+    /// `exposed area`, so that a floor patch half under a box shows the light of its visible
+    /// half, and one wholly under it does not darken its neighbours.
     pub fn node_values(&self, per_patch: &[DVec3]) -> Vec<DVec3> {
         let mut sum = vec![DVec3::ZERO; self.nodes.len()];
         let mut w = vec![0.0f64; self.nodes.len()];
-        for (p, v) in self.patches.iter().zip(per_patch) {
+        for (i, (p, v)) in self.patches.iter().zip(per_patch).enumerate() {
+            let exposed = self.exposure.get(i).map_or(1.0, |&f| f as f64);
             for &c in &p.corners[..p.n as usize] {
                 sum[c as usize] += *v * p.area;
-                w[c as usize] += p.area;
+                w[c as usize] += p.area * exposed;
             }
         }
         let mut out: Vec<DVec3> = sum

@@ -169,6 +169,7 @@ pub(super) fn weld(scene: &Scene, raw: Vec<RawPatch>, h: f64, diag: f64) -> Patc
     let anchors = find_anchors(&nodes, &patches, h, eps);
     PatchMesh {
         direct: Vec::new(),
+        exposure: Vec::new(),
         front_patches: patches.len(),
         patches,
         nodes,

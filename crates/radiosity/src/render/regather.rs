@@ -45,6 +45,11 @@ pub struct RegatherSettings {
     pub rays: u32,
     /// Light samples per point (combined with the cosine rays' hits on emitters by MIS).
     pub light_samples: u32,
+    /// Gather rays a pass casts at least: on a mesh of few patches, each point gets more rays
+    /// and light samples (in proportion, up to 4 times `rays`), because there every patch
+    /// covers much of the picture and its noise does not average out (a room of 2,500
+    /// patches lit through windows: the image mean wandered by +-2 % from seed to seed).
+    pub pass_rays: u64,
 }
 
 impl Default for RegatherSettings {
@@ -53,14 +58,41 @@ impl Default for RegatherSettings {
             points: 4,
             rays: 64,
             light_samples: 8,
+            pass_rays: 4_000_000,
         }
     }
 }
 
-/// One pass: (H, escaped share) per patch.
-fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DVec3, f64)> {
+impl RegatherSettings {
+    /// (gather rays side, light samples) per point on a mesh of `patches` patches.
+    fn per_point(&self, patches: usize) -> (usize, u32) {
+        let points = self.points.max(1) as u64;
+        let base = self.rays.max(1) as u64;
+        let want = self.pass_rays / (patches.max(1) as u64 * points).max(1);
+        let scale = (want as f64 / base as f64).clamp(1.0, 4.0);
+        let side = ((base as f64 * scale).sqrt().ceil() as usize).max(1);
+        let light = (self.light_samples as f64 * scale).round() as u32;
+        (side, light)
+    }
+}
+
+/// What one gather found at a patch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Gathered {
+    /// Irradiance H, the mean over the patch's points.
+    pub h: DVec3,
+    /// Share of the gather rays that hit nothing or a back side (what the solver reports as
+    /// escaped: B A times this share).
+    pub missed: f64,
+    /// Share of the patch's points that are not enclosed (inside a closed object, where
+    /// most of their rays meet back faces: a floor under a box standing on it).
+    pub exposed: f64,
+}
+
+/// One pass: what the gather found at each patch.
+fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<Gathered> {
     let mesh = view.mesh;
-    let side = ((s.rays.max(1) as f64).sqrt().ceil() as usize).max(1);
+    let (side, light_samples) = s.per_point(mesh.patches.len());
     let points = s.points.max(1) as usize;
     let pside = (points as f64).sqrt().ceil() as usize;
 
@@ -70,7 +102,7 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
             let p = &mesh.patches[i];
             let mut rng = sample::rng(seed, i, pass as usize, stream::REGATHER);
             let n = p.normal;
-            let (mut h, mut missed) = (DVec3::ZERO, 0usize);
+            let (mut h, mut missed, mut enclosed) = (DVec3::ZERO, 0usize, 0usize);
             for k in 0..points {
                 let (a, b) = (
                     stratum(k % pside, pside, &mut rng),
@@ -82,13 +114,14 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
                 // their sample counts (Veach & Guibas 1995): light samples alone have
                 // unbounded variance where an emitter meets the patch (1/r^2 at a shared
                 // edge: a furnace's corners), cosine rays alone miss a small bright emitter.
-                let nl = s.light_samples as f64;
+                let nl = light_samples as f64;
                 let nc = (side * side) as f64;
                 let mut direct = DVec3::ZERO;
                 for _ in 0..nl as u32 {
                     direct += mis_light_sample(view, x, n, (nl, nc), &mut rng);
                 }
                 let mut indirect = DVec3::ZERO;
+                let mut back = 0usize;
                 for ci in 0..side {
                     for cj in 0..side {
                         let d =
@@ -115,7 +148,11 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
                                     indirect += pq.emission * PI * w;
                                 }
                             }
-                            _ => missed += 1,
+                            Some(_) => {
+                                missed += 1;
+                                back += 1;
+                            }
+                            None => missed += 1,
                         }
                     }
                 }
@@ -125,17 +162,18 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<(DV
                     direct += view.luminaire_irradiance(x, n);
                 }
                 h += direct + indirect / (side * side) as f64;
+                enclosed += usize::from(2 * back > side * side);
             }
-            (
-                h / points as f64,
-                missed as f64 / (points * side * side) as f64,
-            )
+            Gathered {
+                h: h / points as f64,
+                missed: missed as f64 / (points * side * side) as f64,
+                exposed: (points - enclosed) as f64 / points as f64,
+            }
         })
         .collect()
 }
 
-/// One gather over `solution` on `mesh`: per patch, the irradiance H and the share of its
-/// gather rays that hit nothing or a back side.
+/// One gather over `solution` on `mesh`: what it found at each patch.
 #[allow(clippy::too_many_arguments)]
 pub fn gather(
     mesh: &PatchMesh,
@@ -146,7 +184,7 @@ pub fn gather(
     s: &RegatherSettings,
     seed: u64,
     pass_index: usize,
-) -> Vec<(DVec3, f64)> {
+) -> Vec<Gathered> {
     let view =
         SceneView::new(mesh, solution, two_sided, scale).with_luminaires(luminaires.to_vec());
     pass(&view, s, seed, pass_index as u32)

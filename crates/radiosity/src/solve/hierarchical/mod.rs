@@ -201,7 +201,8 @@ struct Kept {
 /// One ray-cast gather over a solution on the leaves' mesh: per patch (leaf), the irradiance
 /// H (direct and reflected light) and the share of its gather rays that hit nothing or a
 /// back side.
-pub type Gather<'a> = &'a dyn Fn(&PatchMesh, &Solution, usize) -> Vec<(DVec3, f64)>;
+pub type Gather<'a> =
+    &'a dyn Fn(&PatchMesh, &Solution, usize) -> Vec<crate::render::regather::Gathered>;
 
 impl Kept {
     /// One defect correction. With the ray-cast irradiance `h_ray` of the current B, the
@@ -317,17 +318,25 @@ impl HierarchySolution {
         if let (Some(gather), Some(mut kept)) = (gather, kept) {
             for k in 0..kept.settings.gather_corrections {
                 let g = gather(&mesh, &solution, k);
-                let h_ray: Vec<DVec3> = g.iter().map(|x| x.0).collect();
+                let h_ray: Vec<DVec3> = g.iter().map(|x| x.h).collect();
                 let area: Vec<f64> = mesh.patches.iter().map(|p| p.area).collect();
                 let (b, h) = kept.correct(&h_ray, &area);
                 solution.escaped_w = b
                     .iter()
                     .zip(&g)
                     .zip(&mesh.patches)
-                    .map(|((b, g), p)| *b * p.area * g.1)
+                    .map(|((b, g), p)| *b * p.area * g.missed)
                     .sum();
                 solution.radiosity = b;
                 solution.irradiance = h;
+                // Where a leaf lies partly inside a closed object (a floor under a box), its
+                // value is the mean over its exposed part and the hidden part: the smooth
+                // reconstruction weighs it by its exposed area (`PatchMesh::exposure`).
+                mesh.exposure = if g.iter().all(|x| x.exposed >= 1.0) {
+                    Vec::new()
+                } else {
+                    g.iter().map(|x| x.exposed as f32).collect()
+                };
             }
         }
         Ok((mesh, solution, self.stats))

@@ -186,6 +186,40 @@ impl Oracle<'_> {
         (rays, true)
     }
 
+    /// Whether 16 rays from a 4 x 4 grid of r's points to stratified points of s disagree
+    /// (some blocked, some not): a shadow boundary that the factor's 2 x 2 rays missed.
+    /// Returns (rays, mixed). `clip` is s clipped to r's plane, as `ee_factor` left it.
+    fn mixed_16(&self, ri: u32, si: u32, clip: &[DVec3]) -> (u32, bool) {
+        let (r, s) = (
+            &self.tree.elements[ri as usize],
+            &self.tree.elements[si as usize],
+        );
+        if clip.len() < 3 {
+            return (0, false);
+        }
+        let mut rng = sample::rng(self.seed, ri as usize, si as usize, stream::LINK_EDGE);
+        let (mut rays, mut seen, mut blocked) = (0, 0, 0);
+        for k in 0..16 {
+            let (a, b) = ((k % 4) as f64 * 0.25 + 0.125, (k / 4) as f64 * 0.25 + 0.125);
+            let x = self.tree.element_point(r, a, b);
+            let (u, v) = (stratum(k % 4, 4, &mut rng), stratum(k / 4, 4, &mut rng));
+            let y = point_in_polygon(clip, u, v);
+            if (x - y).dot(s.normal) <= 0.0 || (y - x).dot(r.normal) <= 0.0 {
+                continue;
+            }
+            rays += 1;
+            if self.visible(x, r.normal, y, s.normal) {
+                seen += 1;
+            } else {
+                blocked += 1;
+            }
+            if seen > 0 && blocked > 0 {
+                return (rays, true);
+            }
+        }
+        (rays, false)
+    }
+
     /// Monte Carlo link factor with a cluster at either end: (F, rays, all rays agreed).
     fn mc_factor(&self, r: u32, s: u32) -> (f64, u32, bool) {
         let mut rng = sample::rng(self.seed, r as usize, s as usize, stream::CLUSTER_FACTOR);
@@ -330,6 +364,15 @@ impl Oracle<'_> {
         };
         // Visibility-variance term: a shadow boundary crosses the link.
         let err_vis = 8.0 * a_r * b_src * f_hi;
+        let (mut agreed, mut rays) = (agreed, rays);
+        if agreed && both_elements && err_vis > self.eps && (can_r || can_s) {
+            // The factor's 2 x 2 rays all agreed (all seen, or all blocked: a link about to be
+            // dropped); a 4 x 4 grid looks again for a shadow boundary inside the receiver
+            // (a sun's shadow across part of a large roof).
+            let (more, mixed) = self.mixed_16(r, s, clip);
+            rays += more;
+            agreed = !mixed;
+        }
         if !agreed && err_vis > self.eps && (can_r || can_s) {
             // The hidden part of a source is usually its dark part (under a box, behind an
             // edge): split the larger end, so that the source's mean B is of what is seen.
