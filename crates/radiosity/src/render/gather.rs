@@ -2,8 +2,9 @@
 //!
 //! - **Final gather** (`Display::Gather`): at each visible point x of patch p,
 //!   L = Ke_p + rho_p / pi * (E_direct(x) + E_indirect(x)). Direct irradiance is sampled
-//!   explicitly on the emitters (a patch chosen by power, a uniform point on it, a shadow
-//!   ray), so shadows are exact rather than at patch resolution. Indirect irradiance gathers the
+//!   explicitly on the emitters (an emitting polygon chosen by its unoccluded irradiance at x,
+//!   `SceneView::light_choice`, a patch of it by power, a uniform point on it, a shadow ray),
+//!   so shadows are exact rather than at patch resolution. Indirect irradiance gathers the
 //!   radiosity solution: cosine-distributed, stratified rays look up the smooth reflected
 //!   radiosity B - pi Ke at the surfaces they hit (one bounce, then the solution). See Reichert
 //!   1992 and Lischinski et al. 1993 for final gathering over radiosity solutions. Optionally
@@ -16,7 +17,7 @@
 //!   bounces. It makes none of radiosity's approximations: the reference inside the tool.
 
 use super::cache::IrradianceCache;
-use super::view::{SceneView, SurfaceHit};
+use super::view::{LightChoice, SceneView, SurfaceHit};
 use crate::geom::{barycentric, lerp_triangle};
 use crate::sample::{self, cosine_dir, stratum, stream};
 use glam::DVec3;
@@ -149,13 +150,15 @@ fn point_on_patch_reflected(view: &SceneView, i: usize, rng: &mut impl Rng) -> (
     )
 }
 
-/// One light sample: an estimate of the direct irradiance at x (normal n) from all emitters.
-/// `stratum` k of `strata` n restricts the emitter choice to the k-th n-th of the power
-/// distribution, so that n samples together cover the emitters evenly.
+/// One light sample: an estimate of the direct irradiance at x (normal n) from all emitters,
+/// the emitter picked under `choice` (see [`SceneView::light_choice`]). `stratum` k of
+/// `strata` n restricts the pick to the k-th n-th of that distribution, so that n samples
+/// together cover the emitters evenly.
 pub(crate) fn light_sample(
     view: &SceneView,
     x: DVec3,
     n: DVec3,
+    choice: &LightChoice,
     (stratum, strata): (u32, u32),
     rng: &mut impl Rng,
 ) -> DVec3 {
@@ -163,9 +166,8 @@ pub(crate) fn light_sample(
         return DVec3::ZERO;
     }
     let u = sample::stratum(stratum as usize, strata.max(1) as usize, rng);
-    let k = sample::cdf_pick(&view.emitter_cdf, u);
+    let (k, prob) = view.pick_emitter(choice, u);
     let e = view.emitters[k] as usize;
-    let prob = sample::cdf_step(&view.emitter_cdf, k);
     let pe = &view.mesh.patches[e];
     let y = point_on_patch(view, e, rng);
     let w = y - x;
@@ -193,8 +195,13 @@ fn direct_irradiance(
 ) -> DVec3 {
     let l = s.light_samples;
     let mut direct = DVec3::ZERO;
+    let choice = if l > 0 && !view.emitters.is_empty() {
+        view.light_choice(x, n)
+    } else {
+        LightChoice::Power
+    };
     for k in 0..l {
-        direct += light_sample(view, x, n, (k, l), rng);
+        direct += light_sample(view, x, n, &choice, (k, l), rng);
     }
     let direct = direct / l.max(1) as f64;
     if view.has_luminaires() {
@@ -386,7 +393,7 @@ pub(crate) fn path_radiance(
             l += throughput * p.emission;
         }
         let rho = view.albedo(&h);
-        let mut direct = light_sample(view, x, p.normal, (0, 1), rng);
+        let mut direct = light_sample(view, x, p.normal, &LightChoice::Power, (0, 1), rng);
         if view.has_luminaires() {
             direct += view.luminaire_irradiance_sampled(x, p.normal, rng);
         }
@@ -472,7 +479,7 @@ pub fn path_traced_irradiance(
     let mut e = sum * (PI / (side * side) as f64);
     let m = side * side;
     for k in 0..m {
-        e += light_sample(view, x, n, (k, m), &mut rng) / m as f64;
+        e += light_sample(view, x, n, &LightChoice::Power, (k, m), &mut rng) / m as f64;
     }
     if view.has_luminaires() {
         e += view.luminaire_irradiance(x, n);

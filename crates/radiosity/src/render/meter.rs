@@ -39,7 +39,7 @@
 //! of analytically determined form-factors" (the polygon formula); Reichert 1992 and
 //! Lischinski, Tampieri & Greenberg 1993 (final gathering over a radiosity solution).
 
-use super::view::SceneView;
+use super::view::{LightChoice, SceneView};
 use crate::geom::clip_to_plane;
 use crate::sample::{self, cosine_dir, square_to_patch, stratum, stream};
 use glam::DVec3;
@@ -513,34 +513,40 @@ impl Source {
 
 /// Solid-angle density of [`mis_light_sample`] choosing emitting patch `patch` at a point
 /// `r2` away seen at `cos_e` from its normal (0 for a patch that is not an emitter).
-pub(crate) fn light_pdf(view: &SceneView, patch: u32, r2: f64, cos_e: f64) -> f64 {
+pub(crate) fn light_pdf(
+    view: &SceneView,
+    choice: &LightChoice,
+    patch: u32,
+    r2: f64,
+    cos_e: f64,
+) -> f64 {
     let Ok(k) = view.emitters.binary_search(&patch) else {
         return 0.0;
     };
     if cos_e <= 0.0 {
         return 0.0;
     }
-    let prob = sample::cdf_step(&view.emitter_cdf, k);
+    let prob = view.emitter_prob(choice, k);
     prob / view.mesh.patches[patch as usize].area * r2 / cos_e
 }
 
-/// One light sample of the direct irradiance at `x` (normal `n`), an emitting patch chosen by
-/// power and a uniform point on it, weighted by the balance heuristic against cosine
+/// One light sample of the direct irradiance at `x` (normal `n`), an emitting patch picked
+/// under `choice` (the meter's bounces: by power) and a uniform point on it, weighted by the balance heuristic against cosine
 /// sampling of the same direction; `(nl, nc)` are the two strategies' sample counts (the
 /// meter's second bounce takes one of each, the solver's gathers several).
 pub(crate) fn mis_light_sample(
     view: &SceneView,
     x: DVec3,
     n: DVec3,
+    choice: &LightChoice,
     (nl, nc): (f64, f64),
     rng: &mut impl Rng,
 ) -> DVec3 {
     if view.emitters.is_empty() {
         return DVec3::ZERO;
     }
-    let k = sample::cdf_pick(&view.emitter_cdf, rng.gen());
+    let (k, prob) = view.pick_emitter(choice, rng.gen());
     let e = view.emitters[k];
-    let prob = sample::cdf_step(&view.emitter_cdf, k);
     let pe = &view.mesh.patches[e as usize];
     let corners = pe.corner_positions(view.mesh);
     let y = crate::sample::point_in_polygon(&corners[..pe.n as usize], rng.gen(), rng.gen());
@@ -608,7 +614,8 @@ impl Gather {
                         // ray's lookup of the solution (pi L = B_reflected there).
                         let pj = &view.mesh.patches[h.patch as usize];
                         let (y, ny) = (o + d * h.t, pj.normal);
-                        let mut direct = mis_light_sample(view, y, ny, (1.0, 1.0), rng);
+                        let mut direct =
+                            mis_light_sample(view, y, ny, &LightChoice::Power, (1.0, 1.0), rng);
                         if view.has_luminaires() {
                             direct += view.luminaire_irradiance(y, ny);
                         }
@@ -621,7 +628,13 @@ impl Gather {
                                 if pe.emission.max_element() > 0.0 {
                                     let p_cos = ny.dot(d2) / std::f64::consts::PI;
                                     let cos_e = -pe.normal.dot(d2);
-                                    let p_light = light_pdf(view, h2.patch, h2.t * h2.t, cos_e);
+                                    let p_light = light_pdf(
+                                        view,
+                                        &LightChoice::Power,
+                                        h2.patch,
+                                        h2.t * h2.t,
+                                        cos_e,
+                                    );
                                     e += pe.emission
                                         * std::f64::consts::PI
                                         * (p_cos / (p_cos + p_light));

@@ -18,6 +18,14 @@
 //! sees the B of the point it hits, so the transport it estimates has no such covariance;
 //! its error is Monte Carlo noise, which is zero in the mean.
 //!
+//! Two further choices, each measured on the generalization suite (`docs/comparison.md`):
+//! the light samples pick the emitting polygon by its unoccluded irradiance at the point
+//! (`SceneView::light_choice`), and a pass casts at least `pass_rays` rays (more per point on
+//! small meshes), because on a room of a few thousand patches lit through windows the
+//! per-patch noise did not average out in the picture (its mean wandered by +-2 % with the
+//! seed). Each point also reports whether it is enclosed (most of its rays meet back faces:
+//! inside a closed object), and the patch its exposed share.
+//!
 //! Inputs: the patch mesh and a solution on it, the settings, the seed and the pass (each
 //! pass draws its own rays). Outputs: per patch, H and the share of its gather rays that hit
 //! nothing or a back side (what the solver reports as escaped: B A times that share).
@@ -117,8 +125,10 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<Gat
                 let nl = light_samples as f64;
                 let nc = (side * side) as f64;
                 let mut direct = DVec3::ZERO;
+                // The emitting polygon by its unoccluded irradiance here (`light_choice`).
+                let choice = view.light_choice(x, n);
                 for _ in 0..nl as u32 {
-                    direct += mis_light_sample(view, x, n, (nl, nc), &mut rng);
+                    direct += mis_light_sample(view, x, n, &choice, (nl, nc), &mut rng);
                 }
                 let mut indirect = DVec3::ZERO;
                 let mut back = 0usize;
@@ -140,6 +150,7 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<Gat
                                     let p_cos = n.dot(d) / PI;
                                     let p_light = light_pdf(
                                         view,
+                                        &choice,
                                         hit.patch,
                                         hit.t * hit.t,
                                         -pq.normal.dot(d),

@@ -38,6 +38,10 @@ pub struct SceneView<'a> {
     /// sampling); empty when nothing emits.
     pub(crate) emitters: Vec<u32>,
     pub(crate) emitter_cdf: Vec<f64>,
+    /// The emitting polygons, for the per-point light choice ([`SceneView::light_choice`]).
+    lights: Vec<EmitterPolygon>,
+    /// Per entry of `emitters`: its polygon (index into `lights`).
+    light_of: Vec<u32>,
     /// Indirect irradiance gathered at the nodes, when the gather display uses it.
     pub node_indirect: Option<Vec<DVec3>>,
     /// Front patches that reflect light and the cumulative distribution of their reflected
@@ -51,6 +55,91 @@ pub struct SceneView<'a> {
     materials: Option<&'a [crate::scene::Material]>,
     /// Point, spot and IES luminaires in the run's unit (see [`SceneView::with_luminaires`]).
     luminaires: Vec<crate::scene::luminaire::Luminaire>,
+}
+
+/// Emitting polygons up to which light samples choose among them per shaded point
+/// ([`SceneView::light_choice`]); beyond, by power alone.
+const MAX_CHOSEN_LIGHTS: usize = 64;
+
+/// Share of the per-point light choice kept by power (a defensive mixture, Hesterberg 1995):
+/// every emitter that may contribute keeps a share (the importance estimate is a centroid's,
+/// and may be 0 where a large polygon's edge still shows above the horizon), and points in
+/// the shadow of the strongest emitter, which the unoccluded estimate cannot know about,
+/// keep samples for the others. Measured on the suite's default renders, per-pixel error at
+/// shares 0.1 / 0.25 / 0.5 / 1 (power alone): bright cube 1.5 / 2.0 / 2.8 / 6.3 %, furnished
+/// room 2.9 / 3.1 / 3.4 / 6.0 %, hall-240 1.26 / 1.26 / 1.30 / 1.88 %, city block (a sun
+/// and a sky, streets in the sun's shadow) 10.7 / 9.2 / 8.2 / 7.7 %.
+const POWER_SHARE: f64 = 0.5;
+
+/// One emitting polygon as the per-point light choice sees it.
+struct EmitterPolygon {
+    /// Its share of the emitted power (sum over its patches).
+    power: f64,
+    /// Area-weighted centroid and unit normal, area, and the CIE Y of its mean radiance.
+    centroid: DVec3,
+    normal: DVec3,
+    area: f64,
+    radiance: f64,
+    /// Its entries of `SceneView::emitters` and their cumulative power within it (to 1).
+    members: Vec<u32>,
+    cdf: Vec<f64>,
+}
+
+/// The emitting polygons of `emitters` (front patches of `mesh`; `total` their power as
+/// `emitter_cdf` sums it) and, per emitter, its polygon; in the order of first appearance.
+fn emitter_polygons(
+    mesh: &PatchMesh,
+    emitters: &[u32],
+    total: f64,
+) -> (Vec<EmitterPolygon>, Vec<u32>) {
+    let mut index: rustc_hash::FxHashMap<u32, u32> = Default::default();
+    let mut lights: Vec<EmitterPolygon> = Vec::new();
+    let mut light_of = Vec::with_capacity(emitters.len());
+    for (k, &e) in emitters.iter().enumerate() {
+        let p = &mesh.patches[e as usize];
+        let g = *index.entry(p.polygon).or_insert_with(|| {
+            lights.push(EmitterPolygon {
+                power: 0.0,
+                centroid: DVec3::ZERO,
+                normal: DVec3::ZERO,
+                area: 0.0,
+                radiance: 0.0,
+                members: Vec::new(),
+                cdf: Vec::new(),
+            });
+            (lights.len() - 1) as u32
+        });
+        let l = &mut lights[g as usize];
+        let power = p.area * p.emission.element_sum();
+        l.power += power;
+        l.centroid += p.centroid * p.area;
+        l.normal += p.normal * p.area;
+        l.area += p.area;
+        l.radiance += super::meter::luminance(p.emission) * p.area;
+        l.members.push(k as u32);
+        l.cdf.push(l.cdf.last().copied().unwrap_or(0.0) + power);
+        light_of.push(g);
+    }
+    for l in &mut lights {
+        let a = l.area.max(1e-300);
+        l.centroid /= a;
+        l.normal = l.normal.normalize_or_zero();
+        l.radiance /= a;
+        let sum = l.power.max(1e-300);
+        l.cdf.iter_mut().for_each(|c| *c /= sum);
+        l.power /= total.max(1e-300);
+    }
+    (lights, light_of)
+}
+
+/// How a light sample chooses its emitting polygon: by power (the same for every point), or
+/// by a per-point distribution over the polygons.
+pub(crate) enum LightChoice {
+    /// By power: `SceneView::emitter_cdf`.
+    Power,
+    /// The cumulative distribution over `SceneView::lights` at one point, and each polygon's
+    /// probability.
+    Point(Vec<f64>, Vec<f64>),
 }
 
 /// A ray's nearest surface.
@@ -113,6 +202,7 @@ impl<'a> SceneView<'a> {
             })
             .collect();
         emitter_cdf.iter_mut().for_each(|c| *c /= acc.max(1e-300));
+        let (lights, light_of) = emitter_polygons(mesh, &emitters, acc);
         let front = mesh.front_patches.min(mesh.patches.len());
         let power: Vec<f64> = (0..mesh.patches.len())
             .map(|i| {
@@ -146,6 +236,8 @@ impl<'a> SceneView<'a> {
             node_indirect: None,
             emitters,
             emitter_cdf,
+            lights,
+            light_of,
             mesh,
             bvh: Bvh::build(&geo),
             tris,
@@ -178,6 +270,88 @@ impl<'a> SceneView<'a> {
     }
 
     /// Whether the view has luminaires.
+    /// The light choice at `x` (normal `n`): with several emitting polygons (at most
+    /// [`MAX_CHOSEN_LIGHTS`]), each is chosen by its estimated unoccluded irradiance at x
+    /// (L A cos_x cos_y / (pi r^2 + A) at its centroid, the disk form keeping near polygons
+    /// bounded) for half the samples, and by power for the other half ([`POWER_SHARE`]); so
+    /// a panel far away or behind the point (a lamp facing away, a sky that a wall turns
+    /// from) no longer takes most samples because it is bright. Otherwise by power. Unbiased either way: [`SceneView::emitter_prob`] gives
+    /// the probability the estimators divide by.
+    pub(crate) fn light_choice(&self, x: DVec3, n: DVec3) -> LightChoice {
+        if self.lights.len() < 2 || self.lights.len() > MAX_CHOSEN_LIGHTS {
+            return LightChoice::Power;
+        }
+        let imp: Vec<f64> = self
+            .lights
+            .iter()
+            .map(|l| {
+                let d = l.centroid - x;
+                let r2 = d.length_squared();
+                if r2 <= 0.0 {
+                    return 0.0;
+                }
+                let dir = d / r2.sqrt();
+                let (cx, cy) = (n.dot(dir).max(0.0), (-l.normal.dot(dir)).max(0.0));
+                l.radiance * l.area * cx * cy / (PI * r2 + l.area)
+            })
+            .collect();
+        let total: f64 = imp.iter().sum();
+        if !(total > 0.0) || !total.is_finite() {
+            return LightChoice::Power;
+        }
+        let prob: Vec<f64> = self
+            .lights
+            .iter()
+            .zip(&imp)
+            .map(|(l, i)| (1.0 - POWER_SHARE) * i / total + POWER_SHARE * l.power)
+            .collect();
+        let mut acc = 0.0;
+        let cdf = prob
+            .iter()
+            .map(|p| {
+                acc += p;
+                acc
+            })
+            .collect();
+        LightChoice::Point(cdf, prob)
+    }
+
+    /// The entry of `emitters` that the uniform `u` picks under `choice`, and its
+    /// probability.
+    pub(crate) fn pick_emitter(&self, choice: &LightChoice, u: f64) -> (usize, f64) {
+        match choice {
+            LightChoice::Power => {
+                let k = crate::sample::cdf_pick(&self.emitter_cdf, u);
+                (k, crate::sample::cdf_step(&self.emitter_cdf, k))
+            }
+            LightChoice::Point(cdf, prob) => {
+                let total = cdf.last().copied().unwrap_or(1.0);
+                let u = u * total;
+                let g = crate::sample::cdf_pick(cdf, u);
+                let lo = if g > 0 { cdf[g - 1] } else { 0.0 };
+                // Within the polygon by power, from the rest of u.
+                let t = ((u - lo) / prob[g].max(1e-300)).clamp(0.0, 1.0);
+                let l = &self.lights[g];
+                let j = crate::sample::cdf_pick(&l.cdf, t);
+                let k = l.members[j] as usize;
+                (k, prob[g] / total * crate::sample::cdf_step(&l.cdf, j))
+            }
+        }
+    }
+
+    /// The probability that `choice` picks entry `k` of `emitters`.
+    pub(crate) fn emitter_prob(&self, choice: &LightChoice, k: usize) -> f64 {
+        let p_power = crate::sample::cdf_step(&self.emitter_cdf, k);
+        match choice {
+            LightChoice::Power => p_power,
+            LightChoice::Point(cdf, prob) => {
+                let g = self.light_of[k] as usize;
+                let total = cdf.last().copied().unwrap_or(1.0);
+                prob[g] / total * p_power / self.lights[g].power.max(1e-300)
+            }
+        }
+    }
+
     pub(crate) fn has_luminaires(&self) -> bool {
         !self.luminaires.is_empty()
     }
@@ -406,6 +580,7 @@ impl<'a> SceneView<'a> {
 
 #[cfg(test)]
 mod tests {
+    use super::LightChoice;
     use crate::scene::luminaire::{frame, Distribution, Luminaire};
     use crate::scene::{Material, Polygon, Scene};
     use glam::DVec3;
@@ -490,6 +665,114 @@ mod tests {
             );
             // The noise is a modest share of the value: the strong lights are exact.
             assert!(sigma * (n as f64).sqrt() < 0.5 * exact.y, "{sigma}");
+        }
+    }
+
+    /// Light samples choose the emitting polygon by its unoccluded irradiance at the point:
+    /// on a floor under a small panel, with a 100x stronger panel beside it facing away, the
+    /// estimate is unbiased (against Lambert's closed form) and far less noisy than the choice
+    /// by power, which sends 99 % of the samples to the panel that shows the floor nothing.
+    #[test]
+    fn the_light_choice_follows_what_a_point_can_see() {
+        let v = DVec3::new;
+        let quad = |p: [DVec3; 4], material: usize| Polygon {
+            vertices: p.to_vec(),
+            uvs: None,
+            material,
+            group: 0,
+            origin: "test".into(),
+        };
+        let scene = Scene {
+            name: "floor".into(),
+            polygons: vec![
+                quad(
+                    [
+                        v(-2., 0., -2.),
+                        v(-2., 0., 2.),
+                        v(2., 0., 2.),
+                        v(2., 0., -2.),
+                    ],
+                    0,
+                ),
+                // Facing down onto the floor, 1 m up.
+                quad(
+                    [
+                        v(-0.2, 1., -0.2),
+                        v(0.2, 1., -0.2),
+                        v(0.2, 1., 0.2),
+                        v(-0.2, 1., 0.2),
+                    ],
+                    1,
+                ),
+                // Facing up, below the floor's plane: it lights nothing the floor sees.
+                quad(
+                    [
+                        v(-2., -1., -2.),
+                        v(-2., -1., 2.),
+                        v(2., -1., 2.),
+                        v(2., -1., -2.),
+                    ],
+                    2,
+                ),
+            ],
+            materials: vec![
+                Material::diffuse("grey", [0.5; 3]),
+                Material {
+                    emission: DVec3::splat(10.0),
+                    ..Material::diffuse("lamp", [0.0; 3])
+                },
+                Material {
+                    emission: DVec3::splat(10.0),
+                    ..Material::diffuse("away", [0.0; 3])
+                },
+            ],
+            groups: vec!["all".into()],
+            camera: None,
+            luminaires: Vec::new(),
+        };
+        let mut settings = crate::Settings::default();
+        settings.render.enabled = false;
+        let solved = crate::Solved::solve(scene, &settings, &|_| {}).unwrap();
+        let view = solved.view(&settings);
+        let lamp = [
+            v(-0.2, 1., -0.2),
+            v(0.2, 1., -0.2),
+            v(0.2, 1., 0.2),
+            v(-0.2, 1., 0.2),
+        ];
+        let mut scratch = Vec::new();
+        for x in [v(0.0, 0.0, 0.0), v(0.7, 0.0, -0.4), v(-1.5, 0.0, 1.2)] {
+            let exact =
+                10.0 * super::super::meter::polygon_factor(x, DVec3::Y, &lamp, &mut scratch);
+            let mut stats = Vec::new();
+            for choice in [view.light_choice(x, DVec3::Y), LightChoice::Power] {
+                let mut rng = rand_pcg::Pcg32::seed_from_u64(11);
+                let n = 20_000;
+                let (mut sum, mut sum2) = (0.0, 0.0);
+                for k in 0..n {
+                    let e = super::super::gather::light_sample(
+                        &view,
+                        x,
+                        DVec3::Y,
+                        &choice,
+                        (k % 4, 4),
+                        &mut rng,
+                    )
+                    .y;
+                    sum += e;
+                    sum2 += e * e;
+                }
+                let mean = sum / n as f64;
+                let sd = (sum2 / n as f64 - mean * mean).max(0.0).sqrt();
+                let sigma = sd / (n as f64).sqrt();
+                assert!(
+                    (mean - exact).abs() <= 4.0 * sigma + 1e-9,
+                    "{x}: mean {mean} +- {sigma}, exact {exact}"
+                );
+                stats.push(sd);
+            }
+            // Per sample: the choice by power puts 99 % of the samples on the far panel.
+            assert!(stats[0] < 0.25 * stats[1], "{x}: sd {:?}", stats);
         }
     }
 }
