@@ -157,54 +157,29 @@ impl Oracle<'_> {
         (f, rays, seen == 0 || blocked == 0)
     }
 
-    /// Whether 16 rays from a 4 x 4 grid of r's points to stratified points of s are all
-    /// blocked: (rays, all blocked).
-    /// `clip` is s clipped to r's plane, as `ee_factor` left it.
-    fn hidden_16(&self, ri: u32, si: u32, clip: &[DVec3]) -> (u32, bool) {
+    /// Shadow rays from a 4 x 4 grid of r's points to stratified points of s, in grid order,
+    /// until `stop(seen, blocked)`: (rays, seen, blocked). `clip` is s clipped to r's plane,
+    /// as `ee_factor` left it; `rng` draws the points on s; `front` also skips points not in
+    /// front of r's plane.
+    fn grid_16(
+        &self,
+        (ri, si): (u32, u32),
+        clip: &[DVec3],
+        rng: &mut rand_pcg::Pcg32,
+        front: bool,
+        stop: impl Fn(u32, u32) -> bool,
+    ) -> (u32, u32, u32) {
         let (r, s) = (
             &self.tree.elements[ri as usize],
             &self.tree.elements[si as usize],
         );
-        if clip.len() < 3 {
-            return (0, true);
-        }
-        let mut rng = sample::rng(self.seed, si as usize, ri as usize, stream::LINK_HIDDEN);
-        let mut rays = 0;
-        for k in 0..16 {
-            let (a, b) = ((k % 4) as f64 * 0.25 + 0.125, (k / 4) as f64 * 0.25 + 0.125);
-            let x = self.tree.element_point(r, a, b);
-            let (u, v) = (stratum(k % 4, 4, &mut rng), stratum(k / 4, 4, &mut rng));
-            let y = point_in_polygon(clip, u, v);
-            if (x - y).dot(s.normal) <= 0.0 {
-                continue;
-            }
-            rays += 1;
-            if self.visible(x, r.normal, y, s.normal) {
-                return (rays, false);
-            }
-        }
-        (rays, true)
-    }
-
-    /// Whether 16 rays from a 4 x 4 grid of r's points to stratified points of s disagree
-    /// (some blocked, some not): a shadow boundary that the factor's 2 x 2 rays missed.
-    /// Returns (rays, mixed). `clip` is s clipped to r's plane, as `ee_factor` left it.
-    fn mixed_16(&self, ri: u32, si: u32, clip: &[DVec3]) -> (u32, bool) {
-        let (r, s) = (
-            &self.tree.elements[ri as usize],
-            &self.tree.elements[si as usize],
-        );
-        if clip.len() < 3 {
-            return (0, false);
-        }
-        let mut rng = sample::rng(self.seed, ri as usize, si as usize, stream::LINK_EDGE);
         let (mut rays, mut seen, mut blocked) = (0, 0, 0);
         for k in 0..16 {
             let (a, b) = ((k % 4) as f64 * 0.25 + 0.125, (k / 4) as f64 * 0.25 + 0.125);
             let x = self.tree.element_point(r, a, b);
-            let (u, v) = (stratum(k % 4, 4, &mut rng), stratum(k / 4, 4, &mut rng));
+            let (u, v) = (stratum(k % 4, 4, rng), stratum(k / 4, 4, rng));
             let y = point_in_polygon(clip, u, v);
-            if (x - y).dot(s.normal) <= 0.0 || (y - x).dot(r.normal) <= 0.0 {
+            if (x - y).dot(s.normal) <= 0.0 || (front && (y - x).dot(r.normal) <= 0.0) {
                 continue;
             }
             rays += 1;
@@ -213,11 +188,38 @@ impl Oracle<'_> {
             } else {
                 blocked += 1;
             }
-            if seen > 0 && blocked > 0 {
-                return (rays, true);
+            if stop(seen, blocked) {
+                break;
             }
         }
-        (rays, false)
+        (rays, seen, blocked)
+    }
+
+    /// Whether 16 rays from a 4 x 4 grid of r's points to stratified points of s are all
+    /// blocked: (rays, all blocked).
+    /// `clip` is s clipped to r's plane, as `ee_factor` left it.
+    fn hidden_16(&self, ri: u32, si: u32, clip: &[DVec3]) -> (u32, bool) {
+        if clip.len() < 3 {
+            return (0, true);
+        }
+        let mut rng = sample::rng(self.seed, si as usize, ri as usize, stream::LINK_HIDDEN);
+        let (rays, seen, _) = self.grid_16((ri, si), clip, &mut rng, false, |seen, _| seen > 0);
+        (rays, seen == 0)
+    }
+
+    /// Whether 16 rays from a 4 x 4 grid of r's points to stratified points of s disagree
+    /// (some blocked, some not): a shadow boundary that the factor's 2 x 2 rays missed.
+    /// Returns (rays, mixed). `clip` is s clipped to r's plane, as `ee_factor` left it.
+    fn mixed_16(&self, ri: u32, si: u32, clip: &[DVec3]) -> (u32, bool) {
+        if clip.len() < 3 {
+            return (0, false);
+        }
+        let mut rng = sample::rng(self.seed, ri as usize, si as usize, stream::LINK_EDGE);
+        let (rays, seen, blocked) =
+            self.grid_16((ri, si), clip, &mut rng, true, |seen, blocked| {
+                seen > 0 && blocked > 0
+            });
+        (rays, seen > 0 && blocked > 0)
     }
 
     /// Monte Carlo link factor with a cluster at either end: (F, rays, all rays agreed).
