@@ -357,7 +357,7 @@ impl PointMeter {
 
     /// Whether most of the point's gather rays met back faces: it lies inside an object.
     pub(crate) fn enclosed(&self) -> bool {
-        2 * self.gather.back > self.gather.n
+        enclosed(self.gather.back, self.gather.n)
     }
 
     /// Whether this point gathers indirect light at all.
@@ -569,6 +569,12 @@ pub(crate) fn mis_light_sample(
     pe.emission
         * (cos_x * cos_y / r2 * pe.area / prob)
         * (nl * p_light / (nl * p_light + nc * p_cos))
+}
+
+/// Whether a point whose `rays` gather rays met `back` back faces lies inside an object
+/// (most of them did): the rule the meter, the point filter and the corrections' gather share.
+pub(crate) fn enclosed(back: u32, rays: u32) -> bool {
+    2 * back > rays
 }
 
 /// Running sums of the cosine gather.

@@ -131,7 +131,7 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<Gat
                     direct += mis_light_sample(view, x, n, &choice, (nl, nc), &mut rng);
                 }
                 let mut indirect = DVec3::ZERO;
-                let mut back = 0usize;
+                let mut back = 0u32;
                 for ci in 0..side {
                     for cj in 0..side {
                         let d =
@@ -173,7 +173,7 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<Gat
                     direct += view.luminaire_irradiance(x, n);
                 }
                 h += direct + indirect / (side * side) as f64;
-                enclosed += usize::from(2 * back > side * side);
+                enclosed += usize::from(super::meter::enclosed(back, (side * side) as u32));
             }
             Gathered {
                 h: h / points as f64,
