@@ -15,6 +15,8 @@ use std::time::Instant;
 
 #[path = "bench_bake.rs"]
 mod bench_bake;
+#[path = "bench_scale.rs"]
+mod bench_scale;
 
 /// Arguments of `radiosity bench`.
 #[derive(clap::Args)]
@@ -51,6 +53,10 @@ pub enum What {
     /// Lightmap bakes of glTF scenes at several texel sizes: time, texels/s, gather rays, the
     /// error against a path-traced reference, and the path tracer's time for the same error.
     Bake(bench_bake::BakeArgs),
+    /// The whole run stage by stage on the procedural hall family at several sizes (1M, 3M,
+    /// 10M triangles): each stage's time, peak memory, elements, links, shadow rays, and the
+    /// fitted exponents of time against triangles and elements.
+    Scale(bench_scale::ScaleArgs),
 }
 
 /// Arguments of `radiosity bench load`.
@@ -342,6 +348,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         Some(What::Hierarchical(h)) => return run_hierarchical(h),
         Some(What::Load(l)) => return run_load(l),
         Some(What::Bake(b)) => return bench_bake::run(b),
+        Some(What::Scale(s)) => return bench_scale::run(s),
         None => {}
     }
     let scene = builtin::cornell_box();

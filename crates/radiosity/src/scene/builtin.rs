@@ -21,7 +21,13 @@ pub const NAMES: &[&str] = &[
     "cornell-quads-split",
     "boxes-540",
     "terrain-1080",
+    "hall-1m",
+    "hall-3m",
+    "hall-10m",
 ];
+
+/// Most triangles a `hall-N` built-in may ask for (about 4 GB of polygons).
+pub const HALL_MAX_TRIANGLES: usize = 50_000_000;
 
 /// Linear sRGB reflectance of the measured white paint.
 pub const WHITE: [f64; 3] = [0.7380, 0.7362, 0.7372];
@@ -32,6 +38,16 @@ pub const RED: [f64; 3] = [0.4749, 0.0451, 0.0491];
 /// Emitted radiance of the light, W/(sr m^2).
 pub const LIGHT_KE: [f64; 3] = [20.0996, 10.5311, 2.6882];
 
+/// Whether `s` names a built-in scene: one of [`NAMES`], or `hall-N` with N triangles (`1m`,
+/// `250k`, `5000`; see [`super::procedural::hall`]) where no file of that name exists.
+pub fn is_name(s: &str) -> bool {
+    NAMES.contains(&s)
+        || s.strip_prefix("hall-")
+            .and_then(super::procedural::parse_size_name)
+            .is_some()
+            && !std::path::Path::new(s).exists()
+}
+
 /// Returns the built-in scene `name`.
 pub fn builtin(name: &str) -> Result<Scene> {
     match name {
@@ -40,6 +56,25 @@ pub fn builtin(name: &str) -> Result<Scene> {
         "cornell-quads-split" => Ok(split_quads(cornell_quads(), 31, "cornell-quads-split")),
         "boxes-540" => Ok(super::procedural::boxes_room(540, 7)),
         "terrain-1080" => Ok(super::procedural::terrain(1080, 708, 11)),
+        _ if name.starts_with("hall-") => {
+            let n = super::procedural::parse_size_name(&name[5..]).ok_or_else(|| {
+                Error::input(
+                    name,
+                    "a hall is named by its triangles, as hall-1m, hall-250k or hall-5000",
+                )
+            })?;
+            if n > HALL_MAX_TRIANGLES {
+                return Err(Error::input(
+                    name,
+                    format!("at most {HALL_MAX_TRIANGLES} triangles (hall-50m)"),
+                ));
+            }
+            // Named as asked (the output files are named after the scene).
+            Ok(Scene {
+                name: name.to_string(),
+                ..super::procedural::hall(n, 5)
+            })
+        }
         _ => Err(Error::input(
             name,
             format!(
@@ -332,5 +367,20 @@ pub fn cornell_camera(width: u32, height: u32) -> Camera {
         fov_y_deg: 39.3077,
         width,
         height,
+    }
+}
+
+#[cfg(test)]
+mod hall_name_tests {
+    use super::*;
+
+    #[test]
+    fn hall_names_are_built_ins_with_clear_errors() {
+        assert!(is_name("hall-5000") && is_name("hall-1m") && !is_name("hall-x"));
+        assert_eq!(builtin("hall-5000").unwrap().name, "hall-5000");
+        let e = builtin("hall-60m").unwrap_err().to_string();
+        assert!(e.contains("hall-60m") && e.contains("at most"), "{e}");
+        let e = builtin("hall-big").unwrap_err().to_string();
+        assert!(e.contains("hall-1m"), "{e}");
     }
 }

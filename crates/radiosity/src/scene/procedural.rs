@@ -238,3 +238,217 @@ pub fn terrain(n: usize, grid: usize, seed: u64) -> Scene {
         camera: None,
     }
 }
+
+/// Triangles of one box of [`hall`]: five faces, each split 3 x 3 quads of two triangles.
+const HALL_BOX_TRIANGLES: usize = 5 * 3 * 3 * 2;
+/// Side of one ceiling-panel cell of [`hall`], metres.
+const HALL_CELL: f64 = 8.0;
+
+/// The scale family of `radiosity bench scale`: a hall whose floor area grows with the size
+/// asked for, at a constant density of boxes and lights, so that every size is the same kind
+/// of scene (doubling the triangles doubles the floor, the boxes, the lamps and the walls).
+///
+/// The hall is a near-square rectangle of `c x r` cells of 8 x 8 m under a 4 m ceiling, with one 1.2 x 1.2 m
+/// emissive panel 1 cm below the ceiling at each cell's centre (Ke 40 W/(sr m^2)), and coloured
+/// walls. Each cell holds a 4 x 4 grid of 2 x 2 m slots, 14 of 16 on average holding one box
+/// (0.3-1.7 m wide, 0.2-2.5 m tall, three colours) inside its slot, so that boxes never
+/// overlap. Floor, ceiling and walls are one quad per cell. The cells are the fewest whose
+/// expected triangle count reaches `triangles` (at least 1), `c` = ceil(sqrt(cells)). Faces are counter-clockwise seen from
+/// their front (the room inward, the boxes outward); the boxes' bottoms are left out.
+pub fn hall(triangles: usize, seed: u64) -> Scene {
+    let mut rng = rand_pcg::Pcg32::seed_from_u64(seed);
+    // Expected triangles per cell: 14 boxes, floor, ceiling, panel (two each).
+    let per_cell = 14 * HALL_BOX_TRIANGLES + 6;
+    let cells = triangles.div_ceil(per_cell).max(1);
+    let c = (cells as f64).sqrt().ceil() as usize;
+    let r = cells.div_ceil(c);
+    let (w, d, h) = (c as f64 * HALL_CELL, r as f64 * HALL_CELL, 4.0);
+    let v = DVec3::new;
+    let mut polygons = Vec::new();
+    let (white, lamp, walls) = (0, 1, 2);
+    for j in 0..r {
+        for i in 0..c {
+            let (x0, z0) = (i as f64 * HALL_CELL, j as f64 * HALL_CELL);
+            let (x1, z1) = (x0 + HALL_CELL, z0 + HALL_CELL);
+            polygons.push(quad(
+                [
+                    v(x0, 0.0, z0),
+                    v(x0, 0.0, z1),
+                    v(x1, 0.0, z1),
+                    v(x1, 0.0, z0),
+                ],
+                white,
+                0,
+                "floor",
+            ));
+            polygons.push(quad(
+                [v(x0, h, z0), v(x1, h, z0), v(x1, h, z1), v(x0, h, z1)],
+                white,
+                1,
+                "ceiling",
+            ));
+            let (cx, cz, y, s) = (x0 + 4.0, z0 + 4.0, h - 0.01, 0.6);
+            polygons.push(quad(
+                [
+                    v(cx - s, y, cz - s),
+                    v(cx + s, y, cz - s),
+                    v(cx + s, y, cz + s),
+                    v(cx - s, y, cz + s),
+                ],
+                lamp,
+                3,
+                "lamps",
+            ));
+            for slot in 0..16 {
+                if rng.gen_range(0..8) == 0 {
+                    continue;
+                }
+                let (sx, sz) = (x0 + 2.0 * (slot % 4) as f64, z0 + 2.0 * (slot / 4) as f64);
+                let (hx, hz) = (rng.gen_range(0.15..0.85), rng.gen_range(0.15..0.85));
+                let (mx, mz) = (
+                    sx + rng.gen_range(hx + 0.05..2.0 - hx - 0.05),
+                    sz + rng.gen_range(hz + 0.05..2.0 - hz - 0.05),
+                );
+                let height = rng.gen_range(0.2..2.5);
+                let material = 3 + rng.gen_range(0..3);
+                box_faces(
+                    v(mx - hx, 0.0, mz - hz),
+                    v(mx + hx, height, mz + hz),
+                    3,
+                    material,
+                    4,
+                    &mut polygons,
+                );
+            }
+        }
+    }
+    // Walls, one quad per cell along each side, facing inward.
+    for k in 0..c {
+        let (a, b) = (k as f64 * HALL_CELL, (k + 1) as f64 * HALL_CELL);
+        polygons.push(quad(
+            [v(a, 0.0, 0.0), v(b, 0.0, 0.0), v(b, h, 0.0), v(a, h, 0.0)],
+            walls,
+            2,
+            "walls",
+        ));
+        polygons.push(quad(
+            [v(a, 0.0, d), v(a, h, d), v(b, h, d), v(b, 0.0, d)],
+            walls,
+            2,
+            "walls",
+        ));
+    }
+    for k in 0..r {
+        let (a, b) = (k as f64 * HALL_CELL, (k + 1) as f64 * HALL_CELL);
+        polygons.push(quad(
+            [v(0.0, 0.0, a), v(0.0, h, a), v(0.0, h, b), v(0.0, 0.0, b)],
+            walls,
+            2,
+            "walls",
+        ));
+        polygons.push(quad(
+            [v(w, 0.0, a), v(w, 0.0, b), v(w, h, b), v(w, h, a)],
+            walls,
+            2,
+            "walls",
+        ));
+    }
+    Scene {
+        luminaires: Vec::new(),
+        name: format!("hall-{}", size_name(triangles)),
+        polygons,
+        materials: vec![
+            Material::diffuse("white", [0.75, 0.75, 0.75]),
+            Material {
+                name: "lamp".into(),
+                rho: DVec3::splat(0.5),
+                emission: DVec3::splat(40.0),
+                texture: None,
+            },
+            Material::diffuse("wall", [0.6, 0.5, 0.4]),
+            Material::diffuse("box-red", [0.6, 0.2, 0.15]),
+            Material::diffuse("box-green", [0.2, 0.5, 0.25]),
+            Material::diffuse("box-grey", [0.5, 0.5, 0.5]),
+        ],
+        groups: ["floor", "ceiling", "walls", "lamps", "boxes"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        // From a corner at 2.2 m, across the hall towards a floor point at most 21 m in along
+        // each side.
+        camera: Some(super::Camera {
+            eye: [1.0, 2.2, 1.0],
+            look_at: [w.min(42.0) / 2.0, 0.8, d.min(42.0) / 2.0],
+            up: [0.0, 1.0, 0.0],
+            fov_y_deg: 60.0,
+            width: 640,
+            height: 360,
+        }),
+    }
+}
+
+/// `1000000` -> `1m`, `250000` -> `250k`, `1500` -> `1500`: the size part of a [`hall`] name.
+pub fn size_name(n: usize) -> String {
+    if n >= 1_000_000 && n.is_multiple_of(1_000_000) {
+        format!("{}m", n / 1_000_000)
+    } else if n >= 1000 && n.is_multiple_of(1000) {
+        format!("{}k", n / 1000)
+    } else {
+        n.to_string()
+    }
+}
+
+/// The inverse of [`size_name`]: `1m`, `250k`, `1500` (None for anything else, or 0).
+pub fn parse_size_name(s: &str) -> Option<usize> {
+    let (digits, unit) = match s.as_bytes().last()? {
+        b'm' | b'M' => (&s[..s.len() - 1], 1_000_000),
+        b'k' | b'K' => (&s[..s.len() - 1], 1000),
+        _ => (s, 1),
+    };
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    let n: usize = digits.parse().ok()?;
+    n.checked_mul(unit).filter(|&n| n > 0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn triangles(s: &Scene) -> usize {
+        s.polygons.iter().map(|p| p.vertices.len() - 2).sum()
+    }
+
+    #[test]
+    fn the_hall_has_about_the_triangles_asked_for_and_validates() {
+        for n in [3000, 50_000, 200_000] {
+            let s = hall(n, 5);
+            let t = triangles(&s);
+            // The cells are rounded up to a rectangle and the boxes are random: within 12 %.
+            assert!(
+                t as f64 >= 0.9 * n as f64 && t as f64 <= 1.12 * n as f64 + 3000.0,
+                "{n}: {t}"
+            );
+            let (v, warnings) = s.validate().unwrap();
+            assert!(warnings.is_empty(), "{warnings:?}");
+            assert_eq!(v.polygons.len(), hall(n, 5).polygons.len());
+        }
+        // Twice the triangles: about twice the lamps (the density stays).
+        let lamps = |s: &Scene| s.polygons.iter().filter(|p| p.material == 1).count();
+        let (a, b) = (hall(100_000, 5), hall(200_000, 5));
+        let ratio = lamps(&b) as f64 / lamps(&a) as f64;
+        assert!((1.8..2.2).contains(&ratio), "{ratio}");
+    }
+
+    #[test]
+    fn size_names_round_trip() {
+        for n in [1, 1500, 250_000, 1_000_000, 10_000_000] {
+            assert_eq!(parse_size_name(&size_name(n)), Some(n));
+        }
+        assert_eq!(parse_size_name("3M"), Some(3_000_000));
+        for bad in ["", "m", "0", "1.5m", "-3k", "k1", "99999999999999999999m"] {
+            assert_eq!(parse_size_name(bad), None, "{bad}");
+        }
+    }
+}

@@ -30,7 +30,7 @@ pub enum Source {
 impl Source {
     /// A built-in name if it is one, else a file path.
     pub fn parse(s: &str) -> Source {
-        if builtin::NAMES.contains(&s) {
+        if builtin::is_name(s) {
             Source::Builtin(s.to_string())
         } else {
             Source::Obj(PathBuf::from(s))
