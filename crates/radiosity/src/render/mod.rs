@@ -10,6 +10,7 @@
 pub mod cache;
 pub mod compare;
 pub mod gather;
+pub(crate) mod light_tree;
 pub mod meter;
 pub mod point_filter;
 pub mod regather;

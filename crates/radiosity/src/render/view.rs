@@ -42,6 +42,9 @@ pub struct SceneView<'a> {
     lights: Vec<EmitterPolygon>,
     /// Per entry of `emitters`: its polygon (index into `lights`).
     light_of: Vec<u32>,
+    /// With more than [`MAX_CHOSEN_LIGHTS`] emitting polygons: the tree that chooses among
+    /// them per point.
+    light_tree: Option<super::light_tree::LightTree>,
     /// Indirect irradiance gathered at the nodes, when the gather display uses it.
     pub node_indirect: Option<Vec<DVec3>>,
     /// Front patches that reflect light and the cumulative distribution of their reflected
@@ -57,8 +60,9 @@ pub struct SceneView<'a> {
     luminaires: Vec<crate::scene::luminaire::Luminaire>,
 }
 
-/// Emitting polygons up to which light samples choose among them per shaded point
-/// ([`SceneView::light_choice`]); beyond, by power alone.
+/// Emitting polygons up to which light samples choose among them per shaded point by each
+/// polygon's estimate ([`SceneView::light_choice`]); beyond, through a light tree
+/// (`render::light_tree`).
 const MAX_CHOSEN_LIGHTS: usize = 64;
 
 /// Share of the per-point light choice kept by power (a defensive mixture, Hesterberg 1995):
@@ -140,6 +144,8 @@ pub(crate) enum LightChoice {
     /// The cumulative distribution over `SceneView::lights` at one point, and each polygon's
     /// probability.
     Point(Vec<f64>, Vec<f64>),
+    /// Through `SceneView::light_tree` at this point and normal.
+    Tree(DVec3, DVec3),
 }
 
 /// A ray's nearest surface.
@@ -203,6 +209,28 @@ impl<'a> SceneView<'a> {
             .collect();
         emitter_cdf.iter_mut().for_each(|c| *c /= acc.max(1e-300));
         let (lights, light_of) = emitter_polygons(mesh, &emitters, acc);
+        let light_tree = (lights.len() > MAX_CHOSEN_LIGHTS).then(|| {
+            let bounds: Vec<super::light_tree::LightBounds> = lights
+                .iter()
+                .map(|l| {
+                    let (mut lo, mut hi) =
+                        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+                    for &k in &l.members {
+                        for v in mesh.patches[emitters[k as usize] as usize].vertices(mesh) {
+                            lo = lo.min(v);
+                            hi = hi.max(v);
+                        }
+                    }
+                    super::light_tree::LightBounds {
+                        lo,
+                        hi,
+                        power: l.power,
+                        normal: l.normal,
+                    }
+                })
+                .collect();
+            super::light_tree::LightTree::build(&bounds)
+        });
         let front = mesh.front_patches.min(mesh.patches.len());
         let power: Vec<f64> = (0..mesh.patches.len())
             .map(|i| {
@@ -238,6 +266,7 @@ impl<'a> SceneView<'a> {
             emitter_cdf,
             lights,
             light_of,
+            light_tree,
             mesh,
             bvh: Bvh::build(&geo),
             tris,
@@ -275,10 +304,15 @@ impl<'a> SceneView<'a> {
     /// (L A cos_x cos_y / (pi r^2 + A) at its centroid, the disk form keeping near polygons
     /// bounded) for half the samples, and by power for the other half ([`POWER_SHARE`]); so
     /// a panel far away or behind the point (a lamp facing away, a sky that a wall turns
-    /// from) no longer takes most samples because it is bright. Otherwise by power. Unbiased either way: [`SceneView::emitter_prob`] gives
-    /// the probability the estimators divide by.
+    /// from) no longer takes most samples because it is bright. With more, through the light
+    /// tree (`render::light_tree`: O(log n) per sample, no list per point); with one, by
+    /// power. Unbiased either way: [`SceneView::emitter_prob`] gives the probability the
+    /// estimators divide by.
     pub(crate) fn light_choice(&self, x: DVec3, n: DVec3) -> LightChoice {
-        if self.lights.len() < 2 || self.lights.len() > MAX_CHOSEN_LIGHTS {
+        if self.light_tree.is_some() {
+            return LightChoice::Tree(x, n);
+        }
+        if self.lights.len() < 2 {
             return LightChoice::Power;
         }
         let imp: Vec<f64> = self
@@ -336,6 +370,18 @@ impl<'a> SceneView<'a> {
                 let k = l.members[j] as usize;
                 (k, prob[g] / total * crate::sample::cdf_step(&l.cdf, j))
             }
+            LightChoice::Tree(x, n) => match &self.light_tree {
+                Some(tree) => {
+                    let (g, p, t) = tree.pick(*x, *n, u);
+                    let l = &self.lights[g];
+                    let j = crate::sample::cdf_pick(&l.cdf, t);
+                    (
+                        l.members[j] as usize,
+                        p * crate::sample::cdf_step(&l.cdf, j),
+                    )
+                }
+                None => self.pick_emitter(&LightChoice::Power, u),
+            },
         }
     }
 
@@ -349,6 +395,13 @@ impl<'a> SceneView<'a> {
                 let total = cdf.last().copied().unwrap_or(1.0);
                 prob[g] / total * p_power / self.lights[g].power.max(1e-300)
             }
+            LightChoice::Tree(x, n) => match &self.light_tree {
+                Some(tree) => {
+                    let g = self.light_of[k] as usize;
+                    tree.prob(*x, *n, g) * p_power / self.lights[g].power.max(1e-300)
+                }
+                None => p_power,
+            },
         }
     }
 
@@ -773,6 +826,105 @@ mod tests {
             }
             // Per sample: the choice by power puts 99 % of the samples on the far panel.
             assert!(stats[0] < 0.25 * stats[1], "{x}: sd {:?}", stats);
+        }
+    }
+
+    /// With more emitting polygons than the per-point list takes (100 panels over a floor,
+    /// every fourth facing up), light samples go through the light tree: unbiased against the
+    /// closed form, and far less noisy than the choice by power.
+    #[test]
+    fn many_lights_are_chosen_through_the_light_tree() {
+        let v = DVec3::new;
+        let quad = |p: [DVec3; 4], material: usize| Polygon {
+            vertices: p.to_vec(),
+            uvs: None,
+            material,
+            group: 0,
+            origin: "test".into(),
+        };
+        let mut polygons = vec![quad(
+            [
+                v(-1., 0., -1.),
+                v(-1., 0., 31.),
+                v(31., 0., 31.),
+                v(31., 0., -1.),
+            ],
+            0,
+        )];
+        let mut lamps = Vec::new();
+        for k in 0..100 {
+            let (x, z) = ((k % 10) as f64 * 3.0, (k / 10) as f64 * 3.0);
+            let s = 0.2;
+            let down = [
+                v(x - s, 1., z - s),
+                v(x + s, 1., z - s),
+                v(x + s, 1., z + s),
+                v(x - s, 1., z + s),
+            ];
+            if k % 4 == 3 {
+                let mut up = down;
+                up.reverse();
+                polygons.push(quad(up, 1));
+            } else {
+                polygons.push(quad(down, 1));
+                lamps.push(down);
+            }
+        }
+        let scene = Scene {
+            name: "lamps".into(),
+            polygons,
+            materials: vec![
+                Material::diffuse("grey", [0.5; 3]),
+                Material {
+                    emission: DVec3::splat(10.0),
+                    ..Material::diffuse("lamp", [0.0; 3])
+                },
+            ],
+            groups: vec!["all".into()],
+            camera: None,
+            luminaires: Vec::new(),
+        };
+        let mut settings = crate::Settings::default();
+        settings.render.enabled = false;
+        let solved = crate::Solved::solve(scene, &settings, &|_| {}).unwrap();
+        let view = solved.view(&settings);
+        assert!(view.light_tree.is_some());
+        let mut scratch = Vec::new();
+        for x in [v(4.4, 0.0, 7.9), v(13.0, 0.0, 22.0), v(29.0, 0.0, 1.0)] {
+            let exact: f64 = lamps
+                .iter()
+                .map(|l| 10.0 * super::super::meter::polygon_factor(x, DVec3::Y, l, &mut scratch))
+                .sum();
+            let choice = view.light_choice(x, DVec3::Y);
+            assert!(matches!(choice, LightChoice::Tree(..)));
+            let mut stats = Vec::new();
+            for choice in [choice, LightChoice::Power] {
+                let mut rng = rand_pcg::Pcg32::seed_from_u64(11);
+                let n = 40_000;
+                let (mut sum, mut sum2) = (0.0, 0.0);
+                for k in 0..n {
+                    let e = super::super::gather::light_sample(
+                        &view,
+                        x,
+                        DVec3::Y,
+                        &choice,
+                        (k % 4, 4),
+                        &mut rng,
+                    )
+                    .y;
+                    sum += e;
+                    sum2 += e * e;
+                }
+                let mean = sum / n as f64;
+                let sd = (sum2 / n as f64 - mean * mean).max(0.0).sqrt();
+                let sigma = sd / (n as f64).sqrt();
+                assert!(
+                    (mean - exact).abs() <= 4.0 * sigma + 1e-9,
+                    "{x}: mean {mean} +- {sigma}, exact {exact}"
+                );
+                stats.push(sd);
+            }
+            assert!(stats[0] < 0.5 * stats[1], "{x}: sd {:?}", stats);
         }
     }
 }
