@@ -195,6 +195,8 @@ fn run_size(n: usize, a: &ScaleArgs, budget: u64, dir: &std::path::Path) -> Resu
         .map(|p| p.vertices.len().saturating_sub(2))
         .sum();
     let files = radiosity::export::scene_obj::write_scene(dir, &scene, None)?;
+    // OBJ has no camera: the hall's view from its corner goes in through the settings.
+    let camera = scene.camera.clone();
     drop(scene);
     let obj = files
         .iter()
@@ -207,6 +209,7 @@ fn run_size(n: usize, a: &ScaleArgs, budget: u64, dir: &std::path::Path) -> Resu
         memory_budget_bytes: budget,
         ..Settings::default()
     };
+    settings.render.camera = camera;
     settings.render.width = Some(a.width);
     settings.render.height = Some(a.height);
 

@@ -23,7 +23,9 @@
 //! (`SceneView::light_choice`), and a pass casts at least `pass_rays` rays (more per point on
 //! small meshes), because on a room of a few thousand patches lit through windows the
 //! per-patch noise did not average out in the picture (its mean wandered by +-2 % with the
-//! seed). Each point also reports whether it is enclosed (most of its rays meet back faces:
+//! seed), and at most `pass_rays_max` (fewer per point on meshes of hundreds of thousands of
+//! patches, where the picture's own gather averages the noise and the full count would be
+//! most of the run's time). Each point also reports whether it is enclosed (most of its rays meet back faces:
 //! inside a closed object), and the patch its exposed share.
 //!
 //! Inputs: the patch mesh and a solution on it, the settings, the seed and the pass (each
@@ -58,6 +60,12 @@ pub struct RegatherSettings {
     /// covers much of the picture and its noise does not average out (a room of 2,500
     /// patches lit through windows: the image mean wandered by +-2 % from seed to seed).
     pub pass_rays: u64,
+    /// Gather rays and light samples a pass casts at most: on a mesh of very many patches,
+    /// each point gets fewer (in proportion, down to a sixteenth of `rays` and at least one
+    /// light sample), because there a patch covers a few pixels, and the picture's final
+    /// gather averages many patches' noise (ten million triangles: 3.5 billion rays at the
+    /// full count, 15 minutes of a laptop's two cores).
+    pub pass_rays_max: u64,
 }
 
 impl Default for RegatherSettings {
@@ -67,19 +75,35 @@ impl Default for RegatherSettings {
             rays: 64,
             light_samples: 8,
             pass_rays: 4_000_000,
+            pass_rays_max: PASS_RAYS_MAX,
         }
     }
 }
+
+/// Default of [`RegatherSettings::pass_rays_max`].
+/// Measured on hall-200k (155k leaves, 320 x 180, against Mitsuba 3): per-pixel RMSE 2.67,
+/// 2.66, 2.67, 2.66 % at 45, 22, 11 and 5.5 million rays per pass (the corrections' time
+/// 19 -> 2 s): the picture's final gather averages the patches' noise.
+const PASS_RAYS_MAX: u64 = 32_000_000;
 
 impl RegatherSettings {
     /// (gather rays side, light samples) per point on a mesh of `patches` patches.
     fn per_point(&self, patches: usize) -> (usize, u32) {
         let points = self.points.max(1) as u64;
         let base = self.rays.max(1) as u64;
-        let want = self.pass_rays / (patches.max(1) as u64 * points).max(1);
-        let scale = (want as f64 / base as f64).clamp(1.0, 4.0);
-        let side = ((base as f64 * scale).sqrt().ceil() as usize).max(1);
-        let light = (self.light_samples as f64 * scale).round() as u32;
+        let point_count = (patches.max(1) as u64 * points).max(1);
+        let want = self.pass_rays / point_count;
+        let mut scale = (want as f64 / base as f64).clamp(1.0, 4.0);
+        let allowed = self.pass_rays_max.max(self.pass_rays) / point_count;
+        let full = base + self.light_samples as u64;
+        let capped = allowed < full;
+        if capped {
+            scale = (allowed as f64 / full as f64).max(1.0 / 16.0);
+        }
+        // Rounded down under the cap, so that the pass stays within it.
+        let side = (base as f64 * scale).sqrt();
+        let side = (if capped { side.floor() } else { side.ceil() } as usize).max(1);
+        let light = ((self.light_samples as f64 * scale).round() as u32).max(1);
         (side, light)
     }
 }
@@ -199,4 +223,28 @@ pub fn gather(
     let view =
         SceneView::new(mesh, solution, two_sided, scale).with_luminaires(luminaires.to_vec());
     pass(&view, s, seed, pass_index as u32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RegatherSettings;
+
+    #[test]
+    fn the_rays_per_point_follow_the_pass_budget() {
+        let s = RegatherSettings::default();
+        // Few patches: up to 4 x the rays; between the two budgets: as set.
+        assert_eq!(s.per_point(1000), (16, 32));
+        assert_eq!(s.per_point(50_000), (8, 8));
+        // Many: in proportion to the cap (32M / (600k x 4) = 13 of 72 per point), down to a
+        // sixteenth and one light sample.
+        assert_eq!(s.per_point(600_000), (3, 1));
+        let (side, light) = s.per_point(6_000_000);
+        assert_eq!((side, light), (2, 1));
+        let rays = |patches: usize| {
+            let (side, light) = s.per_point(patches);
+            patches as u64 * 4 * (side * side) as u64 + patches as u64 * 4 * light as u64
+        };
+        assert!(rays(600_000) <= s.pass_rays_max, "{}", rays(600_000));
+        assert!(rays(200_000) <= s.pass_rays_max, "{}", rays(200_000));
+    }
 }
