@@ -92,12 +92,13 @@ impl Budget {
         let p = &tree.prims;
         let heap = |bytes: u64| bytes + ALLOC_OVERHEAD;
         let prims: u64 =
-            p.p.iter()
+            p.uv.iter()
+                .flatten()
                 .map(|v| heap(cap_bytes(v)))
-                .chain(p.uv.iter().flatten().map(|v| heap(cap_bytes(v))))
                 .chain(p.textures.iter().map(|t| heap(cap_bytes(&t.texels))))
                 .sum::<u64>()
                 + cap_bytes(&p.p)
+                + cap_bytes(&p.n)
                 + cap_bytes(&p.uv)
                 + cap_bytes(&p.polygon)
                 + cap_bytes(&p.rho)

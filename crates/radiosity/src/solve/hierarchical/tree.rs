@@ -67,7 +67,12 @@ pub(super) struct Cluster {
 }
 
 pub(super) struct Prims {
-    pub(super) p: Vec<Vec<DVec3>>,
+    /// Corners (the first `n` of 4), inline: every sample point on an element reads them,
+    /// and a list per primitive cost a cache miss each time (a fifth of the refinement's
+    /// time at a million triangles).
+    pub(super) p: Vec<[DVec3; 4]>,
+    /// Corner count, 3 or 4.
+    pub(super) n: Vec<u8>,
     pub(super) uv: Vec<Option<Vec<DVec2>>>,
     pub(super) polygon: Vec<usize>,
     pub(super) rho: Vec<DVec3>,
@@ -102,10 +107,10 @@ impl Prims {
 
     fn at(&self, prim: u32, d: DVec2) -> DVec3 {
         let v = &self.p[prim as usize];
-        if v.len() == 4 {
+        if self.n[prim as usize] == 4 {
             bilerp(v, d.x, d.y)
         } else {
-            lerp_triangle(v, d.x, d.y)
+            lerp_triangle(&v[..3], d.x, d.y)
         }
     }
 }
@@ -167,6 +172,7 @@ impl Tree {
     pub(super) fn build(scene: &Scene, two_sided: bool) -> Tree {
         let mut prims = Prims {
             p: Vec::new(),
+            n: Vec::new(),
             uv: Vec::new(),
             polygon: Vec::new(),
             rho: Vec::new(),
@@ -186,7 +192,10 @@ impl Tree {
             let m = &scene.materials[poly.material];
             for pr in primitives(poly) {
                 prims.tex.push(tex_of_material[poly.material]);
-                prims.p.push(pr.p);
+                let mut corners = [DVec3::ZERO; 4];
+                corners[..pr.p.len()].copy_from_slice(&pr.p);
+                prims.p.push(corners);
+                prims.n.push(pr.p.len() as u8);
                 prims.uv.push(pr.uv);
                 prims.polygon.push(i);
                 prims.rho.push(m.rho);
@@ -198,7 +207,8 @@ impl Tree {
             // The twins: the same corners (the element reverses them), texture coordinates,
             // polygon, reflectance, emission and texture as make_two_sided gives a back patch.
             for k in 0..prims.front {
-                prims.p.push(prims.p[k].clone());
+                prims.p.push(prims.p[k]);
+                prims.n.push(prims.n[k]);
                 prims.uv.push(prims.uv[k].clone());
                 prims.polygon.push(prims.polygon[k]);
                 prims.rho.push(prims.rho[k]);
@@ -219,7 +229,7 @@ impl Tree {
             DVec2::ZERO,
         ];
         let root = |i: usize| {
-            let n = prims.p[i].len() as u8;
+            let n = prims.n[i];
             make_element(&prims, i as u32, n, if n == 4 { unit } else { tri }, NONE)
         };
         let mut elements: Vec<Element> = (0..prims.front)
