@@ -244,21 +244,93 @@ fn prescan_mtl(text: &str, file: &str) -> Result<String> {
 }
 
 /// Checks the numeric fields of `v`, `vt` and `f` lines and reports the first bad one.
+///
+/// In parallel over chunks of whole lines (about 1 MiB each): a first pass counts each
+/// chunk's lines and vertices, so that the second, which checks them, knows every line's
+/// number and how many vertices come before it (a face may only refer to those). Errors are
+/// the first in file order, as a sequential scan would report them.
 fn prescan(text: &str, file: &str) -> Result<()> {
-    let mut vertices = 0usize;
+    prescan_in(text, file, 1 << 20)
+}
+
+/// [`prescan`] with chunks of about `chunk` bytes.
+fn prescan_in(text: &str, file: &str, chunk: usize) -> Result<()> {
+    use rayon::prelude::*;
+    let chunks = line_chunks(text, chunk.max(1));
+    let counts: Vec<(usize, usize)> = chunks
+        .par_iter()
+        .map(|c| {
+            c.lines().fold((0, 0), |(l, v), line| {
+                (
+                    l + 1,
+                    v + usize::from(line.split_whitespace().next() == Some("v")),
+                )
+            })
+        })
+        .collect();
+    let mut starts = Vec::with_capacity(chunks.len());
+    let (mut lines, mut vertices) = (0usize, 0usize);
+    for &(l, v) in &counts {
+        starts.push((lines, vertices));
+        lines += l;
+        vertices += v;
+    }
+    chunks
+        .par_iter()
+        .zip(&starts)
+        .map(|(c, &(line0, v0))| prescan_lines(c, file, line0, v0))
+        // Every chunk's result, then the first error in file order (rayon's own collect
+        // into a Result returns whichever error a thread found first).
+        .collect::<Vec<Result<()>>>()
+        .into_iter()
+        .collect::<Result<Vec<()>>>()?;
+    if vertices == 0 {
+        return Err(Error::input(
+            file,
+            "no vertices: this is not an OBJ file or it is empty/truncated",
+        ));
+    }
+    Ok(())
+}
+
+/// `text` split after newlines into pieces of about `size` bytes (the last may be shorter).
+fn line_chunks(text: &str, size: usize) -> Vec<&str> {
+    let mut out = Vec::new();
+    let mut rest = text;
+    while !rest.is_empty() {
+        let cut = if rest.len() <= size {
+            rest.len()
+        } else {
+            rest.as_bytes()[size..]
+                .iter()
+                .position(|&b| b == b'\n')
+                .map_or(rest.len(), |k| size + k + 1)
+        };
+        let (head, tail) = rest.split_at(cut);
+        out.push(head);
+        rest = tail;
+    }
+    out
+}
+
+/// The checks of [`prescan`] on whole lines, the first numbered `line0 + 1`, with
+/// `vertices_before` vertices defined before them.
+fn prescan_lines(text: &str, file: &str, line0: usize, vertices_before: usize) -> Result<()> {
+    let mut vertices = vertices_before;
     for (n, line) in text.lines().enumerate() {
-        let at = || format!("{file}:{}", n + 1);
+        let at = || format!("{file}:{}", line0 + n + 1);
         let mut words = line.split_whitespace();
         match words.next() {
             Some("v") => {
-                let vals: Vec<&str> = words.collect();
-                if vals.len() < 3 {
+                // No list per line: this runs for every vertex of the file.
+                let vals = [words.next(), words.next(), words.next()];
+                let [Some(x), Some(y), Some(z)] = vals else {
                     return Err(Error::input(
                         at(),
                         "vertex line needs three coordinates: 'v x y z'",
                     ));
-                }
-                for w in &vals[..3] {
+                };
+                for w in [x, y, z] {
                     match w.parse::<f64>() {
                         Ok(x) if x.is_finite() => {}
                         Ok(_) => {
@@ -290,11 +362,10 @@ fn prescan(text: &str, file: &str) -> Result<()> {
                 }
             }
             Some("f") => {
-                let vals: Vec<&str> = words.collect();
-                if vals.len() < 3 {
+                if words.clone().count() < 3 {
                     return Err(Error::input(at(), "a face needs at least three vertices"));
                 }
-                for w in vals {
+                for w in words {
                     let first = w.split('/').next().unwrap_or("");
                     match first.parse::<i64>() {
                         Ok(i) if i > 0 && i as usize <= vertices => {}
@@ -311,12 +382,6 @@ fn prescan(text: &str, file: &str) -> Result<()> {
             }
             _ => {}
         }
-    }
-    if vertices == 0 {
-        return Err(Error::input(
-            file,
-            "no vertices: this is not an OBJ file or it is empty/truncated",
-        ));
     }
     Ok(())
 }
@@ -371,4 +436,46 @@ fn unrepresentable(m: &tobj::Material, rho: DVec3) -> Option<String> {
         rho.y,
         rho.z
     ))
+}
+
+#[cfg(test)]
+mod prescan_tests {
+    use super::{line_chunks, prescan_in};
+
+    /// The parallel scan reports what one sequential pass would: the same first error, with
+    /// the same line number and vertex count, whatever the chunks.
+    #[test]
+    fn chunked_prescan_reports_what_a_whole_scan_does() {
+        let good = "# a file\r\nv 0 0 0\nv 1 0 0\n  v 0 1 0\nvt 0.5 0.5\nf 1 2 3\nf -1 -2 -3\nv 1 1 0\nf 1/1 2/1 4/1\n";
+        let cases = [
+            good.to_string(),
+            format!("{good}f 1 2 9\n"),
+            format!("{good}v 1 x 0\nv 1\n"),
+            format!("{good}v 1 2\n"),
+            format!("{good}vt 0 nan\n"),
+            format!("{good}f 1 2\nv inf 0 0\n"),
+            format!("{good}f 1 2 0\n"),
+            format!("f 1 2 3\n{good}"),
+            "# nothing\n".to_string(),
+            String::new(),
+        ];
+        for text in &cases {
+            let whole = prescan_in(text, "t.obj", usize::MAX).map_err(|e| e.to_string());
+            for chunk in [1, 7, 16, 40] {
+                let parts = line_chunks(text, chunk);
+                assert_eq!(parts.concat(), *text);
+                assert!(parts[..parts.len().saturating_sub(1)]
+                    .iter()
+                    .all(|p| p.ends_with('\n')));
+                let got = prescan_in(text, "t.obj", chunk).map_err(|e| e.to_string());
+                assert_eq!(got, whole, "chunk {chunk}: {text:?}");
+            }
+        }
+        assert!(prescan_in(&cases[0], "t.obj", 8).is_ok());
+        let e = prescan_in(&cases[1], "t.obj", 8).unwrap_err().to_string();
+        assert!(
+            e.contains("t.obj:10") && e.contains("only 4 vertices"),
+            "{e}"
+        );
+    }
 }
