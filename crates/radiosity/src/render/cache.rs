@@ -60,10 +60,21 @@ struct Record {
     gr: [DVec3; 3],
 }
 
+/// What the lookup tests of a record before it reads the rest (kept apart so the tests walk
+/// 56 bytes a record, not 224: the lookup was a third of a 1920 x 1080 render's time).
+#[derive(Clone, Copy, Debug)]
+struct Key {
+    x: DVec3,
+    n: DVec3,
+    r: f64,
+}
+
 /// The records of one image and a screen-space grid to find them.
 #[derive(Clone, Debug)]
 pub(crate) struct IrradianceCache {
     records: Vec<Record>,
+    /// Per record, its position, normal and reach (the same values as in `records`).
+    keys: Vec<Key>,
     accuracy: f64,
     tiles_x: u32,
     tiles_y: u32,
@@ -86,6 +97,7 @@ impl IrradianceCache {
         let (tiles_x, tiles_y) = (w.div_ceil(TILE), h.div_ceil(TILE));
         let mut cache = IrradianceCache {
             records: Vec::new(),
+            keys: Vec::new(),
             accuracy: a,
             tiles_x,
             tiles_y,
@@ -194,6 +206,11 @@ impl IrradianceCache {
                 self.bins[(ty * self.tiles_x as i64 + tx) as usize].push(id);
             }
         }
+        self.keys.push(Key {
+            x: rec.x,
+            n: rec.n,
+            r: rec.r,
+        });
         self.records.push(rec);
     }
 
@@ -210,12 +227,19 @@ impl IrradianceCache {
             (py / TILE).min(self.tiles_y - 1) * self.tiles_x + (px / TILE).min(self.tiles_x - 1);
         let (mut sum, mut weight) = (DVec3::ZERO, 0.0);
         for &i in &self.bins[tile as usize] {
-            let r = &self.records[i as usize];
+            let r = &self.keys[i as usize];
             let cos = n.dot(r.n);
             if cos <= 0.0 {
                 continue;
             }
             let dx = x - r.x;
+            // Out of reach by distance alone, with a margin far above rounding, so that only
+            // records that the exact test below would also refuse are skipped (eps >=
+            // |dx| / R): it saves two square roots and a division for most of a tile's records.
+            let reach = a * r.r;
+            if dx.length_squared() > reach * reach * (1.0 + 1e-6) {
+                continue;
+            }
             // A record in front of x sees surroundings that x does not (Ward's test).
             if dx.dot(n + r.n) * 0.5 < -1e-3 * r.r {
                 continue;
@@ -227,12 +251,13 @@ impl IrradianceCache {
                 // The change is bounded to half the record's value either way: a noisy
                 // gradient at an edge must not extrapolate into a blob.
                 let turn = r.n.cross(n);
+                let rec = &self.records[i as usize];
                 let change = DVec3::new(
-                    dx.dot(r.gt[0]) + turn.dot(r.gr[0]),
-                    dx.dot(r.gt[1]) + turn.dot(r.gr[1]),
-                    dx.dot(r.gt[2]) + turn.dot(r.gr[2]),
+                    dx.dot(rec.gt[0]) + turn.dot(rec.gr[0]),
+                    dx.dot(rec.gt[1]) + turn.dot(rec.gr[1]),
+                    dx.dot(rec.gt[2]) + turn.dot(rec.gr[2]),
                 );
-                let e = r.e + change.clamp(-0.5 * r.e, 0.5 * r.e);
+                let e = rec.e + change.clamp(-0.5 * rec.e, 0.5 * rec.e);
                 sum += e * wgt;
                 weight += wgt;
             }

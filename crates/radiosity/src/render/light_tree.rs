@@ -27,6 +27,7 @@
 //! with power has a positive probability; deterministic (no randomness in the build).
 
 use glam::DVec3;
+use std::cell::Cell;
 
 /// Share of each descent step chosen by the children's power rather than their importance.
 const POWER_SHARE: f64 = 0.1;
@@ -46,8 +47,10 @@ pub(crate) struct LightBounds {
 
 #[derive(Clone, Copy, Debug)]
 struct Node {
-    lo: DVec3,
-    hi: DVec3,
+    /// Centre of the box and a quarter of its squared diagonal (its bounding sphere's squared
+    /// radius), as `importance` reads them.
+    centre: DVec3,
+    r2: f64,
     power: f64,
     /// Normal cone: axis and the cosine and sine of its half-angle (-1 and 0: any
     /// direction).
@@ -102,8 +105,8 @@ impl LightTree {
                 .fold(0.0, f64::max)
         };
         self.nodes.push(Node {
-            lo,
-            hi,
+            centre: (lo + hi) * 0.5,
+            r2: (hi - lo).length_squared() * 0.25,
             power,
             axis,
             cos_spread: spread.cos(),
@@ -142,8 +145,7 @@ impl LightTree {
     /// inverse trigonometry: this runs a few dozen times per light sample).
     fn importance(&self, k: u32, x: DVec3, n: DVec3) -> f64 {
         let node = &self.nodes[k as usize];
-        let c = (node.lo + node.hi) * 0.5;
-        let r2 = (node.hi - node.lo).length_squared() * 0.25;
+        let (c, r2) = (node.centre, node.r2);
         let d = c - x;
         let d2 = d.length_squared();
         if d2 <= r2 {
@@ -190,12 +192,33 @@ impl LightTree {
         (1.0 - POWER_SHARE) * ia / total + POWER_SHARE * by_power
     }
 
+    /// [`LightTree::first_child_prob`] through `memo` (the same value: the memo only saves
+    /// recomputing it).
+    fn first_child_prob_memo(&self, k: u32, x: DVec3, n: DVec3, memo: &Memo) -> f64 {
+        let slot = k as usize % MEMO_SLOTS;
+        if memo.node[slot].get() == k {
+            return memo.prob[slot].get();
+        }
+        let p = self.first_child_prob(k, x, n);
+        memo.node[slot].set(k);
+        memo.prob[slot].set(p);
+        p
+    }
+
     /// The polygon the uniform `u` in [0, 1) picks at x (normal n), its probability, and a
     /// uniform number left over from `u` (for the choice within the polygon).
+    #[cfg(test)]
     pub(crate) fn pick(&self, x: DVec3, n: DVec3, u: f64) -> (usize, f64, f64) {
+        self.pick_memo(x, n, u, &Memo::new())
+    }
+
+    /// [`LightTree::pick`] with the descent probabilities kept in `memo`, which must be one
+    /// point's (x and n the same on every call with it): the light samples of one point share
+    /// the top of their descents.
+    pub(crate) fn pick_memo(&self, x: DVec3, n: DVec3, u: f64, memo: &Memo) -> (usize, f64, f64) {
         let (mut k, mut prob, mut u) = (0u32, 1.0, u.clamp(0.0, 1.0));
         while self.nodes[k as usize].light == NONE {
-            let p = self.first_child_prob(k, x, n);
+            let p = self.first_child_prob_memo(k, x, n, memo);
             let [a, b] = self.nodes[k as usize].child;
             if u < p {
                 u /= p.max(1e-300);
@@ -212,7 +235,13 @@ impl LightTree {
     }
 
     /// The probability that [`LightTree::pick`] picks polygon `g` at x (normal n).
+    #[cfg(test)]
     pub(crate) fn prob(&self, x: DVec3, n: DVec3, g: usize) -> f64 {
+        self.prob_memo(x, n, g, &Memo::new())
+    }
+
+    /// [`LightTree::prob`] through one point's `memo` (see [`LightTree::pick_memo`]).
+    pub(crate) fn prob_memo(&self, x: DVec3, n: DVec3, g: usize, memo: &Memo) -> f64 {
         let mut k = self.leaf_of[g];
         let mut prob = 1.0;
         loop {
@@ -220,13 +249,33 @@ impl LightTree {
             if up == NONE {
                 return prob;
             }
-            let p = self.first_child_prob(up, x, n);
+            let p = self.first_child_prob_memo(up, x, n, memo);
             prob *= if self.nodes[up as usize].child[0] == k {
                 p
             } else {
                 1.0 - p
             };
             k = up;
+        }
+    }
+}
+
+/// Slots of a [`Memo`].
+const MEMO_SLOTS: usize = 32;
+
+/// One point's descent probabilities, by node (direct-mapped: a node whose slot another
+/// took is recomputed). A camera sample's four light samples descend the same top levels,
+/// which was a quarter of a 1920 x 1080 render of a hall of 6,000 lamps.
+pub(crate) struct Memo {
+    node: [Cell<u32>; MEMO_SLOTS],
+    prob: [Cell<f64>; MEMO_SLOTS],
+}
+
+impl Memo {
+    pub(crate) fn new() -> Memo {
+        Memo {
+            node: std::array::from_fn(|_| Cell::new(NONE)),
+            prob: std::array::from_fn(|_| Cell::new(0.0)),
         }
     }
 }
@@ -274,6 +323,33 @@ mod tests {
                 assert!(
                     (got - want).abs() < 1e-9 || (want <= 0.0 && got <= 1e-9),
                     "{t} {a}: {got} {want}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_shared_memo_changes_no_pick_and_no_probability() {
+        // One point's memo across many picks and probabilities (slots collide and are
+        // overwritten) gives bit for bit what a fresh memo per call gives.
+        let lights = lamps();
+        let tree = LightTree::build(&lights);
+        let mut rng = rand_pcg::Pcg32::seed_from_u64(9);
+        for _ in 0..20 {
+            let x = DVec3::new(rng.gen_range(-5.0..160.0), rng.gen_range(0.0..4.5), 30.0);
+            let n = DVec3::new(rng.gen_range(-1.0..1.0), 1.0, 0.2).normalize();
+            let memo = Memo::new();
+            for _ in 0..40 {
+                let u: f64 = rng.gen();
+                let fresh = tree.pick(x, n, u);
+                let shared = tree.pick_memo(x, n, u, &memo);
+                assert_eq!(fresh.0, shared.0);
+                assert_eq!(fresh.1.to_bits(), shared.1.to_bits());
+                assert_eq!(fresh.2.to_bits(), shared.2.to_bits());
+                let g = rng.gen_range(0..lights.len());
+                assert_eq!(
+                    tree.prob(x, n, g).to_bits(),
+                    tree.prob_memo(x, n, g, &memo).to_bits()
                 );
             }
         }

@@ -25,7 +25,8 @@
 //! per-patch noise did not average out in the picture (its mean wandered by +-2 % with the
 //! seed), and at most `pass_rays_max` (fewer per point on meshes of hundreds of thousands of
 //! patches, where the picture's own gather averages the noise and the full count would be
-//! most of the run's time). Each point also reports whether it is enclosed (most of its rays meet back faces:
+//! most of the run's time; past a sixteenth of the rays per point, one point per patch). Each
+//! point also reports whether it is enclosed (most of its rays meet back faces:
 //! inside a closed object), and the patch its exposed share.
 //!
 //! Inputs: the patch mesh and a solution on it, the settings, the seed and the pass (each
@@ -62,7 +63,7 @@ pub struct RegatherSettings {
     pub pass_rays: u64,
     /// Gather rays and light samples a pass casts at most: on a mesh of very many patches,
     /// each point gets fewer (in proportion, down to a sixteenth of `rays` and at least one
-    /// light sample), because there a patch covers a few pixels, and the picture's final
+    /// light sample; below that, each patch gets one point instead of `points`), because there a patch covers a few pixels, and the picture's final
     /// gather averages many patches' noise (ten million triangles: 3.5 billion rays at the
     /// full count, 15 minutes of a laptop's two cores).
     pub pass_rays_max: u64,
@@ -87,24 +88,36 @@ impl Default for RegatherSettings {
 const PASS_RAYS_MAX: u64 = 32_000_000;
 
 impl RegatherSettings {
-    /// (gather rays side, light samples) per point on a mesh of `patches` patches.
-    fn per_point(&self, patches: usize) -> (usize, u32) {
+    /// (points per patch, gather rays side, light samples per point) on a mesh of `patches`
+    /// patches.
+    fn per_point(&self, patches: usize) -> (usize, usize, u32) {
         let points = self.points.max(1) as u64;
         let base = self.rays.max(1) as u64;
-        let point_count = (patches.max(1) as u64 * points).max(1);
-        let want = self.pass_rays / point_count;
+        let patch_count = patches.max(1) as u64;
+        let want = self.pass_rays / (patch_count * points).max(1);
         let mut scale = (want as f64 / base as f64).clamp(1.0, 4.0);
-        let allowed = self.pass_rays_max.max(self.pass_rays) / point_count;
         let full = base + self.light_samples as u64;
+        let cap = self.pass_rays_max.max(self.pass_rays);
+        let allowed = cap / (patch_count * points).max(1);
+        let mut points = points;
         let capped = allowed < full;
         if capped {
-            scale = (allowed as f64 / full as f64).max(1.0 / 16.0);
+            scale = allowed as f64 / full as f64;
+            if scale < 1.0 / 16.0 && points > 1 {
+                // Below a sixteenth of the rays per point, the points go first: one point
+                // per patch (still uniform over it, so H stays unbiased), with the rays the
+                // cap leaves it. Ten million triangles: 5 million patches, 4 points at the
+                // floor were 105 million rays a pass, 3 times the cap.
+                points = 1;
+                scale = (cap / patch_count) as f64 / full as f64;
+            }
+            scale = scale.clamp(1.0 / 16.0, 1.0);
         }
         // Rounded down under the cap, so that the pass stays within it.
         let side = (base as f64 * scale).sqrt();
         let side = (if capped { side.floor() } else { side.ceil() } as usize).max(1);
         let light = ((self.light_samples as f64 * scale).round() as u32).max(1);
-        (side, light)
+        (points as usize, side, light)
     }
 }
 
@@ -124,8 +137,7 @@ pub struct Gathered {
 /// One pass: what the gather found at each patch.
 fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<Gathered> {
     let mesh = view.mesh;
-    let (side, light_samples) = s.per_point(mesh.patches.len());
-    let points = s.points.max(1) as usize;
+    let (points, side, light_samples) = s.per_point(mesh.patches.len());
     let pside = (points as f64).sqrt().ceil() as usize;
 
     (0..mesh.patches.len())
@@ -233,18 +245,30 @@ mod tests {
     fn the_rays_per_point_follow_the_pass_budget() {
         let s = RegatherSettings::default();
         // Few patches: up to 4 x the rays; between the two budgets: as set.
-        assert_eq!(s.per_point(1000), (16, 32));
-        assert_eq!(s.per_point(50_000), (8, 8));
+        assert_eq!(s.per_point(1000), (4, 16, 32));
+        assert_eq!(s.per_point(50_000), (4, 8, 8));
         // Many: in proportion to the cap (32M / (600k x 4) = 13 of 72 per point), down to a
         // sixteenth and one light sample.
-        assert_eq!(s.per_point(600_000), (3, 1));
-        let (side, light) = s.per_point(6_000_000);
-        assert_eq!((side, light), (2, 1));
+        assert_eq!(s.per_point(600_000), (4, 3, 1));
+        assert_eq!(s.per_point(1_500_000), (4, 2, 1));
+        // Beyond that, one point per patch with what the cap leaves (32M / 1.9M = 16 of 72).
+        assert_eq!(s.per_point(1_900_000), (1, 3, 2));
+        assert_eq!(s.per_point(2_500_000), (1, 3, 1));
+        assert_eq!(s.per_point(6_000_000), (1, 2, 1));
         let rays = |patches: usize| {
-            let (side, light) = s.per_point(patches);
-            patches as u64 * 4 * (side * side) as u64 + patches as u64 * 4 * light as u64
+            let (points, side, light) = s.per_point(patches);
+            (patches * points) as u64 * ((side * side) as u64 + light as u64)
         };
-        assert!(rays(600_000) <= s.pass_rays_max, "{}", rays(600_000));
-        assert!(rays(200_000) <= s.pass_rays_max, "{}", rays(200_000));
+        for patches in [
+            200_000, 600_000, 1_500_000, 1_900_000, 2_100_000, 2_500_000, 6_000_000,
+        ] {
+            assert!(
+                rays(patches) <= s.pass_rays_max,
+                "{patches}: {}",
+                rays(patches)
+            );
+        }
+        // Past the floor of one point and five rays, the cap cannot hold (64M patches).
+        assert_eq!(s.per_point(64_000_000), (1, 2, 1));
     }
 }

@@ -138,14 +138,18 @@ fn emitter_polygons(
 
 /// How a light sample chooses its emitting polygon: by power (the same for every point), or
 /// by a per-point distribution over the polygons.
+// The tree's memo (400 bytes) stays inline: a choice lives on the stack of one point's
+// samples, and boxing it would allocate once per camera sample.
+#[allow(clippy::large_enum_variant)]
 pub(crate) enum LightChoice {
     /// By power: `SceneView::emitter_cdf`.
     Power,
     /// The cumulative distribution over `SceneView::lights` at one point, and each polygon's
     /// probability.
     Point(Vec<f64>, Vec<f64>),
-    /// Through `SceneView::light_tree` at this point and normal.
-    Tree(DVec3, DVec3),
+    /// Through `SceneView::light_tree` at this point and normal, with the point's memo of
+    /// descent probabilities.
+    Tree(DVec3, DVec3, super::light_tree::Memo),
 }
 
 /// A ray's nearest surface.
@@ -310,7 +314,7 @@ impl<'a> SceneView<'a> {
     /// estimators divide by.
     pub(crate) fn light_choice(&self, x: DVec3, n: DVec3) -> LightChoice {
         if self.light_tree.is_some() {
-            return LightChoice::Tree(x, n);
+            return LightChoice::Tree(x, n, super::light_tree::Memo::new());
         }
         if self.lights.len() < 2 {
             return LightChoice::Power;
@@ -370,9 +374,9 @@ impl<'a> SceneView<'a> {
                 let k = l.members[j] as usize;
                 (k, prob[g] / total * crate::sample::cdf_step(&l.cdf, j))
             }
-            LightChoice::Tree(x, n) => match &self.light_tree {
+            LightChoice::Tree(x, n, memo) => match &self.light_tree {
                 Some(tree) => {
-                    let (g, p, t) = tree.pick(*x, *n, u);
+                    let (g, p, t) = tree.pick_memo(*x, *n, u, memo);
                     let l = &self.lights[g];
                     let j = crate::sample::cdf_pick(&l.cdf, t);
                     (
@@ -395,10 +399,10 @@ impl<'a> SceneView<'a> {
                 let total = cdf.last().copied().unwrap_or(1.0);
                 prob[g] / total * p_power / self.lights[g].power.max(1e-300)
             }
-            LightChoice::Tree(x, n) => match &self.light_tree {
+            LightChoice::Tree(x, n, memo) => match &self.light_tree {
                 Some(tree) => {
                     let g = self.light_of[k] as usize;
-                    tree.prob(*x, *n, g) * p_power / self.lights[g].power.max(1e-300)
+                    tree.prob_memo(*x, *n, g, memo) * p_power / self.lights[g].power.max(1e-300)
                 }
                 None => p_power,
             },
