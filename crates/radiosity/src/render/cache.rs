@@ -69,6 +69,19 @@ struct Key {
     r: f64,
 }
 
+/// The records that may reach the points seen through one pixel, with their depth along the
+/// pixel's axis, their reach at the cache's accuracy and a rounding margin
+/// ([`IrradianceCache::pixel_candidates`]).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct PixelCandidates {
+    ids: Vec<u32>,
+    depth: Vec<f64>,
+    reach: Vec<f64>,
+    margin: Vec<f64>,
+    eye: DVec3,
+    axis: DVec3,
+}
+
 /// The records of one image and a screen-space grid to find them.
 #[derive(Clone, Debug)]
 pub(crate) struct IrradianceCache {
@@ -132,8 +145,16 @@ impl IrradianceCache {
                     on && !earlier
                 })
                 .filter(|&k| {
-                    gbuffer[k as usize]
-                        .is_some_and(|(x, n)| cache.interpolate(k % w, k / w, x, n, a).is_none())
+                    gbuffer[k as usize].is_some_and(|(x, n)| {
+                        cache
+                            .interpolate(
+                                cache.bins[cache.tile(k % w, k / w)].iter().copied(),
+                                x,
+                                n,
+                                a,
+                            )
+                            .is_none()
+                    })
                 })
                 .collect();
             let new: Vec<(u32, Record)> = candidates
@@ -214,19 +235,90 @@ impl IrradianceCache {
         self.records.push(rec);
     }
 
-    /// Interpolated indirect irradiance at x (normal n) seen through pixel (px, py), or None
-    /// when no record reaches it, not even at the relaxed accuracy.
-    pub fn lookup(&self, px: u32, py: u32, x: DVec3, n: DVec3) -> Option<DVec3> {
-        self.interpolate(px, py, x, n, self.accuracy)
-            .or_else(|| self.interpolate(px, py, x, n, RELAXED * self.accuracy))
+    /// Interpolated indirect irradiance at x (normal n), a point seen through the pixel of
+    /// `c` ([`IrradianceCache::pixel_candidates`]), or None when no record reaches it, not
+    /// even at the relaxed accuracy.
+    pub fn lookup_in(&self, c: &PixelCandidates, x: DVec3, n: DVec3) -> Option<DVec3> {
+        // A record reaches x only if its depth along the pixel's axis is within its reach
+        // of x's (|s - s_i| <= |x - x_i|): a cheap first test over the pixel's candidates,
+        // with margins far above rounding, so the records left are a superset of those the
+        // exact test accepts, in the same order.
+        let s = (x - c.eye).dot(c.axis);
+        let near = |k: f64| {
+            (0..c.ids.len()).filter_map(move |j| {
+                ((s - c.depth[j]).abs() <= k * c.reach[j] * (1.0 + 1e-6) + c.margin[j])
+                    .then_some(c.ids[j])
+            })
+        };
+        self.interpolate(near(1.0), x, n, self.accuracy)
+            .or_else(|| self.interpolate(near(RELAXED), x, n, RELAXED * self.accuracy))
+    }
+
+    /// The bin of the tile of pixel (px, py).
+    fn tile(&self, px: u32, py: u32) -> usize {
+        ((py / TILE).min(self.tiles_y - 1) * self.tiles_x + (px / TILE).min(self.tiles_x - 1))
+            as usize
+    }
+
+    /// Into `out`, in the tile's order, the records of pixel (px, py)'s tile that can reach a
+    /// point seen through the pixel: those whose relaxed reach meets the cone from `eye`
+    /// around the pixel's rays (`axis`, the cosine and sine of its half-angle, which must
+    /// hold every ray through the pixel), with their depth along the axis and their reach.
+    /// The rest would fail the distance test at every such point, so a lookup among the
+    /// candidates gives exactly what one in the tile's bin gives; the pixel's camera samples
+    /// then test a few records instead of the tile's hundreds (hall-250k at 1920 x 1080:
+    /// 390 records a bin, 150 candidates a pixel, a handful within a sample's depth).
+    pub fn pixel_candidates(
+        &self,
+        (px, py): (u32, u32),
+        eye: DVec3,
+        (axis, cos_a, sin_a): (DVec3, f64, f64),
+        out: &mut PixelCandidates,
+    ) {
+        out.ids.clear();
+        out.depth.clear();
+        out.reach.clear();
+        out.margin.clear();
+        (out.eye, out.axis) = (eye, axis);
+        let relaxed = RELAXED * self.accuracy;
+        for &i in &self.bins[self.tile(px, py)] {
+            let r = &self.keys[i as usize];
+            let v = r.x - eye;
+            let l = v.length();
+            let cos_t = if l > 0.0 { v.dot(axis) / l } else { 1.0 };
+            // Distance from the record to the cone: 0 inside, to the apex where the angle
+            // past the cone's side exceeds 90 degrees, else l sin(theta - alpha).
+            let dist = if cos_t >= cos_a {
+                0.0
+            } else {
+                let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+                // cos(theta - alpha) <= 0: the apex is the nearest point.
+                if cos_t * cos_a + sin_t * sin_a <= 0.0 {
+                    l
+                } else {
+                    l * (sin_t * cos_a - cos_t * sin_a)
+                }
+            };
+            // Margins far above rounding: the candidates are a superset.
+            if dist <= relaxed * r.r * (1.0 + 1e-6) + 1e-9 * l {
+                out.ids.push(i);
+                out.depth.push(v.dot(axis));
+                out.reach.push(self.accuracy * r.r);
+                out.margin.push(1e-9 * l);
+            }
+        }
     }
 
     /// The records' blend at accuracy `a`, or None when none reaches x.
-    fn interpolate(&self, px: u32, py: u32, x: DVec3, n: DVec3, a: f64) -> Option<DVec3> {
-        let tile =
-            (py / TILE).min(self.tiles_y - 1) * self.tiles_x + (px / TILE).min(self.tiles_x - 1);
+    fn interpolate(
+        &self,
+        ids: impl Iterator<Item = u32>,
+        x: DVec3,
+        n: DVec3,
+        a: f64,
+    ) -> Option<DVec3> {
         let (mut sum, mut weight) = (DVec3::ZERO, 0.0);
-        for &i in &self.bins[tile as usize] {
+        for i in ids {
             let r = &self.keys[i as usize];
             let cos = n.dot(r.n);
             if cos <= 0.0 {
@@ -360,7 +452,58 @@ pub(crate) fn gather_record(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
+    use rand::{Rng, SeedableRng};
+
+    /// A lookup among a pixel's candidates gives bit for bit what the tile's whole bin gives,
+    /// at every camera sample of every pixel (the candidates' cone and depth tests only skip
+    /// records that the exact test refuses).
+    #[test]
+    fn pixel_candidates_change_no_lookup() {
+        let mut settings = crate::settings::Settings::default();
+        settings.render.enabled = false;
+        let o =
+            crate::pipeline::run(crate::scene::builtin::cornell_box(), &settings, &|_| {}).unwrap();
+        let view = SceneView::new(&o.mesh, &o.solution, false, 0.8);
+        let mut camera = crate::scene::builtin::cornell_box().camera.unwrap();
+        (camera.width, camera.height) = (48, 40);
+        let cache = IrradianceCache::build(&view, &camera, 64, 0.2, 7);
+        assert!(cache.len() > 20, "{}", cache.len());
+        let eye = DVec3::from(camera.eye);
+        let mut rng = rand_pcg::Pcg32::seed_from_u64(3);
+        let mut c = PixelCandidates::default();
+        let (mut found, mut fewer) = (0, 0);
+        for py in 0..camera.height {
+            for px in 0..camera.width {
+                let cone = super::super::pixel_cone(&camera, px, py);
+                cache.pixel_candidates((px, py), eye, cone, &mut c);
+                let bin = &cache.bins[cache.tile(px, py)];
+                fewer += usize::from(c.ids.len() < bin.len());
+                for _ in 0..6 {
+                    let (sx, sy): (f64, f64) = (rng.gen(), rng.gen());
+                    let d = camera.ray_direction(px as f64 + sx, py as f64 + sy);
+                    let Some(h) = view.hit(eye, d, 0.0, f64::INFINITY).filter(|h| h.front) else {
+                        continue;
+                    };
+                    let (x, n) = (eye + d * h.t, view.mesh.patches[h.patch as usize].normal);
+                    let whole = cache
+                        .interpolate(bin.iter().copied(), x, n, cache.accuracy)
+                        .or_else(|| {
+                            cache.interpolate(bin.iter().copied(), x, n, RELAXED * cache.accuracy)
+                        });
+                    let got = cache.lookup_in(&c, x, n);
+                    assert_eq!(
+                        whole.map(|e| e.to_array().map(f64::to_bits)),
+                        got.map(|e| e.to_array().map(f64::to_bits)),
+                        "pixel ({px}, {py})"
+                    );
+                    found += usize::from(got.is_some());
+                }
+            }
+        }
+        // The test means something: lookups find records, and candidates are fewer than bins.
+        assert!(found > 5000, "{found}");
+        assert!(fewer > 500, "{fewer}");
+    }
 
     /// The gradients agree with finite differences of the irradiance (gathered with many rays)
     /// at a floor point near a wall of the Cornell box, where the indirect light changes fast.

@@ -16,7 +16,7 @@
 //!   camera hits and through light samples only, never twice) and Russian roulette after three
 //!   bounces. It makes none of radiosity's approximations: the reference inside the tool.
 
-use super::cache::IrradianceCache;
+use super::cache::{IrradianceCache, PixelCandidates};
 use super::view::{LightChoice, SceneView, SurfaceHit};
 use crate::geom::{barycentric, lerp_triangle};
 use crate::sample::{self, cosine_dir, stratum, stream};
@@ -328,7 +328,8 @@ fn irradiance_in_pixel(
 /// Final-gather radiance along a camera ray.
 /// `hit` is the camera ray's nearest surface; `pixel_sample` places this camera sample in
 /// its pixel (see [`PixelSample`]).
-/// `cache` is the image's irradiance cache and the pixel the camera sample belongs to.
+/// `cache` is the image's irradiance cache and the candidates of the pixel the camera sample
+/// belongs to (`IrradianceCache::pixel_candidates`).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gather_radiance(
     view: &SceneView,
@@ -337,7 +338,7 @@ pub(crate) fn gather_radiance(
     hit: Option<&SurfaceHit>,
     s: &Sampling,
     pixel_sample: PixelSample,
-    cache: Option<(&IrradianceCache, u32, u32)>,
+    cache: Option<(&IrradianceCache, &PixelCandidates)>,
     rng: &mut impl Rng,
 ) -> DVec3 {
     let Some(&h) = hit else {
@@ -350,7 +351,7 @@ pub(crate) fn gather_radiance(
     let x = o + d * h.t;
     let cached = match (&view.node_indirect, cache) {
         (Some(node_e), _) => Some(h.at_nodes(node_e)),
-        (None, Some((cache, px, py))) => cache.lookup(px, py, x, p.normal),
+        (None, Some((cache, ids))) => cache.lookup_in(ids, x, p.normal),
         (None, None) => None,
     };
     if let Some(indirect) = cached {

@@ -68,6 +68,22 @@ pub fn render_image(
     render_image_with_stats(view, camera, display, spp, sampling, seed, progress).0
 }
 
+/// A cone from the eye that holds every ray through pixel (x, y) of `camera`: the centre
+/// ray's direction and the cosine and sine of a half-angle a little wider than its corners'
+/// (the rays of a pixel are convex, and so is a cone under 90 degrees).
+pub(crate) fn pixel_cone(camera: &Camera, x: u32, y: u32) -> (DVec3, f64, f64) {
+    let axis = camera.ray_direction(x as f64 + 0.5, y as f64 + 0.5);
+    let cos_corner = [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)]
+        .iter()
+        .map(|&(i, j)| axis.dot(camera.ray_direction(x as f64 + i, y as f64 + j)))
+        .fold(1.0f64, f64::min)
+        .clamp(-1.0, 1.0);
+    // 1 % wider, and never under 1e-6 rad: rounding in the corners' directions cannot leave
+    // a ray outside.
+    let angle = (cos_corner.acos() * 1.01).max(1e-6);
+    (axis, angle.cos(), angle.sin())
+}
+
 /// As [`render_image`], also returning the irradiance cache's statistics when one was used.
 pub fn render_image_with_stats(
     view: &SceneView,
@@ -103,8 +119,12 @@ pub fn render_image_with_stats(
         .into_par_iter()
         .map(|y| {
             let mut row = Vec::with_capacity(w as usize);
+            let mut candidates = cache::PixelCandidates::default();
             for x in 0..w {
                 let mut rng = sample::rng(seed, x as usize, y as usize, stream::PIXEL);
+                if let Some(c) = &cache {
+                    c.pixel_candidates((x, y), eye, pixel_cone(camera, x, y), &mut candidates);
+                }
                 // The pixel's permutation of its gather cells (see gather::irradiance_in_pixel).
                 let cells = s * s * sampling.gather_rays;
                 let perm: Vec<u32> = if display == Display::Gather && (2..=4096).contains(&cells) {
@@ -132,7 +152,7 @@ pub fn render_image_with_stats(
                                 hit.as_ref(),
                                 sampling,
                                 (j * s + i, s * s, &perm),
-                                cache.as_ref().map(|c| (c, x, y)),
+                                cache.as_ref().map(|c| (c, &candidates)),
                                 &mut rng,
                             ),
                             Display::Pathtrace => {
