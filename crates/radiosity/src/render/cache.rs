@@ -45,28 +45,33 @@ const TILE: u32 = 8;
 /// this multiple of a before falling back to gathering (placement only guarantees the centres).
 const RELAXED: f64 = 2.0;
 
-/// One cached irradiance sample.
+/// One cached irradiance sample: what a lookup tests, and what it reads when the test passes
+/// (stored apart, so that the tests walk 56 bytes a record, not 224: the lookup was a third
+/// of a 1920 x 1080 render's time).
 #[derive(Clone, Copy, Debug)]
 struct Record {
+    key: Key,
+    value: Value,
+}
+
+/// Where a record is and how far it reaches.
+#[derive(Clone, Copy, Debug)]
+struct Key {
     x: DVec3,
     n: DVec3,
     /// Harmonic mean distance, clamped.
     r: f64,
+}
+
+/// What a record holds.
+#[derive(Clone, Copy, Debug)]
+struct Value {
     /// Indirect irradiance, W/m^2 per channel.
     e: DVec3,
     /// Translational gradient per channel (dE_c/dx, world space, in the tangent plane).
     gt: [DVec3; 3],
     /// Rotational gradient per channel: E_c(n') ~ E_c + (n_i x n') . gr[c].
     gr: [DVec3; 3],
-}
-
-/// What the lookup tests of a record before it reads the rest (kept apart so the tests walk
-/// 56 bytes a record, not 224: the lookup was a third of a 1920 x 1080 render's time).
-#[derive(Clone, Copy, Debug)]
-struct Key {
-    x: DVec3,
-    n: DVec3,
-    r: f64,
 }
 
 /// The records that may reach the points seen through one pixel, with their depth along the
@@ -85,9 +90,9 @@ pub(crate) struct PixelCandidates {
 /// The records of one image and a screen-space grid to find them.
 #[derive(Clone, Debug)]
 pub(crate) struct IrradianceCache {
-    records: Vec<Record>,
-    /// Per record, its position, normal and reach (the same values as in `records`).
+    /// Per record, its key and its value.
     keys: Vec<Key>,
+    values: Vec<Value>,
     accuracy: f64,
     tiles_x: u32,
     tiles_y: u32,
@@ -109,8 +114,8 @@ impl IrradianceCache {
         let pixel_angle = 2.0 * (0.5 * camera.fov_y_deg.to_radians()).tan() / h as f64;
         let (tiles_x, tiles_y) = (w.div_ceil(TILE), h.div_ceil(TILE));
         let mut cache = IrradianceCache {
-            records: Vec::new(),
             keys: Vec::new(),
+            values: Vec::new(),
             accuracy: a,
             tiles_x,
             tiles_y,
@@ -183,12 +188,12 @@ impl IrradianceCache {
                     (
                         k,
                         Record {
-                            x,
-                            n,
-                            r,
-                            e: g.e,
-                            gt: g.gt,
-                            gr: g.gr,
+                            key: Key { x, n, r },
+                            value: Value {
+                                e: g.e,
+                                gt: g.gt,
+                                gr: g.gr,
+                            },
                         },
                     )
                 })
@@ -207,16 +212,17 @@ impl IrradianceCache {
 
     /// Number of records.
     pub fn len(&self) -> usize {
-        self.records.len()
+        self.keys.len()
     }
 
     /// Adds a record made at pixel (px, py) to the bins of every tile it may reach.
     fn insert(&mut self, px: u32, py: u32, rec: Record, eye: DVec3, pixel_angle: f64) {
-        let id = self.records.len() as u32;
+        let id = self.keys.len() as u32;
+        let Record { key, value } = rec;
         // World reach a R, seen from the eye no nearer than its distance minus that reach,
         // with 50 % margin for the wider pixels off the image centre.
-        let reach = RELAXED * self.accuracy * rec.r;
-        let dist = ((rec.x - eye).length() - reach).max(1e-9);
+        let reach = RELAXED * self.accuracy * key.r;
+        let dist = ((key.x - eye).length() - reach).max(1e-9);
         let px_reach = (1.5 * reach / (dist * pixel_angle)).ceil().min(1e6) as i64 + 1;
         let (x0, x1) = (px as i64 - px_reach, px as i64 + px_reach);
         let (y0, y1) = (py as i64 - px_reach, py as i64 + px_reach);
@@ -227,12 +233,8 @@ impl IrradianceCache {
                 self.bins[(ty * self.tiles_x as i64 + tx) as usize].push(id);
             }
         }
-        self.keys.push(Key {
-            x: rec.x,
-            n: rec.n,
-            r: rec.r,
-        });
-        self.records.push(rec);
+        self.keys.push(key);
+        self.values.push(value);
     }
 
     /// Interpolated indirect irradiance at x (normal n), a point seen through the pixel of
@@ -343,7 +345,7 @@ impl IrradianceCache {
                 // The change is bounded to half the record's value either way: a noisy
                 // gradient at an edge must not extrapolate into a blob.
                 let turn = r.n.cross(n);
-                let rec = &self.records[i as usize];
+                let rec = &self.values[i as usize];
                 let change = DVec3::new(
                     dx.dot(rec.gt[0]) + turn.dot(rec.gr[0]),
                     dx.dot(rec.gt[1]) + turn.dot(rec.gr[1]),

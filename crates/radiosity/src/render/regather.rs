@@ -63,9 +63,10 @@ pub struct RegatherSettings {
     pub pass_rays: u64,
     /// Gather rays and light samples a pass casts at most: on a mesh of very many patches,
     /// each point gets fewer (in proportion, down to a sixteenth of `rays` and at least one
-    /// light sample; below that, each patch gets one point instead of `points`), because there a patch covers a few pixels, and the picture's final
-    /// gather averages many patches' noise (ten million triangles: 3.5 billion rays at the
-    /// full count, 15 minutes of a laptop's two cores).
+    /// light sample; below that, each patch gets one point instead of `points`), because
+    /// there a patch covers a few pixels, and the picture's final gather averages many
+    /// patches' noise (ten million triangles: 3.5 billion rays at the full count, 15 minutes
+    /// of a laptop's two cores).
     pub pass_rays_max: u64,
 }
 

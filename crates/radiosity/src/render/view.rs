@@ -725,6 +725,34 @@ mod tests {
         }
     }
 
+    /// Standard deviation of `n` stratified light samples of the direct irradiance at x (up
+    /// normal) under `choice`, after checking that their mean is within 4 sigma of `exact`.
+    fn unbiased_light_samples(
+        view: &super::SceneView,
+        x: DVec3,
+        choice: &LightChoice,
+        n: u32,
+        exact: f64,
+    ) -> f64 {
+        let mut rng = rand_pcg::Pcg32::seed_from_u64(11);
+        let (mut sum, mut sum2) = (0.0, 0.0);
+        for k in 0..n {
+            let e =
+                super::super::gather::light_sample(view, x, DVec3::Y, choice, (k % 4, 4), &mut rng)
+                    .y;
+            sum += e;
+            sum2 += e * e;
+        }
+        let mean = sum / n as f64;
+        let sd = (sum2 / n as f64 - mean * mean).max(0.0).sqrt();
+        let sigma = sd / (n as f64).sqrt();
+        assert!(
+            (mean - exact).abs() <= 4.0 * sigma + 1e-9,
+            "{x}: mean {mean} +- {sigma}, exact {exact}"
+        );
+        sd
+    }
+
     /// Light samples choose the emitting polygon by its unoccluded irradiance at the point:
     /// on a floor under a small panel, with a 100x stronger panel beside it facing away, the
     /// estimate is unbiased (against Lambert's closed form) and far less noisy than the choice
@@ -803,30 +831,7 @@ mod tests {
                 10.0 * super::super::meter::polygon_factor(x, DVec3::Y, &lamp, &mut scratch);
             let mut stats = Vec::new();
             for choice in [view.light_choice(x, DVec3::Y), LightChoice::Power] {
-                let mut rng = rand_pcg::Pcg32::seed_from_u64(11);
-                let n = 20_000;
-                let (mut sum, mut sum2) = (0.0, 0.0);
-                for k in 0..n {
-                    let e = super::super::gather::light_sample(
-                        &view,
-                        x,
-                        DVec3::Y,
-                        &choice,
-                        (k % 4, 4),
-                        &mut rng,
-                    )
-                    .y;
-                    sum += e;
-                    sum2 += e * e;
-                }
-                let mean = sum / n as f64;
-                let sd = (sum2 / n as f64 - mean * mean).max(0.0).sqrt();
-                let sigma = sd / (n as f64).sqrt();
-                assert!(
-                    (mean - exact).abs() <= 4.0 * sigma + 1e-9,
-                    "{x}: mean {mean} +- {sigma}, exact {exact}"
-                );
-                stats.push(sd);
+                stats.push(unbiased_light_samples(&view, x, &choice, 20_000, exact));
             }
             // Per sample: the choice by power puts 99 % of the samples on the far panel.
             assert!(stats[0] < 0.25 * stats[1], "{x}: sd {:?}", stats);
@@ -903,30 +908,7 @@ mod tests {
             assert!(matches!(choice, LightChoice::Tree(..)));
             let mut stats = Vec::new();
             for choice in [choice, LightChoice::Power] {
-                let mut rng = rand_pcg::Pcg32::seed_from_u64(11);
-                let n = 40_000;
-                let (mut sum, mut sum2) = (0.0, 0.0);
-                for k in 0..n {
-                    let e = super::super::gather::light_sample(
-                        &view,
-                        x,
-                        DVec3::Y,
-                        &choice,
-                        (k % 4, 4),
-                        &mut rng,
-                    )
-                    .y;
-                    sum += e;
-                    sum2 += e * e;
-                }
-                let mean = sum / n as f64;
-                let sd = (sum2 / n as f64 - mean * mean).max(0.0).sqrt();
-                let sigma = sd / (n as f64).sqrt();
-                assert!(
-                    (mean - exact).abs() <= 4.0 * sigma + 1e-9,
-                    "{x}: mean {mean} +- {sigma}, exact {exact}"
-                );
-                stats.push(sd);
+                stats.push(unbiased_light_samples(&view, x, &choice, 40_000, exact));
             }
             assert!(stats[0] < 0.5 * stats[1], "{x}: sd {:?}", stats);
         }
