@@ -387,3 +387,127 @@ fn the_image_does_not_depend_on_the_scene_scale() {
         assert!((absorbed / unit_absorbed - 1.0).abs() < 0.01, "scale {s}");
     }
 }
+
+/// The OBJ loader (its checks beside tobj's parse, polygons built in parallel runs of faces)
+/// gives exactly the polygons the file says, in file order, with the same groups, materials
+/// and origins, whatever the thread count: a reference read of the same text (this test's
+/// own, for the plain `v`/`vt`/`f` subset it writes) against the loader in pools of 1 and 3
+/// threads. One object has more faces than a parallel run holds (16,384), so the runs'
+/// seams are crossed; faces mix triangles, quads and pentagons, absolute and negative
+/// indices; a group name comes back after another.
+#[test]
+fn obj_loader_gives_the_files_polygons_in_order_on_any_thread_count() {
+    use std::fmt::Write;
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "m.mtl",
+        "newmtl a\nKd 0.2 0.3 0.4\nnewmtl b\nKd 0.7 0.6 0.5\nKe 1 1 1\n",
+    );
+    let mut text = String::from("mtllib m.mtl\n");
+    // Per face: group, material, vertices, texture coordinates.
+    type Face = (String, usize, Vec<[f32; 3]>, Option<Vec<[f32; 2]>>);
+    let mut expected: Vec<Face> = Vec::new();
+    let (mut positions, mut uvs): (Vec<[f32; 3]>, Vec<[f32; 2]>) = (Vec::new(), Vec::new());
+    let objects = [
+        ("lamp", "b", 7usize),
+        ("floor", "a", 40_000),
+        ("floor", "b", 300),
+    ];
+    let mut state = 1u32;
+    let mut next = || {
+        state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        (state >> 8) as f32 / (1u32 << 24) as f32
+    };
+    for (o, &(name, mtl, faces)) in objects.iter().enumerate() {
+        writeln!(text, "o {name}\nusemtl {mtl}").unwrap();
+        for f in 0..faces {
+            let n = 3 + (f + o) % 3;
+            // Every face has texture coordinates: tobj gives a face without them some of the
+            // file's when it has any.
+            let textured = true;
+            let mut line = String::from("f");
+            let mut vs = Vec::new();
+            let mut ts = Vec::new();
+            for k in 0..n {
+                let p = [next() * 10.0, next() * 3.0, next() - 0.5];
+                writeln!(text, "v {} {} {}", p[0], p[1], p[2]).unwrap();
+                positions.push(p);
+                vs.push(p);
+                let t = [next(), next()];
+                if textured {
+                    writeln!(text, "vt {} {}", t[0], t[1]).unwrap();
+                    uvs.push(t);
+                    ts.push(t);
+                }
+                // Alternate absolute and negative indices (relative to the face line, which
+                // follows this face's n vertices).
+                let (vi, ti) = if (f + k) % 2 == 0 {
+                    (positions.len().to_string(), uvs.len().to_string())
+                } else {
+                    let back = format!("-{}", n - k);
+                    (back.clone(), back)
+                };
+                if textured {
+                    write!(line, " {vi}/{ti}").unwrap();
+                } else {
+                    write!(line, " {vi}").unwrap();
+                }
+            }
+            writeln!(text, "{line}").unwrap();
+            expected.push((
+                name.to_string(),
+                usize::from(mtl == "b"),
+                vs,
+                textured.then_some(ts),
+            ));
+        }
+    }
+    let obj = write(dir.path(), "mixed.obj", &text);
+    let load = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| load_obj(&obj).unwrap().0)
+    };
+    let one = load(1);
+    eprintln!(
+        "{:?}",
+        one.polygons
+            .iter()
+            .step_by(5000)
+            .map(|p| &p.origin)
+            .collect::<Vec<_>>()
+    );
+    assert_eq!(one.groups, ["lamp", "floor"]);
+    assert_eq!(one.materials.len(), 3, "a, b and the default");
+    assert_eq!(one.polygons.len(), expected.len());
+    // Face numbers count within each of tobj's models (an object and its material).
+    let mut face_in_model = 0;
+    for (i, (p, (group, material, vs, ts))) in one.polygons.iter().zip(&expected).enumerate() {
+        if i == 7 || i == 40_007 {
+            face_in_model = 0;
+        }
+        face_in_model += 1;
+        assert_eq!(one.groups[p.group], *group, "polygon {i}");
+        assert_eq!(p.material, *material, "polygon {i}");
+        let got: Vec<[f32; 3]> = p.vertices.iter().map(|v| v.as_vec3().to_array()).collect();
+        assert_eq!(got, *vs, "polygon {i}");
+        let got_uv: Option<Vec<[f32; 2]>> = p
+            .uvs
+            .as_ref()
+            .map(|u| u.iter().map(|t| t.as_vec2().to_array()).collect());
+        assert_eq!(got_uv, *ts, "polygon {i}");
+        assert_eq!(
+            p.origin,
+            format!("{}: object '{group}' face {face_in_model}", obj.display()),
+            "polygon {i}"
+        );
+    }
+    let three = load(3);
+    assert_eq!(
+        serde_json::to_string(&three.polygons).unwrap(),
+        serde_json::to_string(&one.polygons).unwrap()
+    );
+}

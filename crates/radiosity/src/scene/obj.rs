@@ -18,40 +18,15 @@ use std::path::Path;
 pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
     let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let text = decode(&text);
-    prescan(&text, &path.display().to_string())?;
-    let options = tobj::LoadOptions {
-        triangulate: false,
-        single_index: false,
-        ignore_points: true,
-        ignore_lines: true,
-    };
-    // tobj is handed the decoded text (not the file), so that a byte-order mark is gone
-    // before it reads the first line, which is often the `mtllib`.
+    let file = path.display().to_string();
     let dir = path.parent().unwrap_or(Path::new("."));
-    let mut reader = text.as_bytes();
-    // tobj's callback can only say "failed"; a malformed MTL line is kept here to be reported
-    // with its file and line.
-    let mtl_error = std::cell::RefCell::new(None);
-    let parsed = tobj::load_obj_buf(&mut reader, &options, |mtl| {
-        let file = dir.join(mtl);
-        let bytes = std::fs::read(&file).map_err(|_| tobj::LoadError::OpenFileFailed)?;
-        match prescan_mtl(&decode(&bytes), &file.display().to_string()) {
-            Ok(text) => tobj::load_mtl_buf(&mut text.as_bytes()),
-            Err(e) => {
-                mtl_error.borrow_mut().get_or_insert(e);
-                Err(tobj::LoadError::MaterialParseError)
-            }
-        }
-    });
-    if let Some(e) = mtl_error.into_inner() {
-        return Err(e);
-    }
-    let (models, materials) = parsed.map_err(|e| {
-        Error::input(
-            path.display().to_string(),
-            format!("could not parse OBJ: {e}"),
-        )
-    })?;
+    // The line-numbered checks and tobj's parse read the same text side by side: tobj is
+    // sequential, so the checks take the core it leaves idle and cost little wall time. The
+    // checks' verdict comes first, so a malformed file gets the same line-numbered error as
+    // when they ran before the parse.
+    let (checked, parsed) = rayon::join(|| prescan(&text, &file), || parse(&text, dir, &file));
+    checked?;
+    let (models, materials) = parsed?;
     let mut warnings = Vec::new();
     let tobj_materials = match materials {
         Ok(m) => m,
@@ -100,9 +75,12 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
     let mut used_default = false;
     scene_materials.push(Material::diffuse("default", [0.5, 0.5, 0.5]));
 
+    // Each model's faces: its group and material, where each face starts in its index list,
+    // then the polygons built in parallel over runs of faces (in file order).
     let mut groups: Vec<String> = Vec::new();
-    let mut polygons = Vec::new();
-    for model in &models {
+    let mut parts = Vec::with_capacity(models.len());
+    let mut runs = Vec::new();
+    for (m, model) in models.iter().enumerate() {
         let group = match groups.iter().position(|g| *g == model.name) {
             Some(g) => g,
             None => {
@@ -118,68 +96,41 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
                 default_material
             }
         };
-        let arities: Vec<u32> = if mesh.face_arities.is_empty() {
-            vec![3; mesh.indices.len() / 3]
+        let mut starts =
+            Vec::with_capacity(mesh.face_arities.len().max(mesh.indices.len() / 3) + 1);
+        starts.push(0usize);
+        if mesh.face_arities.is_empty() {
+            starts.extend((1..=mesh.indices.len() / 3).map(|f| 3 * f));
         } else {
-            mesh.face_arities.clone()
-        };
-        let has_uv =
-            !mesh.texcoords.is_empty() && mesh.texcoord_indices.len() == mesh.indices.len();
-        let mut start = 0usize;
-        for (face, &n) in arities.iter().enumerate() {
-            let end = start + n as usize;
-            let idx = &mesh.indices[start..end];
-            let mut vertices = Vec::with_capacity(idx.len());
-            for &i in idx {
-                let i = i as usize * 3;
-                if i + 2 >= mesh.positions.len() {
-                    return Err(Error::input(
-                        path.display().to_string(),
-                        format!(
-                            "object '{}' face {face} refers to a vertex that does not exist",
-                            model.name
-                        ),
-                    ));
-                }
-                vertices.push(DVec3::new(
-                    mesh.positions[i] as f64,
-                    mesh.positions[i + 1] as f64,
-                    mesh.positions[i + 2] as f64,
-                ));
+            for &n in &mesh.face_arities {
+                starts.push(starts[starts.len() - 1] + n as usize);
             }
-            let uvs = if has_uv {
-                let mut uv = Vec::with_capacity(idx.len());
-                for &t in &mesh.texcoord_indices[start..end] {
-                    let t = t as usize * 2;
-                    if t + 1 >= mesh.texcoords.len() {
-                        return Err(Error::input(
-                            path.display().to_string(),
-                            format!("object '{}' face {face} refers to a texture coordinate that does not exist", model.name),
-                        ));
-                    }
-                    uv.push(DVec2::new(
-                        mesh.texcoords[t] as f64,
-                        mesh.texcoords[t + 1] as f64,
-                    ));
-                }
-                Some(uv)
-            } else {
-                None
-            };
-            polygons.push(Polygon {
-                vertices,
-                uvs,
-                material,
-                group,
-                origin: format!(
-                    "{}: object '{}' face {}",
-                    path.display(),
-                    model.name,
-                    face + 1
-                ),
-            });
-            start = end;
         }
+        let faces = starts.len() - 1;
+        runs.extend(
+            (0..faces)
+                .step_by(RUN)
+                .map(|lo| (m, lo..(lo + RUN).min(faces))),
+        );
+        parts.push(ModelFaces {
+            model,
+            group,
+            material,
+            starts,
+            origin: format!("{file}: object '{}' face ", model.name),
+        });
+    }
+    use rayon::prelude::*;
+    let built: Vec<Result<Vec<Polygon>>> = runs
+        .par_iter()
+        .map(|(m, faces)| parts[*m].polygons(faces.clone(), &file))
+        .collect();
+    drop(parts);
+    let mut polygons =
+        Vec::with_capacity(built.iter().map(|b| b.as_ref().map_or(0, Vec::len)).sum());
+    // The first error in file order, as a sequential pass would report it.
+    for b in built {
+        polygons.extend(b?);
     }
     if used_default {
         warnings.push(Warning(format!(
@@ -202,6 +153,128 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
         },
         warnings,
     ))
+}
+
+/// Faces per parallel run of polygon building.
+const RUN: usize = 16384;
+
+/// tobj's models and materials, or the OBJ's (or its MTL's) error naming the file.
+type Parsed = (
+    Vec<tobj::Model>,
+    std::result::Result<Vec<tobj::Material>, tobj::LoadError>,
+);
+
+/// Parses the decoded `text` with tobj, its MTL files looked up in `dir` and checked by
+/// [`prescan_mtl`] first.
+fn parse(text: &str, dir: &Path, file: &str) -> Result<Parsed> {
+    let options = tobj::LoadOptions {
+        triangulate: false,
+        single_index: false,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    // tobj is handed the decoded text (not the file), so that a byte-order mark is gone
+    // before it reads the first line, which is often the `mtllib`.
+    let mut reader = text.as_bytes();
+    // tobj's callback can only say "failed"; a malformed MTL line is kept here to be reported
+    // with its file and line.
+    let mtl_error = std::cell::RefCell::new(None);
+    // The parse now runs beside the checks instead of after them, so it also sees files the
+    // checks refuse; should tobj panic on one of those, the checks' error is what is
+    // reported, and this one is never seen.
+    let parsed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        tobj::load_obj_buf(&mut reader, &options, |mtl| {
+            let file = dir.join(mtl);
+            let bytes = std::fs::read(&file).map_err(|_| tobj::LoadError::OpenFileFailed)?;
+            match prescan_mtl(&decode(&bytes), &file.display().to_string()) {
+                Ok(text) => tobj::load_mtl_buf(&mut text.as_bytes()),
+                Err(e) => {
+                    mtl_error.borrow_mut().get_or_insert(e);
+                    Err(tobj::LoadError::MaterialParseError)
+                }
+            }
+        })
+    }))
+    .map_err(|_| Error::input(file, "could not parse OBJ: the parser failed on this file"))?;
+    if let Some(e) = mtl_error.into_inner() {
+        return Err(e);
+    }
+    parsed.map_err(|e| Error::input(file, format!("could not parse OBJ: {e}")))
+}
+
+/// One tobj model's faces, to be turned into polygons.
+struct ModelFaces<'a> {
+    model: &'a tobj::Model,
+    group: usize,
+    material: usize,
+    /// Where each face starts in the model's index lists, and one past the last face's end.
+    starts: Vec<usize>,
+    /// `file: object 'name' face `, which each polygon's origin continues with its number.
+    origin: String,
+}
+
+impl ModelFaces<'_> {
+    /// The polygons of `faces`, or the first face that refers to a vertex or texture
+    /// coordinate that does not exist.
+    fn polygons(&self, faces: std::ops::Range<usize>, file: &str) -> Result<Vec<Polygon>> {
+        use std::fmt::Write;
+        let mesh = &self.model.mesh;
+        let has_uv =
+            !mesh.texcoords.is_empty() && mesh.texcoord_indices.len() == mesh.indices.len();
+        let mut out = Vec::with_capacity(faces.len());
+        for face in faces {
+            let (start, end) = (self.starts[face], self.starts[face + 1]);
+            let idx = &mesh.indices[start..end];
+            let mut vertices = Vec::with_capacity(idx.len());
+            for &i in idx {
+                let i = i as usize * 3;
+                if i + 2 >= mesh.positions.len() {
+                    return Err(Error::input(
+                        file,
+                        format!(
+                            "object '{}' face {face} refers to a vertex that does not exist",
+                            self.model.name
+                        ),
+                    ));
+                }
+                vertices.push(DVec3::new(
+                    mesh.positions[i] as f64,
+                    mesh.positions[i + 1] as f64,
+                    mesh.positions[i + 2] as f64,
+                ));
+            }
+            let uvs = if has_uv {
+                let mut uv = Vec::with_capacity(idx.len());
+                for &t in &mesh.texcoord_indices[start..end] {
+                    let t = t as usize * 2;
+                    if t + 1 >= mesh.texcoords.len() {
+                        return Err(Error::input(
+                            file,
+                            format!("object '{}' face {face} refers to a texture coordinate that does not exist", self.model.name),
+                        ));
+                    }
+                    uv.push(DVec2::new(
+                        mesh.texcoords[t] as f64,
+                        mesh.texcoords[t + 1] as f64,
+                    ));
+                }
+                Some(uv)
+            } else {
+                None
+            };
+            let mut origin = String::with_capacity(self.origin.len() + 8);
+            origin.push_str(&self.origin);
+            let _ = write!(origin, "{}", face + 1);
+            out.push(Polygon {
+                vertices,
+                uvs,
+                material: self.material,
+                group: self.group,
+                origin,
+            });
+        }
+        Ok(out)
+    }
 }
 
 /// The text of an OBJ or MTL file: UTF-8 (invalid bytes replaced) without a leading byte-order
@@ -261,10 +334,7 @@ fn prescan_in(text: &str, file: &str, chunk: usize) -> Result<()> {
         .par_iter()
         .map(|c| {
             c.lines().fold((0, 0), |(l, v), line| {
-                (
-                    l + 1,
-                    v + usize::from(line.split_whitespace().next() == Some("v")),
-                )
+                (l + 1, v + usize::from(is_vertex_line(line)))
             })
         })
         .collect();
@@ -291,6 +361,14 @@ fn prescan_in(text: &str, file: &str, chunk: usize) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// Whether the line's first word is `v` (as `split_whitespace().next() == Some("v")`, without
+/// splitting the rest: this runs on every line of the file).
+fn is_vertex_line(line: &str) -> bool {
+    line.trim_start()
+        .strip_prefix('v')
+        .is_some_and(|rest| !rest.starts_with(|c: char| !c.is_whitespace()))
 }
 
 /// `text` split after newlines into pieces of about `size` bytes (the last may be shorter).
@@ -440,7 +518,33 @@ fn unrepresentable(m: &tobj::Material, rho: DVec3) -> Option<String> {
 
 #[cfg(test)]
 mod prescan_tests {
-    use super::{line_chunks, prescan_in};
+    use super::{is_vertex_line, line_chunks, prescan_in};
+
+    /// The counting pass's cheap test agrees with the first word of the line.
+    #[test]
+    fn vertex_lines_are_those_whose_first_word_is_v() {
+        for line in [
+            "v 1 2 3",
+            "v",
+            "  v\t1",
+            "\u{a0}v 1",
+            "vt 0 0",
+            "vn 0 0 1",
+            "f 1 2 3",
+            "",
+            " ",
+            "x v",
+            "v\r",
+            "vv 1",
+            "\tv",
+        ] {
+            assert_eq!(
+                is_vertex_line(line),
+                line.split_whitespace().next() == Some("v"),
+                "{line:?}"
+            );
+        }
+    }
 
     /// The parallel scan reports what one sequential pass would: the same first error, with
     /// the same line number and vertex count, whatever the chunks.
