@@ -6,9 +6,11 @@
 //!
 //! Printed per size: each stage's seconds (load with validation, mesh, link refinement, sweeps,
 //! the corrections' gathers, the image, the rest), the peak resident memory, elements, leaves,
-//! links, shadow rays and refinement's ray rate; then the fitted exponents of total time
-//! against triangles and against elements (least squares in log-log). Speed is reported,
-//! never asserted; compare rows of one run only (shared machines are noisy).
+//! links, shadow rays and refinement's ray rate, beside the caster's alone on the same scene
+//! (what `bench rays` measures: random patch-to-patch segments, not timed in the row); then
+//! the fitted exponents of total time against triangles and against elements (least squares
+//! in log-log). Speed is reported, never asserted; compare rows of one run only (shared
+//! machines are noisy).
 
 use anyhow::{Context as _, Result};
 use radiosity::pipeline::{self, Event, Source};
@@ -65,6 +67,9 @@ struct Row {
     leaves: usize,
     links: usize,
     shadow_rays: u64,
+    /// The caster alone on the same scene: `bench rays`' random patch-to-patch occlusion
+    /// segments, all threads, rays per second.
+    caster_rays_per_s: f64,
 }
 
 pub fn run(a: &ScaleArgs) -> Result<()> {
@@ -90,9 +95,9 @@ pub fn run(a: &ScaleArgs) -> Result<()> {
         a.height,
         a.memory_budget
     );
-    println!("| scene | triangles | OBJ MB | load s | mesh s | refine s | sweeps s | corrections s | render s | other s | total s | peak RSS MiB | elements | leaves | links | shadow rays | refine Mrays/s |");
+    println!("| scene | triangles | OBJ MB | load s | mesh s | refine s | sweeps s | corrections s | render s | other s | total s | peak RSS MiB | elements | leaves | links | shadow rays | refine Mrays/s | caster Mrays/s | refine / caster |");
     println!(
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     );
     let mut rows = Vec::new();
     for &n in &sizes {
@@ -106,7 +111,7 @@ pub fn run(a: &ScaleArgs) -> Result<()> {
         };
         let s = &row.stage_s;
         println!(
-            "| {} | {} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {} | {} | {:.2} |",
+            "| {} | {} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {} | {} | {:.2} | {:.2} | {:.0} % |",
             row.scene,
             row.triangles,
             row.obj_mb,
@@ -123,7 +128,9 @@ pub fn run(a: &ScaleArgs) -> Result<()> {
             row.leaves,
             row.links,
             row.shadow_rays,
-            row.shadow_rays as f64 / s[2].max(1e-9) / 1e6
+            row.shadow_rays as f64 / s[2].max(1e-9) / 1e6,
+            row.caster_rays_per_s / 1e6,
+            100.0 * row.shadow_rays as f64 / s[2].max(1e-9) / row.caster_rays_per_s.max(1e-9)
         );
         rows.push(row);
     }
@@ -166,6 +173,7 @@ pub fn run(a: &ScaleArgs) -> Result<()> {
                 "leaves": r.leaves,
                 "links": r.links,
                 "shadow_rays": r.shadow_rays,
+                "caster_rays_per_s": r.caster_rays_per_s,
             })).collect::<Vec<_>>(),
         }))?;
         radiosity::export::write_atomic(path, text.as_bytes())?;
@@ -245,6 +253,9 @@ fn run_size(n: usize, a: &ScaleArgs, budget: u64, dir: &std::path::Path) -> Resu
     for f in &files {
         let _ = std::fs::remove_file(f);
     }
+    let (elements, leaves, links, shadow_rays) = (h.elements, h.leaves, h.links, h.shadow_rays);
+    drop(out);
+    let caster_rays_per_s = caster_rate(&procedural::hall(n, 5));
     Ok(Row {
         scene: name,
         triangles,
@@ -252,9 +263,31 @@ fn run_size(n: usize, a: &ScaleArgs, budget: u64, dir: &std::path::Path) -> Resu
         stage_s,
         total_s,
         peak_rss_mib,
-        elements: h.elements,
-        leaves: h.leaves,
-        links: h.links,
-        shadow_rays: h.shadow_rays,
+        elements,
+        leaves,
+        links,
+        shadow_rays,
+        caster_rays_per_s,
     })
+}
+
+/// What `radiosity bench rays` measures on `scene` (not timed in the row): a BVH over its
+/// triangles and a million random patch-to-patch occlusion segments, cast on all threads;
+/// rays per second, the better of two runs.
+fn caster_rate(scene: &radiosity::scene::Scene) -> f64 {
+    use rayon::prelude::*;
+    let tris = radiosity::mesh::triangulate(scene);
+    let bvh = radiosity::accel::Bvh::build(&tris);
+    let rays = radiosity::accel::rays::patch_to_patch(&tris, 1_000_000, 1);
+    let mut best = f64::INFINITY;
+    for _ in 0..2 {
+        let t = Instant::now();
+        let hits = rays
+            .par_iter()
+            .filter(|r| bvh.occluded(r.o, r.d, 0.0, r.t_max))
+            .count();
+        std::hint::black_box(hits);
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    rays.len() as f64 / best.max(1e-9)
 }

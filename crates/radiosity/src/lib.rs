@@ -53,6 +53,7 @@ pub mod image;
 pub mod measure;
 pub mod mesh;
 pub mod pipeline;
+mod prefetch;
 pub mod render;
 pub(crate) mod sample;
 pub mod scene;

@@ -227,10 +227,17 @@ impl Oracle<'_> {
         let mut rng = sample::rng(self.seed, r as usize, s as usize, stream::CLUSTER_FACTOR);
         let a_s = self.tree.area(s);
         const K: usize = 4;
+        // All draws first, r's and s's alternating (the generator's numbers in the order one
+        // draw after another takes them), so that their elements' cache misses overlap.
+        let t = self.tree;
+        let draws = t.draws::<{ 2 * K }>(
+            std::array::from_fn(|j| if j % 2 == 0 { r } else { s }),
+            &mut rng,
+        );
         let (mut f, mut rays, mut seen, mut blocked) = (0.0, 0, 0, 0);
-        for _ in 0..K {
-            let (x, nx) = self.tree.sample(r, &mut rng);
-            let (y, ny) = self.tree.sample(s, &mut rng);
+        for k in 0..K {
+            let (x, nx) = t.draw_point(draws[2 * k]);
+            let (y, ny) = t.draw_point(draws[2 * k + 1]);
             let d = y - x;
             let r2 = d.length_squared();
             if r2 <= 0.0 {

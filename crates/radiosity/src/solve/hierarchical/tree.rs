@@ -451,21 +451,64 @@ impl Tree {
         self.prims.at(e.prim, dp)
     }
 
-    /// An area-uniform point on node `node` and the normal there.
-    pub(super) fn sample(&self, node: u32, rng: &mut impl Rng) -> (DVec3, DVec3) {
-        if node & CLUSTER != 0 {
-            let c = &self.clusters[(node & !CLUSTER) as usize];
-            let (a0, a1) = (self.prefix[c.start as usize], self.prefix[c.end as usize]);
-            let u = a0 + rng.gen::<f64>() * (a1 - a0);
-            let k = self.prefix[c.start as usize..=c.end as usize]
-                .partition_point(|&x| x <= u)
-                .clamp(1, (c.end - c.start) as usize)
-                - 1;
-            let e = &self.elements[self.order[c.start as usize + k] as usize];
-            (self.element_point(e, rng.gen(), rng.gen()), e.normal)
-        } else {
-            let e = &self.elements[node as usize];
-            (self.element_point(e, rng.gen(), rng.gen()), e.normal)
+    /// Draws area-uniform points on `nodes`, one each: the uniforms each draw takes from
+    /// `rng` (for a cluster one to pick the element by area, then two for the point on it),
+    /// in the order one draw after another consumes them, and the element each picks, its
+    /// loads hinted (see [`crate::prefetch`]). [`Tree::draw_point`] turns a draw into its
+    /// point. All elements are picked and hinted before any is read: they lie all over the
+    /// tree, and one draw after another waited for each of their cache misses in turn
+    /// (searching the area prefix sums of all draws in lockstep as well gained nothing
+    /// measurable).
+    pub(super) fn draws<const N: usize>(
+        &self,
+        nodes: [u32; N],
+        rng: &mut impl Rng,
+    ) -> [(&Element, [f64; 2]); N] {
+        // The uniforms, and for a cluster its range of `prefix` and the area to find in it.
+        let mut uv = [[0.0f64; 2]; N];
+        let mut key = [0.0f64; N];
+        let mut lo = [0usize; N];
+        let mut size = [0usize; N];
+        for j in 0..N {
+            if nodes[j] & CLUSTER != 0 {
+                let c = &self.clusters[(nodes[j] & !CLUSTER) as usize];
+                let (a0, a1) = (self.prefix[c.start as usize], self.prefix[c.end as usize]);
+                key[j] = a0 + rng.gen::<f64>() * (a1 - a0);
+                lo[j] = c.start as usize;
+                size[j] = (c.end - c.start) as usize + 1;
+            }
+            uv[j] = [rng.gen(), rng.gen()];
+        }
+        let picks: [&Element; N] = std::array::from_fn(|j| {
+            let e = if nodes[j] & CLUSTER != 0 {
+                let count = self.prefix[lo[j]..lo[j] + size[j]].partition_point(|&x| x <= key[j]);
+                let k = count.clamp(1, size[j] - 1) - 1;
+                &self.elements[self.order[lo[j] + k] as usize]
+            } else {
+                &self.elements[nodes[j] as usize]
+            };
+            crate::prefetch::lines(e);
+            e
+        });
+        for e in &picks {
+            self.prefetch_prim(e);
+        }
+        std::array::from_fn(|j| (picks[j], uv[j]))
+    }
+
+    /// The point of one of [`Tree::draws`] and the normal there.
+    pub(super) fn draw_point(&self, (e, [a, b]): (&Element, [f64; 2])) -> (DVec3, DVec3) {
+        (self.element_point(e, a, b), e.normal)
+    }
+
+    /// Hints the loads of element `e`'s primitive (see [`crate::prefetch`]).
+    pub(super) fn prefetch_prim(&self, e: &Element) {
+        if let (Some(p), Some(n)) = (
+            self.prims.p.get(e.prim as usize),
+            self.prims.n.get(e.prim as usize),
+        ) {
+            crate::prefetch::lines(p);
+            crate::prefetch::lines(n);
         }
     }
 }
