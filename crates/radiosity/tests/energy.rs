@@ -173,3 +173,39 @@ fn the_solution_of_a_room_of_boxes_matches_the_path_tracer_and_balances_its_powe
     );
     assert!(gap(&corrected).abs() < 0.005, "{:+.4}", gap(&corrected));
 }
+
+/// The suite's city block (`scenes/suite/city-block.obj`: buildings on a ground plane under a
+/// sky panel and a small, very bright sun), seen from the sun's side, so that much of the
+/// ground in the buildings' sun shadows is hidden from the camera. A leaf that a sun shadow
+/// crosses shows its mean on both sides of the edge, and this view sees mostly the lit
+/// side: the solution itself (the flat display) was 3.5 % darker than the path tracer here
+/// until the refinement weighed direct light's shadow edges up (`DIRECT_SHADOW_WEIGHT` in
+/// the oracle); measured after it -0.65 %. The path tracer's own noise in this mean, from two
+/// independent runs: 0.05 %.
+#[test]
+fn the_solution_resolves_direct_light_shadows_a_view_can_tell_apart() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/suite");
+    let (scene, _) = load_obj(&dir.join("city-block.obj")).unwrap();
+    let camera = Camera {
+        eye: [-80.0, 90.0, 95.0],
+        look_at: [5.0, 0.0, -5.0],
+        up: [0.0, 1.0, 0.0],
+        fov_y_deg: 45.0,
+        width: 64,
+        height: 48,
+    };
+    let run = |display: Display, spp: u32| {
+        let mut s = Settings::default();
+        s.render.camera = Some(camera.clone());
+        s.render.display = display;
+        s.render.spp = spp;
+        image_mean(&pipeline::run(scene.clone(), &s, &|_| {}).unwrap())
+    };
+    let reference = run(Display::Pathtrace, 256);
+    let flat = run(Display::Flat, 16) / reference - 1.0;
+    eprintln!(
+        "city block, flat display against the path tracer: {:+.2} %",
+        100.0 * flat
+    );
+    assert!(flat.abs() < 0.02, "flat display {:+.3}", flat);
+}

@@ -17,7 +17,9 @@
 //!   a cluster); dB_s is the range of B over s's leaves (0 in the first pass). Visibility
 //!   variance: a link whose shadow rays disagree (a shadow boundary crosses it) is refined
 //!   while it carries more than `eps / 8`, splitting its larger end (the hidden part of a
-//!   source is usually its dark part). Contact: element pairs where one straddles the other's
+//!   source is usually its dark part); from an emitting element, more than `eps / 32`
+//!   (`DIRECT_SHADOW_WEIGHT`: direct light's shadows are the sharpest edges, and a leaf
+//!   across one shows its mean on both sides). Contact: element pairs where one straddles the other's
 //!   plane (a box on a floor) likewise. Element pairs whose 4 + 16 shadow rays are all blocked
 //!   are dropped.
 //! - Link form factors: element to element, the analytic point-to-polygon factor (Baum et al.

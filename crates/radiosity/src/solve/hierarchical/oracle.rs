@@ -7,7 +7,7 @@
 //! cluster, drop an element), one end behind the other's plane (drop), the BF error bound
 //! `A_r (B_s (F_max - F_min) + F_max dB_s) > eps` (split the end it blames, or drop an element
 //! pair whose 4 + 16 shadow rays are all blocked), the visibility-variance term (shadow rays
-//! that disagree: split the larger end), the contact term (one element straddles the other's
+//! that disagree: split the larger end; weighted up for an emitting source), the contact term (one element straddles the other's
 //! plane), and finally a link with the estimated factor.
 //!
 //! Estimates: element to element, the unoccluded point-to-polygon factor (Baum et al. 1989)
@@ -35,6 +35,18 @@ use crate::geom::clip_to_plane;
 use crate::sample::{self, point_in_polygon, stratum, stream};
 use glam::DVec3;
 use std::f64::consts::PI;
+
+/// How much more a shadow boundary of direct light counts than the visibility bound says
+/// (its receiver is refined down to a quarter of the error an indirect link may keep there).
+/// An emitter's shadow is the sharpest edge of the solution, and a leaf that it crosses
+/// shows its mean on both sides of it: wherever a view sees more of one side (a street seen
+/// from the sun's side of the buildings, the shadowed part behind them hidden), the picture
+/// is wrong by a share of the whole contrast, which no later bounce softens. Measured on the
+/// suite's city block (sun and sky, `docs/comparison.md`): at weight 1, 4, 16 the flat
+/// display's image mean -3.4, -0.6, -0.4 % (with the exposed-part gather), for 15,201,
+/// 17,178, 20,022 leaves; applied to every link instead of direct light only, 4 gave -1.2 %
+/// for 20,568.
+const DIRECT_SHADOW_WEIGHT: f64 = 4.0;
 
 /// What refinement decided for a pair.
 #[derive(Clone, Copy)]
@@ -371,8 +383,11 @@ impl Oracle<'_> {
         } else {
             self.mc_factor(r, s)
         };
-        // Visibility-variance term: a shadow boundary crosses the link.
-        let err_vis = 8.0 * a_r * b_src * f_hi;
+        // Visibility-variance term: a shadow boundary crosses the link; weighted up where the
+        // source is an emitter (see DIRECT_SHADOW_WEIGHT).
+        let direct = s & CLUSTER == 0
+            && t.prims.emit[t.elements[s as usize].prim as usize].max_element() > 0.0;
+        let err_vis = 8.0 * a_r * b_src * f_hi * if direct { DIRECT_SHADOW_WEIGHT } else { 1.0 };
         let (mut agreed, mut rays) = (agreed, rays);
         if agreed && both_elements && err_vis > self.eps && (can_r || can_s) {
             // The factor's 2 x 2 rays all agreed (all seen, or all blocked: a link about to be
