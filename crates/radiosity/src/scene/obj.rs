@@ -78,16 +78,17 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
     // Each model's faces: its group and material, where each face starts in its index list,
     // then the polygons built in parallel over runs of faces (in file order).
     let mut groups: Vec<String> = Vec::new();
+    // Group index by name: a file of many objects would make a search of the list quadratic.
+    let mut group_of: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
     let mut parts = Vec::with_capacity(models.len());
-    let mut runs = Vec::new();
+    let mut runs: Vec<Run> = Vec::new();
+    // Faces in the last run.
+    let mut run_faces = 0;
     for (m, model) in models.iter().enumerate() {
-        let group = match groups.iter().position(|g| *g == model.name) {
-            Some(g) => g,
-            None => {
-                groups.push(model.name.clone());
-                groups.len() - 1
-            }
-        };
+        let group = *group_of.entry(model.name.as_str()).or_insert_with(|| {
+            groups.push(model.name.clone());
+            groups.len() - 1
+        });
         let mesh = &model.mesh;
         let material = match mesh.material_id {
             Some(id) if id < tobj_materials.len() => id,
@@ -106,12 +107,22 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
                 starts.push(starts[starts.len() - 1] + n as usize);
             }
         }
+        // Runs of RUN faces in file order, across models: a run may end one model's faces
+        // and begin the next's (a file of many small objects is not one task per object).
         let faces = starts.len() - 1;
-        runs.extend(
-            (0..faces)
-                .step_by(RUN)
-                .map(|lo| (m, lo..(lo + RUN).min(faces))),
-        );
+        let mut lo = 0;
+        while lo < faces {
+            if run_faces == RUN || runs.is_empty() {
+                runs.push(Vec::new());
+                run_faces = 0;
+            }
+            let hi = (lo + RUN - run_faces).min(faces);
+            if let Some(run) = runs.last_mut() {
+                run.push((m, lo..hi));
+            }
+            run_faces += hi - lo;
+            lo = hi;
+        }
         parts.push(ModelFaces {
             model,
             group,
@@ -123,7 +134,13 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
     use rayon::prelude::*;
     let built: Vec<Result<Vec<Polygon>>> = runs
         .par_iter()
-        .map(|(m, faces)| parts[*m].polygons(faces.clone(), &file))
+        .map(|run| {
+            let mut out = Vec::with_capacity(run_len(run));
+            for (m, faces) in run {
+                out.extend(parts[*m].polygons(faces.clone(), &file)?);
+            }
+            Ok(out)
+        })
         .collect();
     drop(parts);
     let mut polygons =
@@ -157,6 +174,14 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
 
 /// Faces per parallel run of polygon building.
 const RUN: usize = 16384;
+
+/// One run: ranges of faces of consecutive models.
+type Run = Vec<(usize, std::ops::Range<usize>)>;
+
+/// Faces in a run.
+fn run_len(run: &Run) -> usize {
+    run.iter().map(|(_, f)| f.len()).sum()
+}
 
 /// tobj's models and materials, or the OBJ's (or its MTL's) error naming the file.
 type Parsed = (
