@@ -43,9 +43,9 @@ use std::f64::consts::PI;
 /// from the sun's side of the buildings, the shadowed part behind them hidden), the picture
 /// is wrong by a share of the whole contrast, which no later bounce softens. Measured on the
 /// suite's city block (sun and sky, `docs/comparison.md`): at weight 1, 4, 16 the flat
-/// display's image mean -3.4, -0.6, -0.4 % (with the exposed-part gather), for 15,201,
-/// 17,178, 20,022 leaves; applied to every link instead of direct light only, 4 gave -1.2 %
-/// for 20,568.
+/// display's image mean -3.4, -0.6, -0.4 % against the path tracer, for 15,201, 17,178,
+/// 20,022 leaves; applied to every link instead of direct light only, 4 gave -1.2 % for
+/// 20,568.
 const DIRECT_SHADOW_WEIGHT: f64 = 4.0;
 
 /// What refinement decided for a pair.
