@@ -233,6 +233,18 @@ pub struct RaysArgs {
     pub hits_out: Option<std::path::PathBuf>,
 }
 
+/// Any-hit occlusion queries for `rays` in parallel, in chunks: how many are occluded (what
+/// `bench rays` times, and `bench scale` for the caster alone).
+pub(crate) fn cast_occluded(bvh: &Bvh, rays: &[radiosity::accel::rays::Ray]) -> usize {
+    rays.par_chunks(4096)
+        .map(|c| {
+            c.iter()
+                .filter(|ray| bvh.occluded(ray.o, ray.d, 0.0, ray.t_max))
+                .count()
+        })
+        .sum()
+}
+
 fn run_rays(a: &RaysArgs) -> Result<()> {
     use radiosity::accel::rays;
     let (scene, _) = radiosity::pipeline::Source::parse(&a.scene).load()?;
@@ -311,13 +323,7 @@ fn run_rays(a: &RaysArgs) -> Result<()> {
                     })
                     .sum::<usize>()
             } else {
-                r.par_chunks(4096)
-                    .map(|c| {
-                        c.iter()
-                            .filter(|ray| bvh.occluded(ray.o, ray.d, 0.0, ray.t_max))
-                            .count()
-                    })
-                    .sum::<usize>()
+                cast_occluded(&bvh, &r)
             };
             (t.elapsed().as_secs_f64(), hits)
         });

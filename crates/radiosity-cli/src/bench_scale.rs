@@ -275,18 +275,13 @@ fn run_size(n: usize, a: &ScaleArgs, budget: u64, dir: &std::path::Path) -> Resu
 /// triangles and a million random patch-to-patch occlusion segments, cast on all threads;
 /// rays per second, the better of two runs.
 fn caster_rate(scene: &radiosity::scene::Scene) -> f64 {
-    use rayon::prelude::*;
     let tris = radiosity::mesh::triangulate(scene);
     let bvh = radiosity::accel::Bvh::build(&tris);
     let rays = radiosity::accel::rays::patch_to_patch(&tris, 1_000_000, 1);
     let mut best = f64::INFINITY;
     for _ in 0..2 {
         let t = Instant::now();
-        let hits = rays
-            .par_iter()
-            .filter(|r| bvh.occluded(r.o, r.d, 0.0, r.t_max))
-            .count();
-        std::hint::black_box(hits);
+        std::hint::black_box(super::cast_occluded(&bvh, &rays));
         best = best.min(t.elapsed().as_secs_f64());
     }
     rays.len() as f64 / best.max(1e-9)

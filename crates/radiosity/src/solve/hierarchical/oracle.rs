@@ -7,8 +7,9 @@
 //! cluster, drop an element), one end behind the other's plane (drop), the BF error bound
 //! `A_r (B_s (F_max - F_min) + F_max dB_s) > eps` (split the end it blames, or drop an element
 //! pair whose 4 + 16 shadow rays are all blocked), the visibility-variance term (shadow rays
-//! that disagree: split the larger end; weighted up for an emitting source), the contact term (one element straddles the other's
-//! plane), and finally a link with the estimated factor.
+//! that disagree: split the larger end; weighted up for an emitting source), the contact
+//! term (one element straddles the other's plane), and finally a link with the estimated
+//! factor.
 //!
 //! Estimates: element to element, the unoccluded point-to-polygon factor (Baum et al. 1989)
 //! at the receiver's centroid and near its corners gives F_min and F_max, and the link factor
