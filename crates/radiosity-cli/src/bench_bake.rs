@@ -41,6 +41,12 @@ pub struct BakeArgs {
     /// Also write the rows as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Also write, per row, the lightmapped glTF (`NAME-SIZEm.glb`, the bake's TEXCOORD_1
+    /// and page) and the sampled texels with their reference values (`NAME-SIZEm.json`), so
+    /// another baker can bake the same page and be measured on the same texels
+    /// (`scripts/cycles_bake.py` does it with Blender's Cycles).
+    #[arg(long)]
+    pub dump: Option<PathBuf>,
 }
 
 /// The files of a scene argument and its name.
@@ -109,6 +115,72 @@ fn net(e: f64, reference: f64) -> f64 {
     } else {
         e
     }
+}
+
+/// The sampled texels of a row and their reference, for `--dump`.
+struct DumpTexels<'a> {
+    texels: &'a [bake::Texel],
+    pick: &'a [usize],
+    reference: (&'a [f64], &'a [f64]),
+    floor: f64,
+    bake_s: f64,
+}
+
+/// Writes a row's lightmapped glTF and its sampled texels (`--dump`).
+fn dump_row(
+    dir: &Path,
+    stem: &str,
+    input: &radiosity::scene::gltf::BakeInput,
+    layout: &bake::Layout,
+    map: &bake::Lightmap,
+    d: &DumpTexels,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
+    let info = radiosity::export::lightmap::LightmapInfo {
+        png: Some(radiosity::export::image::png_rgb8(
+            &radiosity::export::lightmap::encode_srgb8(&map.irradiance, 1.0),
+            map.width,
+            map.height,
+            "lightmap",
+        )?),
+        vertex_irradiance: None,
+        scale: 1.0,
+        unit: "W/m^2".into(),
+        exr_name: format!("{stem}-lightmap.exr"),
+        camera: None,
+    };
+    let glb = radiosity::export::lightmap::lightmapped_glb(input, layout, &info)?;
+    radiosity::export::write_atomic(&dir.join(format!("{stem}.glb")), &glb)?;
+    let samples: Vec<serde_json::Value> = d
+        .pick
+        .iter()
+        .enumerate()
+        .map(|(k, &p)| {
+            let i = d.texels[p].index as usize;
+            serde_json::json!({
+                "x": i % map.width as usize,
+                "y": i / map.width as usize,
+                "reference": [d.reference.0[k], d.reference.1[k]],
+                "lightmap": luminance(map.irradiance[i]),
+                "gathered": luminance(map.gathered[i]),
+            })
+        })
+        .collect();
+    let json = serde_json::json!({
+        "width": map.width,
+        "height": map.height,
+        "texels": map.stats.texels,
+        "bake_s": d.bake_s,
+        "threads": rayon::current_num_threads(),
+        "floor": d.floor,
+        "note": "x, y: texel column and row from the top (glTF v down); values: luminance of E in W/m^2; reference: the two path-traced halves",
+        "samples": samples,
+    });
+    radiosity::export::write_atomic(
+        &dir.join(format!("{stem}.json")),
+        &serde_json::to_vec_pretty(&json)?,
+    )?;
+    Ok(())
 }
 
 /// One row of the table.
@@ -308,6 +380,22 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             let path_tracer_s = per_texel * (matching / used) * s.texels as f64;
             let matching_gather = used * (path_net / gather_net).powi(2);
             let path_tracer_gather_s = per_texel * (matching_gather / used) * s.texels as f64;
+            if let Some(dir) = &a.dump {
+                dump_row(
+                    dir,
+                    &format!("{name}-{size}m"),
+                    &input,
+                    &layout,
+                    &map,
+                    &DumpTexels {
+                        texels: &texels,
+                        pick: &(0..n).map(pick).collect::<Vec<_>>(),
+                        reference: (&r1, &r2),
+                        floor,
+                        bake_s,
+                    },
+                )?;
+            }
             rows.push(Row {
                 scene: name.clone(),
                 triangles,
