@@ -38,6 +38,10 @@ pub struct BakeArgs {
     /// Folder of the data sets.
     #[arg(long, default_value = "../shared/scenes")]
     pub data: PathBuf,
+    /// The bake's irradiance filter reach (`radiosity bake --bake-filter`; 0: every texel on
+    /// its own); default: the bake's default.
+    #[arg(long)]
+    pub bake_filter: Option<f64>,
     /// Also write the rows as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -301,6 +305,7 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
         for &size in &a.texel_sizes {
             let lm = LightmapSettings {
                 texel_size: Some(size),
+                filter: a.bake_filter,
                 ..LightmapSettings::default()
             };
             let gather_start = std::sync::Mutex::new((None::<Instant>, 0.0f64));

@@ -869,6 +869,8 @@ fn viewer_shows_a_baked_lightmap_as_the_gather_still_shows_the_scene() {
         "256",
         "--bake-accuracy",
         "0.05",
+        "--bake",
+        "both",
     ]);
     // The exposure and camera the viewer starts with, from the baked file.
     let glb = std::fs::read(b.join("cornell-box.glb")).unwrap();
@@ -897,7 +899,7 @@ fn viewer_shows_a_baked_lightmap_as_the_gather_still_shows_the_scene() {
     ]);
     let server = Server::start(&b.join("cornell-box.glb"));
     let mut shots = Vec::new();
-    for mode in ["lightmap", "irradiance"] {
+    for mode in ["lightmap", "irradiance", "vertex"] {
         let png = t.path().join(format!("{mode}.png"));
         let o = Command::new("node")
             .arg(tools.join("viewer-shot.mjs"))
@@ -946,4 +948,141 @@ fn viewer_shows_a_baked_lightmap_as_the_gather_still_shows_the_scene() {
         luma(shots[1].mean()) > luma(ml),
         "irradiance view not brighter than the lit view"
     );
+    // The vertex view shows albedo x E / pi at the exposure, E interpolated over each
+    // triangle from the vertex bake's _IRRADIANCE: at points of the floor, the value the
+    // file's floor vertices give there.
+    let bin_at = 20 + json_len + 8;
+    let floor = vertex_bake_of(&doc, &glb[bin_at..], "floor");
+    let albedo = floor.albedo;
+    let srgb = |c: f64| {
+        let c = c.clamp(0.0, 1.0);
+        255.0
+            * if c <= 0.0031308 {
+                12.92 * c
+            } else {
+                1.055 * c.powf(1.0 / 2.4) - 0.055
+            }
+    };
+    let mut checked = 0;
+    for p in [
+        [0.45, 0.0, 0.1],
+        [0.5, 0.0, 0.3],
+        [0.05, 0.0, 0.3],
+        [0.1, 0.0, 0.05],
+    ] {
+        let Some(e) = floor.irradiance_at(p) else {
+            continue;
+        };
+        let want: Vec<f64> = (0..3)
+            .map(|k| albedo[k] * e[k] * exposure / std::f64::consts::PI)
+            .collect();
+        if want.iter().any(|&v| v > 0.95) {
+            continue; // clipped: nothing to compare
+        }
+        let got = shots[2].at(project(&cam, p));
+        let lit = shots[0].at(project(&cam, p));
+        eprintln!(
+            "vertex view at {p:?}: {got:?} (the lightmap view {lit:?}), want {want:?} (linear)"
+        );
+        for k in 0..3 {
+            assert!(
+                (got[k] - srgb(want[k])).abs() < 3.0,
+                "vertex view at {p:?}: {got:?}, the vertex bake gives {:?}",
+                want.iter().map(|&v| srgb(v)).collect::<Vec<_>>()
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked >= 2, "only {checked} floor points to compare");
+}
+
+/// A mesh's vertex bake as the .glb holds it: world positions (its node untransformed),
+/// _IRRADIANCE per vertex, its triangles and its material's base colour.
+struct VertexBake {
+    positions: Vec<[f64; 3]>,
+    irradiance: Vec<[f64; 3]>,
+    triangles: Vec<[usize; 3]>,
+    albedo: [f64; 3],
+}
+
+impl VertexBake {
+    /// E at a point of the mesh (in its plane, found by x and z), interpolated over the
+    /// triangle that holds it.
+    fn irradiance_at(&self, p: [f64; 3]) -> Option<[f64; 3]> {
+        for t in &self.triangles {
+            let [a, b, c] = t.map(|i| self.positions[i]);
+            let det = (b[0] - a[0]) * (c[2] - a[2]) - (c[0] - a[0]) * (b[2] - a[2]);
+            if det.abs() < 1e-12 {
+                continue;
+            }
+            let u = ((p[0] - a[0]) * (c[2] - a[2]) - (c[0] - a[0]) * (p[2] - a[2])) / det;
+            let v = ((b[0] - a[0]) * (p[2] - a[2]) - (p[0] - a[0]) * (b[2] - a[2])) / det;
+            if u >= 0.0 && v >= 0.0 && u + v <= 1.0 {
+                let e = t.map(|i| self.irradiance[i]);
+                return Some(
+                    [0, 1, 2].map(|k| (1.0 - u - v) * e[0][k] + u * e[1][k] + v * e[2][k]),
+                );
+            }
+        }
+        None
+    }
+}
+
+/// Reads the vertex bake of the mesh of the node named `name` (one primitive).
+fn vertex_bake_of(doc: &serde_json::Value, bin: &[u8], name: &str) -> VertexBake {
+    let node = doc["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|n| n["name"] == name)
+        .unwrap_or_else(|| panic!("no node {name}"));
+    for k in ["matrix", "translation", "rotation", "scale"] {
+        assert!(node.get(k).is_none(), "node {name} has a {k}");
+    }
+    let prim = &doc["meshes"][node["mesh"].as_u64().unwrap() as usize]["primitives"][0];
+    let floats = |accessor: &serde_json::Value| -> Vec<[f64; 3]> {
+        let a = &doc["accessors"][accessor.as_u64().unwrap() as usize];
+        assert_eq!(a["componentType"], 5126);
+        assert_eq!(a["type"], "VEC3");
+        let v = &doc["bufferViews"][a["bufferView"].as_u64().unwrap() as usize];
+        let start = v["byteOffset"].as_u64().unwrap_or(0) + a["byteOffset"].as_u64().unwrap_or(0);
+        let stride = v["byteStride"].as_u64().unwrap_or(12);
+        (0..a["count"].as_u64().unwrap())
+            .map(|i| {
+                let o = (start + i * stride) as usize;
+                [0, 1, 2].map(|k| {
+                    f32::from_le_bytes(bin[o + 4 * k..o + 4 * k + 4].try_into().unwrap()) as f64
+                })
+            })
+            .collect()
+    };
+    let positions = floats(&prim["attributes"]["POSITION"]);
+    let irradiance = floats(&prim["attributes"]["_IRRADIANCE"]);
+    let a = &doc["accessors"][prim["indices"].as_u64().unwrap() as usize];
+    let v = &doc["bufferViews"][a["bufferView"].as_u64().unwrap() as usize];
+    let start =
+        (v["byteOffset"].as_u64().unwrap_or(0) + a["byteOffset"].as_u64().unwrap_or(0)) as usize;
+    let index = |i: usize| -> usize {
+        match a["componentType"].as_u64().unwrap() {
+            5121 => bin[start + i] as usize,
+            5123 => u16::from_le_bytes(bin[start + 2 * i..start + 2 * i + 2].try_into().unwrap())
+                as usize,
+            5125 => u32::from_le_bytes(bin[start + 4 * i..start + 4 * i + 4].try_into().unwrap())
+                as usize,
+            c => panic!("index component type {c}"),
+        }
+    };
+    let n = a["count"].as_u64().unwrap() as usize;
+    let triangles = (0..n / 3)
+        .map(|t| [index(3 * t), index(3 * t + 1), index(3 * t + 2)])
+        .collect();
+    let m = &doc["materials"][prim["material"].as_u64().unwrap() as usize];
+    let f = &m["pbrMetallicRoughness"]["baseColorFactor"];
+    let albedo = [0, 1, 2].map(|k| f[k].as_f64().unwrap_or(1.0));
+    VertexBake {
+        positions,
+        irradiance,
+        triangles,
+        albedo,
+    }
 }

@@ -17,11 +17,12 @@ import { PointerLockControls } from 'three/addons/controls/PointerLockControls.j
 const params = new URLSearchParams(location.search);
 if (params.get('hud') === '0') document.body.classList.add('nohud');
 
-const MODES = ['smooth', 'flat', 'wireframe', 'falsecolour', 'lightmap', 'irradiance'];
-const MODE_CODE = { smooth: 0, flat: 1, wireframe: 0, falsecolour: 2, lightmap: 3, irradiance: 4 };
-// Modes drawn with the lightmap (a .glb written by `radiosity bake`); the others show the
-// vertex values (the solution's, or the file's own vertex colours).
-const LIGHTMAP_MODES = ['lightmap', 'irradiance'];
+const MODES = ['smooth', 'flat', 'wireframe', 'falsecolour', 'lightmap', 'irradiance', 'vertex'];
+const MODE_CODE = { smooth: 0, flat: 1, wireframe: 0, falsecolour: 2, lightmap: 3, irradiance: 4, vertex: 5 };
+// Modes drawn with the baked light of a .glb written by `radiosity bake` (the lightmap, or the
+// vertex bake's _IRRADIANCE attribute); the others show the vertex values (the solution's, or
+// the file's own vertex colours).
+const LIGHTMAP_MODES = ['lightmap', 'irradiance', 'vertex'];
 // False-colour palette, display (sRGB) values; the scale bar uses the same stops.
 const PALETTE = [
   [0.0, [0.07, 0.04, 0.36]],
@@ -118,11 +119,14 @@ void main() {
 const lightmapVertex = /* glsl */ `
 attribute vec2 lmUv;
 attribute vec2 baseUv;
+attribute vec3 vertexE;
 varying vec2 vLmUv;
 varying vec2 vBaseUv;
+varying vec3 vVertexE;
 void main() {
   vLmUv = lmUv;
   vBaseUv = baseUv;
+  vVertexE = vertexE;
   gl_Position = projectionMatrix * modelViewMatrix * vec4(position, 1.0);
 }`;
 const lightmapFragment = /* glsl */ `
@@ -136,13 +140,15 @@ uniform float uLmScale;
 uniform vec3 uEmission;
 varying vec2 vLmUv;
 varying vec2 vBaseUv;
+varying vec3 vVertexE;
 vec3 aces(vec3 x) { return (x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14); }
 vec3 toSrgb(vec3 c) {
   c = clamp(c, 0.0, 1.0);
   return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
 }
 void main() {
-  vec3 E = uLmScale * texture2D(uLightmap, vLmUv).rgb;
+  // Mode 5: the vertex bake's irradiance, interpolated over each triangle.
+  vec3 E = uMode == 5 ? vVertexE : uLmScale * texture2D(uLightmap, vLmUv).rgb;
   vec3 albedo = uColor * texture2D(uMap, vBaseUv).rgb;
   vec3 B = uMode == 4 ? E : albedo * E + uEmission;
   vec3 x = max(B * uScale, 0.0);
@@ -153,6 +159,8 @@ const whiteTexture = new THREE.DataTexture(new Uint8Array([255, 255, 255, 255]),
 whiteTexture.needsUpdate = true;
 const vertexMeshes = [];
 const lightmapMeshes = [];
+// Whether the .glb has a vertex bake (_IRRADIANCE): the vertex mode then has something to show.
+let hasVertexBake = false;
 
 const material = new THREE.ShaderMaterial({
   uniforms, vertexShader, fragmentShader, side: THREE.FrontSide,
@@ -224,7 +232,9 @@ function setMode(mode) {
   api.mode = mode;
   $('mode').value = mode;
   uniforms.uMode.value = MODE_CODE[mode];
-  const lit = LIGHTMAP_MODES.includes(mode) && lightmapMeshes.length > 0;
+  // The vertex mode needs a vertex bake; the lightmap modes a lightmap.
+  const baked = mode === 'vertex' ? hasVertexBake : Boolean(info?.lightmap);
+  const lit = LIGHTMAP_MODES.includes(mode) && baked && lightmapMeshes.length > 0;
   for (const m of vertexMeshes) m.visible = !lit;
   for (const m of lightmapMeshes) m.visible = lit;
   if (lines) lines.visible = mode === 'wireframe';
@@ -247,7 +257,7 @@ window.addEventListener('keydown', (e) => {
   const k = e.key.toLowerCase();
   if (['w', 'a', 's', 'd', 'q', 'e'].includes(k)) { keys.add(k); return; }
   if (e.repeat) return;
-  if (k >= '1' && k <= '6') setMode(MODES[Number(k) - 1]);
+  if (k >= '1' && k <= '7') setMode(MODES[Number(k) - 1]);
   else if (k === 'm') setNav(api.nav === 'orbit' ? 'walk' : 'orbit');
   else if (k === 'c') printCamera();
   else if (k === 'r' && sceneCamera) applyCamera(sceneCamera);
@@ -467,18 +477,23 @@ function load() {
       back.applyMatrix4(m.matrixWorld);
       scene.add(front, back);
       vertexMeshes.push(front);
-      const lmUv = g.attributes.uv1 ?? g.attributes.uv2;
-      if (lightmap && lmUv) {
-        g.setAttribute('lmUv', lmUv);
-        g.setAttribute('baseUv', g.attributes.uv ?? lmUv);
+      const vertexE = g.attributes._irradiance;
+      const lmUv = (lightmap && (g.attributes.uv1 ?? g.attributes.uv2)) || null;
+      if (lmUv || vertexE) {
+        const n = g.attributes.position.count;
+        const zeros = (k) => new THREE.BufferAttribute(new Float32Array(k * n), k);
+        g.setAttribute('lmUv', lmUv ?? zeros(2));
+        g.setAttribute('baseUv', g.attributes.uv ?? lmUv ?? zeros(2));
+        g.setAttribute('vertexE', vertexE ?? zeros(3));
+        if (vertexE) hasVertexBake = true;
         const src = m.material;
         const lm = new THREE.ShaderMaterial({
           uniforms: {
             uMode: uniforms.uMode, uScale: uniforms.uScale, uCurve: uniforms.uCurve,
-            uLightmap: { value: lightmap },
+            uLightmap: { value: lightmap ?? whiteTexture },
             uMap: { value: src?.map ?? whiteTexture },
             uColor: { value: src?.color ? src.color.clone() : new THREE.Color(1, 1, 1) },
-            uLmScale: { value: info.lightmap.scale ?? 1.0 },
+            uLmScale: { value: info.lightmap?.scale ?? 1.0 },
             // Emitted radiosity pi Ke (glTF's emissive factor times its strength, as loaded).
             uEmission: { value: src?.emissive ? src.emissive.clone().multiplyScalar(Math.PI * (src.emissiveIntensity ?? 1)) : new THREE.Color(0, 0, 0) },
           },
@@ -513,7 +528,7 @@ function load() {
     $('title').textContent = `radiosity viewer: ${info.scene ?? 'scene'}`;
     document.title = `${info.scene ?? 'scene'} - radiosity viewer`;
     setExposure(0, info.tone_curve === 'filmic' ? 'filmic' : 'linear');
-    const initial = lightmapMeshes.length ? 'lightmap' : 'smooth';
+    const initial = !lightmapMeshes.length ? 'smooth' : info.lightmap ? 'lightmap' : 'vertex';
     setMode(MODES.includes(params.get('mode')) ? params.get('mode') : initial);
     setNav('orbit');
     status('drag to orbit, WASD to move; C prints the camera');
