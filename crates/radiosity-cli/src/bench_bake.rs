@@ -125,6 +125,8 @@ fn net(e: f64, reference: f64) -> f64 {
 struct DumpTexels<'a> {
     texels: &'a [bake::Texel],
     pick: &'a [usize],
+    /// The sample points (after push-out) and normals the reference was traced at.
+    points: &'a [(DVec3, DVec3)],
     reference: (&'a [f64], &'a [f64]),
     floor: f64,
     bake_s: f64,
@@ -164,6 +166,8 @@ fn dump_row(
             serde_json::json!({
                 "x": i % map.width as usize,
                 "y": i / map.width as usize,
+                "point": d.points[k].0.to_array(),
+                "normal": d.points[k].1.to_array(),
                 "reference": [d.reference.0[k], d.reference.1[k]],
                 "lightmap": luminance(map.irradiance[i]),
                 "gathered": luminance(map.gathered[i]),
@@ -395,6 +399,7 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
                     &DumpTexels {
                         texels: &texels,
                         pick: &(0..n).map(pick).collect::<Vec<_>>(),
+                        points: &picks.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>(),
                         reference: (&r1, &r2),
                         floor,
                         bake_s,

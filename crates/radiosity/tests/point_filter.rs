@@ -1,7 +1,9 @@
 //! The irradiance filter for dense point sets (`render::point_filter`): a work-plane grid whose
 //! points share their indirect light gives the values that every point measured on its own,
 //! far more precisely, gives; at a fraction of the gather rays; with honest error estimates;
-//! the same for any thread count; and points inside an object neither lend nor borrow light.
+//! the same for any thread count; points inside an object neither lend nor borrow light; and
+//! points far closer than their stated spacing (a lightmap's texels on small charts) keep
+//! their own light.
 //!
 //! The scene: a closed grey room (4 x 3 x 4 m, reflectance 0.5, fronts inward), a 1 m x 1 m
 //! panel in the ceiling and a 1 m box standing on the floor (no bottom face, so its inside
@@ -220,4 +222,61 @@ fn the_filtered_grid_does_not_depend_on_the_thread_count() {
             .install(|| measure(0.02, None))
     };
     assert_eq!(run(1), run(3));
+}
+
+#[test]
+fn points_far_closer_than_their_spacing_keep_their_own_light() {
+    // A lightmap's texels lie far closer than the texel size in 3D where many small charts
+    // cover detailed geometry: the set's spacing then says nothing about how far apart its
+    // points are and must not widen the filter's kernels. A thin shelf floats 10 cm above the
+    // floor; points on its top and on the floor under it, 20 cm apart, are told that their
+    // spacing is 1 m. Each must read what it reads measured on its own. (With every R raised
+    // to the spacing, the shelf's top borrowed the dark floor's indirect light beneath it.)
+    let v = DVec3::new;
+    let (lo, hi) = (v(0.8, 0.1, 0.8), v(1.8, 0.12, 1.8));
+    let mut scene = room();
+    scene.polygons.extend(
+        box_faces(lo, hi, false, true)
+            .into_iter()
+            .map(|q| quad(q, 0)),
+    );
+    let mut s = Settings::default();
+    s.render.enabled = false;
+    let solved = Solved::solve(scene, &s, &|_| {}).unwrap();
+    let mut points = Vec::new();
+    for j in 0..5 {
+        for i in 0..5 {
+            let (x, z) = (0.9 + 0.2 * i as f64, 0.9 + 0.2 * j as f64);
+            points.push((v(x, hi.y, z), DVec3::Y));
+            points.push((v(x, 0.0, z), DVec3::Y));
+        }
+    }
+    let run = |accuracy: f64, filter: Option<f64>| {
+        let mut s = solved.clone();
+        s.set_measure(MeasureSettings {
+            accuracy,
+            grid_filter: filter,
+            ..MeasureSettings::default()
+        })
+        .unwrap();
+        s.measure_set(&points, 1.0)
+    };
+    let reference = run(0.0025, Some(0.0));
+    let filtered = run(0.01, None);
+    let mut worst: f64 = 0.0;
+    for (k, (f, r)) in filtered.iter().zip(&reference).enumerate() {
+        let (f, r) = (luminance(f.irradiance), luminance(r.irradiance));
+        let rel = (f - r) / r;
+        eprintln!(
+            "{:?}: filtered {f:.3}, alone {r:.3}, {:+.2} %",
+            points[k].0,
+            100.0 * rel
+        );
+        worst = worst.max(rel.abs());
+    }
+    assert!(
+        worst < 0.03,
+        "worst {:.2} % from the points measured alone",
+        100.0 * worst
+    );
 }

@@ -224,8 +224,12 @@ fn distances(
     // The distance to the surroundings changes no faster than the position: R_i is at most
     // R_j + |x_i - x_j| for every neighbour j (Lipschitz). A few rays' harmonic mean can
     // miss a near wall by chance; its neighbours nearer the wall then bound it. R is then
-    // clamped below by the spacing (a point's neighbourhood is never finer than the set)
-    // and above by the farthest neighbour considered.
+    // clamped above by the farthest neighbour considered, and below only to stay positive:
+    // a lightmap's texels lie far closer than their spacing in 3D where many small charts
+    // cover detailed geometry (Sibenik's columns at 1 m texels), and R raised to the
+    // spacing there made texels a fraction of a metre apart share across contacts and
+    // creases whose R is centimetres (gather error 15.5 % against 9.2 % unfiltered); on a
+    // regular grid no neighbour is nearer than the spacing, so the bound changed nothing.
     let raw: Vec<f64> = meters
         .iter()
         .map(|p| p.gather.harmonic_distance())
@@ -240,7 +244,7 @@ fn distances(
                     ri = ri.min(raw[j] + xi.distance(points[j].0));
                 }
             });
-            ri.clamp(spacing, max_reach / reach)
+            ri.clamp(1e-6 * spacing, max_reach / reach)
         })
         .collect()
 }
