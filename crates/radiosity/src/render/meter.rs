@@ -11,8 +11,10 @@
 //!   their unoccluded share (stratified) and weighted by cos cos / r^2 over the sampling
 //!   density (a ratio estimator: exact where the polygon is wholly visible or wholly hidden,
 //!   consistent in penumbrae). Shadow rays are doubled per polygon where the visibility
-//!   varies, until the error target is met; the cost per point grows with the number of
-//!   emitting polygons, not with how finely they are meshed.
+//!   varies, until the error target is met, and where they all agree (wholly visible or
+//!   hidden) until 256 of them do or the light one stratum could hide is within the target
+//!   (a slot's floor sees a panel through a gap 16 rays can miss); the cost per point grows
+//!   with the number of emitting polygons, not with how finely they are meshed.
 //! - **Indirect light**: stratified cosine-distributed gather rays, in batches (16 x 16 first
 //!   at 1 % accuracy, fewer at looser targets, then each sized by the predicted need). With
 //!   `bounces` 2 (the default) each hit point is shaded: rho (E_direct + E_indirect) there, its
@@ -20,8 +22,13 @@
 //!   ray hits, combined by the balance heuristic (Veach & Guibas 1995; light sampling alone has
 //!   unbounded variance where an emitter meets the hit's surface), its indirect light from that
 //!   ray's lookup of the solution's smooth reflected radiosity B - pi Ke (pi L for cosine
-//!   sampling). The solution's discretization error (contacts, shadow edges at element
-//!   resolution) then enters only after two reflections: against Radiance, 0.84 -> 0.44 % RMS
+//!   sampling), unless that ray lands within twice its patch's size (2 sqrt(area)): then
+//!   the hit is shaded the same way one bounce further (at most 16), because an
+//!   interpolation over the patch cannot hold the light of a crevice or contact seen from
+//!   that close (at the foot of Sibenik's columns the lookup read 5x a path tracer's light;
+//!   `tests/meter.rs`). The solution's discretization error (contacts, shadow edges at
+//!   element resolution) then enters only after two reflections, and not from near
+//!   surfaces: against Radiance, 0.84 -> 0.44 % RMS
 //!   on an empty room's floor and 0.55 -> 0.29 % on a furnished room's work plane, at about 3x
 //!   the time. With `bounces` 1 each hit contributes the solution's reflected radiosity
 //!   directly. The emission seen by the first rays is the direct part's.
@@ -378,7 +385,7 @@ impl PointMeter {
     fn direct_variance_rgb(&self) -> DVec3 {
         self.sources
             .iter()
-            .map(|s| s.e0 * s.e0 * s.vis.variance())
+            .map(|s| s.e0 * s.e0 * s.vis_variance())
             .sum::<DVec3>()
     }
 
@@ -407,7 +414,7 @@ impl PointMeter {
     ) -> bool {
         let mut refined = false;
         for (k, src) in self.sources.iter_mut().enumerate() {
-            if src.vis.variance() > 0.0 && self.count[k] * 2 <= settings.max_shadow_rays {
+            if src.vis_variance() > 0.0 && self.count[k] * 2 <= settings.max_shadow_rays {
                 self.shadow_rays += src.shoot(view, self.x, self.n, self.count[k], &mut self.rng);
                 self.count[k] *= 2;
                 refined = true;
@@ -455,7 +462,28 @@ struct Source {
     vis: Visibility,
 }
 
+/// Shadow rays to one emitting polygon after which rays that all agree (the polygon wholly
+/// visible, or wholly hidden) are believed.
+const TRUSTED_UNANIMITY: u32 = 256;
+
 impl Source {
+    /// The variance of the visible fraction for the error estimate and the stopping test:
+    /// the ratio estimator's; but where every ray so far agreed and fewer than
+    /// [`TRUSTED_UNANIMITY`] were cast, (1/n)^2, because n stratified rays that all agree
+    /// still leave unseen any part of the polygon smaller than a stratum: the floor of a 3 cm
+    /// slot under a ceiling panel sees 9 % of it through the slot, which 16 rays that all
+    /// met the slot's walls called hidden (direct light 0, a path tracer's 3.5 W/m^2 read as
+    /// 0.4). So agreement is tested with more rays while the light a stratum could hide,
+    /// e0 / n, is above the point's error budget.
+    fn vis_variance(&self) -> f64 {
+        let v = self.vis.variance();
+        if v > 0.0 || self.vis.n == 0 || self.vis.n >= TRUSTED_UNANIMITY {
+            v
+        } else {
+            (1.0 / self.vis.n as f64).powi(2)
+        }
+    }
+
     /// Casts `m` shadow rays from `x` (normal `n`): patches chosen by their unoccluded share
     /// (stratified), a uniform point in each; returns the rays cast.
     fn shoot(&mut self, view: &SceneView, x: DVec3, n: DVec3, m: u32, rng: &mut impl Rng) -> u64 {
@@ -509,6 +537,63 @@ impl Source {
         }
         rays
     }
+}
+
+/// Further bounces [`reflected`] traces, at most, where the solution is read too close.
+const MAX_NEAR_BOUNCES: u32 = 16;
+
+/// The reflected radiosity B_reflected = rho (E_direct + E_indirect) at a gather ray's hit
+/// `y` (front normal `ny`, reflectance `albedo`): the direct part from one light sample and
+/// the emission the next cosine ray may hit, combined by the balance heuristic (Veach &
+/// Guibas 1995: light sampling alone has unbounded variance where an emitter meets the hit's
+/// surface, 1/r^2 at a shared edge); the indirect part from that ray's lookup of the
+/// solution (pi L = B_reflected there), except where that ray lands within twice its
+/// patch's size (2 sqrt(area)): the solution's value there is an interpolation over the
+/// patch, which cannot hold the light of a crevice or a contact seen from that close (at the
+/// foot of Sibenik's columns it read 5x the light a path tracer finds; in a 2 cm gap behind
+/// a box, 1.4-2.2x, and 1.04-1.07x with the bound at one patch size), so the hit is shaded
+/// the same way one bounce further, up to [`MAX_NEAR_BOUNCES`] (a path that stays in a gap
+/// meets a near wall at every bounce; reflectance decides how little the last lookup adds).
+fn reflected(
+    view: &SceneView,
+    y: DVec3,
+    ny: DVec3,
+    albedo: DVec3,
+    depth: u32,
+    rng: &mut impl Rng,
+) -> DVec3 {
+    let mut direct = mis_light_sample(view, y, ny, &LightChoice::Power, (1.0, 1.0), rng);
+    if view.has_luminaires() {
+        direct += view.luminaire_irradiance(y, ny);
+    }
+    let d2 = cosine_dir(ny, rng.gen(), rng.gen());
+    let o2 = y + ny * view.epsilon();
+    let second = match view.hit(o2, d2, 0.0, f64::INFINITY) {
+        Some(h2) if h2.front => {
+            let pe = &view.mesh.patches[h2.patch as usize];
+            let mut e = if depth < MAX_NEAR_BOUNCES && h2.t * h2.t < 4.0 * pe.area {
+                reflected(
+                    view,
+                    o2 + d2 * h2.t,
+                    pe.normal,
+                    view.albedo(&h2),
+                    depth + 1,
+                    rng,
+                )
+            } else {
+                view.smooth_reflected(&h2)
+            };
+            if pe.emission.max_element() > 0.0 {
+                let p_cos = ny.dot(d2) / std::f64::consts::PI;
+                let cos_e = -pe.normal.dot(d2);
+                let p_light = light_pdf(view, &LightChoice::Power, h2.patch, h2.t * h2.t, cos_e);
+                e += pe.emission * std::f64::consts::PI * (p_cos / (p_cos + p_light));
+            }
+            e
+        }
+        _ => DVec3::ZERO,
+    };
+    albedo * (direct + second)
 }
 
 /// Solid-angle density of [`mis_light_sample`] choosing emitting patch `patch` at a point
@@ -612,44 +697,8 @@ impl Gather {
                 }
                 let v = match hit {
                     Some(h) if h.front && bounces >= 2 => {
-                        // Shade the hit: B_reflected = rho (E_direct + E_indirect). The direct
-                        // part from one light sample and the emission the next cosine ray may
-                        // hit, combined by the balance heuristic (Veach & Guibas 1995): light
-                        // sampling alone has unbounded variance where an emitter meets the
-                        // hit's surface (1/r^2 at a shared edge); the indirect part from that
-                        // ray's lookup of the solution (pi L = B_reflected there).
                         let pj = &view.mesh.patches[h.patch as usize];
-                        let (y, ny) = (o + d * h.t, pj.normal);
-                        let mut direct =
-                            mis_light_sample(view, y, ny, &LightChoice::Power, (1.0, 1.0), rng);
-                        if view.has_luminaires() {
-                            direct += view.luminaire_irradiance(y, ny);
-                        }
-                        let d2 = cosine_dir(ny, rng.gen(), rng.gen());
-                        let o2 = y + ny * view.epsilon();
-                        let second = match view.hit(o2, d2, 0.0, f64::INFINITY) {
-                            Some(h2) if h2.front => {
-                                let pe = &view.mesh.patches[h2.patch as usize];
-                                let mut e = view.smooth_reflected(&h2);
-                                if pe.emission.max_element() > 0.0 {
-                                    let p_cos = ny.dot(d2) / std::f64::consts::PI;
-                                    let cos_e = -pe.normal.dot(d2);
-                                    let p_light = light_pdf(
-                                        view,
-                                        &LightChoice::Power,
-                                        h2.patch,
-                                        h2.t * h2.t,
-                                        cos_e,
-                                    );
-                                    e += pe.emission
-                                        * std::f64::consts::PI
-                                        * (p_cos / (p_cos + p_light));
-                                }
-                                e
-                            }
-                            _ => DVec3::ZERO,
-                        };
-                        view.albedo(&h) * (direct + second)
+                        reflected(view, o + d * h.t, pj.normal, view.albedo(&h), 0, rng)
                     }
                     Some(h) if h.front => view.smooth_reflected(&h),
                     _ => DVec3::ZERO,

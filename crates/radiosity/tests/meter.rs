@@ -1,0 +1,176 @@
+//! The meter's final gather (`render::meter`, behind probes, grids, lightmap texels and vertex
+//! bakes) against the independent path tracer (`render::gather::path_traced_irradiance`,
+//! which never reads the solution), where the solution's elements are too coarse for the
+//! light: at the bottom of a narrow slot between two boxes, whose walls are lit at the top
+//! and dark at the foot. The gather's rays from the slot's floor land centimetres away on
+//! elements far larger than that; their interpolated values hold the walls' mean light, not
+//! the light at the foot, so reading them there overestimates the slot's floor several times.
+//!
+//! The scene: a closed grey room (4 x 3 x 4 m, reflectance 0.5), a 1 m x 1 m ceiling panel,
+//! and two 1 m tall boxes 3 cm apart under it.
+
+use glam::DVec3;
+use radiosity::render::meter::luminance;
+use radiosity::scene::{Material, Polygon, Scene};
+use radiosity::settings::{MeasureSettings, Settings};
+use radiosity::Solved;
+use std::f64::consts::PI;
+
+fn quad(v: [DVec3; 4], material: usize) -> Polygon {
+    Polygon {
+        vertices: v.to_vec(),
+        uvs: None,
+        material,
+        group: material,
+        origin: format!("m{material}"),
+    }
+}
+
+/// The faces of the box [lo, hi], facing out (or in).
+fn box_faces(lo: DVec3, hi: DVec3, inward: bool) -> Vec<[DVec3; 4]> {
+    let (x0, y0, z0, x1, y1, z1) = (lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
+    let v = DVec3::new;
+    let mut f = vec![
+        [v(x0, y1, z0), v(x0, y1, z1), v(x1, y1, z1), v(x1, y1, z0)],
+        [v(x0, y0, z0), v(x0, y1, z0), v(x1, y1, z0), v(x1, y0, z0)],
+        [v(x0, y0, z1), v(x1, y0, z1), v(x1, y1, z1), v(x0, y1, z1)],
+        [v(x0, y0, z0), v(x0, y0, z1), v(x0, y1, z1), v(x0, y1, z0)],
+        [v(x1, y0, z0), v(x1, y1, z0), v(x1, y1, z1), v(x1, y0, z1)],
+        [v(x0, y0, z0), v(x1, y0, z0), v(x1, y0, z1), v(x0, y0, z1)],
+    ];
+    if inward {
+        for q in &mut f {
+            q.reverse();
+        }
+    }
+    f
+}
+
+const SLOT: (f64, f64) = (1.97, 2.0);
+
+fn slot_room() -> Scene {
+    let v = DVec3::new;
+    room_with(&[
+        (v(1.2, 0.0, 1.0), v(SLOT.0, 1.0, 3.0)),
+        (v(SLOT.1, 0.0, 1.0), v(2.8, 1.0, 3.0)),
+    ])
+}
+
+/// The grey room with its ceiling panel and boxes [lo, hi] (all six faces).
+fn room_with(boxes: &[(DVec3, DVec3)]) -> Scene {
+    let v = DVec3::new;
+    let mut polygons: Vec<Polygon> = box_faces(DVec3::ZERO, v(4.0, 3.0, 4.0), true)
+        .into_iter()
+        .map(|q| quad(q, 0))
+        .collect();
+    for &(lo, hi) in boxes {
+        polygons.extend(box_faces(lo, hi, false).into_iter().map(|q| quad(q, 0)));
+    }
+    polygons.push(quad(
+        [
+            v(1.5, 2.999, 1.5),
+            v(2.5, 2.999, 1.5),
+            v(2.5, 2.999, 2.5),
+            v(1.5, 2.999, 2.5),
+        ],
+        1,
+    ));
+    Scene {
+        name: "slot".into(),
+        polygons,
+        materials: vec![
+            Material::diffuse("grey", [0.5; 3]),
+            Material {
+                emission: DVec3::splat(1000.0 / PI),
+                ..Material::diffuse("panel", [0.0; 3])
+            },
+        ],
+        groups: vec!["grey".into(), "panel".into()],
+        camera: None,
+        luminaires: Vec::new(),
+    }
+}
+
+#[test]
+fn the_gather_at_the_foot_of_a_narrow_slot_agrees_with_the_path_tracer() {
+    let x = 0.5 * (SLOT.0 + SLOT.1);
+    let points: Vec<(DVec3, DVec3)> = [1.5, 1.99, 2.0, 2.01, 2.5]
+        .iter()
+        .map(|&z| (DVec3::new(x, 0.0, z), DVec3::Y))
+        .collect();
+    agrees_with_the_path_tracer(slot_room(), &points);
+}
+
+#[test]
+fn the_gather_in_a_gap_behind_a_box_agrees_with_the_path_tracer() {
+    let v = DVec3::new;
+    let scene = room_with(&[(v(0.02, 0.0, 1.0), v(1.02, 1.0, 2.0))]);
+    let points: Vec<(DVec3, DVec3)> = [(0.05, 1.5), (0.3, 1.5), (0.05, 1.9), (0.6, 1.2)]
+        .iter()
+        .map(|&(y, z)| (v(0.02, y, z), v(-1.0, 0.0, 0.0)))
+        .collect();
+    agrees_with_the_path_tracer(scene, &points);
+}
+
+/// The meter (every point on its own, 1 % at 2 sigma) against the path tracer at `points`.
+fn agrees_with_the_path_tracer(scene: Scene, points: &[(DVec3, DVec3)]) {
+    let mut settings = Settings::default();
+    settings.render.enabled = false;
+    let mut solved = Solved::solve(scene, &settings, &|_| {}).unwrap();
+    solved
+        .set_measure(MeasureSettings {
+            accuracy: 0.01,
+            grid_filter: Some(0.0),
+            ..MeasureSettings::default()
+        })
+        .unwrap();
+    let measured = solved.measure_set(points, 0.0);
+    let mut view_settings = settings.clone();
+    view_settings.render.sampling.node_gather_rays = 0;
+    let view = solved.view(&view_settings);
+    let paths = 1 << 18;
+    let mut failures = 0;
+    for (k, m) in measured.iter().enumerate() {
+        let (p, n) = points[k];
+        let halves: Vec<f64> = [11, 12]
+            .iter()
+            .map(|&seed| {
+                luminance(radiosity::render::gather::path_traced_irradiance(
+                    &view,
+                    p,
+                    n,
+                    paths / 2,
+                    seed,
+                    k,
+                ))
+            })
+            .collect();
+        let reference = 0.5 * (halves[0] + halves[1]);
+        // The reference's own 1 sigma, from its two halves.
+        let noise = 0.5 * (halves[0] - halves[1]).abs();
+        let got = luminance(m.irradiance);
+        let rel = (got - reference) / reference;
+        eprintln!(
+            "at {p:?}: meter {got:.4} +- {:.4} ({} rays, direct {:.4}), path tracer \
+             {reference:.4} (halves {:.4} {:.4}), {:+.1} %",
+            luminance(m.error),
+            m.gather_rays,
+            luminance(m.direct),
+            halves[0],
+            halves[1],
+            100.0 * rel
+        );
+        // 3 sigma of the meter's own estimated error and the reference's noise together,
+        // and 2 % for the solution's error that still enters (after two reflections).
+        let sigma = (luminance(m.error).powi(2) + noise * noise).sqrt() / reference;
+        let tolerance = 0.02 + 3.0 * sigma;
+        if rel.abs() >= tolerance {
+            failures += 1;
+            eprintln!(
+                "  off by more than the tolerance, {:.1} %",
+                100.0 * tolerance
+            );
+        }
+    }
+    assert_eq!(failures, 0, "points off the path tracer (above)");
+}
