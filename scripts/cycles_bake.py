@@ -20,7 +20,13 @@ Cycles' error falls as 1 / sqrt(samples); from the largest sample count it proje
 samples, and from the measured times (fitted as a + b * samples over the runs) the bake time,
 that Cycles needs for the radiosity lightmap's error and for its gather's.
 
-Texel values differ in one way besides noise: Cycles averages each texel over its footprint
+Cycles bakes a texel only where its centre lies inside a triangle (and the margin dilates
+from those); the radiosity bake rasterizes conservatively, so charts smaller than a texel
+get texels too. The table counts the sampled texels Cycles left empty where the reference
+has light, and gives both bakers' errors on the texels Cycles did bake; the projection uses
+those (every sampled texel where Cycles left none empty).
+
+Texel values differ in one more way besides noise: Cycles averages each texel over its footprint
 (random points inside the texel on the surface), while the reference and the radiosity bake
 read the texel's sample point. Where the light varies inside a texel (shadow edges, contacts)
 that difference is a floor under Cycles' error that more samples do not remove; the table
@@ -149,39 +155,62 @@ def main():
         px = np.array(image.pixels[:], dtype=np.float64).reshape(H, W, 4)[::-1, :, :3]
         got = math.pi * (px[ys, xs] @ LUMA)
         err = rms_rel(got, ref, floor)
+        # Texels Cycles left empty (no texel centre inside a triangle of a chart smaller than
+        # a texel, and not reached by the margin's dilation) where the reference has light.
+        empty = (got == 0.0) & (ref > 0.0)
+        if empty.any() and (~empty).any():
+            keep = ~empty
+            covered = {
+                "texels": int(keep.sum()),
+                "cycles": net(rms_rel(got[keep], ref[keep], floor), ref_rms),
+                "lightmap": net(rms_rel(lm[keep], ref[keep], floor), ref_rms),
+                "gather": net(rms_rel(ga[keep], ref[keep], floor), ref_rms),
+            }
+        else:
+            covered = None
         if "DEBUG" in __import__("os").environ:
             q = got / np.maximum(ref, floor)
             print("ratios", np.round(np.sort(q), 3).tolist(), "worst", [(int(xs[i]), int(ys[i]), float(got[i]), float(ref[i])) for i in np.argsort(-abs(q - 1))[:8]], file=sys.stderr)
-        rows.append({"samples": n, "bake_s": secs, "error": err, "error_net": net(err, ref_rms)})
+        rows.append({"samples": n, "bake_s": secs, "error": err, "error_net": net(err, ref_rms),
+                     "empty": int(empty.sum()), "covered": covered})
         print(f"cycles {n} samples: {secs:.1f} s, error {100 * err:.2f} %", file=sys.stderr)
     # Time per sample from the runs (least squares a + b n), and the samples for an error.
     ns = np.array([r["samples"] for r in rows], dtype=float)
     ts = np.array([r["bake_s"] for r in rows])
-    b, c = np.polyfit(ns, ts, 1) if len(rows) > 1 else (ts[0] / ns[0], 0.0)
+    b, c0 = np.polyfit(ns, ts, 1) if len(rows) > 1 else (ts[0] / ns[0], 0.0)
     last = rows[-1]
-
-    def matching(target):
-        n = last["samples"] * (last["error_net"] / target) ** 2
-        return n, c + b * n
 
     print(f"\n{a.stem}: {W} x {H}, {meta['texels']} texels, {len(xs)} sampled; reference noise "
           f"{100 * ref_rms:.2f} %; radiosity bake {meta['bake_s']:.1f} s on {meta['threads']} "
           f"threads (lightmap error {100 * lm_net:.2f} %, gather {100 * ga_net:.2f} %, net)\n")
-    print("| Cycles samples | bake s | error | error net |")
-    print("|---:|---:|---:|---:|")
+    print("| Cycles samples | bake s | error | error net | texels Cycles left empty | on the "
+          "texels it baked: Cycles / radiosity lightmap / gather (net) |")
+    print("|---:|---:|---:|---:|---:|---|")
     for r in rows:
+        c = r["covered"]
+        on = (f"{100 * c['cycles']:.2f} / {100 * c['lightmap']:.2f} / {100 * c['gather']:.2f} % "
+              f"({c['texels']} texels)" if c else "all")
         print(f"| {r['samples']} | {r['bake_s']:.1f} | {100 * r['error']:.2f} % | "
-              f"{100 * r['error_net']:.2f} % |")
+              f"{100 * r['error_net']:.2f} % | {r['empty']} of {len(xs)} | {on} |")
     out = {"stem": a.stem, "width": W, "height": H, "texels": meta["texels"],
            "reference_rms": ref_rms, "radiosity_bake_s": meta["bake_s"],
            "lightmap_error_net": lm_net, "gather_error_net": ga_net,
-           "seconds_per_sample": b, "fixed_s": c, "runs": rows}
-    for what, e in (("lightmap", lm_net), ("gather", ga_net)):
-        n, s = matching(e)
+           "seconds_per_sample": b, "fixed_s": c0, "runs": rows}
+
+    # Projections on the texels Cycles baked (all of them where it left none empty): the
+    # samples for which its error there equals the radiosity bake's error there.
+    c = last["covered"]
+    cy_err = c["cycles"] if c else last["error_net"]
+    targets = ((("lightmap", c["lightmap"]), ("gather", c["gather"])) if c
+               else (("lightmap", lm_net), ("gather", ga_net)))
+    where = f"on the {c['texels']} sampled texels Cycles baked" if c else "on every sampled texel"
+    for what, e in targets:
+        n = last["samples"] * (cy_err / e) ** 2
+        secs = c0 + b * n
         out[f"cycles_samples_for_{what}"] = n
-        out[f"cycles_s_for_{what}"] = s
-        print(f"\nCycles for the radiosity {what}'s error ({100 * e:.2f} %): about {n:.0f} "
-              f"samples, {s:.1f} s = {s / meta['bake_s']:.2f} x the radiosity bake")
+        out[f"cycles_s_for_{what}"] = secs
+        print(f"\nCycles for the radiosity {what}'s error {where} ({100 * e:.2f} %): about "
+              f"{n:.0f} samples, {secs:.1f} s = {secs / meta['bake_s']:.2f} x the radiosity bake")
     if a.json:
         with open(a.json, "w") as f:
             json.dump(out, f, indent=1)
