@@ -11,7 +11,8 @@ E / pi) of every mesh into a float image of the page's size on the glTF's TEXCOO
 importer's last UV map), times the bake, and takes pi times the value at each dumped texel.
 Materials become Lambertian as the radiosity solver sees them: every Principled BSDF is
 replaced by a Diffuse BSDF of the same base colour (factor and texture) plus an Emission of
-the same emissive colour and strength (radiance, as the solver reads glTF emission); no world
+the same emissive colour and strength (radiance, as the solver reads glTF emission), on the
+front of each face only (the back is black, as the solver's one-sided surfaces are); no world
 light, 64 diffuse bounces, no clamping, no denoising.
 
 Errors are those of `radiosity bench bake`: RMS over the texels of (value - reference) /
@@ -70,7 +71,17 @@ def lambertian(material, image):
     add = nt.nodes.new("ShaderNodeAddShader")
     nt.links.new(diffuse.outputs[0], add.inputs[0])
     nt.links.new(emission.outputs[0], add.inputs[1])
-    nt.links.new(add.outputs[0], out.inputs["Surface"])
+    # One-sided, as the solver's surfaces are: the back of a face neither emits nor reflects
+    # (Cycles' surfaces do both on both sides; the Sibenik nave panel would light the vaults
+    # above it as brightly as the nave below).
+    black = nt.nodes.new("ShaderNodeBsdfDiffuse")
+    black.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+    geometry = nt.nodes.new("ShaderNodeNewGeometry")
+    sided = nt.nodes.new("ShaderNodeMixShader")
+    nt.links.new(geometry.outputs["Backfacing"], sided.inputs["Fac"])
+    nt.links.new(add.outputs[0], sided.inputs[1])
+    nt.links.new(black.outputs[0], sided.inputs[2])
+    nt.links.new(sided.outputs[0], out.inputs["Surface"])
     target = nt.nodes.new("ShaderNodeTexImage")
     target.image = image
     nt.nodes.active = target
