@@ -337,6 +337,9 @@ fn the_cornell_box_agrees_with_a_path_tracer_at_the_texels() {
         m += 1;
     }
     let ratio = sum_got / sum_want;
+    eprintln!(
+        "lightmap / path tracer mean {ratio:.4} over {m} texels, {outliers} off by more than 5 %"
+    );
     assert!(m > 100, "{m} texels compared");
     assert!(
         (ratio - 1.0).abs() < 0.01,
