@@ -6,89 +6,32 @@
 //! elements far larger than that; their interpolated values hold the walls' mean light, not
 //! the light at the foot, so reading them there overestimates the slot's floor several times.
 //!
-//! The scene: a closed grey room (4 x 3 x 4 m, reflectance 0.5), a 1 m x 1 m ceiling panel,
-//! and two 1 m tall boxes 3 cm apart under it.
+//! And in a 2 cm gap between a box and the wall, where every bounce meets a near wall; and
+//! where the slot lets the floor see a strip of the panel that a few shadow rays can miss.
+//!
+//! The scenes: a closed grey room (4 x 3 x 4 m, reflectance 0.5) with a 1 m x 1 m ceiling
+//! panel (`common::grey_room`), and two 1 m tall boxes 3 cm apart under it, or one box 2 cm
+//! from a wall.
 
+mod common;
+use common::grey_room;
 use glam::DVec3;
 use radiosity::render::meter::luminance;
-use radiosity::scene::{Material, Polygon, Scene};
+use radiosity::scene::Scene;
 use radiosity::settings::{MeasureSettings, Settings};
 use radiosity::Solved;
-use std::f64::consts::PI;
-
-fn quad(v: [DVec3; 4], material: usize) -> Polygon {
-    Polygon {
-        vertices: v.to_vec(),
-        uvs: None,
-        material,
-        group: material,
-        origin: format!("m{material}"),
-    }
-}
-
-/// The faces of the box [lo, hi], facing out (or in).
-fn box_faces(lo: DVec3, hi: DVec3, inward: bool) -> Vec<[DVec3; 4]> {
-    let (x0, y0, z0, x1, y1, z1) = (lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
-    let v = DVec3::new;
-    let mut f = vec![
-        [v(x0, y1, z0), v(x0, y1, z1), v(x1, y1, z1), v(x1, y1, z0)],
-        [v(x0, y0, z0), v(x0, y1, z0), v(x1, y1, z0), v(x1, y0, z0)],
-        [v(x0, y0, z1), v(x1, y0, z1), v(x1, y1, z1), v(x0, y1, z1)],
-        [v(x0, y0, z0), v(x0, y0, z1), v(x0, y1, z1), v(x0, y1, z0)],
-        [v(x1, y0, z0), v(x1, y1, z0), v(x1, y1, z1), v(x1, y0, z1)],
-        [v(x0, y0, z0), v(x1, y0, z0), v(x1, y0, z1), v(x0, y0, z1)],
-    ];
-    if inward {
-        for q in &mut f {
-            q.reverse();
-        }
-    }
-    f
-}
 
 const SLOT: (f64, f64) = (1.97, 2.0);
 
 fn slot_room() -> Scene {
     let v = DVec3::new;
-    room_with(&[
-        (v(1.2, 0.0, 1.0), v(SLOT.0, 1.0, 3.0)),
-        (v(SLOT.1, 0.0, 1.0), v(2.8, 1.0, 3.0)),
-    ])
-}
-
-/// The grey room with its ceiling panel and boxes [lo, hi] (all six faces).
-fn room_with(boxes: &[(DVec3, DVec3)]) -> Scene {
-    let v = DVec3::new;
-    let mut polygons: Vec<Polygon> = box_faces(DVec3::ZERO, v(4.0, 3.0, 4.0), true)
-        .into_iter()
-        .map(|q| quad(q, 0))
-        .collect();
-    for &(lo, hi) in boxes {
-        polygons.extend(box_faces(lo, hi, false).into_iter().map(|q| quad(q, 0)));
-    }
-    polygons.push(quad(
-        [
-            v(1.5, 2.999, 1.5),
-            v(2.5, 2.999, 1.5),
-            v(2.5, 2.999, 2.5),
-            v(1.5, 2.999, 2.5),
+    grey_room(
+        "slot",
+        &[
+            (v(1.2, 0.0, 1.0), v(SLOT.0, 1.0, 3.0), true),
+            (v(SLOT.1, 0.0, 1.0), v(2.8, 1.0, 3.0), true),
         ],
-        1,
-    ));
-    Scene {
-        name: "slot".into(),
-        polygons,
-        materials: vec![
-            Material::diffuse("grey", [0.5; 3]),
-            Material {
-                emission: DVec3::splat(1000.0 / PI),
-                ..Material::diffuse("panel", [0.0; 3])
-            },
-        ],
-        groups: vec!["grey".into(), "panel".into()],
-        camera: None,
-        luminaires: Vec::new(),
-    }
+    )
 }
 
 #[test]
@@ -104,7 +47,7 @@ fn the_gather_at_the_foot_of_a_narrow_slot_agrees_with_the_path_tracer() {
 #[test]
 fn the_gather_in_a_gap_behind_a_box_agrees_with_the_path_tracer() {
     let v = DVec3::new;
-    let scene = room_with(&[(v(0.02, 0.0, 1.0), v(1.02, 1.0, 2.0))]);
+    let scene = grey_room("gap", &[(v(0.02, 0.0, 1.0), v(1.02, 1.0, 2.0), true)]);
     let points: Vec<(DVec3, DVec3)> = [(0.05, 1.5), (0.3, 1.5), (0.05, 1.9), (0.6, 1.2)]
         .iter()
         .map(|&(y, z)| (v(0.02, y, z), v(-1.0, 0.0, 0.0)))

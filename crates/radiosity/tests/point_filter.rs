@@ -10,84 +10,19 @@
 //! shows back faces), off the room's centre. The work plane at 0.8 m passes through the box:
 //! its points there lie inside an object.
 
+mod common;
+use common::{box_faces, grey_room, quad};
 use glam::DVec3;
 use radiosity::render::meter::{luminance, Measured};
-use radiosity::scene::{Material, Polygon, Scene};
+use radiosity::scene::Scene;
 use radiosity::settings::{MeasureSettings, Settings};
 use radiosity::Solved;
-use std::f64::consts::PI;
 
-const RHO: f64 = 0.5;
 const SPACING: f64 = 0.1;
 const BOX: (DVec3, DVec3) = (DVec3::new(2.2, 0.0, 1.2), DVec3::new(3.2, 1.0, 2.2));
 
-fn quad(v: [DVec3; 4], material: usize) -> Polygon {
-    Polygon {
-        vertices: v.to_vec(),
-        uvs: None,
-        material,
-        group: material,
-        origin: format!("m{material}"),
-    }
-}
-
-/// The faces of the box [lo, hi] facing out (or in), with or without the bottom one.
-fn box_faces(lo: DVec3, hi: DVec3, inward: bool, bottom: bool) -> Vec<[DVec3; 4]> {
-    let (x0, y0, z0, x1, y1, z1) = (lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
-    let v = DVec3::new;
-    let mut f = vec![
-        [v(x0, y1, z0), v(x0, y1, z1), v(x1, y1, z1), v(x1, y1, z0)], // top, normal +y
-        [v(x0, y0, z0), v(x0, y1, z0), v(x1, y1, z0), v(x1, y0, z0)], // -z
-        [v(x0, y0, z1), v(x1, y0, z1), v(x1, y1, z1), v(x0, y1, z1)], // +z
-        [v(x0, y0, z0), v(x0, y0, z1), v(x0, y1, z1), v(x0, y1, z0)], // -x
-        [v(x1, y0, z0), v(x1, y1, z0), v(x1, y1, z1), v(x1, y0, z1)], // +x
-    ];
-    if bottom {
-        f.push([v(x0, y0, z0), v(x1, y0, z0), v(x1, y0, z1), v(x0, y0, z1)]);
-    }
-    if inward {
-        for q in &mut f {
-            q.reverse();
-        }
-    }
-    f
-}
-
 fn room() -> Scene {
-    let mut polygons: Vec<Polygon> = box_faces(DVec3::ZERO, DVec3::new(4.0, 3.0, 4.0), true, true)
-        .into_iter()
-        .map(|q| quad(q, 0))
-        .collect();
-    polygons.extend(
-        box_faces(BOX.0, BOX.1, false, false)
-            .into_iter()
-            .map(|q| quad(q, 0)),
-    );
-    // The panel, just below the ceiling, facing down.
-    let v = DVec3::new;
-    polygons.push(quad(
-        [
-            v(1.5, 2.999, 1.5),
-            v(2.5, 2.999, 1.5),
-            v(2.5, 2.999, 2.5),
-            v(1.5, 2.999, 2.5),
-        ],
-        1,
-    ));
-    Scene {
-        name: "room".into(),
-        polygons,
-        materials: vec![
-            Material::diffuse("grey", [RHO; 3]),
-            Material {
-                emission: DVec3::splat(1000.0 / PI),
-                ..Material::diffuse("panel", [0.0; 3])
-            },
-        ],
-        groups: vec!["grey".into(), "panel".into()],
-        camera: None,
-        luminaires: Vec::new(),
-    }
+    grey_room("room", &[(BOX.0, BOX.1, false)])
 }
 
 fn solved() -> Solved {

@@ -148,3 +148,78 @@ impl Prepared {
         sum / area
     }
 }
+
+/// A quad of `material`, in the group of the same index (origin "m<material>").
+pub fn quad(v: [DVec3; 4], material: usize) -> Polygon {
+    Polygon {
+        vertices: v.to_vec(),
+        uvs: None,
+        material,
+        group: material,
+        origin: format!("m{material}"),
+    }
+}
+
+/// The faces of the box [lo, hi] facing out (or in), with or without the bottom one.
+pub fn box_faces(lo: DVec3, hi: DVec3, inward: bool, bottom: bool) -> Vec<[DVec3; 4]> {
+    let (x0, y0, z0, x1, y1, z1) = (lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
+    let v = DVec3::new;
+    let mut f = vec![
+        [v(x0, y1, z0), v(x0, y1, z1), v(x1, y1, z1), v(x1, y1, z0)], // top, normal +y
+        [v(x0, y0, z0), v(x0, y1, z0), v(x1, y1, z0), v(x1, y0, z0)], // -z
+        [v(x0, y0, z1), v(x1, y0, z1), v(x1, y1, z1), v(x0, y1, z1)], // +z
+        [v(x0, y0, z0), v(x0, y0, z1), v(x0, y1, z1), v(x0, y1, z0)], // -x
+        [v(x1, y0, z0), v(x1, y1, z0), v(x1, y1, z1), v(x1, y0, z1)], // +x
+    ];
+    if bottom {
+        f.push([v(x0, y0, z0), v(x1, y0, z0), v(x1, y0, z1), v(x0, y0, z1)]);
+    }
+    if inward {
+        for q in &mut f {
+            q.reverse();
+        }
+    }
+    f
+}
+
+/// A closed grey room (4 x 3 x 4 m, reflectance 0.5, fronts inward; material and group 0),
+/// the boxes `(lo, hi, bottom)` standing in it (outward, with or without their bottom face),
+/// and a 1 m x 1 m panel just below the ceiling's centre, facing down, exitance 1000 W/m^2
+/// (material and group 1).
+pub fn grey_room(name: &str, boxes: &[(DVec3, DVec3, bool)]) -> Scene {
+    let v = DVec3::new;
+    let mut polygons: Vec<Polygon> = box_faces(DVec3::ZERO, v(4.0, 3.0, 4.0), true, true)
+        .into_iter()
+        .map(|q| quad(q, 0))
+        .collect();
+    for &(lo, hi, bottom) in boxes {
+        polygons.extend(
+            box_faces(lo, hi, false, bottom)
+                .into_iter()
+                .map(|q| quad(q, 0)),
+        );
+    }
+    polygons.push(quad(
+        [
+            v(1.5, 2.999, 1.5),
+            v(2.5, 2.999, 1.5),
+            v(2.5, 2.999, 2.5),
+            v(1.5, 2.999, 2.5),
+        ],
+        1,
+    ));
+    Scene {
+        name: name.into(),
+        polygons,
+        materials: vec![
+            Material::diffuse("grey", [0.5; 3]),
+            Material {
+                emission: DVec3::splat(1000.0 / std::f64::consts::PI),
+                ..Material::diffuse("panel", [0.0; 3])
+            },
+        ],
+        groups: vec!["grey".into(), "panel".into()],
+        camera: None,
+        luminaires: Vec::new(),
+    }
+}
