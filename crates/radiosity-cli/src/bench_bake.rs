@@ -123,8 +123,8 @@ fn net(e: f64, reference: f64) -> f64 {
 
 /// The sampled texels of a row and their reference, for `--dump`.
 struct DumpTexels<'a> {
-    texels: &'a [bake::Texel],
-    pick: &'a [usize],
+    /// The sampled texels' indices in the page.
+    index: &'a [usize],
     /// The sample points (after push-out) and normals the reference was traced at.
     points: &'a [(DVec3, DVec3)],
     reference: (&'a [f64], &'a [f64]),
@@ -158,11 +158,10 @@ fn dump_row(
     let glb = radiosity::export::lightmap::lightmapped_glb(input, layout, &info)?;
     radiosity::export::write_atomic(&dir.join(format!("{stem}.glb")), &glb)?;
     let samples: Vec<serde_json::Value> = d
-        .pick
+        .index
         .iter()
         .enumerate()
-        .map(|(k, &p)| {
-            let i = d.texels[p].index as usize;
+        .map(|(k, &i)| {
             serde_json::json!({
                 "x": i % map.width as usize,
                 "y": i / map.width as usize,
@@ -397,8 +396,9 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
                     &layout,
                     &map,
                     &DumpTexels {
-                        texels: &texels,
-                        pick: &(0..n).map(pick).collect::<Vec<_>>(),
+                        index: &(0..n)
+                            .map(|k| texels[pick(k)].index as usize)
+                            .collect::<Vec<_>>(),
                         points: &picks.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>(),
                         reference: (&r1, &r2),
                         floor,

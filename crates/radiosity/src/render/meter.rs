@@ -46,7 +46,7 @@
 //! of analytically determined form-factors" (the polygon formula); Reichert 1992 and
 //! Lischinski, Tampieri & Greenberg 1993 (final gathering over a radiosity solution).
 
-use super::view::{LightChoice, SceneView};
+use super::view::{LightChoice, SceneView, SurfaceHit};
 use crate::geom::clip_to_plane;
 use crate::sample::{self, cosine_dir, square_to_patch, stratum, stream};
 use glam::DVec3;
@@ -542,8 +542,8 @@ impl Source {
 /// Further bounces [`reflected`] traces, at most, where the solution is read too close.
 const MAX_NEAR_BOUNCES: u32 = 16;
 
-/// The reflected radiosity B_reflected = rho (E_direct + E_indirect) at a gather ray's hit
-/// `y` (front normal `ny`, reflectance `albedo`): the direct part from one light sample and
+/// The reflected radiosity B_reflected = rho (E_direct + E_indirect) at the front hit `h` of
+/// the ray `o + t d`: the direct part from one light sample and
 /// the emission the next cosine ray may hit, combined by the balance heuristic (Veach &
 /// Guibas 1995: light sampling alone has unbounded variance where an emitter meets the hit's
 /// surface, 1/r^2 at a shared edge); the indirect part from that ray's lookup of the
@@ -556,12 +556,13 @@ const MAX_NEAR_BOUNCES: u32 = 16;
 /// meets a near wall at every bounce; reflectance decides how little the last lookup adds).
 fn reflected(
     view: &SceneView,
-    y: DVec3,
-    ny: DVec3,
-    albedo: DVec3,
+    o: DVec3,
+    d: DVec3,
+    h: &SurfaceHit,
     depth: u32,
     rng: &mut impl Rng,
 ) -> DVec3 {
+    let (y, ny) = (o + d * h.t, view.mesh.patches[h.patch as usize].normal);
     let mut direct = mis_light_sample(view, y, ny, &LightChoice::Power, (1.0, 1.0), rng);
     if view.has_luminaires() {
         direct += view.luminaire_irradiance(y, ny);
@@ -572,14 +573,7 @@ fn reflected(
         Some(h2) if h2.front => {
             let pe = &view.mesh.patches[h2.patch as usize];
             let mut e = if depth < MAX_NEAR_BOUNCES && h2.t * h2.t < 4.0 * pe.area {
-                reflected(
-                    view,
-                    o2 + d2 * h2.t,
-                    pe.normal,
-                    view.albedo(&h2),
-                    depth + 1,
-                    rng,
-                )
+                reflected(view, o2, d2, &h2, depth + 1, rng)
             } else {
                 view.smooth_reflected(&h2)
             };
@@ -593,7 +587,7 @@ fn reflected(
         }
         _ => DVec3::ZERO,
     };
-    albedo * (direct + second)
+    view.albedo(h) * (direct + second)
 }
 
 /// Solid-angle density of [`mis_light_sample`] choosing emitting patch `patch` at a point
@@ -696,10 +690,7 @@ impl Gather {
                     self.back += u32::from(!h.front);
                 }
                 let v = match hit {
-                    Some(h) if h.front && bounces >= 2 => {
-                        let pj = &view.mesh.patches[h.patch as usize];
-                        reflected(view, o + d * h.t, pj.normal, view.albedo(&h), 0, rng)
-                    }
+                    Some(h) if h.front && bounces >= 2 => reflected(view, o, d, &h, 0, rng),
                     Some(h) if h.front => view.smooth_reflected(&h),
                     _ => DVec3::ZERO,
                 };

@@ -233,8 +233,7 @@ impl Kept {
         let mut source = vec![DVec3::ZERO; ne];
         for (i, e) in tree.elements.iter().enumerate() {
             if a_sum[i] > 0.0 {
-                let emit = tree.prims.emit[e.prim as usize];
-                source[i] = emit + e.rho * h_leaf[i] - state.b_e[i];
+                source[i] = tree.emission(i) + e.rho * h_leaf[i] - state.b_e[i];
             }
         }
         let b_saved = std::mem::take(&mut state.b_e);
@@ -260,10 +259,9 @@ impl Kept {
             Vec::with_capacity(h_ray.len()),
             Vec::with_capacity(h_ray.len()),
         );
-        for (i, e) in tree.elements.iter().enumerate() {
+        for i in 0..tree.elements.len() {
             if a_sum[i] > 0.0 {
-                let emit = tree.prims.emit[e.prim as usize];
-                state.b_e[i] = (state.b_e[i] + d[i]).max(emit);
+                state.b_e[i] = (state.b_e[i] + d[i]).max(tree.emission(i));
             }
         }
         for &i in &self.patch_leaf {

@@ -386,8 +386,7 @@ impl Oracle<'_> {
         };
         // Visibility-variance term: a shadow boundary crosses the link; weighted up where the
         // source is an emitter (see DIRECT_SHADOW_WEIGHT).
-        let direct = s & CLUSTER == 0
-            && t.prims.emit[t.elements[s as usize].prim as usize].max_element() > 0.0;
+        let direct = s & CLUSTER == 0 && t.emission(s as usize).max_element() > 0.0;
         let err_vis = 8.0 * a_r * b_src * f_hi * if direct { DIRECT_SHADOW_WEIGHT } else { 1.0 };
         let (mut agreed, mut rays) = (agreed, rays);
         if agreed && both_elements && err_vis > self.eps && (can_r || can_s) {

@@ -385,12 +385,15 @@ impl Tree {
         }
     }
 
-    /// Children of an element (4, created on demand by `split_element`).
+    /// The emitted radiosity pi Ke of element `i` (its primitive's).
+    pub(super) fn emission(&self, i: usize) -> DVec3 {
+        self.prims.emit[self.elements[i].prim as usize]
+    }
+
     /// The source term of element `i`: its emitted radiosity pi Ke, plus the reflected first
     /// shot of the luminaires (rho H_lum) where there is one.
     pub(super) fn source(&self, i: usize) -> DVec3 {
-        let e = &self.elements[i];
-        self.prims.emit[e.prim as usize] + e.rho * self.lum_at(i)
+        self.emission(i) + self.elements[i].rho * self.lum_at(i)
     }
 
     /// The luminaires' first shot at element `i` (zero without luminaires).
