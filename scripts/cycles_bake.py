@@ -37,6 +37,7 @@ shows it as an error that stops falling.
 import argparse
 import json
 import math
+import os
 import sys
 import time
 
@@ -179,7 +180,7 @@ def main():
             }
         else:
             covered = None
-        if "DEBUG" in __import__("os").environ:
+        if "DEBUG" in os.environ:  # the per-texel ratios and the worst texels
             q = got / np.maximum(ref, floor)
             print("ratios", np.round(np.sort(q), 3).tolist(), "worst", [(int(xs[i]), int(ys[i]), float(got[i]), float(ref[i])) for i in np.argsort(-abs(q - 1))[:8]], file=sys.stderr)
         rows.append({"samples": n, "bake_s": secs, "error": err, "error_net": net(err, ref_rms),
