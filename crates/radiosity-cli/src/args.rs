@@ -238,7 +238,8 @@ pub struct RenderArgs {
     pub probe_accuracy: f64,
     /// Bounces gathered before probes and grids read the solution: 2 shades the point where
     /// each gather ray lands with its own light sample (more accurate where the solution is
-    /// coarse); 1 reads the solution there (about 3x faster)
+    /// coarse); 1 reads the solution there (faster), except within twice the patch size,
+    /// where it shades as 2 does
     #[arg(long, default_value_t = 2)]
     pub probe_bounces: u32,
     /// Reach of the irradiance filter with which neighbouring grid points share their

@@ -212,6 +212,10 @@ struct Row {
     bake_rms_net: f64,
     gather_rms: f64,
     gather_rms_net: f64,
+    lookup_rms: f64,
+    centred: usize,
+    centred_rms: (f64, f64, f64),
+    off_centre_rms: (f64, f64, f64),
     paths: u32,
     path_rms: f64,
     path_rms_net: f64,
@@ -246,6 +250,10 @@ impl Row {
             "bake_rms": self.bake_rms,
             "bake_rms_net": self.bake_rms_net,
             "gather_rms": self.gather_rms,
+            "lookup_rms": self.lookup_rms,
+            "centred_texels": self.centred,
+            "centred_lightmap_lookup_gather_rms": [self.centred_rms.0, self.centred_rms.1, self.centred_rms.2],
+            "off_centre_lightmap_lookup_gather_rms": [self.off_centre_rms.0, self.off_centre_rms.1, self.off_centre_rms.2],
             "paths": self.paths,
             "path_rms": self.path_rms,
             "path_rms_net": self.path_rms_net,
@@ -347,6 +355,13 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             let gathered: Vec<f64> = (0..n)
                 .map(|k| luminance(map.gathered[texels[pick(k)].index as usize]))
                 .collect();
+            // What an engine shows at each sample's surface point: the page's bilinear
+            // lookup at its TEXCOORD_1 (the texel itself where the point is the texel's
+            // centre; a blend of its neighbours where the centre lies off the triangle).
+            let looked_up: Vec<f64> = (0..n)
+                .map(|k| luminance(map.lookup(sample_uv(&input, &layout, &texels[pick(k)]))))
+                .collect();
+            let inside: Vec<bool> = (0..n).map(|k| texels[pick(k)].centre_inside).collect();
             let trace = |paths: u32, seed: u64| -> Vec<f64> {
                 picks
                     .par_iter()
@@ -374,6 +389,31 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             let baked: Vec<f64> = picks.iter().map(|p| p.2).collect();
             let bake_rms = rms_rel(&baked, &reference, floor);
             let gather_rms = rms_rel(&gathered, &reference, floor);
+            let lookup_rms = rms_rel(&looked_up, &reference, floor);
+            let part = |v: &[f64], want: bool| {
+                let pick: Vec<usize> = (0..n).filter(|&k| inside[k] == want).collect();
+                let a: Vec<f64> = pick.iter().map(|&k| v[k]).collect();
+                let b: Vec<f64> = pick.iter().map(|&k| reference[k]).collect();
+                (pick.len(), rms_rel(&a, &b, floor))
+            };
+            // The same three errors over the texels whose centre lies on their triangle
+            // and over the rest (conservatively rasterized: their centre off the triangle,
+            // their sample point its nearest point, their lookup a blend with neighbours).
+            let split = [true, false].map(|want| {
+                let (m, texel) = part(&baked, want);
+                (m, texel, part(&looked_up, want).1, part(&gathered, want).1)
+            });
+            eprintln!(
+                "{name} @ {size} m: lightmap / lookup / gather error, {} texels centred on their triangle {:.2} / {:.2} / {:.2} %, {} off it {:.2} / {:.2} / {:.2} %",
+                split[0].0,
+                100.0 * split[0].1,
+                100.0 * split[0].2,
+                100.0 * split[0].3,
+                split[1].0,
+                100.0 * split[1].1,
+                100.0 * split[1].2,
+                100.0 * split[1].3,
+            );
             let t = Instant::now();
             let pt = trace(a.paths, 2001);
             let pt_s = t.elapsed().as_secs_f64();
@@ -427,6 +467,10 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
                 bake_rms_net: bake_net,
                 gather_rms,
                 gather_rms_net: gather_net,
+                lookup_rms,
+                centred: split[0].0,
+                centred_rms: (split[0].1, split[0].2, split[0].3),
+                off_centre_rms: (split[1].1, split[1].2, split[1].3),
                 paths: used as u32,
                 path_rms,
                 path_rms_net: path_net,
@@ -440,11 +484,11 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             });
         }
     }
-    println!("| scene | texel m | lightmap | texels baked | utilization | bake s (gather s) | texels/s | gather rays/texel | ref. noise | lightmap error | gather error | path tracer error at N | paths to match lightmap / gather | path tracer s lightmap / gather | ratio lightmap / gather |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| scene | texel m | lightmap | texels baked | utilization | bake s (gather s) | texels/s | gather rays/texel | ref. noise | lightmap error | lookup error | gather error | path tracer error at N | paths to match lightmap / gather | path tracer s lightmap / gather | ratio lightmap / gather |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for r in &rows {
         println!(
-            "| {} | {} | {} x {} | {} | {:.1} % | {:.1} ({:.1}) | {:.0} | {:.0} | {:.2} % | {:.2} % | {:.2} % | {:.2} % at {} | {:.0} / {:.0} | {:.1} / {:.1} | {:.3} / {:.2} |",
+            "| {} | {} | {} x {} | {} | {:.1} % | {:.1} ({:.1}) | {:.0} | {:.0} | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.2} % at {} | {:.0} / {:.0} | {:.1} / {:.1} | {:.3} / {:.2} |",
             r.scene,
             r.texel_size,
             r.width,
@@ -457,6 +501,7 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             r.gather_rays_per_texel,
             100.0 * r.reference_rms,
             100.0 * r.bake_rms,
+            100.0 * r.lookup_rms,
             100.0 * r.gather_rms,
             100.0 * r.path_rms,
             r.paths,
@@ -469,7 +514,7 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
         );
     }
     println!(
-        "\nErrors: RMS over the sampled texels of (value - reference) / max(reference, 10 % of the sampled mean), luminance. Lightmap error: the page's texel (after dilation and seam stitching); gather error: the bake's own measurement at the texel's sample point (before stitching). Both include the reference's noise; \"paths to match\" takes it out (in quadrature) of the errors and scales N by (path tracer error / bake error)^2; \"path tracer s\" is that many paths at every baked texel at the measured time per path (layout and stitching not counted for it); ratio = path tracer s / bake s."
+        "\nErrors: RMS over the sampled texels of (value - reference) / max(reference, 10 % of the sampled mean), luminance. Lightmap error: the page's texel (after dilation and seam stitching); lookup error: the page's bilinear lookup at the sample's surface point, what an engine shows there (the texel itself where the texel's centre lies on its triangle, a blend with its neighbours where a conservatively rasterized texel's centre lies off it); gather error: the bake's own measurement at the texel's sample point (before stitching). Both include the reference's noise; \"paths to match\" takes it out (in quadrature) of the errors and scales N by (path tracer error / bake error)^2; \"path tracer s\" is that many paths at every baked texel at the measured time per path (layout and stitching not counted for it); ratio = path tracer s / bake s."
     );
     if let Some(path) = &a.json {
         let json: Vec<serde_json::Value> = rows.iter().map(Row::json).collect();
@@ -477,4 +522,28 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
         radiosity::export::write_atomic(path, &text)?;
     }
     Ok(())
+}
+
+/// The TEXCOORD_1 of a texel's sample point (its barycentrics on its triangle, from the
+/// point's position).
+fn sample_uv(
+    input: &radiosity::scene::gltf::BakeInput,
+    layout: &bake::Layout,
+    t: &bake::texels::Texel,
+) -> glam::DVec2 {
+    let inst = &input.instances[t.instance as usize];
+    let lo = &layout.meshes[t.instance as usize];
+    let [p0, p1, p2] = inst.triangle(t.triangle as usize);
+    let (e1, e2, q) = (p1 - p0, p2 - p0, t.position - p0);
+    let (d11, d12, d22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+    let (q1, q2) = (q.dot(e1), q.dot(e2));
+    let det = d11 * d22 - d12 * d12;
+    let (b1, b2) = if det > 0.0 {
+        ((d22 * q1 - d12 * q2) / det, (d11 * q2 - d12 * q1) / det)
+    } else {
+        (1.0 / 3.0, 1.0 / 3.0)
+    };
+    let idx = &lo.indices[3 * t.triangle as usize..3 * t.triangle as usize + 3];
+    let uv = |k: usize| glam::DVec2::from(lo.uv[idx[k] as usize].map(|x| x as f64));
+    uv(0) * (1.0 - b1 - b2) + uv(1) * b1 + uv(2) * b2
 }

@@ -41,7 +41,7 @@ fn the_gather_at_the_foot_of_a_narrow_slot_agrees_with_the_path_tracer() {
         .iter()
         .map(|&z| (DVec3::new(x, 0.0, z), DVec3::Y))
         .collect();
-    agrees_with_the_path_tracer(slot_room(), &points);
+    agrees_with_the_path_tracer(slot_room(), &points, 2);
 }
 
 #[test]
@@ -52,11 +52,27 @@ fn the_gather_in_a_gap_behind_a_box_agrees_with_the_path_tracer() {
         .iter()
         .map(|&(y, z)| (v(0.02, y, z), v(-1.0, 0.0, 0.0)))
         .collect();
-    agrees_with_the_path_tracer(scene, &points);
+    agrees_with_the_path_tracer(scene, &points, 2);
 }
 
-/// The meter (every point on its own, 1 % at 2 sigma) against the path tracer at `points`.
-fn agrees_with_the_path_tracer(scene: Scene, points: &[(DVec3, DVec3)]) {
+/// One bounce (`--probe-bounces 1`) in the gap: the solution is read where a gather ray
+/// lands, but every ray here lands on a near wall, within twice its patch's size, and is
+/// shaded further (read there, the gap's wall got its elements' mean light: +283 % and
+/// +758 % against 2^18 paths; shaded, -1.5 % and -0.1 %).
+#[test]
+fn one_bounce_in_a_gap_behind_a_box_agrees_with_the_path_tracer() {
+    let v = DVec3::new;
+    let scene = grey_room("gap", &[(v(0.02, 0.0, 1.0), v(1.02, 1.0, 2.0), true)]);
+    let points: Vec<(DVec3, DVec3)> = [(0.3, 1.5), (0.05, 1.9)]
+        .iter()
+        .map(|&(y, z)| (v(0.02, y, z), v(-1.0, 0.0, 0.0)))
+        .collect();
+    agrees_with_the_path_tracer(scene, &points, 1);
+}
+
+/// The meter (every point on its own, 1 % at 2 sigma, `bounces` before the solution is read)
+/// against the path tracer at `points`.
+fn agrees_with_the_path_tracer(scene: Scene, points: &[(DVec3, DVec3)], bounces: u32) {
     let mut settings = Settings::default();
     settings.render.enabled = false;
     let mut solved = Solved::solve(scene, &settings, &|_| {}).unwrap();
@@ -64,6 +80,7 @@ fn agrees_with_the_path_tracer(scene: Scene, points: &[(DVec3, DVec3)]) {
         .set_measure(MeasureSettings {
             accuracy: 0.01,
             grid_filter: Some(0.0),
+            bounces,
             ..MeasureSettings::default()
         })
         .unwrap();

@@ -181,7 +181,7 @@ const SAMPLES_PER_TEXEL: f64 = 4.0;
 
 /// The bilinear lookup's texels and weights at `p` (texel units; texel centres at +0.5),
 /// clamped to the page.
-fn bilinear(p: DVec2, width: u32, height: u32) -> [(usize, f64); 4] {
+pub(crate) fn bilinear(p: DVec2, width: u32, height: u32) -> [(usize, f64); 4] {
     let q = p - DVec2::splat(0.5);
     let x0 = q.x.floor();
     let y0 = q.y.floor();

@@ -177,6 +177,18 @@ pub struct Lightmap {
     pub stats: BakeStats,
 }
 
+impl Lightmap {
+    /// The page's irradiance where an engine reads it at `uv` (TEXCOORD_1, [0, 1] over the
+    /// page, v down): bilinear between the four nearest texel centres, edges clamped.
+    pub fn lookup(&self, uv: glam::DVec2) -> DVec3 {
+        let p = uv * glam::DVec2::new(self.width as f64, self.height as f64);
+        filter::bilinear(p, self.width, self.height)
+            .iter()
+            .map(|&(k, w)| self.irradiance[k] * w)
+            .sum()
+    }
+}
+
 /// What a bake did.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct BakeStats {

@@ -31,7 +31,9 @@
 //!   surfaces: against Radiance, 0.84 -> 0.44 % RMS
 //!   on an empty room's floor and 0.55 -> 0.29 % on a furnished room's work plane, at about 3x
 //!   the time. With `bounces` 1 each hit contributes the solution's reflected radiosity
-//!   directly. The emission seen by the first rays is the direct part's.
+//!   directly, except a hit within twice its patch's size, which is shaded as with 2 (read
+//!   there, Sibenik's lightmap texels at 2 m were 88 % RMS off the path tracer, shaded 4 %).
+//!   The emission seen by the first rays is the direct part's.
 //! - **Error**: the estimated standard error (1 sigma) of the sampled parts: the ratio
 //!   estimators' variances plus the gather's sample variance over its ray count (conservative
 //!   for stratified rays). Sampling stops when 2 sigma is within `accuracy` of the CIE Y
@@ -73,7 +75,9 @@ pub struct MeterSettings {
     /// Most shadow rays per emitting polygon and point.
     pub max_shadow_rays: u32,
     /// Bounces gathered before the solution is looked up: 1 reads the solution's reflected
-    /// radiosity where each gather ray lands; 2 shades that point itself, its direct light
+    /// radiosity where each gather ray lands (but shades a hit within twice its patch's size
+    /// as 2 does, where the solution's interpolation cannot hold the light of a crevice or a
+    /// contact); 2 shades that point itself, its direct light
     /// sampled on the emitters with a shadow ray and its indirect light from one more gather
     /// ray into the solution (the solution's discretization error then enters only after
     /// two reflections).
@@ -691,7 +695,18 @@ impl Gather {
                 }
                 let v = match hit {
                     Some(h) if h.front && bounces >= 2 => reflected(view, o, d, &h, 0, rng),
-                    Some(h) if h.front => view.smooth_reflected(&h),
+                    // One bounce reads the solution where the ray lands, except where that
+                    // lies within twice its patch's size: there, as in [`reflected`], the
+                    // interpolation cannot hold a crevice's or a contact's light (in Sibenik's
+                    // lightmap, 88 % RMS from the path tracer when read; 4 % shaded).
+                    Some(h) if h.front => {
+                        let area = view.mesh.patches[h.patch as usize].area;
+                        if h.t * h.t < 4.0 * area {
+                            reflected(view, o, d, &h, 0, rng)
+                        } else {
+                            view.smooth_reflected(&h)
+                        }
+                    }
                     _ => DVec3::ZERO,
                 };
                 self.sum += v;
