@@ -403,16 +403,27 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
                 let (m, texel) = part(&baked, want);
                 (m, texel, part(&looked_up, want).1, part(&gathered, want).1)
             });
+            // The median relative error of the lookups (RMS is led by the few worst).
+            let median = |want: bool| {
+                let mut e: Vec<f64> = (0..n)
+                    .filter(|&k| inside[k] == want)
+                    .map(|k| ((looked_up[k] - reference[k]) / reference[k].max(floor)).abs())
+                    .collect();
+                e.sort_by(f64::total_cmp);
+                e.get(e.len() / 2).copied().unwrap_or(0.0)
+            };
             eprintln!(
-                "{name} @ {size} m: lightmap / lookup / gather error, {} texels centred on their triangle {:.2} / {:.2} / {:.2} %, {} off it {:.2} / {:.2} / {:.2} %",
+                "{name} @ {size} m: lightmap / lookup / gather error, {} texels centred on their triangle {:.2} / {:.2} / {:.2} % (lookup median {:.2} %), {} off it {:.2} / {:.2} / {:.2} % (lookup median {:.2} %)",
                 split[0].0,
                 100.0 * split[0].1,
                 100.0 * split[0].2,
                 100.0 * split[0].3,
+                100.0 * median(true),
                 split[1].0,
                 100.0 * split[1].1,
                 100.0 * split[1].2,
                 100.0 * split[1].3,
+                100.0 * median(false),
             );
             let t = Instant::now();
             let pt = trace(a.paths, 2001);
