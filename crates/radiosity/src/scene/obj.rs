@@ -79,12 +79,16 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
     // then the polygons built in parallel over runs of faces (in file order).
     let mut groups: Vec<String> = Vec::new();
     // Group index by name: a file of many objects would make a search of the list quadratic.
-    let mut group_of: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
+    let mut group_of: rustc_hash::FxHashMap<&str, usize> = rustc_hash::FxHashMap::default();
     let mut parts = Vec::with_capacity(models.len());
     let mut runs: Vec<Run> = Vec::new();
     // Faces in the last run.
     let mut run_faces = 0;
-    for (m, model) in models.iter().enumerate() {
+    use rayon::prelude::*;
+    // Where each model's faces start, in parallel (a file of many small objects spends more
+    // here than in the loop below).
+    let all_starts: Vec<Vec<usize>> = models.par_iter().map(|m| face_starts(&m.mesh)).collect();
+    for ((m, model), starts) in models.iter().enumerate().zip(all_starts) {
         let group = *group_of.entry(model.name.as_str()).or_insert_with(|| {
             groups.push(model.name.clone());
             groups.len() - 1
@@ -97,16 +101,6 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
                 default_material
             }
         };
-        let mut starts =
-            Vec::with_capacity(mesh.face_arities.len().max(mesh.indices.len() / 3) + 1);
-        starts.push(0usize);
-        if mesh.face_arities.is_empty() {
-            starts.extend((1..=mesh.indices.len() / 3).map(|f| 3 * f));
-        } else {
-            for &n in &mesh.face_arities {
-                starts.push(starts[starts.len() - 1] + n as usize);
-            }
-        }
         // Runs of RUN faces in file order, across models: a run may end one model's faces
         // and begin the next's (a file of many small objects is not one task per object).
         let faces = starts.len() - 1;
@@ -128,10 +122,8 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
             group,
             material,
             starts,
-            origin: format!("{file}: object '{}' face ", model.name),
         });
     }
-    use rayon::prelude::*;
     let built: Vec<Result<Vec<Polygon>>> = runs
         .par_iter()
         .map(|run| {
@@ -227,6 +219,20 @@ fn parse(text: &str, dir: &Path, file: &str) -> Result<Parsed> {
     parsed.map_err(|e| Error::input(file, format!("could not parse OBJ: {e}")))
 }
 
+/// Where each face of `mesh` starts in its index lists, and one past the last face's end.
+fn face_starts(mesh: &tobj::Mesh) -> Vec<usize> {
+    let mut starts = Vec::with_capacity(mesh.face_arities.len().max(mesh.indices.len() / 3) + 1);
+    starts.push(0usize);
+    if mesh.face_arities.is_empty() {
+        starts.extend((1..=mesh.indices.len() / 3).map(|f| 3 * f));
+    } else {
+        for &n in &mesh.face_arities {
+            starts.push(starts[starts.len() - 1] + n as usize);
+        }
+    }
+    starts
+}
+
 /// One tobj model's faces, to be turned into polygons.
 struct ModelFaces<'a> {
     model: &'a tobj::Model,
@@ -234,8 +240,6 @@ struct ModelFaces<'a> {
     material: usize,
     /// Where each face starts in the model's index lists, and one past the last face's end.
     starts: Vec<usize>,
-    /// `file: object 'name' face `, which each polygon's origin continues with its number.
-    origin: String,
 }
 
 impl ModelFaces<'_> {
@@ -287,8 +291,14 @@ impl ModelFaces<'_> {
             } else {
                 None
             };
-            let mut origin = String::with_capacity(self.origin.len() + 8);
-            origin.push_str(&self.origin);
+            // `file: object 'name' face N` (built here, in the parallel runs, rather than
+            // once per model before them).
+            let name = &self.model.name;
+            let mut origin = String::with_capacity(file.len() + name.len() + 24);
+            origin.push_str(file);
+            origin.push_str(": object '");
+            origin.push_str(name);
+            origin.push_str("' face ");
             let _ = write!(origin, "{}", face + 1);
             out.push(Polygon {
                 vertices,
