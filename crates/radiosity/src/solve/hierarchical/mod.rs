@@ -379,6 +379,17 @@ struct State {
 }
 
 impl State {
+    /// Hints the CPU to load `node`'s B ([`crate::prefetch`]; changes nothing).
+    fn prefetch_b(&self, node: u32) {
+        let b = if node & CLUSTER != 0 {
+            self.b_c.get((node & !CLUSTER) as usize)
+        } else {
+            self.b_e.get(node as usize)
+        };
+        if let Some(b) = b {
+            crate::prefetch::lines(b);
+        }
+    }
     fn b(&self, node: u32) -> DVec3 {
         if node & CLUSTER != 0 {
             self.b_c[(node & !CLUSTER) as usize]
