@@ -359,7 +359,9 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             // lookup at its TEXCOORD_1 (the texel itself where the point is the texel's
             // centre; a blend of its neighbours where the centre lies off the triangle).
             let looked_up: Vec<f64> = (0..n)
-                .map(|k| luminance(map.lookup(sample_uv(&input, &layout, &texels[pick(k)]))))
+                .map(|k| {
+                    luminance(map.lookup(texels[pick(k)].lightmap_uv(&input.instances, &layout)))
+                })
                 .collect();
             let inside: Vec<bool> = (0..n).map(|k| texels[pick(k)].centre_inside).collect();
             let trace = |paths: u32, seed: u64| -> Vec<f64> {
@@ -533,28 +535,4 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
         radiosity::export::write_atomic(path, &text)?;
     }
     Ok(())
-}
-
-/// The TEXCOORD_1 of a texel's sample point (its barycentrics on its triangle, from the
-/// point's position).
-fn sample_uv(
-    input: &radiosity::scene::gltf::BakeInput,
-    layout: &bake::Layout,
-    t: &bake::texels::Texel,
-) -> glam::DVec2 {
-    let inst = &input.instances[t.instance as usize];
-    let lo = &layout.meshes[t.instance as usize];
-    let [p0, p1, p2] = inst.triangle(t.triangle as usize);
-    let (e1, e2, q) = (p1 - p0, p2 - p0, t.position - p0);
-    let (d11, d12, d22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
-    let (q1, q2) = (q.dot(e1), q.dot(e2));
-    let det = d11 * d22 - d12 * d12;
-    let (b1, b2) = if det > 0.0 {
-        ((d22 * q1 - d12 * q2) / det, (d11 * q2 - d12 * q1) / det)
-    } else {
-        (1.0 / 3.0, 1.0 / 3.0)
-    };
-    let idx = &lo.indices[3 * t.triangle as usize..3 * t.triangle as usize + 3];
-    let uv = |k: usize| glam::DVec2::from(lo.uv[idx[k] as usize].map(|x| x as f64));
-    uv(0) * (1.0 - b1 - b2) + uv(1) * b1 + uv(2) * b2
 }

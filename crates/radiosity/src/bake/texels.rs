@@ -34,6 +34,32 @@ pub struct Texel {
     pub centre_inside: bool,
 }
 
+impl Texel {
+    /// The lightmap UV (TEXCOORD_1, [0, 1] over the page) of the texel's sample point: its
+    /// barycentrics on its triangle carried to the triangle's laid-out UVs. Where the centre
+    /// lies on the triangle this is (a hair from) the texel's centre.
+    pub fn lightmap_uv(&self, instances: &[PrimitiveInstance], layout: &Layout) -> DVec2 {
+        let t = self.triangle as usize;
+        let bary = barycentrics_3d(instances[self.instance as usize].triangle(t), self.position);
+        let lo = &layout.meshes[self.instance as usize];
+        (0..3)
+            .map(|k| DVec2::from(lo.uv[lo.indices[3 * t + k] as usize].map(|x| x as f64)) * bary[k])
+            .sum()
+    }
+}
+
+/// Barycentrics of the world point `x` (in the triangle's plane) in the triangle `p`.
+pub(crate) fn barycentrics_3d(p: [DVec3; 3], x: DVec3) -> [f64; 3] {
+    let n = (p[1] - p[0]).cross(p[2] - p[0]);
+    let nn = n.length_squared();
+    if !(nn > 0.0) {
+        return [1.0 / 3.0; 3];
+    }
+    let w0 = (p[2] - p[1]).cross(x - p[1]).dot(n) / nn;
+    let w1 = (p[0] - p[2]).cross(x - p[2]).dot(n) / nn;
+    [w0, w1, 1.0 - w0 - w1]
+}
+
 /// Calls `f(x, y)` for every texel whose centre lies inside the triangle `p` (texel units),
 /// with a top-left style tie rule (a centre on an edge counts for one side only where it is
 /// shared): the overlap test of input UVs.

@@ -27,6 +27,7 @@
 //! loop is sequential over the triangles in input order, so sums (and the page) do not depend
 //! on the thread count.
 
+use super::texels::barycentrics_3d;
 use super::{Layout, Lightmap};
 use crate::scene::gltf::{BakeInput, PrimitiveInstance, MAX_REFLECTANCE};
 use crate::scene::surface::{SurfaceMaterial, Surfaces, TextureRef};
@@ -115,18 +116,6 @@ fn barycentrics(p: [DVec2; 3], q: DVec2) -> [f64; 3] {
         (p[0] - p[2]).perp_dot(q - p[2]) / area,
         (p[1] - p[0]).perp_dot(q - p[0]) / area,
     ]
-}
-
-/// Barycentrics of the world point `x` (in the triangle's plane) in the triangle `p`.
-fn barycentrics_3d(p: [DVec3; 3], x: DVec3) -> [f64; 3] {
-    let n = (p[1] - p[0]).cross(p[2] - p[0]);
-    let nn = n.length_squared();
-    if !(nn > 0.0) {
-        return [1.0 / 3.0; 3];
-    }
-    let w0 = (p[2] - p[1]).cross(x - p[1]).dot(n) / nn;
-    let w1 = (p[0] - p[2]).cross(x - p[2]).dot(n) / nn;
-    [w0, w1, 1.0 - w0 - w1]
 }
 
 /// The unlit radiance of every texel of `lightmap` (see the module doc); `padding` is the

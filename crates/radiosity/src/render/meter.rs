@@ -543,6 +543,13 @@ impl Source {
     }
 }
 
+/// Whether a ray's hit `h` lies within twice its patch's size (2 sqrt(area)) of the ray's
+/// origin: too close for the solution's interpolation over that patch to hold the light
+/// there (a crevice, a contact), so the meter shades the hit instead of reading it.
+fn too_close_to_read(view: &SceneView, h: &SurfaceHit) -> bool {
+    h.t * h.t < 4.0 * view.mesh.patches[h.patch as usize].area
+}
+
 /// Further bounces [`reflected`] traces, at most, where the solution is read too close.
 const MAX_NEAR_BOUNCES: u32 = 16;
 
@@ -576,7 +583,7 @@ fn reflected(
     let second = match view.hit(o2, d2, 0.0, f64::INFINITY) {
         Some(h2) if h2.front => {
             let pe = &view.mesh.patches[h2.patch as usize];
-            let mut e = if depth < MAX_NEAR_BOUNCES && h2.t * h2.t < 4.0 * pe.area {
+            let mut e = if depth < MAX_NEAR_BOUNCES && too_close_to_read(view, &h2) {
                 reflected(view, o2, d2, &h2, depth + 1, rng)
             } else {
                 view.smooth_reflected(&h2)
@@ -699,14 +706,10 @@ impl Gather {
                     // lies within twice its patch's size: there, as in [`reflected`], the
                     // interpolation cannot hold a crevice's or a contact's light (in Sibenik's
                     // lightmap, 88 % RMS from the path tracer when read; 4 % shaded).
-                    Some(h) if h.front => {
-                        let area = view.mesh.patches[h.patch as usize].area;
-                        if h.t * h.t < 4.0 * area {
-                            reflected(view, o, d, &h, 0, rng)
-                        } else {
-                            view.smooth_reflected(&h)
-                        }
+                    Some(h) if h.front && too_close_to_read(view, &h) => {
+                        reflected(view, o, d, &h, 0, rng)
                     }
+                    Some(h) if h.front => view.smooth_reflected(&h),
                     _ => DVec3::ZERO,
                 };
                 self.sum += v;

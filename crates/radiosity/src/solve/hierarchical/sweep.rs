@@ -177,11 +177,9 @@ pub(super) fn sweeps_with(
             }
         })
         .collect();
-    let leaf_area: f64 = tree
-        .elements
-        .iter()
-        .filter(|e| e.first_child == NONE)
-        .map(|e| e.area)
+    let leaf_area: f64 = (0..ne)
+        .filter(|&i| first_child[i] == NONE)
+        .map(|i| area[i])
         .sum();
     // Radiosities below this are too dim to matter for the relative test.
     let b_floor = 1e-6 * p_emit / leaf_area.max(1e-300);
@@ -235,24 +233,21 @@ pub(super) fn sweeps_with(
                 }
             });
         let mut hi = lo.clone();
-        for i in (0..ne).rev() {
-            let f = first_child[i];
-            if f != NONE {
-                let f = f as usize;
-                b_new[i] = (f..f + 4).map(|k| b_new[k] * area[k]).sum::<DVec3>() / area[i];
-                lo[i] = (f..f + 4).map(|k| lo[k]).fold(f64::INFINITY, f64::min);
-                hi[i] = (f..f + 4).map(|k| hi[k]).fold(f64::NEG_INFINITY, f64::max);
-            }
-        }
         let mut change = 0.0;
         // Largest change of a leaf's B relative to its B: the power residual alone could stop
         // the sweeps while a dim region (a room lit through a door gap, with a few per cent of
         // the emitted power) is still far from converged.
         let mut max_rel = 0.0f64;
         for i in (0..ne).rev() {
-            if first_child[i] == NONE {
+            let f = first_child[i];
+            if f == NONE {
                 change += d_area[i];
                 max_rel = max_rel.max(d_rel[i]);
+            } else {
+                let f = f as usize;
+                b_new[i] = (f..f + 4).map(|k| b_new[k] * area[k]).sum::<DVec3>() / area[i];
+                lo[i] = (f..f + 4).map(|k| lo[k]).fold(f64::INFINITY, f64::min);
+                hi[i] = (f..f + 4).map(|k| hi[k]).fold(f64::NEG_INFINITY, f64::max);
             }
         }
         state.b_e = b_new;
