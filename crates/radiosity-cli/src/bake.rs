@@ -41,6 +41,11 @@ pub struct BakeArgs {
     /// from --bake-accuracy (0.45 at 2 %)
     #[arg(long)]
     pub bake_filter: Option<f64>,
+    /// Texel supersampling: each texel's direct light averaged over an N x N grid of points
+    /// of its footprint (so a texel across a shadow edge holds its lit share); 1: the
+    /// texel's sample point alone
+    #[arg(long, default_value_t = 4)]
+    pub bake_supersample: u32,
     /// Unwrap even where the input has a valid TEXCOORD_1.
     #[arg(long)]
     pub unwrap: bool,
@@ -73,6 +78,7 @@ pub fn run(a: BakeArgs) -> Result<()> {
         accuracy: a.bake_accuracy,
         max_gather_rays: a.bake_max_rays,
         filter: a.bake_filter,
+        supersample: a.bake_supersample,
         ..LightmapSettings::default()
     };
     lm.validate()
@@ -283,4 +289,5 @@ fn bake_flags(m: &str) -> String {
         .replace("`lightmap.accuracy`", "--bake-accuracy")
         .replace("`lightmap.max_gather_rays`", "--bake-max-rays")
         .replace("`lightmap.filter`", "--bake-filter")
+        .replace("`lightmap.supersample`", "--bake-supersample")
 }

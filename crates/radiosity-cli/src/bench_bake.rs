@@ -35,6 +35,11 @@ pub struct BakeArgs {
     /// Baked texels compared per row (evenly spread over the page order).
     #[arg(long, default_value_t = 200)]
     pub samples: usize,
+    /// Random visible surface points compared per row (uniform by area over the lightmapped
+    /// triangles, points inside objects left out): the page's bilinear lookup there against
+    /// the reference, what an engine shows anywhere, not only at texel sample points (0: none).
+    #[arg(long, default_value_t = 200)]
+    pub surface_samples: usize,
     /// Folder of the data sets.
     #[arg(long, default_value = "../shared/scenes")]
     pub data: PathBuf,
@@ -42,6 +47,10 @@ pub struct BakeArgs {
     /// its own); default: the bake's default.
     #[arg(long)]
     pub bake_filter: Option<f64>,
+    /// The bake's texel supersampling (`radiosity bake --bake-supersample`); default: the
+    /// bake's default.
+    #[arg(long)]
+    pub bake_supersample: Option<u32>,
     /// Also write the rows as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -119,6 +128,60 @@ fn net(e: f64, reference: f64) -> f64 {
     } else {
         e
     }
+}
+
+/// The lookup error at `a.surface_samples` random visible surface points: uniform by area over
+/// the lightmapped triangles (seeded, so every row and bake sees the same points for the same
+/// layout's triangles), a point left out when most of 16 cosine rays from it meet back faces
+/// (inside an object, where no engine shows it). Returns the RMS relative error of the page's
+/// bilinear lookup against a reference of `half` + `half` paths, the reference's own noise
+/// (RMS) and the median relative error.
+fn surface_lookup_error(
+    view: &radiosity::render::SceneView,
+    input: &radiosity::scene::gltf::BakeInput,
+    layout: &bake::Layout,
+    map: &bake::Lightmap,
+    a: &BakeArgs,
+    half: u32,
+) -> (f64, f64, f64) {
+    let n = a.surface_samples;
+    if n == 0 {
+        return (0.0, 0.0, 0.0);
+    }
+    let points: Vec<(DVec3, DVec3, f64)> =
+        bake::texels::visible_surface_points(&input.instances, layout, view, n, 0x5eed_0007)
+            .into_iter()
+            .map(|(x, nrm, uv)| (x, nrm, luminance(map.lookup(uv))))
+            .collect();
+    let trace = |seed: u64| -> Vec<f64> {
+        points
+            .par_iter()
+            .enumerate()
+            .map(|(i, &(x, nrm, _))| luminance(path_traced_irradiance(view, x, nrm, half, seed, i)))
+            .collect()
+    };
+    let (r1, r2) = (trace(3001), trace(3002));
+    let reference: Vec<f64> = r1.iter().zip(&r2).map(|(a, b)| 0.5 * (a + b)).collect();
+    let m = points.len().max(1) as f64;
+    let floor = 0.1 * reference.iter().sum::<f64>() / m;
+    let noise = 0.5
+        * (r1
+            .iter()
+            .zip(&r2)
+            .zip(&reference)
+            .map(|((a, b), w)| ((a - b) / w.max(floor)).powi(2))
+            .sum::<f64>()
+            / m)
+            .sqrt();
+    let got: Vec<f64> = points.iter().map(|p| p.2).collect();
+    let mut e: Vec<f64> = got
+        .iter()
+        .zip(&reference)
+        .map(|(g, w)| ((g - w) / w.max(floor)).abs())
+        .collect();
+    e.sort_by(f64::total_cmp);
+    let median = e.get(e.len() / 2).copied().unwrap_or(0.0);
+    (rms_rel(&got, &reference, floor), noise, median)
 }
 
 /// The sampled texels of a row and their reference, for `--dump`.
@@ -213,6 +276,9 @@ struct Row {
     gather_rms: f64,
     gather_rms_net: f64,
     lookup_rms: f64,
+    surface_lookup_rms: f64,
+    surface_reference_rms: f64,
+    surface_median: f64,
     centred: usize,
     centred_rms: (f64, f64, f64),
     off_centre_rms: (f64, f64, f64),
@@ -251,6 +317,9 @@ impl Row {
             "bake_rms_net": self.bake_rms_net,
             "gather_rms": self.gather_rms,
             "lookup_rms": self.lookup_rms,
+            "surface_lookup_rms": self.surface_lookup_rms,
+            "surface_reference_rms": self.surface_reference_rms,
+            "surface_lookup_median": self.surface_median,
             "centred_texels": self.centred,
             "centred_lightmap_lookup_gather_rms": [self.centred_rms.0, self.centred_rms.1, self.centred_rms.2],
             "off_centre_lightmap_lookup_gather_rms": [self.off_centre_rms.0, self.off_centre_rms.1, self.off_centre_rms.2],
@@ -317,6 +386,9 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             let lm = LightmapSettings {
                 texel_size: Some(size),
                 filter: a.bake_filter,
+                supersample: a
+                    .bake_supersample
+                    .unwrap_or(LightmapSettings::default().supersample),
                 ..LightmapSettings::default()
             };
             let gather_start = std::sync::Mutex::new((None::<Instant>, 0.0f64));
@@ -427,6 +499,14 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
                 100.0 * split[1].3,
                 100.0 * median(false),
             );
+            let surface = surface_lookup_error(&view, &input, &layout, &map, a, half);
+            eprintln!(
+                "{name} @ {size} m: lookup error at {} random visible surface points {:.2} % RMS (median {:.2} %; reference noise {:.2} %)",
+                a.surface_samples,
+                100.0 * surface.0,
+                100.0 * surface.2,
+                100.0 * surface.1
+            );
             let t = Instant::now();
             let pt = trace(a.paths, 2001);
             let pt_s = t.elapsed().as_secs_f64();
@@ -481,6 +561,9 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
                 gather_rms,
                 gather_rms_net: gather_net,
                 lookup_rms,
+                surface_lookup_rms: surface.0,
+                surface_reference_rms: surface.1,
+                surface_median: surface.2,
                 centred: split[0].0,
                 centred_rms: (split[0].1, split[0].2, split[0].3),
                 off_centre_rms: (split[1].1, split[1].2, split[1].3),
@@ -497,11 +580,13 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             });
         }
     }
-    println!("| scene | texel m | lightmap | texels baked | utilization | bake s (gather s) | texels/s | gather rays/texel | ref. noise | lightmap error | lookup error | gather error | path tracer error at N | paths to match lightmap / gather | path tracer s lightmap / gather | ratio lightmap / gather |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| scene | texel m | lightmap | texels baked | utilization | bake s (gather s) | texels/s | gather rays/texel | ref. noise | lightmap error | lookup error | surface lookup error | gather error | path tracer error at N | paths to match lightmap / gather | path tracer s lightmap / gather | ratio lightmap / gather |");
+    println!(
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    );
     for r in &rows {
         println!(
-            "| {} | {} | {} x {} | {} | {:.1} % | {:.1} ({:.1}) | {:.0} | {:.0} | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.2} % at {} | {:.0} / {:.0} | {:.1} / {:.1} | {:.3} / {:.2} |",
+            "| {} | {} | {} x {} | {} | {:.1} % | {:.1} ({:.1}) | {:.0} | {:.0} | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.2} % at {} | {:.0} / {:.0} | {:.1} / {:.1} | {:.3} / {:.2} |",
             r.scene,
             r.texel_size,
             r.width,
@@ -515,6 +600,7 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             100.0 * r.reference_rms,
             100.0 * r.bake_rms,
             100.0 * r.lookup_rms,
+            100.0 * r.surface_lookup_rms,
             100.0 * r.gather_rms,
             100.0 * r.path_rms,
             r.paths,
@@ -527,7 +613,7 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
         );
     }
     println!(
-        "\nErrors: RMS over the sampled texels of (value - reference) / max(reference, 10 % of the sampled mean), luminance. Lightmap error: the page's texel (after dilation and seam stitching); lookup error: the page's bilinear lookup at the sample's surface point, what an engine shows there (the texel itself where the texel's centre lies on its triangle, a blend with its neighbours where a conservatively rasterized texel's centre lies off it); gather error: the bake's own measurement at the texel's sample point (before stitching). Both include the reference's noise; \"paths to match\" takes it out (in quadrature) of the errors and scales N by (path tracer error / bake error)^2; \"path tracer s\" is that many paths at every baked texel at the measured time per path (layout and stitching not counted for it); ratio = path tracer s / bake s."
+        "\nErrors: RMS over the sampled texels of (value - reference) / max(reference, 10 % of the sampled mean), luminance. Lightmap error: the page's texel (after dilation and seam stitching); lookup error: the page's bilinear lookup at the sample's surface point, what an engine shows there (the texel itself where the texel's centre lies on its triangle, a blend with its neighbours where a conservatively rasterized texel's centre lies off it); surface lookup error: the same lookup at random visible surface points (uniform by area; `--surface-samples`), against their own reference; gather error: the bake's own measurement at the texel's sample point (before stitching). Both include the reference's noise; \"paths to match\" takes it out (in quadrature) of the errors and scales N by (path tracer error / bake error)^2; \"path tracer s\" is that many paths at every baked texel at the measured time per path (layout and stitching not counted for it); ratio = path tracer s / bake s."
     );
     if let Some(path) = &a.json {
         let json: Vec<serde_json::Value> = rows.iter().map(Row::json).collect();

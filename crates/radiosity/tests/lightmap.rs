@@ -887,3 +887,144 @@ fn stitching_keeps_every_texel_near_its_own_measurement_at_coarse_texels() {
         "largest jump across the ball's seams {jump:.4}"
     );
 }
+
+/// Whether the segment from `a` to `b` passes through the axis-aligned box [lo, hi] (slab
+/// test).
+fn segment_meets_box(a: DVec3, b: DVec3, lo: DVec3, hi: DVec3) -> bool {
+    let d = b - a;
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for k in 0..3 {
+        if d[k].abs() < 1e-15 {
+            if a[k] < lo[k] || a[k] > hi[k] {
+                return false;
+            }
+            continue;
+        }
+        let (u, v) = ((lo[k] - a[k]) / d[k], (hi[k] - a[k]) / d[k]);
+        t0 = t0.max(u.min(v));
+        t1 = t1.min(u.max(v));
+    }
+    t0 <= t1
+}
+
+#[test]
+fn texels_across_a_hard_shadow_hold_their_lit_share() {
+    // A point light over a floor, a black slab between them: the slab's shadow has a hard
+    // edge, and nothing reflects back onto the floor (the slab absorbs all), so the floor's
+    // irradiance is I cos / r^2 where the light is seen and 0 where not. Each floor texel is
+    // compared with that field averaged over its footprint (the part of the texel on the
+    // floor, 16 x 16 points): a texel across the edge holds its lit share. Read at its centre
+    // alone it is either lit or dark.
+    use radiosity::scene::luminaire::{frame, Distribution, Luminaire};
+    let candela = 100.0;
+    let light = DVec3::new(0.25, 1.2, 0.15);
+    let (lo, hi) = (DVec3::new(-0.45, 0.5, -0.4), DVec3::new(0.15, 0.53, 0.25));
+    let mut polys = vec![quad(
+        [-1.0, 0.0, 1.0],
+        [2.0, 0.0, 0.0],
+        [0.0, 0.0, -2.0],
+        0,
+        0,
+    )];
+    polys.extend(boxed(lo.to_array(), hi.to_array(), false, 1, 1));
+    let mut s = scene(
+        "shadow",
+        polys,
+        vec![
+            Material::diffuse("white", [0.5; 3]),
+            Material::diffuse("black", [0.0; 3]),
+        ],
+        &["floor", "slab"],
+    );
+    s.luminaires.push(Luminaire {
+        name: "bulb".into(),
+        origin: "test".into(),
+        position: light,
+        world_from_luminaire: frame(DVec3::NEG_Y, 0.0).unwrap(),
+        distribution: Distribution::Isotropic,
+        scale: candela,
+        color: DVec3::ONE,
+    });
+    let mut settings = quick_settings();
+    settings.measure.photometric = true;
+    let field = |p: DVec3| -> f64 {
+        if segment_meets_box(p, light, lo, hi) {
+            return 0.0;
+        }
+        let d = light - p;
+        candela * d.y / d.length().powi(3)
+    };
+    let mut results = Vec::new();
+    for supersample in [4, 1] {
+        let lm = LightmapSettings {
+            size: 64,
+            supersample,
+            ..LightmapSettings::default()
+        };
+        let (glb, map, _) = bake(&s, &format!("shadow-{supersample}"), &lm, &settings);
+        let tris = triangles(&glb, &map);
+        let floor: Vec<&Tri> = tris.iter().filter(|t| t.node == "floor").collect();
+        // Per floor texel whose centre lies on the floor: the field over its footprint.
+        let (mut edge, mut inside) = (Vec::new(), Vec::new());
+        for (k, _, t) in texel_points(&tris, &map) {
+            if t.node != "floor" {
+                continue;
+            }
+            let (x0, y0) = ((k as u32 % map.width) as f64, (k as u32 / map.width) as f64);
+            let (mut sum, mut lit, mut m) = (0.0, 0, 0);
+            for j in 0..16 {
+                for i in 0..16 {
+                    let q = DVec2::new(x0 + (i as f64 + 0.5) / 16.0, y0 + (j as f64 + 0.5) / 16.0);
+                    for f in &floor {
+                        let [a, b, c] = f.uv;
+                        let area = (b - a).perp_dot(c - a);
+                        let w = [
+                            (c - b).perp_dot(q - b),
+                            (a - c).perp_dot(q - c),
+                            (b - a).perp_dot(q - a),
+                        ]
+                        .map(|w| w / area);
+                        if w.iter().all(|&w| w >= 0.0) {
+                            let v = field(f.p[0] * w[0] + f.p[1] * w[1] + f.p[2] * w[2]);
+                            sum += v;
+                            lit += usize::from(v > 0.0);
+                            m += 1;
+                            break;
+                        }
+                    }
+                }
+            }
+            let want = sum / m as f64;
+            let got = luminance(map.irradiance[k]);
+            let share = lit as f64 / m as f64;
+            if share > 0.05 && share < 0.95 {
+                // Relative to the light the texel would get unshadowed.
+                edge.push((got - want) / (want / share));
+            } else if share == 1.0 {
+                inside.push((got - want) / want);
+            }
+        }
+        let rms = |e: &[f64]| (e.iter().map(|e| e * e).sum::<f64>() / e.len() as f64).sqrt();
+        let worst = |e: &[f64]| e.iter().fold(0.0f64, |w, e| w.max(e.abs()));
+        results.push((
+            supersample,
+            edge.len(),
+            rms(&edge),
+            worst(&edge),
+            inside.len(),
+            worst(&inside),
+        ));
+    }
+    let [(_, n4, rms4, worst4, lit4, lit_worst4), (_, n1, rms1, worst1, _, _)] = results[..] else {
+        unreachable!()
+    };
+    let msg = format!(
+        "supersampled: {n4} edge texels, error RMS {rms4:.3}, worst {worst4:.3} (of the unshadowed light), {lit4} wholly lit texels, worst {lit_worst4:.4}; point-sampled: {n1} edge texels, RMS {rms1:.3}, worst {worst1:.3}"
+    );
+    eprintln!("{msg}");
+    assert!(n4 > 30, "{msg}");
+    assert!(rms4 < 0.02 && worst4 < 0.06, "{msg}");
+    assert!(lit4 > 1000 && lit_worst4 < 0.01, "{msg}");
+    // The same texels read at their centres miss their footprint's light by far more.
+    assert!(rms1 > 3.0 * rms4, "{msg}");
+}

@@ -17,7 +17,10 @@
 //!    then measured by the final gather of [`crate::render::meter`]: exact direct light with
 //!    soft shadows, indirect light gathered from the solution, to `accuracy`, with an absolute
 //!    floor so texels in deep shadow stop early. Irradiance E without albedo, in the run's
-//!    unit (W/m^2, or lux with photometric emission).
+//!    unit (W/m^2, or lux with photometric emission). With `supersample` N > 1 (the default
+//!    4) the direct light is averaged over N x N points of the texel's footprint
+//!    ([`texels::footprints`], the points the sample point reaches), so a texel across a
+//!    shadow edge holds its lit share ([`crate::render::meter::measure_footprint`]).
 //! 4. [`filter`]: dilation into the padding (so bilinear filtering and mip-maps at chart
 //!    borders read valid values), then seam stitching: along every edge the meshes share in
 //!    space but not in the lightmap (a UV seam) between faces within `stitch_angle_deg`, the
@@ -74,6 +77,10 @@ pub struct LightmapSettings {
     /// light ([`crate::render::point_filter`]); None: chosen from `accuracy`; 0: every texel
     /// on its own.
     pub filter: Option<f64>,
+    /// Texel supersampling: the direct light of a texel is averaged over an N x N grid of
+    /// points of its footprint on the surface (those its sample point reaches), so a texel
+    /// straddling a shadow edge holds its lit share; 1: the sample point alone.
+    pub supersample: u32,
 }
 
 impl Default for LightmapSettings {
@@ -87,6 +94,7 @@ impl Default for LightmapSettings {
             max_gather_rays: 4096,
             stitch_angle_deg: 30.0,
             filter: None,
+            supersample: 4,
         }
     }
 }
@@ -141,6 +149,12 @@ impl LightmapSettings {
                     "`lightmap.filter` is {f}; it must be 0 to 1 (0: every texel on its own)"
                 ));
             }
+        }
+        if !(1..=8).contains(&self.supersample) {
+            return bad(format!(
+                "`lightmap.supersample` is {}; it must be 1 (the texel's sample point) to 8",
+                self.supersample
+            ));
         }
         if self.max_gather_rays < 64 {
             return bad(format!(
@@ -214,6 +228,7 @@ pub struct BakeStats {
 pub fn bake_texels(
     view: &SceneView,
     texels: &[Texel],
+    footprints: &[Vec<(DVec3, DVec3)>],
     settings: &LightmapSettings,
     seed: u64,
     floor: f64,
@@ -226,6 +241,12 @@ pub fn bake_texels(
             (x, pushed, t.normal)
         })
         .collect();
+    // Each footprint keeps the points its (pushed-out) sample point reaches.
+    let footprints: Vec<Vec<(DVec3, DVec3)>> = footprints
+        .par_iter()
+        .zip(texels.par_iter().zip(&points))
+        .map(|(f, (t, &(x, _, _)))| reachable(view, t, x, f))
+        .collect();
     // Neighbouring texels share their indirect light (the filter's spacing: the median
     // texel size in the world).
     let mut sizes: Vec<f64> = texels.iter().map(|t| t.world_size).collect();
@@ -234,6 +255,7 @@ pub fn bake_texels(
     let measured = measure_points(
         view,
         &points.iter().map(|&(x, _, n)| (x, n)).collect::<Vec<_>>(),
+        &footprints,
         spacing,
         &settings.meter(floor),
         seed,
@@ -263,18 +285,51 @@ pub fn bake_texels(
 fn measure_points(
     view: &SceneView,
     points: &[(DVec3, DVec3)],
+    footprints: &[Vec<(DVec3, DVec3)>],
     spacing: f64,
     m: &MeterSettings,
     seed: u64,
     advance: &(dyn Fn(u64) + Sync),
 ) -> Vec<meter::Measured> {
     let done = std::sync::atomic::AtomicU64::new(0);
-    point_filter::measure_set(view, points, spacing, m, seed, &|k| k, &|d| {
+    point_filter::measure_footprints(view, points, footprints, spacing, m, seed, &|k| k, &|d| {
         let d = done.fetch_add(d, std::sync::atomic::Ordering::Relaxed) + d;
         if d.is_multiple_of(256) || d as usize == points.len() {
             advance(d);
         }
     })
+}
+
+/// The points of a texel's `footprint` that its sample point `x` (after [`push_out`]) reaches:
+/// within the texel's reach in the world (laid-out triangles that overlap in the page can be
+/// far apart), facing within the stitch angle's 30 degrees of the texel's normal, and seen
+/// from `x` along a segment lifted a twentieth of a texel off the surface (a wall crossing
+/// the texel, or an object standing on it, hides the points beyond or under it: light there
+/// is not the light of the texel's visible side). Fewer than two points: none (the sample
+/// point alone).
+fn reachable(
+    view: &SceneView,
+    t: &Texel,
+    x: DVec3,
+    footprint: &[(DVec3, DVec3)],
+) -> Vec<(DVec3, DVec3)> {
+    let lift = 0.05 * t.world_size + view.epsilon();
+    let reach = 2.0 * t.world_size;
+    let cos_max = 30f64.to_radians().cos();
+    let kept: Vec<(DVec3, DVec3)> = footprint
+        .iter()
+        .copied()
+        .filter(|&(y, m)| {
+            y.distance(x) <= reach
+                && m.dot(t.normal) >= cos_max
+                && view.visible(x + t.normal * lift, y + m * lift)
+        })
+        .collect();
+    if kept.len() < 2 {
+        Vec::new()
+    } else {
+        kept
+    }
 }
 
 /// Directions along the surface tested for back faces around a sample point.
@@ -331,9 +386,15 @@ pub fn bake(
     let texels = texels::rasterize(&input.instances, &layout);
     let n = texels.len() as u64;
     progress("bake", 0, n);
-    let (values, mut stats) = bake_texels(view, &texels, settings, seed, floor, &|d| {
-        progress("bake", d, n)
-    });
+    let footprints = if settings.supersample > 1 {
+        texels::footprints(&input.instances, &layout, &texels, settings.supersample)
+    } else {
+        Vec::new()
+    };
+    let (values, mut stats) =
+        bake_texels(view, &texels, &footprints, settings, seed, floor, &|d| {
+            progress("bake", d, n)
+        });
     progress("stitch", 0, 0);
     let (w, h) = (layout.width, layout.height);
     let mut irradiance = vec![DVec3::ZERO; w as usize * h as usize];
@@ -434,6 +495,7 @@ pub fn vertex_irradiance(
             .iter()
             .map(|&(_, _, x, n)| (x, n))
             .collect::<Vec<_>>(),
+        &[],
         0.0,
         &settings.meter(floor),
         seed,

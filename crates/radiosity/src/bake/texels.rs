@@ -8,6 +8,9 @@
 //! point nearest to the texel centre, moved a hair inside it (so that a ray from it does not
 //! start on a shared edge), with the triangle's front normal.
 //!
+//! For supersampling, [`footprints`] gives each texel the world points of sub-texel positions
+//! (a rank-1 lattice) that lie on laid-out triangles.
+//!
 //! Inputs: the instances (world positions) and the [`Layout`]. Output: [`Texel`]s in page
 //! order (row by row), each with its world position, normal and world texel size.
 
@@ -191,4 +194,174 @@ pub fn rasterize(instances: &[PrimitiveInstance], layout: &Layout) -> Vec<Texel>
         });
     }
     texels
+}
+
+/// `n` random visible points of the laid-out surfaces, for measuring what an engine shows
+/// anywhere on them: uniform by area over the instances' triangles (seeded), a point left out
+/// when most of 16 stratified cosine rays from it meet back faces (inside an object or a
+/// wall, where no camera sees it; at most 100 n tries). Per point: its world position, the
+/// triangle's front normal and its lightmap UV (TEXCOORD_1, [0, 1] over the page).
+pub fn visible_surface_points(
+    instances: &[PrimitiveInstance],
+    layout: &Layout,
+    view: &crate::render::SceneView,
+    n: usize,
+    seed: u64,
+) -> Vec<(DVec3, DVec3, DVec2)> {
+    use rand::Rng;
+    let mut cdf = Vec::new();
+    let mut tri = Vec::new();
+    let mut total = 0.0;
+    for (ii, inst) in instances.iter().enumerate() {
+        for t in 0..inst.triangle_count() {
+            if inst.face_normal(t) == DVec3::ZERO {
+                continue;
+            }
+            let [p0, p1, p2] = inst.triangle(t);
+            total += 0.5 * (p1 - p0).cross(p2 - p0).length();
+            cdf.push(total);
+            tri.push((ii, t));
+        }
+    }
+    let mut points = Vec::new();
+    if !(total > 0.0) {
+        return points;
+    }
+    let mut rng = crate::sample::rng(seed, 0, 0, crate::sample::stream::PROBE);
+    let mut tries = 0;
+    while points.len() < n && tries < 100 * n {
+        tries += 1;
+        let u = rng.gen::<f64>() * total;
+        let k = cdf.partition_point(|&c| c <= u).min(cdf.len() - 1);
+        let (ii, t) = tri[k];
+        let inst = &instances[ii];
+        let [p0, p1, p2] = inst.triangle(t);
+        let (mut r1, mut r2): (f64, f64) = (rng.gen(), rng.gen());
+        if r1 + r2 > 1.0 {
+            (r1, r2) = (1.0 - r1, 1.0 - r2);
+        }
+        let bary = [1.0 - r1 - r2, r1, r2];
+        let x = p0 * bary[0] + p1 * bary[1] + p2 * bary[2];
+        let normal = inst.face_normal(t);
+        let o = x + normal * view.epsilon();
+        let mut back = 0;
+        for j in 0..16 {
+            let a = crate::sample::stratum(j % 4, 4, &mut rng);
+            let b = crate::sample::stratum(j / 4, 4, &mut rng);
+            let d = crate::sample::cosine_dir(normal, a, b);
+            back += u32::from(view.hit(o, d, 0.0, f64::INFINITY).is_some_and(|h| !h.front));
+        }
+        if crate::render::meter::enclosed(back, 16) {
+            continue;
+        }
+        let lo = &layout.meshes[ii];
+        let uv = (0..3)
+            .map(|j| DVec2::from(lo.uv[lo.indices[3 * t + j] as usize].map(|v| v as f64)) * bary[j])
+            .sum();
+        points.push((x, normal, uv));
+    }
+    points
+}
+
+/// The `i`-th of `n` sub-texel positions ([0, 1)^2): a rank-1 lattice, x = (i + 1/2) / n and
+/// y = ((g i mod n) + 1/2) / n with g near the golden section of n and prime to it, so that
+/// every row and every column holds one point (an edge along either texel axis, common in
+/// architecture, is resolved to 1/n of the texel, where an s x s grid resolves 1/s) and the
+/// points are spread evenly.
+fn sub_position(i: usize, n: usize) -> DVec2 {
+    let gcd = |mut a: usize, mut b: usize| {
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        a
+    };
+    let mut g = ((n as f64 * 0.618_033_988_75).round() as usize).max(1);
+    while n > 1 && gcd(g, n) != 1 {
+        g += 1;
+    }
+    DVec2::new(
+        (i as f64 + 0.5) / n as f64,
+        ((g * i) % n) as f64 / n as f64 + 0.5 / n as f64,
+    )
+}
+
+/// The footprints of `texels` for supersampling: per texel, in its order, the points of
+/// `side` x `side` sub-texel positions (a rank-1 lattice, see `sub_position`) that lie inside a triangle laid
+/// out in the page (the first in instance and triangle order where laid-out triangles
+/// overlap), each carried to the world through that triangle's barycentrics, with its front
+/// normal. A texel's footprint can hold points of several triangles of its chart, and none
+/// where only its reach touched a triangle (a sliver). Unfiltered: the bake keeps the points
+/// its sample point can reach (see [`crate::bake`]).
+pub fn footprints(
+    instances: &[PrimitiveInstance],
+    layout: &Layout,
+    texels: &[Texel],
+    side: u32,
+) -> Vec<Vec<(DVec3, DVec3)>> {
+    let (w, h) = (layout.width as usize, layout.height as usize);
+    let subs = (side * side) as usize;
+    // Page texel -> its index in `texels`.
+    let mut of_texel = vec![u32::MAX; w * h];
+    for (k, t) in texels.iter().enumerate() {
+        of_texel[t.index as usize] = k as u32;
+    }
+    // Per texel and sub-position: (instance, triangle) + 1, 0 where none.
+    let mut slots: Vec<(u32, u32)> = vec![(0, 0); texels.len() * subs];
+    let size = DVec2::new(w as f64, h as f64);
+    let offsets: Vec<DVec2> = (0..subs).map(|i| sub_position(i, subs)).collect();
+    for (ii, (inst, lo)) in instances.iter().zip(&layout.meshes).enumerate() {
+        for t in 0..lo.indices.len() / 3 {
+            let idx = &lo.indices[3 * t..3 * t + 3];
+            let [a, b, c] =
+                [0, 1, 2].map(|k| DVec2::from(lo.uv[idx[k] as usize].map(|x| x as f64)) * size);
+            let area = (b - a).perp_dot(c - a);
+            if !(area.abs() > 1e-12) || inst.face_normal(t) == DVec3::ZERO {
+                continue;
+            }
+            let lo_t = a.min(b).min(c).floor().max(DVec2::ZERO);
+            let hi_t = a.max(b).max(c).ceil().min(size);
+            for y in lo_t.y as usize..hi_t.y as usize {
+                for x in lo_t.x as usize..hi_t.x as usize {
+                    let k = of_texel[y * w + x];
+                    if k == u32::MAX {
+                        continue;
+                    }
+                    for (s, &d) in offsets.iter().enumerate() {
+                        let q = DVec2::new(x as f64, y as f64) + d;
+                        let e = edge_weights(a, b, c, q).map(|e| e * area.signum());
+                        let slot = &mut slots[k as usize * subs + s];
+                        if slot.0 == 0 && e.iter().all(|&e| e >= 0.0) {
+                            *slot = (ii as u32 + 1, t as u32);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    texels
+        .iter()
+        .enumerate()
+        .map(|(k, t)| {
+            let (x0, y0) = (t.index as usize % w, t.index as usize / w);
+            (0..subs)
+                .filter_map(|s| {
+                    let (ii, tri) = slots[k * subs + s];
+                    let ii = ii.checked_sub(1)? as usize;
+                    let tri = tri as usize;
+                    let q = DVec2::new(x0 as f64, y0 as f64) + offsets[s];
+                    let lo = &layout.meshes[ii];
+                    let idx = &lo.indices[3 * tri..3 * tri + 3];
+                    let [a, b, c] = [0, 1, 2]
+                        .map(|m| DVec2::from(lo.uv[idx[m] as usize].map(|x| x as f64)) * size);
+                    let area = (b - a).perp_dot(c - a);
+                    let bary = edge_weights(a, b, c, q).map(|e| e / area);
+                    let [p0, p1, p2] = instances[ii].triangle(tri);
+                    Some((
+                        p0 * bary[0] + p1 * bary[1] + p2 * bary[2],
+                        instances[ii].face_normal(tri),
+                    ))
+                })
+                .collect()
+        })
+        .collect()
 }

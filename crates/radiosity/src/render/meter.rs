@@ -192,7 +192,29 @@ pub fn measure(
     seed: u64,
     index: usize,
 ) -> Measured {
-    let mut p = PointMeter::start(view, x, n, settings, seed, index);
+    measure_footprint(view, x, n, &[], settings, seed, index)
+}
+
+/// [`measure`] with the direct light averaged over a `footprint` of surface points (point,
+/// unit normal) instead of read at `x` alone: the shadow rays start from the footprint's
+/// points in turn (each weighted by its own cos / r^2, so the ratio estimator's visible
+/// fraction is the footprint's, weighted by each point's unoccluded light), the closed-form
+/// unoccluded part stays `x`'s (the same to second order over a footprint of a texel's size),
+/// and point, spot and IES luminaires are averaged over the footprint exactly (one shadow ray
+/// per luminaire and point). A lightmap texel that straddles a shadow edge then holds the
+/// share of its footprint that is lit, as a texture filter expects, not whichever side its
+/// centre falls on. The indirect light is gathered at `x` (it changes slowly over a texel,
+/// and the point filter shares it between texels anyway). Empty: `x` alone, as [`measure`].
+pub fn measure_footprint(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    footprint: &[(DVec3, DVec3)],
+    settings: &MeterSettings,
+    seed: u64,
+    index: usize,
+) -> Measured {
+    let mut p = PointMeter::start(view, x, n, footprint, settings, seed, index);
     loop {
         let dv = p.direct_variance();
         let iv = luminance(p.gather.variance());
@@ -243,7 +265,8 @@ pub(crate) fn batch_side(have: u32, iv: f64, room: f64, most: f64, limit: u32) -
 /// filter ([`super::point_filter`]) measures the direct part of each point this way and
 /// shares the gathers between neighbours.
 pub(crate) struct PointMeter {
-    x: DVec3,
+    /// The points (and normals) shadow rays start from in turn: x alone, or a footprint.
+    footprint: Vec<(DVec3, DVec3)>,
     n: DVec3,
     /// The ray origin: x lifted off its surface.
     o: DVec3,
@@ -266,6 +289,7 @@ impl PointMeter {
         view: &SceneView,
         x: DVec3,
         n: DVec3,
+        footprint: &[(DVec3, DVec3)],
         settings: &MeterSettings,
         seed: u64,
         index: usize,
@@ -281,19 +305,21 @@ impl PointMeter {
         } else {
             0
         };
-        let mut p = PointMeter::start_direct(view, x, n, seed, index, g_side);
+        let mut p = PointMeter::start_direct(view, x, n, footprint, seed, index, g_side);
         if g_side > 0 {
             p.add_gather(view, g_side, settings);
         }
         p
     }
 
-    /// Sets up the emitters seen from `x` and casts the first shadow rays; `g_side` is the
+    /// Sets up the emitters seen from `x` and casts the first shadow rays (from the points of
+    /// `footprint` in turn where it is not empty, see [`measure_footprint`]); `g_side` is the
     /// side of the first gather batch the caller will cast (0: none).
     pub(crate) fn start_direct(
         view: &SceneView,
         x: DVec3,
         n: DVec3,
+        footprint: &[(DVec3, DVec3)],
         seed: u64,
         index: usize,
         g_side: u32,
@@ -342,18 +368,28 @@ impl PointMeter {
                 }
             })
             .collect();
+        let own = [(x, n)];
+        let from: &[(DVec3, DVec3)] = if footprint.is_empty() {
+            &own
+        } else {
+            footprint
+        };
         for (k, src) in sources.iter_mut().enumerate() {
-            shadow_rays += src.shoot(view, x, n, count[k], &mut rng);
+            shadow_rays += src.shoot(view, from, count[k], &mut rng);
         }
-        // Point, spot and IES luminaires: exact (one shadow ray each, no variance).
+        // Point, spot and IES luminaires: exact (one shadow ray each and footprint point, no
+        // variance).
         let luminaires = if view.has_luminaires() {
-            shadow_rays += view.luminaire_count() as u64;
-            view.luminaire_irradiance(x, n)
+            shadow_rays += (view.luminaire_count() * from.len()) as u64;
+            from.iter()
+                .map(|&(y, m)| view.luminaire_irradiance(y, m))
+                .sum::<DVec3>()
+                / from.len() as f64
         } else {
             DVec3::ZERO
         };
         PointMeter {
-            x,
+            footprint: from.to_vec(),
             n,
             o,
             rng,
@@ -419,7 +455,7 @@ impl PointMeter {
         let mut refined = false;
         for (k, src) in self.sources.iter_mut().enumerate() {
             if src.vis_variance() > 0.0 && self.count[k] * 2 <= settings.max_shadow_rays {
-                self.shadow_rays += src.shoot(view, self.x, self.n, self.count[k], &mut self.rng);
+                self.shadow_rays += src.shoot(view, &self.footprint, self.count[k], &mut self.rng);
                 self.count[k] *= 2;
                 refined = true;
             }
@@ -488,12 +524,17 @@ impl Source {
         }
     }
 
-    /// Casts `m` shadow rays from `x` (normal `n`): patches chosen by their unoccluded share
-    /// (stratified), a uniform point in each; returns the rays cast.
-    fn shoot(&mut self, view: &SceneView, x: DVec3, n: DVec3, m: u32, rng: &mut impl Rng) -> u64 {
+    /// Casts `m` shadow rays from the points `from` (point, normal) in turn: patches chosen
+    /// by their unoccluded share (stratified), a uniform point in each; returns the rays cast.
+    fn shoot(
+        &mut self,
+        view: &SceneView,
+        from: &[(DVec3, DVec3)],
+        m: u32,
+        rng: &mut impl Rng,
+    ) -> u64 {
         let mesh = view.mesh;
         let eps = view.epsilon();
-        let o = x + n * eps;
         let total = self.cdf.last().copied().unwrap_or(0.0);
         if total <= 0.0 {
             return 0;
@@ -517,6 +558,14 @@ impl Source {
             } else {
                 p.area
             };
+            // A footprint point drawn at random for every ray (dealt in turn, they would line
+            // up with the patch strata: each point would only ever see its share of them).
+            let (x, n) = if from.len() > 1 {
+                from[rng.gen_range(0..from.len())]
+            } else {
+                from[0]
+            };
+            let o = x + n * eps;
             self.vis.n += 1;
             let d = y - x;
             let r2 = d.length_squared();

@@ -78,6 +78,33 @@ pub fn measure_set(
     index_of: &(dyn Fn(usize) -> usize + Sync),
     advance: &(dyn Fn(u64) + Sync),
 ) -> Vec<Measured> {
+    measure_footprints(
+        view,
+        points,
+        &[],
+        spacing,
+        settings,
+        seed,
+        index_of,
+        advance,
+    )
+}
+
+/// [`measure_set`] with each point's direct light averaged over its footprint
+/// (`footprints[k]`, see [`super::meter::measure_footprint`]; an empty list, or an empty
+/// `footprints`, measures the point alone): a lightmap's texels.
+#[allow(clippy::too_many_arguments)]
+pub fn measure_footprints(
+    view: &SceneView,
+    points: &[(DVec3, DVec3)],
+    footprints: &[Vec<(DVec3, DVec3)>],
+    spacing: f64,
+    settings: &MeterSettings,
+    seed: u64,
+    index_of: &(dyn Fn(usize) -> usize + Sync),
+    advance: &(dyn Fn(u64) + Sync),
+) -> Vec<Measured> {
+    let footprint = |k: usize| -> &[(DVec3, DVec3)] { footprints.get(k).map_or(&[], |f| f) };
     let reach = settings.filter;
     if view.reflectors.is_empty() || reach <= 0.0 || spacing <= 0.0 || !spacing.is_finite() {
         // Nothing to share: each point on its own.
@@ -85,7 +112,15 @@ pub fn measure_set(
             .par_iter()
             .enumerate()
             .map(|(k, &(x, n))| {
-                let r = super::meter::measure(view, x, n, settings, seed, index_of(k));
+                let r = super::meter::measure_footprint(
+                    view,
+                    x,
+                    n,
+                    footprint(k),
+                    settings,
+                    seed,
+                    index_of(k),
+                );
                 advance(1);
                 r
             })
@@ -96,7 +131,8 @@ pub fn measure_set(
         .par_iter()
         .enumerate()
         .map(|(k, &(x, n))| {
-            let mut p = PointMeter::start_direct(view, x, n, seed, index_of(k), FIRST_SIDE);
+            let mut p =
+                PointMeter::start_direct(view, x, n, footprint(k), seed, index_of(k), FIRST_SIDE);
             p.add_gather(view, FIRST_SIDE, settings);
             // The direct part to half the budget (the filtered gather gets the rest).
             while p.direct_variance() > 0.5 * p.target(settings).powi(2)
