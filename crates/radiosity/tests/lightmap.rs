@@ -1028,3 +1028,203 @@ fn texels_across_a_hard_shadow_hold_their_lit_share() {
     // The same texels read at their centres miss their footprint's light by far more.
     assert!(rms1 > 3.0 * rms4, "{msg}");
 }
+
+/// A GLB's JSON and binary chunk.
+fn split_glb(bytes: &[u8]) -> (serde_json::Value, Vec<u8>) {
+    let glb = gltf::binary::Glb::from_slice(bytes).unwrap();
+    (
+        serde_json::from_slice(&glb.json).unwrap(),
+        glb.bin.map(|b| b.into_owned()).unwrap_or_default(),
+    )
+}
+
+/// A GLB from its JSON and binary chunk (each padded to 4 bytes).
+fn join_glb(json: &serde_json::Value, bin: &[u8]) -> Vec<u8> {
+    let mut j = serde_json::to_vec(json).unwrap();
+    while j.len() % 4 != 0 {
+        j.push(b' ');
+    }
+    let mut b = bin.to_vec();
+    while b.len() % 4 != 0 {
+        b.push(0);
+    }
+    let total = 12 + 8 + j.len() + 8 + b.len();
+    let mut out = Vec::with_capacity(total);
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    out.extend_from_slice(&(j.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&j);
+    out.extend_from_slice(&(b.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"BIN\0");
+    out.extend_from_slice(&b);
+    out
+}
+
+#[test]
+fn sparse_accessors_bake_as_their_dense_equivalent() {
+    // The floor-and-lamp scene, then the same file with its POSITION accessors made sparse:
+    // the first without a base buffer view (zeros, every vertex substituted: glTF's form for
+    // data stored only as substitutions), the other over a wrong base (a copy with its first
+    // and last elements zeroed, those two substituted back). Both bake to the same lightmap,
+    // the sparse one's output holds the dense data, and it validates.
+    let l = 5.0;
+    let polys = vec![
+        quad([-1.0, 0.0, 1.0], [2.0, 0.0, 0.0], [0.0, 0.0, -2.0], 0, 0),
+        quad([-0.2, 0.8, -0.3], [0.6, 0.0, 0.0], [0.0, 0.0, 0.4], 1, 1),
+    ];
+    let s = scene(
+        "sparse",
+        polys,
+        vec![Material::diffuse("white", [0.5; 3]), lamp(l)],
+        &["floor", "lamp"],
+    );
+    let d = dir("sparse");
+    let dense_path = d.join("dense.glb");
+    write_scene_glb(&dense_path, &s).unwrap();
+    let (mut json, mut bin) = split_glb(&std::fs::read(&dense_path).unwrap());
+    let mut made_sparse = 0;
+    let prims: Vec<(String, u64)> = json["meshes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|m| m["primitives"].as_array().unwrap().iter())
+        .flat_map(|p| {
+            p["attributes"]
+                .as_object()
+                .unwrap()
+                .iter()
+                .map(|(k, v)| (k.clone(), v.as_u64().unwrap()))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    for (attr, acc) in prims {
+        let a = json["accessors"][acc as usize].clone();
+        let count = a["count"].as_u64().unwrap() as usize;
+        let elem = match a["type"].as_str().unwrap() {
+            "VEC3" => 12,
+            "VEC2" => 8,
+            _ => continue,
+        };
+        assert_eq!(a["componentType"], 5126);
+        let view = &json["bufferViews"][a["bufferView"].as_u64().unwrap() as usize];
+        let start = view["byteOffset"].as_u64().unwrap_or(0) as usize
+            + a.get("byteOffset").and_then(|v| v.as_u64()).unwrap_or(0) as usize;
+        let stride = view
+            .get("byteStride")
+            .and_then(|v| v.as_u64())
+            .map_or(elem, |s| s as usize);
+        let data: Vec<u8> = (0..count)
+            .flat_map(|k| bin[start + k * stride..start + k * stride + elem].to_vec())
+            .collect();
+        if attr != "POSITION" {
+            continue;
+        }
+        // The first accessor without a base, the others over a wrong one.
+        let no_base = made_sparse == 0;
+        let substituted: Vec<usize> = if no_base {
+            (0..count).collect()
+        } else {
+            vec![0, count - 1]
+        };
+        let mut push_view = |bytes: &[u8], json: &mut serde_json::Value| -> usize {
+            while bin.len() % 4 != 0 {
+                bin.push(0);
+            }
+            let views = json["bufferViews"].as_array_mut().unwrap();
+            views.push(serde_json::json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));
+            bin.extend_from_slice(bytes);
+            views.len() - 1
+        };
+        let indices: Vec<u8> = substituted
+            .iter()
+            .flat_map(|&k| (k as u16).to_le_bytes())
+            .collect();
+        let values: Vec<u8> = substituted
+            .iter()
+            .flat_map(|&k| data[k * elem..(k + 1) * elem].to_vec())
+            .collect();
+        let iv = push_view(&indices, &mut json);
+        let vv = push_view(&values, &mut json);
+        let mut na = a.clone();
+        na["sparse"] = serde_json::json!({
+            "count": substituted.len(),
+            "indices": {"bufferView": iv, "componentType": 5123},
+            "values": {"bufferView": vv},
+        });
+        if no_base {
+            na.as_object_mut().unwrap().remove("bufferView");
+            na.as_object_mut().unwrap().remove("byteOffset");
+        } else {
+            let mut wrong = data.clone();
+            wrong[..elem].fill(0);
+            wrong[(count - 1) * elem..].fill(0);
+            let bv = push_view(&wrong, &mut json);
+            na["bufferView"] = serde_json::json!(bv);
+            na.as_object_mut().unwrap().remove("byteOffset");
+        }
+        json["accessors"][acc as usize] = na;
+        made_sparse += 1;
+    }
+    assert!(made_sparse >= 2, "{made_sparse} accessors made sparse");
+    json["buffers"][0]["byteLength"] = serde_json::json!(bin.len());
+    let sparse_path = d.join("sparse.glb");
+    std::fs::write(&sparse_path, join_glb(&json, &bin)).unwrap();
+    let lm = LightmapSettings {
+        size: 48,
+        ..LightmapSettings::default()
+    };
+    let mut outputs = Vec::new();
+    for path in [&dense_path, &sparse_path] {
+        let (loaded, _) = radiosity::load(&[path.to_str().unwrap()]).unwrap();
+        let solved = Solved::solve(loaded, &quick_settings(), &|_| {}).unwrap();
+        let input = load_bake_input(path).unwrap();
+        let (layout, map, _) = solved.bake_lightmap(&input, &lm, &|_, _, _| {}).unwrap();
+        let rgb = encode_srgb8(&map.irradiance, 1.0);
+        let info = LightmapInfo {
+            png: Some(
+                radiosity::export::image::png_rgb8(&rgb, map.width, map.height, "lightmap")
+                    .unwrap(),
+            ),
+            vertex_irradiance: None,
+            scale: 1.0,
+            unit: "W/m^2".into(),
+            exr_name: "x.exr".into(),
+            camera: None,
+        };
+        let glb = lightmapped_glb(&input, &layout, &info).unwrap();
+        outputs.push((map, glb));
+    }
+    let (dense, sparse) = (&outputs[0], &outputs[1]);
+    assert_eq!(dense.0.irradiance, sparse.0.irradiance, "the same lightmap");
+    assert!(dense.0.stats.texels > 300);
+    // The output's drawn triangles (world positions, lightmap UVs) are the dense file's.
+    let key = |t: &Tri| (t.p.map(|p| p.to_array()), t.uv.map(|u| u.to_array()));
+    let a: Vec<_> = triangles(&dense.1, &dense.0).iter().map(key).collect();
+    let b: Vec<_> = triangles(&sparse.1, &sparse.0).iter().map(key).collect();
+    assert_eq!(a, b);
+    // No sparse accessor is left in a remapped primitive, and the file validates.
+    let (out_json, _) = split_glb(&sparse.1);
+    for m in out_json["meshes"].as_array().unwrap() {
+        for p in m["primitives"].as_array().unwrap() {
+            for (_, acc) in p["attributes"].as_object().unwrap() {
+                let a = &out_json["accessors"][acc.as_u64().unwrap() as usize];
+                assert!(a.get("sparse").is_none(), "{a}");
+            }
+        }
+    }
+    let out = d.join("sparse-out.glb");
+    std::fs::write(&out, &sparse.1).unwrap();
+    let tools = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools");
+    let r = std::process::Command::new("node")
+        .arg(tools.join("validate-gltf.mjs"))
+        .arg(&out)
+        .output()
+        .expect("node runs");
+    assert!(
+        r.status.success(),
+        "validator: {}",
+        String::from_utf8_lossy(&r.stdout)
+    );
+}

@@ -31,8 +31,9 @@
 //! (`lightmapped_document`) with its own texture in the lightmap's place.
 //!
 //! Inputs: the [`BakeInput`], the [`Layout`], the lightmap PNG's bytes and its description.
-//! Output: the GLB's bytes. Errors name the input file and what is in the way (a sparse
-//! accessor, a missing external image).
+//! Output: the GLB's bytes. Errors name the input file and what is in the way (a broken
+//! accessor, a missing external image). Sparse accessors of remapped primitives are written
+//! dense (their substitutions applied).
 
 use crate::bake::Layout;
 use crate::error::{Error, Result};
@@ -171,17 +172,67 @@ impl Writer<'_> {
         Error::input(self.file, what)
     }
 
-    /// A new accessor holding accessor `acc`'s elements at `xref` (byte for byte).
+    /// The substituted elements of a sparse accessor (`sparse`: its `sparse` object; `count`
+    /// its elements of `elem` bytes): input element index -> its bytes. A later substitution
+    /// of the same index wins (the glTF spec requires strictly increasing indices, which the
+    /// validator checks).
+    fn sparse_values(
+        &self,
+        sparse: &Value,
+        count: usize,
+        elem: usize,
+        acc: usize,
+        at: &str,
+    ) -> Result<rustc_hash::FxHashMap<u32, Vec<u8>>> {
+        let n = sparse["count"].as_u64().unwrap_or(0) as usize;
+        let bad = |what: &str| self.bad(format!("{at}: sparse accessor {acc}: {what}"));
+        let view_start = |v: &Value| -> Result<usize> {
+            let vi = v["bufferView"]
+                .as_u64()
+                .ok_or_else(|| bad("no bufferView for its indices or values"))?;
+            let view = self.doc["bufferViews"]
+                .get(vi as usize)
+                .ok_or_else(|| bad("its buffer view does not exist"))?;
+            Ok(view["byteOffset"].as_u64().unwrap_or(0) as usize
+                + v.get("byteOffset").and_then(Value::as_u64).unwrap_or(0) as usize)
+        };
+        let (ix, vals) = (&sparse["indices"], &sparse["values"]);
+        let ict = ix["componentType"].as_u64().unwrap_or(0);
+        let isz = match ict {
+            5121 => 1,
+            5123 => 2,
+            5125 => 4,
+            _ => return Err(bad("its indices' component type is not 5121, 5123 or 5125")),
+        };
+        let (i0, v0) = (view_start(ix)?, view_start(vals)?);
+        let mut out = rustc_hash::FxHashMap::default();
+        for k in 0..n {
+            let b = self
+                .bin
+                .get(i0 + k * isz..i0 + (k + 1) * isz)
+                .ok_or_else(|| bad("its indices lie outside their buffer"))?;
+            let idx = read_component(ict, b) as usize;
+            if idx >= count {
+                return Err(bad(&format!(
+                    "substitution {k} is for element {idx}, beyond its {count} elements"
+                )));
+            }
+            let v = self
+                .bin
+                .get(v0 + k * elem..v0 + (k + 1) * elem)
+                .ok_or_else(|| bad("its values lie outside their buffer"))?;
+            out.insert(idx as u32, v.to_vec());
+        }
+        Ok(out)
+    }
+
+    /// A new accessor holding accessor `acc`'s elements at `xref` (byte for byte; a sparse
+    /// accessor's substitutions applied, so the new one is dense).
     fn gather(&mut self, acc: usize, xref: &[u32], at: &str) -> Result<usize> {
         let a = self.doc["accessors"]
             .get(acc)
             .cloned()
             .ok_or_else(|| self.bad(format!("{at}: accessor {acc} does not exist")))?;
-        if a.get("sparse").is_some() {
-            return Err(self.bad(format!(
-                "{at}: accessor {acc} is sparse, which the lightmap output cannot remap yet; re-export the file without sparse accessors"
-            )));
-        }
         let ct = a["componentType"].as_u64().unwrap_or(0);
         let nc = a["type"].as_str().and_then(components);
         let (Some(cs), Some(nc)) = (component_size(ct), nc) else {
@@ -213,6 +264,20 @@ impl Writer<'_> {
                     self.bad(format!("{at}: accessor {acc} lies outside its buffer"))
                 })?;
                 out[k * stride_out..k * stride_out + elem].copy_from_slice(src);
+            }
+        } else if let Some(&x) = xref.iter().find(|&&x| x as usize >= count) {
+            return Err(self.bad(format!(
+                "{at}: accessor {acc} has {count} elements, vertex {x} is beyond them"
+            )));
+        }
+        if let Some(sparse) = a.get("sparse") {
+            // The substitutions over the base (or over zeros without a buffer view): each new
+            // vertex whose input vertex is substituted takes the substitute's bytes.
+            let subs = self.sparse_values(sparse, count, elem, acc, at)?;
+            for (k, &x) in xref.iter().enumerate() {
+                if let Some(src) = subs.get(&x) {
+                    out[k * stride_out..k * stride_out + elem].copy_from_slice(src);
+                }
             }
         }
         let mut na = a.clone();
