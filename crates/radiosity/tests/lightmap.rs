@@ -1041,11 +1041,11 @@ fn split_glb(bytes: &[u8]) -> (serde_json::Value, Vec<u8>) {
 /// A GLB from its JSON and binary chunk (each padded to 4 bytes).
 fn join_glb(json: &serde_json::Value, bin: &[u8]) -> Vec<u8> {
     let mut j = serde_json::to_vec(json).unwrap();
-    while j.len() % 4 != 0 {
+    while !j.len().is_multiple_of(4) {
         j.push(b' ');
     }
     let mut b = bin.to_vec();
-    while b.len() % 4 != 0 {
+    while !b.len().is_multiple_of(4) {
         b.push(0);
     }
     let total = 12 + 8 + j.len() + 8 + b.len();
@@ -1129,7 +1129,7 @@ fn sparse_accessors_bake_as_their_dense_equivalent() {
             vec![0, count - 1]
         };
         let mut push_view = |bytes: &[u8], json: &mut serde_json::Value| -> usize {
-            while bin.len() % 4 != 0 {
+            while !bin.len().is_multiple_of(4) {
                 bin.push(0);
             }
             let views = json["bufferViews"].as_array_mut().unwrap();
