@@ -1,10 +1,10 @@
 //! `radiosity bake`: solve a glTF scene, bake a lightmap over its own meshes by final gather,
 //! and write the same glTF with TEXCOORD_1 and the lightmap (NAME.glb), the lightmap as HDR
 //! (NAME-lightmap.exr, irradiance) and 8-bit sRGB with a stated scale (NAME-lightmap.png),
-//! the solve's report (NAME.json) and the bake's (NAME-bake.json); and, for a lightmap bake,
-//! the unlit fallback (NAME-unlit.glb: the light baked into `KHR_materials_unlit` base colours,
-//! tone-mapped with the viewer's starting exposure (and `--filmic`), for viewers without
-//! lightmap support). A vertex-only bake writes no unlit glTF.
+//! the solve's report (NAME.json) and the bake's (NAME-bake.json); and the unlit fallback
+//! (NAME-unlit.glb: the light baked into `KHR_materials_unlit` base colours, tone-mapped with
+//! the viewer's starting exposure (and `--filmic`), for viewers without lightmap support; a
+//! vertex-only bake writes it with the light in COLOR_0).
 
 use crate::args::{settings_from, RenderArgs};
 use anyhow::{bail, Context as _, Result};
@@ -202,6 +202,22 @@ pub fn run(a: BakeArgs) -> Result<()> {
         };
         let glb = export::unlit::unlit_glb(&input, layout, &unlit)?;
         export::write_atomic(&set.stage(&format!("{name}-unlit.glb")), &glb)?;
+    } else if let Some(v) = &vertex {
+        // A vertex bake's fallback: the light in COLOR_0 under unlit materials.
+        let colours = radiosity::bake::unlit::vertex_colours(
+            &input,
+            v,
+            unlit_exposure,
+            settings.output.curve,
+        );
+        let glb = export::unlit::vertex_unlit_glb(
+            &input,
+            colours,
+            unlit_exposure,
+            settings.output.curve,
+            info.camera.clone(),
+        )?;
+        export::write_atomic(&set.stage(&format!("{name}-unlit.glb")), &glb)?;
     }
     if let (Some((_, lightmap)), Some(png)) = (&baked, &png) {
         export::write_atomic(&set.stage(&format!("{name}-lightmap.png")), png)?;
@@ -245,6 +261,14 @@ pub fn run(a: BakeArgs) -> Result<()> {
     }
     if let Some(v) = &vertex {
         bake_report["vertices"] = serde_json::json!(v.iter().map(Vec::len).sum::<usize>());
+        if baked.is_none() {
+            bake_report["unlit"] = serde_json::json!({
+                "file": format!("{name}-unlit.glb"),
+                "attribute": "COLOR_0",
+                "exposure_scale": unlit_exposure,
+                "tone_curve": settings.output.curve,
+            });
+        }
     }
     let text = serde_json::to_vec_pretty(&bake_report).context("bake report")?;
     export::write_atomic(&set.stage(&format!("{name}-bake.json")), &text)?;

@@ -477,3 +477,113 @@ fn the_cornell_box_fallback_is_valid_and_deterministic() {
         assert!(m.unlit(), "{:?}", m.name());
     }
 }
+
+#[test]
+fn a_vertex_bake_fallback_shows_the_light_in_vertex_colours() {
+    // The same floor scene baked per vertex: the fallback's lit materials are unlit with
+    // their base colour texture kept and factor 1, the light in COLOR_0; at every vertex of
+    // the untextured parts, COLOR_0 is what the still shows there,
+    // tonemap(exposure x (albedo x E_closed / pi + Le)) in linear, within the vertex bake's
+    // own error (1.5 % in tests/lightmap.rs) and the half-percent move of its measuring
+    // point towards the centroid.
+    let d = dir("vertex");
+    let path = write_scene(&d);
+    let mut settings = Settings::default();
+    settings.render.enabled = false;
+    let (loaded, _) = radiosity::load(&[path.to_str().unwrap()]).unwrap();
+    let solved = Solved::solve(loaded, &settings, &|_| {}).unwrap();
+    let input = load_bake_input(&path).unwrap();
+    let lm = LightmapSettings::default();
+    let e = solved.bake_vertices(&input, &lm, &|_| {}).unwrap();
+    let all: Vec<DVec3> = e.iter().flatten().copied().collect();
+    let exposure = viewer_exposure(srgb_scale(&all, &vec![true; all.len()]));
+    let colours = radiosity::bake::unlit::vertex_colours(&input, &e, exposure, Curve::Linear);
+    let glb =
+        radiosity::export::unlit::vertex_unlit_glb(&input, colours, exposure, Curve::Linear, None)
+            .unwrap();
+    let out = d.join("vertex-unlit.glb");
+    std::fs::write(&out, &glb).unwrap();
+    validate(&out);
+    let (doc, buffers, _) = gltf::import_slice(&glb).unwrap();
+    let input_json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let out_json: serde_json::Value = {
+        let len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
+        serde_json::from_slice(&glb[20..20 + len]).unwrap()
+    };
+    assert_eq!(
+        out_json["extras"]["radiosity"]["unlit"]["exposure_scale"]
+            .as_f64()
+            .unwrap(),
+        exposure
+    );
+    for name in ["checker", "plain", "glow", "lamp"] {
+        let m = doc.materials().find(|m| m.name() == Some(name)).unwrap();
+        assert!(m.unlit(), "{name} is not unlit");
+        let pbr = m.pbr_metallic_roughness();
+        assert_eq!(pbr.base_color_factor(), [1.0; 4], "{name}");
+        assert_eq!(
+            pbr.base_color_texture()
+                .map(|t| (t.texture().index(), t.tex_coord())),
+            (name == "checker").then_some((0, 0)),
+            "{name}: the base colour texture kept as it was"
+        );
+    }
+    let sign = out_json["materials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["name"] == "sign")
+        .unwrap();
+    assert_eq!(sign, &input_json["materials"][4]);
+    let lines = &out_json["meshes"][5]["primitives"][0];
+    let kept = &out_json["materials"][lines["material"].as_u64().unwrap() as usize];
+    assert_eq!(kept, &input_json["materials"][0], "the lines' material");
+    let glow_le =
+        DVec3::from(GLOW_EMISSION) * GLOW_STRENGTH * srgb_to_linear(GLOW_CODE as f64 / 255.0);
+    let (mut tested, mut worst) = (0, 0.0f64);
+    for node in doc.default_scene().unwrap().nodes() {
+        let Some(mesh) = node.mesh() else { continue };
+        for prim in mesh.primitives() {
+            let r = prim.reader(|b| Some(&buffers[b.index()].0[..]));
+            let colours: Option<Vec<[f32; 3]>> =
+                r.read_colors(0).map(|c| c.into_rgb_f32().collect());
+            let name = node.name().unwrap_or("");
+            match name {
+                "sign" | "lines" => {
+                    assert!(colours.is_none(), "{name} has no baked colours");
+                    continue;
+                }
+                _ => {}
+            }
+            let colours = colours.unwrap_or_else(|| panic!("{name}: COLOR_0"));
+            let pos: Vec<DVec3> = r
+                .read_positions()
+                .unwrap()
+                .map(|p| DVec3::from(p.map(|x| x as f64)))
+                .collect();
+            for (p, c) in pos.iter().zip(&colours) {
+                assert!(c.iter().all(|&v| (0.0..=1.0).contains(&v)), "{name}: {c:?}");
+                let (albedo, le) = match name {
+                    "plain" => (DVec3::from(PLAIN), DVec3::ZERO),
+                    "glow" => (DVec3::splat(GLOW_FACTOR), glow_le),
+                    _ => continue,
+                };
+                let want = (albedo * under_lamp(*p) / std::f64::consts::PI + le) * exposure;
+                for k in 0..3 {
+                    if want[k] > 0.95 {
+                        continue; // clipped
+                    }
+                    worst = worst.max((c[k] as f64 - want[k]).abs() / want[k]);
+                    tested += 1;
+                }
+            }
+        }
+    }
+    eprintln!("{tested} vertex channels, largest error {worst:.4}");
+    assert!(tested >= 18, "{tested} vertex channels tested");
+    assert!(
+        worst < 0.03,
+        "largest relative error {worst:.4} over {tested} values"
+    );
+}

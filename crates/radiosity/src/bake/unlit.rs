@@ -193,6 +193,58 @@ pub fn radiance(
     }
 }
 
+/// The unlit fallback's vertex colours of a vertex bake: per instance, per input vertex, the
+/// linear `COLOR_0` that an unlit material of base colour `t` (the material's base colour
+/// texture, 1 without one; its factor set to 1) shows as the stills would: with `t0` the
+/// texture at the vertex, `a` the base colour factor (lowered to [`MAX_REFLECTANCE`] as the
+/// solve's reflectance is), `Le` the emission there (factor x strength x emissive texture)
+/// and `T` the stills' tone mapping (`render::tonemap::map`, decoded from sRGB to linear),
+/// `COLOR_0 = min(1, T(exposure x (a t0 E / pi + Le)) / t0)` per channel (`t0` = 1 without a
+/// texture). A viewer then shows `t x COLOR_0`: exactly the still's colour at untextured
+/// vertices and at the vertex itself, and between vertices the texture's detail over the
+/// interpolated light. Vertices no triangle uses get 0.
+pub fn vertex_colours(
+    input: &BakeInput,
+    vertex_irradiance: &[Vec<DVec3>],
+    exposure: f64,
+    curve: crate::render::tonemap::Curve,
+) -> Vec<Vec<[f32; 3]>> {
+    use crate::render::tonemap;
+    let to_linear = |c: f64| {
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    input
+        .instances
+        .iter()
+        .zip(vertex_irradiance)
+        .map(|(inst, e)| {
+            let shading = Shading::new(inst, &input.surfaces);
+            (0..inst.positions.len())
+                .map(|v| {
+                    let (albedo, le) = shading.at([v; 3], [1.0, 0.0, 0.0]);
+                    let ev = e.get(v).copied().unwrap_or(DVec3::ZERO);
+                    let l = albedo * ev / std::f64::consts::PI + le;
+                    [0, 1, 2].map(|c| {
+                        // The texture's share of the albedo at the vertex.
+                        let t0 = if shading.base.is_some() && shading.factor[c] > 0.0 {
+                            albedo[c] / shading.factor[c]
+                        } else {
+                            1.0
+                        };
+                        let shown = to_linear(tonemap::map(l[c], exposure, curve));
+                        let colour = if t0 > 1e-6 { shown / t0 } else { shown };
+                        colour.clamp(0.0, 1.0) as f32
+                    })
+                })
+                .collect()
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -86,11 +86,10 @@ pub fn unlit_glb(input: &BakeInput, layout: &Layout, info: &UnlitInfo) -> Result
     });
     // The lit materials: those the lightmapped document marked.
     let n = doc["materials"].as_array().map_or(0, Vec::len);
-    let mut replaced = vec![false; n];
-    let mut originals = vec![Value::Null; n];
-    for (m, replaced) in replaced.iter_mut().enumerate() {
+    let mut lit = vec![false; n];
+    for (m, lit) in lit.iter_mut().enumerate() {
         let mat = &mut doc["materials"][m];
-        let lit = mat
+        *lit = mat
             .get_mut("extras")
             .and_then(Value::as_object_mut)
             .and_then(|e| e.remove("radiosity_lightmap"))
@@ -98,29 +97,66 @@ pub fn unlit_glb(input: &BakeInput, layout: &Layout, info: &UnlitInfo) -> Result
         if mat["extras"].as_object().is_some_and(|e| e.is_empty()) {
             mat.as_object_mut().unwrap().remove("extras");
         }
-        if !lit || mat.pointer("/extensions/KHR_materials_unlit").is_some() {
+    }
+    replace_materials(
+        &mut doc,
+        &lit,
+        |_| {
+            json!({
+                "baseColorTexture": {"index": texture, "texCoord": 1},
+                "metallicFactor": 0.0, "roughnessFactor": 1.0,
+            })
+        },
+        &["name", "doubleSided"],
+        &description,
+        // Primitives that cannot read the new texture keep the original material.
+        |p| p["attributes"].get("TEXCOORD_1").is_some(),
+    );
+    let mut root = json!({ "unlit": description });
+    if let Some(c) = &info.camera {
+        root["camera"] = c.clone();
+    }
+    doc["extras"]["radiosity"] = root;
+    glb(doc, bin, &input.file)
+}
+
+/// Makes every material `lit[m]` that is not unlit already `KHR_materials_unlit` with the
+/// base colour `pbr(original)` (the `pbrMetallicRoughness` object), keeping its fields named
+/// in `keep` and its `extras` (plus `radiosity_unlit` = `description`); primitives that do not `read` the new material (`read(primitive)` false)
+/// but used a replaced one get a copy of the original. Declares the extension where any was
+/// replaced; returns which were.
+fn replace_materials(
+    doc: &mut Value,
+    lit: &[bool],
+    pbr: impl Fn(&Value) -> Value,
+    keep: &[&str],
+    description: &Value,
+    read: impl Fn(&Value) -> bool,
+) -> Vec<bool> {
+    let n = doc["materials"].as_array().map_or(0, Vec::len);
+    let mut replaced = vec![false; n];
+    let mut originals = vec![Value::Null; n];
+    for m in 0..n.min(lit.len()) {
+        let mat = &mut doc["materials"][m];
+        if !lit[m] || mat.pointer("/extensions/KHR_materials_unlit").is_some() {
             continue;
         }
         originals[m] = mat.clone();
         let mut extras = mat.get("extras").cloned().unwrap_or_else(|| json!({}));
         extras["radiosity_unlit"] = description.clone();
         let mut new = json!({
-            "pbrMetallicRoughness": {
-                "baseColorTexture": {"index": texture, "texCoord": 1},
-                "metallicFactor": 0.0, "roughnessFactor": 1.0,
-            },
+            "pbrMetallicRoughness": pbr(mat),
             "extensions": {"KHR_materials_unlit": {}},
             "extras": extras,
         });
-        for k in ["name", "doubleSided"] {
+        for &k in keep {
             if let Some(v) = mat.get(k) {
                 new[k] = v.clone();
             }
         }
         *mat = new;
-        *replaced = true;
+        replaced[m] = true;
     }
-    // Primitives that cannot read the new texture keep the original material (a copy).
     let mut copy_of: Vec<Option<usize>> = vec![None; n];
     let meshes = doc["meshes"].as_array().map_or(0, Vec::len);
     for mi in 0..meshes {
@@ -132,7 +168,7 @@ pub fn unlit_glb(input: &BakeInput, layout: &Layout, info: &UnlitInfo) -> Result
             let Some(m) = p["material"].as_u64().map(|m| m as usize) else {
                 continue;
             };
-            if m >= n || !replaced[m] || p["attributes"].get("TEXCOORD_1").is_some() {
+            if m >= n || !replaced[m] || read(p) {
                 continue;
             }
             let c = match copy_of[m] {
@@ -156,8 +192,124 @@ pub fn unlit_glb(input: &BakeInput, layout: &Layout, info: &UnlitInfo) -> Result
             used.push(json!("KHR_materials_unlit"));
         }
     }
+    replaced
+}
+
+/// The unlit fallback of a vertex bake, as GLB bytes: the input with its own vertices, every
+/// lit primitive's `COLOR_0` replaced by `colours` (per instance, per input vertex: the
+/// linear colour of `bake::unlit::vertex_colours`, which the viewer multiplies by the base
+/// colour texture), and every lit material `KHR_materials_unlit` with its base colour
+/// texture kept and its factor 1 (alpha kept). Materials unlit already, and their
+/// primitives, stay as they are (their primitives get no colours); a primitive the bake did
+/// not light that shared a replaced material gets a copy of the original. `exposure` and
+/// `curve` are recorded in the materials' and the root's `extras.radiosity_unlit` /
+/// `extras.radiosity.unlit`.
+pub fn vertex_unlit_glb(
+    input: &BakeInput,
+    colours: Vec<Vec<[f32; 3]>>,
+    exposure: f64,
+    curve: Curve,
+    camera: Option<Value>,
+) -> Result<Vec<u8>> {
+    let layout = Layout::identity(&input.instances);
+    let lm = LightmapInfo {
+        png: None,
+        vertex_irradiance: Some(colours),
+        scale: 1.0,
+        unit: String::new(),
+        exr_name: String::new(),
+        camera: camera.clone(),
+    };
+    let (mut doc, bin) = lightmapped_document(input, &layout, &lm)?;
+    let curve = match curve {
+        Curve::Linear => "linear",
+        Curve::Filmic => "filmic",
+    };
+    let description = json!({
+        "attribute": "COLOR_0",
+        "quantity": "tonemap(exposure_scale x (albedo x E / pi + Le)) / base colour texture at the vertex",
+        "exposure_scale": exposure, "tone_curve": curve,
+    });
+    let n = doc["materials"].as_array().map_or(0, Vec::len);
+    let unlit_already = |doc: &Value, m: Option<usize>| {
+        m.is_some_and(|m| {
+            doc["materials"][m]
+                .pointer("/extensions/KHR_materials_unlit")
+                .is_some()
+        })
+    };
+    // The baked primitives: their colours become COLOR_0 (but not under a material that is
+    // unlit already), their materials are the lit ones.
+    let mut lit = vec![false; n];
+    let mut default_material: Option<usize> = None;
+    let meshes = doc["meshes"].as_array().map_or(0, Vec::len);
+    for mi in 0..meshes {
+        let prims = doc["meshes"][mi]["primitives"]
+            .as_array()
+            .map_or(0, Vec::len);
+        for pi in 0..prims {
+            let p = &mut doc["meshes"][mi]["primitives"][pi];
+            let Some(acc) = p["attributes"]
+                .as_object_mut()
+                .and_then(|a| a.remove("_IRRADIANCE"))
+            else {
+                continue;
+            };
+            let m = p["material"].as_u64().map(|m| m as usize);
+            if unlit_already(&doc, m) {
+                continue;
+            }
+            let p = &mut doc["meshes"][mi]["primitives"][pi];
+            p["attributes"]["COLOR_0"] = acc;
+            match m {
+                Some(m) if m < n => lit[m] = true,
+                Some(_) => {}
+                None => {
+                    let d = *default_material.get_or_insert_with(|| {
+                        let mats = doc["materials"].as_array_mut();
+                        let k = mats.as_ref().map_or(0, |m| m.len());
+                        if doc.get("materials").is_none_or(|m| !m.is_array()) {
+                            doc["materials"] = json!([]);
+                        }
+                        doc["materials"]
+                            .as_array_mut()
+                            .unwrap()
+                            .push(json!({"name": "radiosity default material"}));
+                        k
+                    });
+                    doc["meshes"][mi]["primitives"][pi]["material"] = json!(d);
+                }
+            }
+        }
+    }
+    if let Some(d) = default_material {
+        lit.resize(d + 1, false);
+        lit[d] = true;
+    }
+    replace_materials(
+        &mut doc,
+        &lit,
+        |mat| {
+            let alpha = mat
+                .pointer("/pbrMetallicRoughness/baseColorFactor/3")
+                .and_then(Value::as_f64)
+                .unwrap_or(1.0);
+            let mut pbr = json!({
+                "baseColorFactor": [1.0, 1.0, 1.0, alpha],
+                "metallicFactor": 0.0, "roughnessFactor": 1.0,
+            });
+            if let Some(t) = mat.pointer("/pbrMetallicRoughness/baseColorTexture") {
+                pbr["baseColorTexture"] = t.clone();
+            }
+            pbr
+        },
+        // The base colour texture stays, and with it its alpha.
+        &["name", "doubleSided", "alphaMode", "alphaCutoff"],
+        &description,
+        |p| p["attributes"].get("COLOR_0").is_some(),
+    );
     let mut root = json!({ "unlit": description });
-    if let Some(c) = &info.camera {
+    if let Some(c) = &camera {
         root["camera"] = c.clone();
     }
     doc["extras"]["radiosity"] = root;
