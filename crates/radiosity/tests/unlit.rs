@@ -13,7 +13,8 @@
 //!   (a constant sRGB code 188, linear 0.5029) times KHR_materials_emissive_strength 2;
 //! - `sign`: a small quad with a material that is KHR_materials_unlit already, which must stay
 //!   as it is; and a LINES primitive that shares the checker material, which must keep the
-//!   original (it has no TEXCOORD_1).
+//!   original (it has no TEXCOORD_1). Textures no material reads any more (the glow's
+//!   emissive one) are dropped from the fallback.
 //!
 //! At every texel of the floor whose centre lies inside a triangle and whose footprint is at
 //! least a texel away from the checker's edges, the decoded texel must equal
@@ -387,6 +388,14 @@ fn the_unlit_texture_shows_albedo_times_irradiance_plus_emission() {
             t.texture().index()
         );
     }
+    // The originals' textures no material reads any more are gone (the glow's emissive
+    // texture); the checker stays for the lines' copy of its material.
+    assert_eq!(
+        doc.textures().count(),
+        2,
+        "the unlit texture and the checker"
+    );
+    assert_eq!(doc.images().count(), 2);
     let texture = doc.textures().nth(texture.unwrap()).unwrap();
     let img = &images[texture.source().index()];
     assert_eq!((img.width, img.height), (w, h));
@@ -529,6 +538,9 @@ fn a_vertex_bake_fallback_shows_the_light_in_vertex_colours() {
             "{name}: the base colour texture kept as it was"
         );
     }
+    // Only the checker texture is still read (the glow's emissive one is gone).
+    assert_eq!(doc.textures().count(), 1);
+    assert_eq!(doc.images().count(), 1);
     let sign = out_json["materials"]
         .as_array()
         .unwrap()

@@ -818,3 +818,158 @@ fn collect_garbage(w: &mut Writer) {
     w.doc["bufferViews"] = json!(new_views);
     w.bin = bin;
 }
+
+/// The texture references of `doc` that [`drop_unused_textures`] renumbers: every
+/// `{"index": T, ...}` under a material key ending in `Texture` (the core's and the material
+/// extensions' texture infos), the materials' `extras.radiosity_lightmap` and
+/// `extras.radiosity_unlit`, and the root's `extras.radiosity.lightmap` and `.unlit`.
+fn texture_slots(doc: &mut Value) -> Vec<&mut Value> {
+    fn walk<'a>(v: &'a mut Value, out: &mut Vec<&'a mut Value>) {
+        match v {
+            Value::Object(o) => {
+                for (k, x) in o.iter_mut() {
+                    let info = k.ends_with("Texture")
+                        || k == "radiosity_lightmap"
+                        || k == "radiosity_unlit";
+                    if info && x.get("index").is_some_and(Value::is_u64) {
+                        out.push(x.get_mut("index").unwrap());
+                    } else {
+                        walk(x, out);
+                    }
+                }
+            }
+            Value::Array(a) => a.iter_mut().for_each(|x| walk(x, out)),
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    let Some(o) = doc.as_object_mut() else {
+        return out;
+    };
+    for (k, v) in o.iter_mut() {
+        match k.as_str() {
+            "materials" => walk(v, &mut out),
+            "extras" => {
+                if let Some(r) = v.get_mut("radiosity").and_then(Value::as_object_mut) {
+                    for (k, x) in r.iter_mut() {
+                        if (k == "lightmap" || k == "unlit")
+                            && x.get("index").is_some_and(Value::is_u64)
+                        {
+                            out.push(x.get_mut("index").unwrap());
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Keeps the elements of the array `doc[key]` whose `keep` is set and returns the new index
+/// of each old one (u64::MAX for the dropped).
+fn retain_indexed(doc: &mut Value, key: &str, keep: &[bool]) -> Vec<u64> {
+    let mut new_index = vec![u64::MAX; keep.len()];
+    let mut k = 0;
+    for (i, &kept) in keep.iter().enumerate() {
+        if kept {
+            new_index[i] = k;
+            k += 1;
+        }
+    }
+    if let Some(a) = doc.get_mut(key).and_then(Value::as_array_mut) {
+        let mut i = 0;
+        a.retain(|_| {
+            i += 1;
+            keep.get(i - 1).copied().unwrap_or(true)
+        });
+    }
+    new_index
+}
+
+/// Drops the textures no material (nor the radiosity extras) references any more, then the
+/// images and samplers no texture references, then their buffer views and bytes
+/// (renumbering every reference): the unlit fallback replaces the lit materials, and the
+/// originals' textures would otherwise stay in the file unused. Skipped, as the accessor and
+/// buffer view collection is, when the document uses an extension outside
+/// [`KNOWN_EXTENSIONS`].
+pub(crate) fn drop_unused_textures(doc: &mut Value, bin: &mut Vec<u8>, file: &str) {
+    let known = doc["extensionsUsed"].as_array().is_none_or(|a| {
+        a.iter()
+            .all(|e| e.as_str().is_some_and(|e| KNOWN_EXTENSIONS.contains(&e)))
+    });
+    if !known {
+        return;
+    }
+    let n = doc["textures"].as_array().map_or(0, Vec::len);
+    let mut keep = vec![false; n];
+    for s in texture_slots(doc) {
+        if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
+            keep[i as usize] = true;
+        }
+    }
+    let new_texture = retain_indexed(doc, "textures", &keep);
+    for s in texture_slots(doc) {
+        if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
+            *s = json!(new_texture[i as usize]);
+        }
+    }
+    // Images (a texture's source, or its KHR_texture_basisu / EXT_texture_webp source) and
+    // samplers.
+    fn image_slots(doc: &mut Value) -> Vec<&mut Value> {
+        let mut out = Vec::new();
+        for t in doc["textures"].as_array_mut().into_iter().flatten() {
+            let Some(t) = t.as_object_mut() else { continue };
+            for (k, v) in t.iter_mut() {
+                match k.as_str() {
+                    "source" => out.push(v),
+                    "extensions" => {
+                        for (_, e) in v.as_object_mut().into_iter().flatten() {
+                            if let Some(s) = e.get_mut("source") {
+                                out.push(s);
+                            }
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+        out
+    }
+    for (key, slots) in [
+        ("images", image_slots as fn(&mut Value) -> Vec<&mut Value>),
+        ("samplers", |doc: &mut Value| {
+            doc["textures"]
+                .as_array_mut()
+                .into_iter()
+                .flatten()
+                .filter_map(|t| t.get_mut("sampler"))
+                .collect()
+        }),
+    ] {
+        let n = doc[key].as_array().map_or(0, Vec::len);
+        if n == 0 {
+            continue;
+        }
+        let mut keep = vec![false; n];
+        for s in slots(doc) {
+            if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
+                keep[i as usize] = true;
+            }
+        }
+        let new_index = retain_indexed(doc, key, &keep);
+        for s in slots(doc) {
+            if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
+                *s = json!(new_index[i as usize]);
+            }
+        }
+    }
+    let mut w = Writer {
+        doc: std::mem::take(doc),
+        bin: std::mem::take(bin),
+        file,
+    };
+    collect_garbage(&mut w);
+    *doc = w.doc;
+    *bin = w.bin;
+}

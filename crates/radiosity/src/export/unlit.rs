@@ -11,8 +11,9 @@
 //!   {"index": T, "texCoord": 1}, "metallicFactor": 0, "roughnessFactor": 1}, "extensions":
 //!   {"KHR_materials_unlit": {}}, "extras"}` (the extension's recommended fallback: a viewer
 //!   without it shows a rough dielectric with that base colour). Its own textures, factors and
-//!   extensions are no longer referenced by it (their images stay in the file; three.js shows
-//!   the base colour as it is, `toneMapping` off). Its `extras` keep the input's, with
+//!   extensions are no longer referenced by it (three.js shows the base colour as it is,
+//!   `toneMapping` off); textures, images and samplers nothing reads any more are dropped
+//!   (`lightmap::drop_unused_textures`). Its `extras` keep the input's, with
 //!   `radiosity_unlit` = `{"index": T, "texCoord": 1, "exposure_scale", "tone_curve"}`.
 //! - Materials already unlit, and those of primitives the bake did not light, stay as they
 //!   are; a primitive without `TEXCOORD_1` (points, lines, a mesh no node draws) that shared
@@ -23,7 +24,7 @@
 //! Inputs: the [`BakeInput`], the [`Layout`] and an [`UnlitInfo`] (the encoded PNG, exposure,
 //! curve). Output: GLB bytes, self-contained as the lightmapped one.
 
-use super::lightmap::{glb, lightmapped_document, LightmapInfo};
+use super::lightmap::{drop_unused_textures, glb, lightmapped_document, LightmapInfo};
 use crate::bake::Layout;
 use crate::error::Result;
 use crate::render::tonemap::{self, Curve};
@@ -117,6 +118,8 @@ pub fn unlit_glb(input: &BakeInput, layout: &Layout, info: &UnlitInfo) -> Result
         root["camera"] = c.clone();
     }
     doc["extras"]["radiosity"] = root;
+    let mut bin = bin;
+    drop_unused_textures(&mut doc, &mut bin, &input.file);
     glb(doc, bin, &input.file)
 }
 
@@ -313,5 +316,7 @@ pub fn vertex_unlit_glb(
         root["camera"] = c.clone();
     }
     doc["extras"]["radiosity"] = root;
+    let mut bin = bin;
+    drop_unused_textures(&mut doc, &mut bin, &input.file);
     glb(doc, bin, &input.file)
 }
