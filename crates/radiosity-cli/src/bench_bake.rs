@@ -1,7 +1,8 @@
 //! `radiosity bench bake`: lightmap bakes of glTF scenes (made on the fly from OBJ data sets)
 //! at several texel sizes, timed, and their error at a deterministic sample of baked texels
 //! against a high-count path-traced reference (`path_traced_irradiance`, independent of the
-//! radiosity solution); then the time the path tracer alone would need per texel for the same
+//! radiosity solution; traced over each texel's footprint points where the bake supersamples,
+//! at the sample point for the lookups there), and at random visible surface points; then the time the path tracer alone would need per texel for the same
 //! lightmap at the same error (error ~ 1/sqrt(paths), measured at `--paths`). Speed is
 //! reported, never asserted.
 
@@ -436,18 +437,57 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
                 })
                 .collect();
             let inside: Vec<bool> = (0..n).map(|k| texels[pick(k)].centre_inside).collect();
-            let trace = |paths: u32, seed: u64| -> Vec<f64> {
+            // A supersampled texel holds its footprint's mean: the reference is traced from
+            // the same footprint points the bake used (the paths shared out among them).
+            let picked: Vec<bake::Texel> = (0..n).map(|k| texels[pick(k)]).collect();
+            let footprints: Vec<Vec<(DVec3, DVec3)>> = if lm.supersample > 1 {
+                bake::texels::footprints(&input.instances, &layout, &picked, lm.supersample)
+                    .iter()
+                    .zip(picked.iter().zip(&picks))
+                    .map(|(f, (t, p))| bake::reachable(&view, t, p.0, f))
+                    .collect()
+            } else {
+                vec![Vec::new(); n]
+            };
+            // `over_footprint` false: at the sample point alone (what a lookup there shows).
+            let trace_at = |paths: u32, seed: u64, over_footprint: bool| -> Vec<f64> {
                 picks
                     .par_iter()
+                    .zip(&footprints)
                     .enumerate()
-                    .map(|(i, &(x, nrm, _))| {
-                        luminance(path_traced_irradiance(&view, x, nrm, paths, seed, i))
+                    .map(|(i, (&(x, nrm, _), f))| {
+                        if f.is_empty() || !over_footprint {
+                            return luminance(path_traced_irradiance(
+                                &view, x, nrm, paths, seed, i,
+                            ));
+                        }
+                        let per = (paths / f.len() as u32).max(1);
+                        let sum: DVec3 = f
+                            .iter()
+                            .enumerate()
+                            .map(|(k, &(y, m))| {
+                                path_traced_irradiance(&view, y, m, per, seed, 64 * i + k)
+                            })
+                            .sum();
+                        luminance(sum / f.len() as f64)
                     })
                     .collect()
             };
+            let trace = |paths: u32, seed: u64| trace_at(paths, seed, true);
             let r1 = trace(half, 1001);
             let r2 = trace(half, 1002);
             let reference: Vec<f64> = r1.iter().zip(&r2).map(|(a, b)| 0.5 * (a + b)).collect();
+            // The lookups at the sample points against the light there (the same reference
+            // where no texel was supersampled).
+            let point_reference: Vec<f64> = if footprints.iter().any(|f| !f.is_empty()) {
+                trace_at(half, 1003, false)
+                    .iter()
+                    .zip(trace_at(half, 1004, false))
+                    .map(|(a, b)| 0.5 * (a + b))
+                    .collect()
+            } else {
+                reference.clone()
+            };
             let mean = reference.iter().sum::<f64>() / n.max(1) as f64;
             let floor = 0.1 * mean;
             // The reference's noise: the halves differ by twice the mean's error (in RMS).
@@ -463,8 +503,8 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             let baked: Vec<f64> = picks.iter().map(|p| p.2).collect();
             let bake_rms = rms_rel(&baked, &reference, floor);
             let gather_rms = rms_rel(&gathered, &reference, floor);
-            let lookup_rms = rms_rel(&looked_up, &reference, floor);
-            let part = |v: &[f64], want: bool| {
+            let lookup_rms = rms_rel(&looked_up, &point_reference, floor);
+            let part = |v: &[f64], want: bool, reference: &[f64]| {
                 let pick: Vec<usize> = (0..n).filter(|&k| inside[k] == want).collect();
                 let a: Vec<f64> = pick.iter().map(|&k| v[k]).collect();
                 let b: Vec<f64> = pick.iter().map(|&k| reference[k]).collect();
@@ -474,14 +514,21 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             // and over the rest (conservatively rasterized: their centre off the triangle,
             // their sample point its nearest point, their lookup a blend with neighbours).
             let split = [true, false].map(|want| {
-                let (m, texel) = part(&baked, want);
-                (m, texel, part(&looked_up, want).1, part(&gathered, want).1)
+                let (m, texel) = part(&baked, want, &reference);
+                (
+                    m,
+                    texel,
+                    part(&looked_up, want, &point_reference).1,
+                    part(&gathered, want, &reference).1,
+                )
             });
             // The median relative error of the lookups (RMS is led by the few worst).
             let median = |want: bool| {
                 let mut e: Vec<f64> = (0..n)
                     .filter(|&k| inside[k] == want)
-                    .map(|k| ((looked_up[k] - reference[k]) / reference[k].max(floor)).abs())
+                    .map(|k| {
+                        ((looked_up[k] - point_reference[k]) / point_reference[k].max(floor)).abs()
+                    })
                     .collect();
                 e.sort_by(f64::total_cmp);
                 e.get(e.len() / 2).copied().unwrap_or(0.0)
@@ -613,7 +660,7 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
         );
     }
     println!(
-        "\nErrors: RMS over the sampled texels of (value - reference) / max(reference, 10 % of the sampled mean), luminance. Lightmap error: the page's texel (after dilation and seam stitching); lookup error: the page's bilinear lookup at the sample's surface point, what an engine shows there (the texel itself where the texel's centre lies on its triangle, a blend with its neighbours where a conservatively rasterized texel's centre lies off it); surface lookup error: the same lookup at random visible surface points (uniform by area; `--surface-samples`), against their own reference; gather error: the bake's own measurement at the texel's sample point (before stitching). Both include the reference's noise; \"paths to match\" takes it out (in quadrature) of the errors and scales N by (path tracer error / bake error)^2; \"path tracer s\" is that many paths at every baked texel at the measured time per path (layout and stitching not counted for it); ratio = path tracer s / bake s."
+        "\nErrors: RMS over the sampled texels of (value - reference) / max(reference, 10 % of the sampled mean), luminance, against a reference traced over each texel's footprint where the bake supersamples (the same points), else at its sample point. Lightmap error: the page's texel (after dilation and seam stitching); lookup error: the page's bilinear lookup at the sample's surface point against a reference there, what an engine shows there (the texel itself where the texel's centre lies on its triangle, a blend with its neighbours where a conservatively rasterized texel's centre lies off it); surface lookup error: the same lookup at random visible surface points (uniform by area; `--surface-samples`), against their own reference; gather error: the bake's own measurement at the texel's sample point (before stitching). Both include the reference's noise; \"paths to match\" takes it out (in quadrature) of the errors and scales N by (path tracer error / bake error)^2; \"path tracer s\" is that many paths at every baked texel at the measured time per path (layout and stitching not counted for it); ratio = path tracer s / bake s."
     );
     if let Some(path) = &a.json {
         let json: Vec<serde_json::Value> = rows.iter().map(Row::json).collect();

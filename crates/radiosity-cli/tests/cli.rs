@@ -1177,15 +1177,31 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(vout.join("cornell-box.glb").is_file());
     assert!(!vout.join("cornell-box-lightmap.png").exists());
-    assert!(!vout.join("cornell-box-unlit.glb").exists());
-    let v = Command::new("node")
-        .arg(tools.join("validate-gltf.mjs"))
-        .arg(vout.join("cornell-box.glb"))
-        .output()
-        .expect("node runs");
-    let report = String::from_utf8_lossy(&v.stdout);
-    assert!(v.status.success(), "validator: {report}");
-    assert!(report.contains("\"numErrors\": 0"), "{report}");
+    // Its unlit fallback carries the light in COLOR_0.
+    assert!(vout.join("cornell-box-unlit.glb").is_file());
+    for f in ["cornell-box.glb", "cornell-box-unlit.glb"] {
+        let v = Command::new("node")
+            .arg(tools.join("validate-gltf.mjs"))
+            .arg(vout.join(f))
+            .output()
+            .expect("node runs");
+        let report = String::from_utf8_lossy(&v.stdout);
+        assert!(v.status.success(), "validator on {f}: {report}");
+        assert!(report.contains("\"numErrors\": 0"), "{f}: {report}");
+    }
+    let bytes = std::fs::read(vout.join("cornell-box-unlit.glb")).unwrap();
+    let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let doc: serde_json::Value = serde_json::from_slice(&bytes[20..20 + len]).unwrap();
+    for mesh in doc["meshes"].as_array().unwrap() {
+        for p in mesh["primitives"].as_array().unwrap() {
+            assert!(p["attributes"].get("COLOR_0").is_some(), "COLOR_0: {p}");
+            let m = &doc["materials"][p["material"].as_u64().unwrap() as usize];
+            assert!(
+                m.pointer("/extensions/KHR_materials_unlit").is_some(),
+                "{m}"
+            );
+        }
+    }
     // An OBJ cannot be lightmapped (there is no glTF to write back): refused, nothing written.
     let obj_dir = t.path().join("obj");
     std::fs::create_dir_all(&obj_dir).unwrap();

@@ -307,7 +307,7 @@ fn measure_points(
 /// the texel, or an object standing on it, hides the points beyond or under it: light there
 /// is not the light of the texel's visible side). Fewer than two points: none (the sample
 /// point alone).
-fn reachable(
+pub fn reachable(
     view: &SceneView,
     t: &Texel,
     x: DVec3,
