@@ -199,28 +199,16 @@ pub(super) fn sweeps_with(
                 }
             }
         }
-        // Each element's H is its parent's plus its own gather. Written from the parent's
-        // side: the tops first (from their cluster, or nothing), then every inner element in
-        // index order hands its H to its four children (final by then: its own parent has a
-        // lower index). The same sums as reading each child's parent, but the scattered
-        // accesses (a child block lies anywhere in the array) are stores, which do not stall
-        // the pass as loads do.
         for i in 0..ne {
             let p = parent[i];
-            if p == NONE {
-                h_down[i] = DVec3::ZERO + g_e[i];
+            let above = if p == NONE {
+                DVec3::ZERO
             } else if p & CLUSTER != 0 {
-                h_down[i] = h_c[(p & !CLUSTER) as usize] + g_e[i];
-            }
-        }
-        for i in 0..ne {
-            let f = first_child[i];
-            if f != NONE {
-                let (h, f) = (h_down[i], f as usize);
-                for k in f..f + 4 {
-                    h_down[k] = h + g_e[k];
-                }
-            }
+                h_c[(p & !CLUSTER) as usize]
+            } else {
+                h_down[p as usize]
+            };
+            h_down[i] = above + g_e[i];
         }
         // Leaves: B = E + rho H, each on its own (in parallel), with its change; then the
         // inner elements' area-weighted means and ranges, children first (children have
