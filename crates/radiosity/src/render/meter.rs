@@ -201,10 +201,12 @@ pub fn measure(
 /// fraction is the footprint's, weighted by each point's unoccluded light), the closed-form
 /// unoccluded part stays `x`'s (the same to second order over a footprint of a texel's size),
 /// and point, spot and IES luminaires are averaged over the footprint exactly (one shadow ray
-/// per luminaire and point). A lightmap texel that straddles a shadow edge then holds the
-/// share of its footprint that is lit, as a texture filter expects, not whichever side its
-/// centre falls on. The indirect light is gathered at `x` (it changes slowly over a texel,
-/// and the point filter shares it between texels anyway). Empty: `x` alone, as [`measure`].
+/// per luminaire and point). The gather rays start from the footprint's points too (one drawn
+/// at random per ray, cosine-distributed about its normal in the ray's stratum), so the
+/// indirect part is the footprint's mean as well (at a contact or a crease within the texel
+/// it differs from the value at `x`). A lightmap texel that straddles a shadow edge then
+/// holds the share of its footprint that is lit, as a texture filter expects, not whichever
+/// side its centre falls on. Empty: `x` alone, as [`measure`].
 pub fn measure_footprint(
     view: &SceneView,
     x: DVec3,
@@ -465,13 +467,18 @@ impl PointMeter {
 
     /// Casts a `side` x `side` batch of gather rays.
     pub(crate) fn add_gather(&mut self, view: &SceneView, side: u32, settings: &MeterSettings) {
-        self.gather.add(
-            view,
-            (self.o, self.n),
-            side,
-            settings.bounces,
-            &mut self.rng,
-        );
+        if self.footprint.len() > 1 {
+            self.gather
+                .add_over(view, &self.footprint, side, settings.bounces, &mut self.rng);
+        } else {
+            self.gather.add(
+                view,
+                (self.o, self.n),
+                side,
+                settings.bounces,
+                &mut self.rng,
+            );
+        }
     }
 
     /// The measured value, with `indirect` (and its variance of the mean, per channel) as the
@@ -730,6 +737,26 @@ pub(crate) struct Gather {
 }
 
 impl Gather {
+    /// [`Gather::add`] over a footprint: each of the `side` x `side` rays starts from a point
+    /// of `from` (point, normal) drawn at random, cosine-distributed about that point's
+    /// normal in its own stratum, so the mean is the footprint's mean indirect irradiance.
+    fn add_over(
+        &mut self,
+        view: &SceneView,
+        from: &[(DVec3, DVec3)],
+        side: u32,
+        bounces: u32,
+        rng: &mut impl Rng,
+    ) {
+        let eps = view.epsilon();
+        for j in 0..side {
+            for i in 0..side {
+                let (x, n) = from[rng.gen_range(0..from.len())];
+                self.add_ray(view, (x + n * eps, n), (i, j, side), bounces, rng);
+            }
+        }
+    }
+
     /// Adds a jittered `side` x `side` grid of cosine-distributed rays from `o` around `n`.
     fn add(
         &mut self,
@@ -741,31 +768,41 @@ impl Gather {
     ) {
         for j in 0..side {
             for i in 0..side {
-                let a = stratum(i as usize, side as usize, rng);
-                let b = stratum(j as usize, side as usize, rng);
-                let d = cosine_dir(n, a, b);
-                let hit = view.hit(o, d, 0.0, f64::INFINITY);
-                if let Some(h) = &hit {
-                    self.inv_t += 1.0 / h.t.max(1e-12);
-                    self.back += u32::from(!h.front);
-                }
-                let v = match hit {
-                    Some(h) if h.front && bounces >= 2 => reflected(view, o, d, &h, 0, rng),
-                    // One bounce reads the solution where the ray lands, except where that
-                    // lies within twice its patch's size: there, as in [`reflected`], the
-                    // interpolation cannot hold a crevice's or a contact's light (in Sibenik's
-                    // lightmap, 88 % RMS from the path tracer when read; 4 % shaded).
-                    Some(h) if h.front && too_close_to_read(view, &h) => {
-                        reflected(view, o, d, &h, 0, rng)
-                    }
-                    Some(h) if h.front => view.smooth_reflected(&h),
-                    _ => DVec3::ZERO,
-                };
-                self.sum += v;
-                self.sum2 += v * v;
-                self.n += 1;
+                self.add_ray(view, (o, n), (i, j, side), bounces, rng);
             }
         }
+    }
+
+    /// One gather ray from `o` about `n` in stratum (i, j) of a `side` x `side` grid.
+    fn add_ray(
+        &mut self,
+        view: &SceneView,
+        (o, n): (DVec3, DVec3),
+        (i, j, side): (u32, u32, u32),
+        bounces: u32,
+        rng: &mut impl Rng,
+    ) {
+        let a = stratum(i as usize, side as usize, rng);
+        let b = stratum(j as usize, side as usize, rng);
+        let d = cosine_dir(n, a, b);
+        let hit = view.hit(o, d, 0.0, f64::INFINITY);
+        if let Some(h) = &hit {
+            self.inv_t += 1.0 / h.t.max(1e-12);
+            self.back += u32::from(!h.front);
+        }
+        let v = match hit {
+            Some(h) if h.front && bounces >= 2 => reflected(view, o, d, &h, 0, rng),
+            // One bounce reads the solution where the ray lands, except where that
+            // lies within twice its patch's size: there, as in [`reflected`], the
+            // interpolation cannot hold a crevice's or a contact's light (in Sibenik's
+            // lightmap, 88 % RMS from the path tracer when read; 4 % shaded).
+            Some(h) if h.front && too_close_to_read(view, &h) => reflected(view, o, d, &h, 0, rng),
+            Some(h) if h.front => view.smooth_reflected(&h),
+            _ => DVec3::ZERO,
+        };
+        self.sum += v;
+        self.sum2 += v * v;
+        self.n += 1;
     }
 
     pub(crate) fn mean(&self) -> DVec3 {
