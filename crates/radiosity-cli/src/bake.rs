@@ -41,7 +41,7 @@ pub struct BakeArgs {
     /// from --bake-accuracy (0.45 at 2 %)
     #[arg(long)]
     pub bake_filter: Option<f64>,
-    /// Texel supersampling: each texel's direct light averaged over an N x N grid of points
+    /// Texel supersampling: each texel's light (direct and gathered) averaged over an N x N grid of points
     /// of its footprint (so a texel across a shadow edge holds its lit share); 1: the
     /// texel's sample point alone
     #[arg(long, default_value_t = 4)]

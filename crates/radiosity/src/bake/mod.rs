@@ -18,7 +18,7 @@
 //!    soft shadows, indirect light gathered from the solution, to `accuracy`, with an absolute
 //!    floor so texels in deep shadow stop early. Irradiance E without albedo, in the run's
 //!    unit (W/m^2, or lux with photometric emission). With `supersample` N > 1 (the default
-//!    4) the direct light is averaged over N x N points of the texel's footprint
+//!    4) the light (direct and gathered) is averaged over N x N points of the texel's footprint
 //!    ([`texels::footprints`], the points the sample point reaches), so a texel across a
 //!    shadow edge holds its lit share ([`crate::render::meter::measure_footprint`]).
 //! 4. [`filter`]: dilation into the padding (so bilinear filtering and mip-maps at chart
@@ -77,7 +77,7 @@ pub struct LightmapSettings {
     /// light ([`crate::render::point_filter`]); None: chosen from `accuracy`; 0: every texel
     /// on its own.
     pub filter: Option<f64>,
-    /// Texel supersampling: the direct light of a texel is averaged over an N x N grid of
+    /// Texel supersampling: the light of a texel (direct and gathered) is averaged over an N x N grid of
     /// points of its footprint on the surface (those its sample point reaches), so a texel
     /// straddling a shadow edge holds its lit share; 1: the sample point alone.
     pub supersample: u32,

@@ -195,9 +195,9 @@ pub fn measure(
     measure_footprint(view, x, n, &[], settings, seed, index)
 }
 
-/// [`measure`] with the direct light averaged over a `footprint` of surface points (point,
+/// [`measure`] with the light averaged over a `footprint` of surface points (point,
 /// unit normal) instead of read at `x` alone: the shadow rays start from the footprint's
-/// points in turn (each weighted by its own cos / r^2, so the ratio estimator's visible
+/// points (one drawn at random per ray, each weighted by its own cos / r^2, so the ratio estimator's visible
 /// fraction is the footprint's, weighted by each point's unoccluded light), the closed-form
 /// unoccluded part stays `x`'s (the same to second order over a footprint of a texel's size),
 /// and point, spot and IES luminaires are averaged over the footprint exactly (one shadow ray

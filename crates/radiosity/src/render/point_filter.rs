@@ -90,7 +90,7 @@ pub fn measure_set(
     )
 }
 
-/// [`measure_set`] with each point's direct light averaged over its footprint
+/// [`measure_set`] with each point's light (direct and gathered) averaged over its footprint
 /// (`footprints[k]`, see [`super::meter::measure_footprint`]; an empty list, or an empty
 /// `footprints`, measures the point alone): a lightmap's texels.
 #[allow(clippy::too_many_arguments)]
