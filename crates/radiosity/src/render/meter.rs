@@ -197,8 +197,9 @@ pub fn measure(
 
 /// [`measure`] with the light averaged over a `footprint` of surface points (point,
 /// unit normal) instead of read at `x` alone: the shadow rays start from the footprint's
-/// points (one drawn at random per ray, each weighted by its own cos / r^2, so the ratio estimator's visible
-/// fraction is the footprint's, weighted by each point's unoccluded light), the closed-form
+/// points (one drawn at random per ray, each weighted by its own cos / r^2, so the ratio
+/// estimator's visible fraction is the footprint's, weighted by each point's unoccluded
+/// light), the closed-form
 /// unoccluded part stays `x`'s (the same to second order over a footprint of a texel's size),
 /// and point, spot and IES luminaires are averaged over the footprint exactly (one shadow ray
 /// per luminaire and point). The gather rays start from the footprint's points too (one drawn
