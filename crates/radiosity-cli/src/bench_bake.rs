@@ -131,6 +131,29 @@ fn net(e: f64, reference: f64) -> f64 {
     }
 }
 
+/// The noise of a reference that is the mean of the halves `r1` and `r2`: RMS of their
+/// relative difference (each over max(reference, `floor`)) over two.
+fn halves_noise(r1: &[f64], r2: &[f64], reference: &[f64], floor: f64) -> f64 {
+    0.5 * (r1
+        .iter()
+        .zip(r2)
+        .zip(reference)
+        .map(|((a, b), w)| ((a - b) / w.max(floor)).powi(2))
+        .sum::<f64>()
+        / reference.len().max(1) as f64)
+        .sqrt()
+}
+
+/// The median of the relative errors |got - want| / max(want, `floor`).
+fn median_rel(got: impl Iterator<Item = f64>, want: impl Iterator<Item = f64>, floor: f64) -> f64 {
+    let mut e: Vec<f64> = got
+        .zip(want)
+        .map(|(g, w)| ((g - w) / w.max(floor)).abs())
+        .collect();
+    e.sort_by(f64::total_cmp);
+    e.get(e.len() / 2).copied().unwrap_or(0.0)
+}
+
 /// The lookup error at `a.surface_samples` random visible surface points: uniform by area over
 /// the lightmapped triangles (seeded, so every row and bake sees the same points for the same
 /// layout's triangles), a point left out when most of 16 cosine rays from it meet back faces
@@ -163,26 +186,13 @@ fn surface_lookup_error(
     };
     let (r1, r2) = (trace(3001), trace(3002));
     let reference: Vec<f64> = r1.iter().zip(&r2).map(|(a, b)| 0.5 * (a + b)).collect();
-    let m = points.len().max(1) as f64;
-    let floor = 0.1 * reference.iter().sum::<f64>() / m;
-    let noise = 0.5
-        * (r1
-            .iter()
-            .zip(&r2)
-            .zip(&reference)
-            .map(|((a, b), w)| ((a - b) / w.max(floor)).powi(2))
-            .sum::<f64>()
-            / m)
-            .sqrt();
+    let floor = 0.1 * reference.iter().sum::<f64>() / points.len().max(1) as f64;
     let got: Vec<f64> = points.iter().map(|p| p.2).collect();
-    let mut e: Vec<f64> = got
-        .iter()
-        .zip(&reference)
-        .map(|(g, w)| ((g - w) / w.max(floor)).abs())
-        .collect();
-    e.sort_by(f64::total_cmp);
-    let median = e.get(e.len() / 2).copied().unwrap_or(0.0);
-    (rms_rel(&got, &reference, floor), noise, median)
+    (
+        rms_rel(&got, &reference, floor),
+        halves_noise(&r1, &r2, &reference, floor),
+        median_rel(got.iter().copied(), reference.iter().copied(), floor),
+    )
 }
 
 /// The sampled texels of a row and their reference, for `--dump`.
@@ -491,15 +501,7 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             let mean = reference.iter().sum::<f64>() / n.max(1) as f64;
             let floor = 0.1 * mean;
             // The reference's noise: the halves differ by twice the mean's error (in RMS).
-            let reference_rms = 0.5
-                * (r1
-                    .iter()
-                    .zip(&r2)
-                    .zip(&reference)
-                    .map(|((a, b), w)| ((a - b) / w.max(floor)).powi(2))
-                    .sum::<f64>()
-                    / n as f64)
-                    .sqrt();
+            let reference_rms = halves_noise(&r1, &r2, &reference, floor);
             let baked: Vec<f64> = picks.iter().map(|p| p.2).collect();
             let bake_rms = rms_rel(&baked, &reference, floor);
             let gather_rms = rms_rel(&gathered, &reference, floor);
@@ -524,14 +526,14 @@ fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {
             });
             // The median relative error of the lookups (RMS is led by the few worst).
             let median = |want: bool| {
-                let mut e: Vec<f64> = (0..n)
-                    .filter(|&k| inside[k] == want)
-                    .map(|k| {
-                        ((looked_up[k] - point_reference[k]) / point_reference[k].max(floor)).abs()
-                    })
-                    .collect();
-                e.sort_by(f64::total_cmp);
-                e.get(e.len() / 2).copied().unwrap_or(0.0)
+                let of = |v: &[f64]| {
+                    let v: Vec<f64> = (0..n)
+                        .filter(|&k| inside[k] == want)
+                        .map(|k| v[k])
+                        .collect();
+                    v.into_iter()
+                };
+                median_rel(of(&looked_up), of(&point_reference), floor)
             };
             eprintln!(
                 "{name} @ {size} m: lightmap / lookup / gather error, {} texels centred on their triangle {:.2} / {:.2} / {:.2} % (lookup median {:.2} %), {} off it {:.2} / {:.2} / {:.2} % (lookup median {:.2} %)",

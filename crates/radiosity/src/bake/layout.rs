@@ -78,6 +78,24 @@ pub struct LaidOut {
     pub indices: Vec<u32>,
 }
 
+impl LaidOut {
+    /// Triangle `t`'s lightmap UVs times `scale` (the page size: texel units).
+    pub fn triangle_uv(&self, t: usize, scale: glam::DVec2) -> [glam::DVec2; 3] {
+        let idx = &self.indices[3 * t..3 * t + 3];
+        [0, 1, 2].map(|k| glam::DVec2::from(self.uv[idx[k] as usize].map(f64::from)) * scale)
+    }
+
+    /// The lightmap UV ([0, 1] over the page) at barycentrics `bary` of triangle `t`.
+    pub fn uv_at(&self, t: usize, bary: [f64; 3]) -> glam::DVec2 {
+        (0..3)
+            .map(|k| {
+                glam::DVec2::from(self.uv[self.indices[3 * t + k] as usize].map(f64::from))
+                    * bary[k]
+            })
+            .sum()
+    }
+}
+
 /// The layout for `instances`: their TEXCOORD_1 if `settings.keep_uvs` and it is valid, else
 /// an unwrap; warnings say which and why.
 pub fn layout(

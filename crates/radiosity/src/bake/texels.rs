@@ -44,10 +44,7 @@ impl Texel {
     pub fn lightmap_uv(&self, instances: &[PrimitiveInstance], layout: &Layout) -> DVec2 {
         let t = self.triangle as usize;
         let bary = barycentrics_3d(instances[self.instance as usize].triangle(t), self.position);
-        let lo = &layout.meshes[self.instance as usize];
-        (0..3)
-            .map(|k| DVec2::from(lo.uv[lo.indices[3 * t + k] as usize].map(|x| x as f64)) * bary[k])
-            .sum()
+        layout.meshes[self.instance as usize].uv_at(t, bary)
     }
 }
 
@@ -142,9 +139,7 @@ pub fn rasterize(instances: &[PrimitiveInstance], layout: &Layout) -> Vec<Texel>
     let size = DVec2::new(w as f64, h as f64);
     for (ii, (inst, lo)) in instances.iter().zip(&layout.meshes).enumerate() {
         for t in 0..lo.indices.len() / 3 {
-            let idx = &lo.indices[3 * t..3 * t + 3];
-            let [a, b, c] =
-                [0, 1, 2].map(|k| DVec2::from(lo.uv[idx[k] as usize].map(|x| x as f64)) * size);
+            let [a, b, c] = lo.triangle_uv(t, size);
             let area = (b - a).perp_dot(c - a);
             if !(area.abs() > 1e-12) || inst.face_normal(t) == DVec3::ZERO {
                 continue;
@@ -178,9 +173,7 @@ pub fn rasterize(instances: &[PrimitiveInstance], layout: &Layout) -> Vec<Texel>
         let s = 1e-4;
         let bary = bary.map(|b| b * (1.0 - s) + s / 3.0);
         let position = p0 * bary[0] + p1 * bary[1] + p2 * bary[2];
-        let idx = &lo.indices[3 * t as usize..3 * t as usize + 3];
-        let [a, b, c] =
-            [0, 1, 2].map(|k| DVec2::from(lo.uv[idx[k] as usize].map(|x| x as f64)) * size);
+        let [a, b, c] = lo.triangle_uv(t as usize, size);
         let uv_area = 0.5 * (b - a).perp_dot(c - a).abs();
         let world_area = 0.5 * (p1 - p0).cross(p2 - p0).length();
         texels.push(Texel {
@@ -232,7 +225,7 @@ pub fn visible_surface_points(
     while points.len() < n && tries < 100 * n {
         tries += 1;
         let u = rng.gen::<f64>() * total;
-        let k = cdf.partition_point(|&c| c <= u).min(cdf.len() - 1);
+        let k = crate::sample::cdf_pick(&cdf, u);
         let (ii, t) = tri[k];
         let inst = &instances[ii];
         let [p0, p1, p2] = inst.triangle(t);
@@ -254,11 +247,7 @@ pub fn visible_surface_points(
         if crate::render::meter::enclosed(back, 16) {
             continue;
         }
-        let lo = &layout.meshes[ii];
-        let uv = (0..3)
-            .map(|j| DVec2::from(lo.uv[lo.indices[3 * t + j] as usize].map(|v| v as f64)) * bary[j])
-            .sum();
-        points.push((x, normal, uv));
+        points.push((x, normal, layout.meshes[ii].uv_at(t, bary)));
     }
     points
 }
@@ -311,9 +300,7 @@ pub fn footprints(
     let offsets: Vec<DVec2> = (0..subs).map(|i| sub_position(i, subs)).collect();
     for (ii, (inst, lo)) in instances.iter().zip(&layout.meshes).enumerate() {
         for t in 0..lo.indices.len() / 3 {
-            let idx = &lo.indices[3 * t..3 * t + 3];
-            let [a, b, c] =
-                [0, 1, 2].map(|k| DVec2::from(lo.uv[idx[k] as usize].map(|x| x as f64)) * size);
+            let [a, b, c] = lo.triangle_uv(t, size);
             let area = (b - a).perp_dot(c - a);
             if !(area.abs() > 1e-12) || inst.face_normal(t) == DVec3::ZERO {
                 continue;
@@ -349,10 +336,7 @@ pub fn footprints(
                     let ii = ii.checked_sub(1)? as usize;
                     let tri = tri as usize;
                     let q = DVec2::new(x0 as f64, y0 as f64) + offsets[s];
-                    let lo = &layout.meshes[ii];
-                    let idx = &lo.indices[3 * tri..3 * tri + 3];
-                    let [a, b, c] = [0, 1, 2]
-                        .map(|m| DVec2::from(lo.uv[idx[m] as usize].map(|x| x as f64)) * size);
+                    let [a, b, c] = layout.meshes[ii].triangle_uv(tri, size);
                     let area = (b - a).perp_dot(c - a);
                     let bary = edge_weights(a, b, c, q).map(|e| e / area);
                     let [p0, p1, p2] = instances[ii].triangle(tri);

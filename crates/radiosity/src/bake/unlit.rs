@@ -139,9 +139,8 @@ pub fn radiance(
             if inst.face_normal(t) == DVec3::ZERO {
                 continue;
             }
-            let idx = &lo.indices[3 * t..3 * t + 3];
-            let p = [0, 1, 2].map(|k| DVec2::from(lo.uv[idx[k] as usize].map(f64::from)) * fine);
-            let v = [0, 1, 2].map(|k| lo.xref[idx[k] as usize] as usize);
+            let p = lo.triangle_uv(t, fine);
+            let v = [0, 1, 2].map(|k| lo.xref[lo.indices[3 * t + k] as usize] as usize);
             super::texels::for_centres_inside(p.map(|a| a.to_array()), w * ss, h * ss, |x, y| {
                 let q = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
                 let (a, e) = shading.at(v, barycentrics(p, q));
@@ -210,13 +209,6 @@ pub fn vertex_colours(
     curve: crate::render::tonemap::Curve,
 ) -> Vec<Vec<[f32; 3]>> {
     use crate::render::tonemap;
-    let to_linear = |c: f64| {
-        if c <= 0.04045 {
-            c / 12.92
-        } else {
-            ((c + 0.055) / 1.055).powf(2.4)
-        }
-    };
     input
         .instances
         .iter()
@@ -235,7 +227,7 @@ pub fn vertex_colours(
                         } else {
                             1.0
                         };
-                        let shown = to_linear(tonemap::map(l[c], exposure, curve));
+                        let shown = tonemap::srgb_to_linear(tonemap::map(l[c], exposure, curve));
                         let colour = if t0 > 1e-6 { shown / t0 } else { shown };
                         colour.clamp(0.0, 1.0) as f32
                     })

@@ -736,45 +736,11 @@ fn view_slots(v: &mut Value, out: &mut Vec<*mut Value>) {
 /// when the document uses an extension outside [`KNOWN_EXTENSIONS`] (it might reference
 /// accessors in a way not known here).
 fn collect_garbage(w: &mut Writer) {
-    let used: Vec<String> = w.doc["extensionsUsed"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|x| x.as_str().map(str::to_string))
-                .collect()
-        })
-        .unwrap_or_default();
-    if used.iter().any(|e| !KNOWN_EXTENSIONS.contains(&e.as_str())) {
+    if !only_known_extensions(&w.doc) {
         return;
     }
     // Accessors.
-    let n = w.doc["accessors"].as_array().map_or(0, Vec::len);
-    let mut keep = vec![false; n];
-    for s in accessor_slots(&mut w.doc) {
-        if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
-            keep[i as usize] = true;
-        }
-    }
-    let mut new_index = vec![u64::MAX; n];
-    let mut k = 0;
-    for i in 0..n {
-        if keep[i] {
-            new_index[i] = k;
-            k += 1;
-        }
-    }
-    for s in accessor_slots(&mut w.doc) {
-        if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
-            *s = json!(new_index[i as usize]);
-        }
-    }
-    if let Some(a) = w.doc.get_mut("accessors").and_then(Value::as_array_mut) {
-        let mut i = 0;
-        a.retain(|_| {
-            i += 1;
-            keep[i - 1]
-        });
-    }
+    drop_unreferenced(&mut w.doc, "accessors", accessor_slots);
     // Buffer views and their bytes.
     let views: Vec<Value> = w.doc["bufferViews"].as_array().cloned().unwrap_or_default();
     let mut slots = Vec::new();
@@ -866,10 +832,30 @@ fn texture_slots(doc: &mut Value) -> Vec<&mut Value> {
     out
 }
 
-/// Keeps the elements of the array `doc[key]` whose `keep` is set and returns the new index
-/// of each old one (u64::MAX for the dropped).
-fn retain_indexed(doc: &mut Value, key: &str, keep: &[bool]) -> Vec<u64> {
-    let mut new_index = vec![u64::MAX; keep.len()];
+/// Whether every extension the document uses is in [`KNOWN_EXTENSIONS`] (where one is not, it
+/// might reference accessors, views or textures in a way not known here, and nothing is
+/// collected).
+fn only_known_extensions(doc: &Value) -> bool {
+    doc["extensionsUsed"].as_array().is_none_or(|a| {
+        a.iter()
+            .all(|e| e.as_str().is_none_or(|e| KNOWN_EXTENSIONS.contains(&e)))
+    })
+}
+
+/// Drops the elements of the array `doc[key]` that no reference `slots(doc)` gives points to,
+/// and renumbers the references.
+fn drop_unreferenced(doc: &mut Value, key: &str, slots: fn(&mut Value) -> Vec<&mut Value>) {
+    let n = doc[key].as_array().map_or(0, Vec::len);
+    if n == 0 {
+        return;
+    }
+    let mut keep = vec![false; n];
+    for s in slots(doc) {
+        if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
+            keep[i as usize] = true;
+        }
+    }
+    let mut new_index = vec![u64::MAX; n];
     let mut k = 0;
     for (i, &kept) in keep.iter().enumerate() {
         if kept {
@@ -877,14 +863,41 @@ fn retain_indexed(doc: &mut Value, key: &str, keep: &[bool]) -> Vec<u64> {
             k += 1;
         }
     }
+    for s in slots(doc) {
+        if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
+            *s = json!(new_index[i as usize]);
+        }
+    }
     if let Some(a) = doc.get_mut(key).and_then(Value::as_array_mut) {
         let mut i = 0;
         a.retain(|_| {
             i += 1;
-            keep.get(i - 1).copied().unwrap_or(true)
+            keep[i - 1]
         });
     }
-    new_index
+}
+
+/// The image references of the textures: each `source`, and the `source` of a texture's
+/// extensions (KHR_texture_basisu, EXT_texture_webp).
+fn image_slots(doc: &mut Value) -> Vec<&mut Value> {
+    let mut out = Vec::new();
+    for t in doc["textures"].as_array_mut().into_iter().flatten() {
+        let Some(t) = t.as_object_mut() else { continue };
+        for (k, v) in t.iter_mut() {
+            match k.as_str() {
+                "source" => out.push(v),
+                "extensions" => {
+                    for (_, e) in v.as_object_mut().into_iter().flatten() {
+                        if let Some(s) = e.get_mut("source") {
+                            out.push(s);
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    out
 }
 
 /// Drops the textures no material (nor the radiosity extras) references any more, then the
@@ -894,76 +907,19 @@ fn retain_indexed(doc: &mut Value, key: &str, keep: &[bool]) -> Vec<u64> {
 /// buffer view collection is, when the document uses an extension outside
 /// [`KNOWN_EXTENSIONS`].
 pub(crate) fn drop_unused_textures(doc: &mut Value, bin: &mut Vec<u8>, file: &str) {
-    let known = doc["extensionsUsed"].as_array().is_none_or(|a| {
-        a.iter()
-            .all(|e| e.as_str().is_some_and(|e| KNOWN_EXTENSIONS.contains(&e)))
-    });
-    if !known {
+    if !only_known_extensions(doc) {
         return;
     }
-    let n = doc["textures"].as_array().map_or(0, Vec::len);
-    let mut keep = vec![false; n];
-    for s in texture_slots(doc) {
-        if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
-            keep[i as usize] = true;
-        }
-    }
-    let new_texture = retain_indexed(doc, "textures", &keep);
-    for s in texture_slots(doc) {
-        if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
-            *s = json!(new_texture[i as usize]);
-        }
-    }
-    // Images (a texture's source, or its KHR_texture_basisu / EXT_texture_webp source) and
-    // samplers.
-    fn image_slots(doc: &mut Value) -> Vec<&mut Value> {
-        let mut out = Vec::new();
-        for t in doc["textures"].as_array_mut().into_iter().flatten() {
-            let Some(t) = t.as_object_mut() else { continue };
-            for (k, v) in t.iter_mut() {
-                match k.as_str() {
-                    "source" => out.push(v),
-                    "extensions" => {
-                        for (_, e) in v.as_object_mut().into_iter().flatten() {
-                            if let Some(s) = e.get_mut("source") {
-                                out.push(s);
-                            }
-                        }
-                    }
-                    _ => {}
-                }
-            }
-        }
-        out
-    }
-    for (key, slots) in [
-        ("images", image_slots as fn(&mut Value) -> Vec<&mut Value>),
-        ("samplers", |doc: &mut Value| {
-            doc["textures"]
-                .as_array_mut()
-                .into_iter()
-                .flatten()
-                .filter_map(|t| t.get_mut("sampler"))
-                .collect()
-        }),
-    ] {
-        let n = doc[key].as_array().map_or(0, Vec::len);
-        if n == 0 {
-            continue;
-        }
-        let mut keep = vec![false; n];
-        for s in slots(doc) {
-            if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
-                keep[i as usize] = true;
-            }
-        }
-        let new_index = retain_indexed(doc, key, &keep);
-        for s in slots(doc) {
-            if let Some(i) = s.as_u64().filter(|&i| (i as usize) < n) {
-                *s = json!(new_index[i as usize]);
-            }
-        }
-    }
+    drop_unreferenced(doc, "textures", texture_slots);
+    drop_unreferenced(doc, "images", image_slots);
+    drop_unreferenced(doc, "samplers", |doc| {
+        doc["textures"]
+            .as_array_mut()
+            .into_iter()
+            .flatten()
+            .filter_map(|t| t.get_mut("sampler"))
+            .collect()
+    });
     let mut w = Writer {
         doc: std::mem::take(doc),
         bin: std::mem::take(bin),

@@ -269,16 +269,13 @@ pub fn vertex_unlit_glb(
                 Some(_) => {}
                 None => {
                     let d = *default_material.get_or_insert_with(|| {
-                        let mats = doc["materials"].as_array_mut();
-                        let k = mats.as_ref().map_or(0, |m| m.len());
-                        if doc.get("materials").is_none_or(|m| !m.is_array()) {
+                        // glTF's default material, made explicit to carry the unlit one.
+                        if !doc["materials"].is_array() {
                             doc["materials"] = json!([]);
                         }
-                        doc["materials"]
-                            .as_array_mut()
-                            .unwrap()
-                            .push(json!({"name": "radiosity default material"}));
-                        k
+                        let mats = doc["materials"].as_array_mut().unwrap();
+                        mats.push(json!({"name": "radiosity default material"}));
+                        mats.len() - 1
                     });
                     doc["meshes"][mi]["primitives"][pi]["material"] = json!(d);
                 }

@@ -44,6 +44,16 @@ pub fn linear_to_srgb(c: f64) -> f64 {
     }
 }
 
+/// The inverse of [`linear_to_srgb`]: an sRGB-encoded value in [0, 1] to linear (f64; the
+/// texture decoder keeps its own f32 one, `scene::image::srgb_to_linear`).
+pub fn srgb_to_linear(c: f64) -> f64 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
 fn aces(x: f64) -> f64 {
     (x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14)
 }
