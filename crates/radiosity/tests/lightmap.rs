@@ -238,6 +238,21 @@ fn texel_points<'a>(tris: &'a [Tri], lm: &Lightmap) -> Vec<(usize, DVec3, &'a Tr
     out
 }
 
+/// Asserts that the Khronos validator (tools/validate-gltf.mjs) finds no error in `path`.
+fn validate(path: &Path) {
+    let tools = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools");
+    let r = std::process::Command::new("node")
+        .arg(tools.join("validate-gltf.mjs"))
+        .arg(path)
+        .output()
+        .expect("node runs");
+    assert!(
+        r.status.success(),
+        "validator: {}",
+        String::from_utf8_lossy(&r.stdout)
+    );
+}
+
 fn luminance(c: DVec3) -> f64 {
     c.dot(DVec3::new(0.2126, 0.7152, 0.0722))
 }
@@ -262,20 +277,26 @@ fn quick_settings() -> Settings {
     s
 }
 
-#[test]
-fn a_plane_under_an_area_light_matches_the_closed_form() {
-    // Floor 2 x 2 at y = 0 (facing up), a 0.6 x 0.4 lamp at y = 0.8 facing down, off centre.
-    let l = 5.0;
+/// A 2 x 2 floor at y = 0 (facing up, reflectance 0.5) under a 0.6 x 0.4 lamp of radiance `l`
+/// at y = 0.8 (facing down, black), off centre.
+fn floor_and_lamp(name: &str, l: f64) -> Scene {
     let polys = vec![
         quad([-1.0, 0.0, 1.0], [2.0, 0.0, 0.0], [0.0, 0.0, -2.0], 0, 0),
         quad([-0.2, 0.8, -0.3], [0.6, 0.0, 0.0], [0.0, 0.0, 0.4], 1, 1),
     ];
-    let s = scene(
-        "plane",
+    scene(
+        name,
         polys,
         vec![Material::diffuse("white", [0.5; 3]), lamp(l)],
         &["floor", "lamp"],
-    );
+    )
+}
+
+#[test]
+fn a_plane_under_an_area_light_matches_the_closed_form() {
+    // Floor 2 x 2 at y = 0 (facing up), a 0.6 x 0.4 lamp at y = 0.8 facing down, off centre.
+    let l = 5.0;
+    let s = floor_and_lamp("plane", l);
     let lm = LightmapSettings {
         size: 96,
         ..LightmapSettings::default()
@@ -620,17 +641,7 @@ fn the_output_is_valid_complete_and_deterministic() {
     }
     assert!(map.stats.texels > 500);
     // The Khronos validator: 0 errors.
-    let tools = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools");
-    let r = std::process::Command::new("node")
-        .arg(tools.join("validate-gltf.mjs"))
-        .arg(&out)
-        .output()
-        .expect("node runs");
-    assert!(
-        r.status.success(),
-        "validator: {}",
-        String::from_utf8_lossy(&r.stdout)
-    );
+    validate(&out);
 }
 
 #[test]
@@ -1069,17 +1080,7 @@ fn sparse_accessors_bake_as_their_dense_equivalent() {
     // data stored only as substitutions), the other over a wrong base (a copy with its first
     // and last elements zeroed, those two substituted back). Both bake to the same lightmap,
     // the sparse one's output holds the dense data, and it validates.
-    let l = 5.0;
-    let polys = vec![
-        quad([-1.0, 0.0, 1.0], [2.0, 0.0, 0.0], [0.0, 0.0, -2.0], 0, 0),
-        quad([-0.2, 0.8, -0.3], [0.6, 0.0, 0.0], [0.0, 0.0, 0.4], 1, 1),
-    ];
-    let s = scene(
-        "sparse",
-        polys,
-        vec![Material::diffuse("white", [0.5; 3]), lamp(l)],
-        &["floor", "lamp"],
-    );
+    let s = floor_and_lamp("sparse", 5.0);
     let d = dir("sparse");
     let dense_path = d.join("dense.glb");
     write_scene_glb(&dense_path, &s).unwrap();
@@ -1216,15 +1217,5 @@ fn sparse_accessors_bake_as_their_dense_equivalent() {
     }
     let out = d.join("sparse-out.glb");
     std::fs::write(&out, &sparse.1).unwrap();
-    let tools = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools");
-    let r = std::process::Command::new("node")
-        .arg(tools.join("validate-gltf.mjs"))
-        .arg(&out)
-        .output()
-        .expect("node runs");
-    assert!(
-        r.status.success(),
-        "validator: {}",
-        String::from_utf8_lossy(&r.stdout)
-    );
+    validate(&out);
 }
