@@ -17,6 +17,7 @@
 //!   bounces. It makes none of radiosity's approximations: the reference inside the tool.
 
 use super::cache::{IrradianceCache, PixelCandidates};
+use super::guide::{Guide, LightGuide};
 use super::view::{LightChoice, SceneView, SurfaceHit};
 use crate::geom::{barycentric, lerp_triangle};
 use crate::sample::{self, cosine_dir, stratum, stream};
@@ -75,7 +76,7 @@ impl Default for Sampling {
 
 /// A uniform point on patch `i`: a triangle of it chosen by area (its corner nodes), then
 /// barycentric coordinates (s, t) uniform in it.
-fn sample_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> ([u32; 3], f64, f64) {
+pub(crate) fn sample_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> ([u32; 3], f64, f64) {
     let p = &view.mesh.patches[i];
     let c = p.corners;
     let pos = |k: u32| view.mesh.nodes[k as usize].position;
@@ -103,7 +104,7 @@ fn sample_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> ([u32; 3], f6
 }
 
 /// The point at barycentric (s, t) of the triangle of nodes `tri`.
-fn node_point(view: &SceneView, tri: [u32; 3], s: f64, t: f64) -> DVec3 {
+pub(crate) fn node_point(view: &SceneView, tri: [u32; 3], s: f64, t: f64) -> DVec3 {
     let pos = |k: u32| view.mesh.nodes[k as usize].position;
     lerp_triangle(&[pos(tri[0]), pos(tri[1]), pos(tri[2])], s, t)
 }
@@ -134,7 +135,7 @@ pub(crate) fn patch_point(view: &SceneView, i: usize, a: f64, b: f64) -> DVec3 {
 }
 
 /// A uniform point on patch `i`.
-fn point_on_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> DVec3 {
+pub(crate) fn point_on_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> DVec3 {
     let (tri, s, t) = sample_patch(view, i, rng);
     node_point(view, tri, s, t)
 }
@@ -151,14 +152,16 @@ fn point_on_patch_reflected(view: &SceneView, i: usize, rng: &mut impl Rng) -> (
 }
 
 /// One light sample: an estimate of the direct irradiance at x (normal n) from all emitters,
-/// the emitter picked under `choice` (see [`SceneView::light_choice`]). `stratum` k of
-/// `strata` n restricts the pick to the k-th n-th of that distribution, so that n samples
-/// together cover the emitters evenly.
+/// the emitter picked under `choice` (see [`SceneView::light_choice`]), or, with a
+/// `guide`, under its mixture with the patch's learned distribution (`render::guide`).
+/// `stratum` k of `strata` n restricts the pick to the k-th n-th of that distribution, so
+/// that n samples together cover the emitters evenly.
 pub(crate) fn light_sample(
     view: &SceneView,
     x: DVec3,
     n: DVec3,
     choice: &LightChoice,
+    guide: Option<Guide>,
     (stratum, strata): (u32, u32),
     rng: &mut impl Rng,
 ) -> DVec3 {
@@ -166,7 +169,24 @@ pub(crate) fn light_sample(
         return DVec3::ZERO;
     }
     let u = sample::stratum(stratum as usize, strata.max(1) as usize, rng);
-    let (k, prob) = view.pick_emitter(choice, u);
+    let (k, prob) = match guide {
+        Some(g) => g.pick(view, choice, u),
+        None => view.pick_emitter(choice, u),
+    };
+    emitter_sample(view, x, n, k, prob, rng)
+}
+
+/// The direct irradiance estimate at x (normal n) of a uniform point on emitter entry `k`,
+/// picked with probability `prob`: its radiance times the geometric term over the
+/// probability, or zero when hidden or turned away.
+pub(crate) fn emitter_sample(
+    view: &SceneView,
+    x: DVec3,
+    n: DVec3,
+    k: usize,
+    prob: f64,
+    rng: &mut impl Rng,
+) -> DVec3 {
     let e = view.emitters[k] as usize;
     let pe = &view.mesh.patches[e];
     let y = point_on_patch(view, e, rng);
@@ -185,12 +205,13 @@ pub(crate) fn light_sample(
 }
 
 /// Direct irradiance at x (front normal n): the mean of `s.light_samples` stratified light
-/// samples.
+/// samples, guided by the shaded patch's learned distribution when it has one.
 fn direct_irradiance(
     view: &SceneView,
     x: DVec3,
     n: DVec3,
     s: &Sampling,
+    guide: Option<Guide>,
     rng: &mut impl Rng,
 ) -> DVec3 {
     let l = s.light_samples;
@@ -201,7 +222,7 @@ fn direct_irradiance(
         LightChoice::Power
     };
     for k in 0..l {
-        direct += light_sample(view, x, n, &choice, (k, l), rng);
+        direct += light_sample(view, x, n, &choice, guide, (k, l), rng);
     }
     let direct = direct / l.max(1) as f64;
     if view.has_luminaires() {
@@ -221,7 +242,7 @@ pub fn irradiance(
     s: &Sampling,
     rng: &mut impl Rng,
 ) -> (DVec3, DVec3) {
-    irradiance_in_pixel(view, x, n, s, (0, 1, &[]), rng)
+    irradiance_in_pixel(view, x, n, s, None, (0, 1, &[]), rng)
 }
 
 /// A camera sample's place in its pixel: (index, samples in the pixel, the pixel's permutation
@@ -239,10 +260,11 @@ fn irradiance_in_pixel(
     x: DVec3,
     n: DVec3,
     s: &Sampling,
+    guide: Option<Guide>,
     (j, nj, perm): PixelSample,
     rng: &mut impl Rng,
 ) -> (DVec3, DVec3) {
-    let direct = direct_irradiance(view, x, n, s, rng);
+    let direct = direct_irradiance(view, x, n, s, guide, rng);
     // Indirect light by two strategies combined with the balance heuristic (Veach & Guibas
     // 1995): m cosine-distributed gather rays, and q samples of patches chosen by reflected
     // power (the bright patches of the solution act as secondary lights; without them a
@@ -329,7 +351,8 @@ fn irradiance_in_pixel(
 /// `hit` is the camera ray's nearest surface; `pixel_sample` places this camera sample in
 /// its pixel (see [`PixelSample`]).
 /// `cache` is the image's irradiance cache and the candidates of the pixel the camera sample
-/// belongs to (`IrradianceCache::pixel_candidates`).
+/// belongs to (`IrradianceCache::pixel_candidates`). `guide` holds the learned light
+/// choices of the patches the camera sees (`render::guide`).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gather_radiance(
     view: &SceneView,
@@ -339,6 +362,7 @@ pub(crate) fn gather_radiance(
     s: &Sampling,
     pixel_sample: PixelSample,
     cache: Option<(&IrradianceCache, &PixelCandidates)>,
+    guide: Option<&LightGuide>,
     rng: &mut impl Rng,
 ) -> DVec3 {
     let Some(&h) = hit else {
@@ -347,6 +371,7 @@ pub(crate) fn gather_radiance(
     if !h.front {
         return DVec3::ZERO;
     }
+    let learned = guide.and_then(|g| g.at(h.corners, h.u, h.v));
     let p = &view.mesh.patches[h.patch as usize];
     let x = o + d * h.t;
     let cached = match (&view.node_indirect, cache) {
@@ -355,10 +380,10 @@ pub(crate) fn gather_radiance(
         (None, None) => None,
     };
     if let Some(indirect) = cached {
-        let direct = direct_irradiance(view, x, p.normal, s, rng);
+        let direct = direct_irradiance(view, x, p.normal, s, learned, rng);
         return p.emission + view.albedo(&h) / PI * (direct + indirect);
     }
-    let (direct, indirect) = irradiance_in_pixel(view, x, p.normal, s, pixel_sample, rng);
+    let (direct, indirect) = irradiance_in_pixel(view, x, p.normal, s, learned, pixel_sample, rng);
     p.emission + view.albedo(&h) / PI * (direct + indirect)
 }
 
@@ -394,7 +419,7 @@ pub(crate) fn path_radiance(
             l += throughput * p.emission;
         }
         let rho = view.albedo(&h);
-        let mut direct = light_sample(view, x, p.normal, &LightChoice::Power, (0, 1), rng);
+        let mut direct = light_sample(view, x, p.normal, &LightChoice::Power, None, (0, 1), rng);
         if view.has_luminaires() {
             direct += view.luminaire_irradiance_sampled(x, p.normal, rng);
         }
@@ -480,7 +505,7 @@ pub fn path_traced_irradiance(
     let mut e = sum * (PI / (side * side) as f64);
     let m = side * side;
     for k in 0..m {
-        e += light_sample(view, x, n, &LightChoice::Power, (k, m), &mut rng) / m as f64;
+        e += light_sample(view, x, n, &LightChoice::Power, None, (k, m), &mut rng) / m as f64;
     }
     if view.has_luminaires() {
         e += view.luminaire_irradiance(x, n);

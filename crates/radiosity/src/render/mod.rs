@@ -10,6 +10,7 @@
 pub mod cache;
 pub mod compare;
 pub mod gather;
+pub(crate) mod guide;
 pub(crate) mod light_tree;
 pub mod meter;
 pub mod point_filter;
@@ -110,6 +111,11 @@ pub fn render_image_with_stats(
                     seed,
                 )
             });
+    let guide = if display == Display::Gather {
+        guide::LightGuide::for_camera(view, camera, s * s, sampling.light_samples, seed)
+    } else {
+        None
+    };
     let stats = cache.as_ref().map(|c| CacheStats {
         records: c.len(),
         rays: c.rays,
@@ -153,6 +159,7 @@ pub fn render_image_with_stats(
                                 sampling,
                                 (j * s + i, s * s, &perm),
                                 cache.as_ref().map(|c| (c, &candidates)),
+                                guide.as_ref(),
                                 &mut rng,
                             ),
                             Display::Pathtrace => {

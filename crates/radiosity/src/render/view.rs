@@ -737,9 +737,16 @@ mod tests {
         let mut rng = rand_pcg::Pcg32::seed_from_u64(11);
         let (mut sum, mut sum2) = (0.0, 0.0);
         for k in 0..n {
-            let e =
-                super::super::gather::light_sample(view, x, DVec3::Y, choice, (k % 4, 4), &mut rng)
-                    .y;
+            let e = super::super::gather::light_sample(
+                view,
+                x,
+                DVec3::Y,
+                choice,
+                None,
+                (k % 4, 4),
+                &mut rng,
+            )
+            .y;
             sum += e;
             sum2 += e * e;
         }
