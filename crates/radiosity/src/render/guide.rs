@@ -91,7 +91,8 @@ pub(crate) struct EmitterClusters {
 }
 
 impl EmitterClusters {
-    fn build(view: &SceneView) -> EmitterClusters {
+    /// The clusters of `view`'s emitter entries.
+    pub(crate) fn build(view: &SceneView) -> EmitterClusters {
         let mesh = view.mesh;
         let patch = |k: u32| &mesh.patches[view.emitters[k as usize] as usize];
         let mut by_polygon: Vec<u32> = (0..view.emitters.len() as u32).collect();
@@ -207,7 +208,23 @@ pub(crate) struct Guide<'a> {
     clusters: &'a EmitterClusters,
 }
 
-impl Guide<'_> {
+impl<'a> Guide<'a> {
+    /// A guide of one learned distribution (a patch's, [`learn_patch`]), at its share.
+    pub(crate) fn single(learned: &'a Learned, clusters: &'a EmitterClusters) -> Guide<'a> {
+        Guide {
+            corners: [(learned, 1.0 - learned.share), (&EMPTY, 0.0), (&EMPTY, 0.0)],
+            count: 1,
+            base: learned.share,
+            clusters,
+        }
+    }
+
+    /// The mixture's probability of emitter entry `k` (what [`Guide::pick`] returns with
+    /// it), for multiple importance sampling.
+    pub(crate) fn prob(&self, view: &SceneView, choice: &LightChoice, k: usize) -> f64 {
+        self.base * view.emitter_prob(choice, k) + self.learned_prob(k)
+    }
+
     /// The learned part's probability of emitter entry `k` (weighted by the corners' learned
     /// shares, so it sums to 1 - `base`).
     fn learned_prob(&self, k: usize) -> f64 {
@@ -228,6 +245,9 @@ impl Guide<'_> {
             let (k, p) = view.pick_emitter(choice, (u / a).min(1.0));
             return (k, a * p + self.learned_prob(k));
         }
+        if self.count == 0 {
+            return view.pick_emitter(choice, u);
+        }
         // A corner by its weight, a cluster by the corner's distribution, an entry by power.
         let mut t = (u - a).max(0.0);
         let mut corner = self.count - 1;
@@ -246,7 +266,7 @@ impl Guide<'_> {
         let c = l.keys[i] as usize;
         let j = sample::cdf_pick(&self.clusters.cdf[c], t);
         let k = self.clusters.members[c][j] as usize;
-        (k, a * view.emitter_prob(choice, k) + self.learned_prob(k))
+        (k, self.prob(view, choice, k))
     }
 }
 
@@ -417,28 +437,65 @@ fn learn(
     (w, held_out_share(clusters, &lit))
 }
 
-/// The base share of [`SHARES`] (or 1) with the least second moment on the odd samples of
-/// `lit` (entry, luminance, probability, index) under its mixture with the distribution the
-/// even ones give.
-fn held_out_share(clusters: &EmitterClusters, lit: &[(usize, f64, f64, u32)]) -> f64 {
-    let mut even: Vec<(u32, f64)> = lit
-        .iter()
-        .filter(|s| s.3 % 2 == 0)
-        .map(|&(k, y, p, _)| {
-            let m2 = y * y * p / clusters.within[k].max(1e-300);
-            (clusters.of[k], m2)
-        })
+/// Patch `patch`'s own learned distribution for the corrections' gather
+/// (`render::regather`): `rays` light samples at uniform points on it drawn from `rng`, the
+/// square root of their second moment per cluster, at the held-out share; None where
+/// nothing lit them or the usual choice wins.
+pub(crate) fn learn_patch(
+    view: &SceneView,
+    clusters: &EmitterClusters,
+    patch: u32,
+    rays: u32,
+    rng: &mut impl rand::Rng,
+) -> Option<Learned> {
+    let n = view.mesh.patches[patch as usize].normal;
+    let mut lit: Vec<(usize, f64, f64, u32)> = Vec::new();
+    for i in 0..rays {
+        let (tri, s, t) = super::gather::sample_patch(view, patch as usize, rng);
+        let x = super::gather::node_point(view, tri, s, t);
+        let choice = view.light_choice(x, n);
+        let u = stratum(i as usize, rays as usize, rng);
+        let (k, prob) = view.pick_emitter(&choice, u);
+        let y = super::meter::luminance(super::gather::emitter_sample(view, x, n, k, prob, rng));
+        if y > 0.0 {
+            lit.push((k, y, prob, i));
+        }
+    }
+    let share = held_out_share(clusters, &lit);
+    if share >= 1.0 {
+        return None;
+    }
+    let mut l = cluster_moments(clusters, lit.iter())?;
+    l.share = share;
+    Some(l)
+}
+
+/// The distribution over clusters of the square roots of the second moments of `samples`
+/// (entry, luminance, probability, index).
+fn cluster_moments<'a>(
+    clusters: &EmitterClusters,
+    samples: impl Iterator<Item = &'a (usize, f64, f64, u32)>,
+) -> Option<Learned> {
+    let mut m: Vec<(u32, f64)> = samples
+        .map(|&(k, y, p, _)| (clusters.of[k], y * y * p / clusters.within[k].max(1e-300)))
         .collect();
-    even.sort_unstable_by_key(|&(c, _)| c);
+    m.sort_unstable_by_key(|&(c, _)| c);
     let mut merged: Vec<(u32, f64)> = Vec::new();
-    for (c, x) in even {
+    for (c, x) in m {
         match merged.last_mut() {
             Some(last) if last.0 == c => last.1 += x,
             _ => merged.push((c, x)),
         }
     }
     merged.iter_mut().for_each(|(_, x)| *x = x.sqrt());
-    let Some(l) = Learned::from_weights(merged) else {
+    Learned::from_weights(merged)
+}
+
+/// The base share of [`SHARES`] (or 1) with the least second moment on the odd samples of
+/// `lit` (entry, luminance, probability, index) under its mixture with the distribution the
+/// even ones give.
+fn held_out_share(clusters: &EmitterClusters, lit: &[(usize, f64, f64, u32)]) -> f64 {
+    let Some(l) = cluster_moments(clusters, lit.iter().filter(|s| s.3 % 2 == 0)) else {
         return 1.0;
     };
     let odd = || lit.iter().filter(|s| s.3 % 2 == 1);
@@ -467,7 +524,7 @@ mod tests {
 
     /// A floor under a ceiling 1 m up with one 1.2 x 1.2 m hole, and a 12 x 12 m emitting
     /// panel 3 m up: a point on the floor sees a few per cent of the panel, through the hole.
-    fn floor_under_a_hole() -> crate::Solved {
+    fn floor_under_a_hole(ceiling: f64, panel: f64) -> crate::Solved {
         let v = DVec3::new;
         let quad = |p: [DVec3; 4], material: usize| Polygon {
             vertices: p.to_vec(),
@@ -493,11 +550,11 @@ mod tests {
                     ],
                     0,
                 ),
-                down(-6.0, hx.0, -6.0, 6.0, 1.0, 1),
-                down(hx.1, 6.0, -6.0, 6.0, 1.0, 1),
-                down(hx.0, hx.1, -6.0, hz.0, 1.0, 1),
-                down(hx.0, hx.1, hz.1, 6.0, 1.0, 1),
-                down(-6.0, 6.0, -6.0, 6.0, 3.0, 2),
+                down(-6.0, hx.0, -6.0, 6.0, ceiling, 1),
+                down(hx.1, 6.0, -6.0, 6.0, ceiling, 1),
+                down(hx.0, hx.1, -6.0, hz.0, ceiling, 1),
+                down(hx.0, hx.1, hz.1, 6.0, ceiling, 1),
+                down(-6.0, 6.0, -6.0, 6.0, panel, 2),
             ],
             materials: vec![
                 Material::diffuse("floor", [0.5; 3]),
@@ -555,7 +612,7 @@ mod tests {
     /// samples to the part of the panel the ceiling hides.
     #[test]
     fn guided_light_samples_through_a_hole_are_unbiased_and_less_noisy() {
-        let solved = floor_under_a_hole();
+        let solved = floor_under_a_hole(1.0, 3.0);
         let settings = crate::Settings::default();
         let view = solved.view(&settings);
         assert!(
@@ -597,10 +654,74 @@ mod tests {
         }
     }
 
+    /// The corrections' gather (`render::regather`) with its patches' own learned choice:
+    /// each lit floor patch's H (the light through the hole only: the ceiling and the panel
+    /// reflect nothing) against 32,768 unguided light samples per patch, over two seeds: no
+    /// bias in the floor's total, and less error per patch than the usual choice.
+    #[test]
+    fn the_corrections_gather_through_a_hole_is_unbiased_and_less_noisy() {
+        use super::super::regather::{pass, RegatherSettings};
+        let solved = floor_under_a_hole(2.5, 6.0);
+        let view = solved.view(&crate::Settings::default());
+        let floor = floor_budget(&view, 0);
+        let n_ref = 32_768;
+        let reference: Vec<f64> = floor
+            .par_iter()
+            .map(|&(p, _)| {
+                let mut rng = rand_pcg::Pcg32::seed_from_u64(p as u64);
+                let n = view.mesh.patches[p as usize].normal;
+                let mut sum = 0.0;
+                for i in 0..n_ref {
+                    let x = super::super::gather::point_on_patch(&view, p as usize, &mut rng);
+                    let choice = view.light_choice(x, n);
+                    let u = stratum(i, n_ref, &mut rng);
+                    let (k, prob) = view.pick_emitter(&choice, u);
+                    let e = super::super::gather::emitter_sample(&view, x, n, k, prob, &mut rng);
+                    sum += e.y;
+                }
+                sum / n_ref as f64
+            })
+            .collect();
+        let lit: Vec<usize> = (0..floor.len()).filter(|&i| reference[i] > 0.0).collect();
+        assert!(lit.len() >= 16, "{} lit floor patches", lit.len());
+        let total_ref: f64 = lit
+            .iter()
+            .map(|&i| reference[i] * view.mesh.patches[floor[i].0 as usize].area)
+            .sum();
+        let errors = |guided: bool| {
+            let s = RegatherSettings {
+                guided,
+                ..Default::default()
+            };
+            let (mut sq, mut norm, mut total) = (0.0, 0.0, 0.0);
+            for seed in [1, 2] {
+                let h = pass(&view, &s, seed, 0);
+                for &i in &lit {
+                    let (p, r) = (floor[i].0 as usize, reference[i]);
+                    let a = view.mesh.patches[p].area;
+                    sq += (h[p].h.y - r).powi(2) * a;
+                    norm += r * r * a;
+                    total += h[p].h.y * a / 2.0;
+                }
+            }
+            ((sq / norm).sqrt(), total / total_ref - 1.0)
+        };
+        let (plain, plain_bias) = errors(false);
+        let (guided, guided_bias) = errors(true);
+        assert!(plain_bias.abs() < 0.02, "unguided total {plain_bias:+}");
+        assert!(guided_bias.abs() < 0.02, "guided total {guided_bias:+}");
+        // Measured: 7.4 % against 7.7 % (the cosine rays, combined by MIS, find the hole
+        // well here; the guide's gain is where they do not: a room lit through windows).
+        assert!(
+            guided < plain,
+            "per patch: guided {guided}, unguided {plain}"
+        );
+    }
+
     /// The learning is the same on one thread and on three.
     #[test]
     fn the_guide_does_not_depend_on_the_thread_count() {
-        let solved = floor_under_a_hole();
+        let solved = floor_under_a_hole(1.0, 3.0);
         let settings = crate::Settings::default();
         let view = solved.view(&settings);
         let budget = floor_budget(&view, 64);

@@ -631,7 +631,7 @@ fn reflected(
     rng: &mut impl Rng,
 ) -> DVec3 {
     let (y, ny) = (o + d * h.t, view.mesh.patches[h.patch as usize].normal);
-    let mut direct = mis_light_sample(view, y, ny, &LightChoice::Power, (1.0, 1.0), rng);
+    let mut direct = mis_light_sample(view, y, ny, &LightChoice::Power, None, (1.0, 1.0), rng);
     if view.has_luminaires() {
         direct += view.luminaire_irradiance(y, ny);
     }
@@ -648,7 +648,14 @@ fn reflected(
             if pe.emission.max_element() > 0.0 {
                 let p_cos = ny.dot(d2) / std::f64::consts::PI;
                 let cos_e = -pe.normal.dot(d2);
-                let p_light = light_pdf(view, &LightChoice::Power, h2.patch, h2.t * h2.t, cos_e);
+                let p_light = light_pdf(
+                    view,
+                    &LightChoice::Power,
+                    None,
+                    h2.patch,
+                    h2.t * h2.t,
+                    cos_e,
+                );
                 e += pe.emission * std::f64::consts::PI * (p_cos / (p_cos + p_light));
             }
             e
@@ -659,10 +666,12 @@ fn reflected(
 }
 
 /// Solid-angle density of [`mis_light_sample`] choosing emitting patch `patch` at a point
-/// `r2` away seen at `cos_e` from its normal (0 for a patch that is not an emitter).
+/// `r2` away seen at `cos_e` from its normal, under `choice` or `guide`'s mixture with it
+/// (0 for a patch that is not an emitter).
 pub(crate) fn light_pdf(
     view: &SceneView,
     choice: &LightChoice,
+    guide: Option<super::guide::Guide>,
     patch: u32,
     r2: f64,
     cos_e: f64,
@@ -673,12 +682,16 @@ pub(crate) fn light_pdf(
     if cos_e <= 0.0 {
         return 0.0;
     }
-    let prob = view.emitter_prob(choice, k);
+    let prob = match guide {
+        Some(g) => g.prob(view, choice, k),
+        None => view.emitter_prob(choice, k),
+    };
     prob / view.mesh.patches[patch as usize].area * r2 / cos_e
 }
 
 /// One light sample of the direct irradiance at `x` (normal `n`), an emitting patch picked
-/// under `choice` (the meter's bounces: by power) and a uniform point on it, weighted by the balance heuristic against cosine
+/// under `choice` (the meter's bounces: by power; with a `guide`, under its mixture with
+/// the guide's learned distribution) and a uniform point on it, weighted by the balance heuristic against cosine
 /// sampling of the same direction; `(nl, nc)` are the two strategies' sample counts (the
 /// meter's second bounce takes one of each, the solver's gathers several).
 pub(crate) fn mis_light_sample(
@@ -686,13 +699,17 @@ pub(crate) fn mis_light_sample(
     x: DVec3,
     n: DVec3,
     choice: &LightChoice,
+    guide: Option<super::guide::Guide>,
     (nl, nc): (f64, f64),
     rng: &mut impl Rng,
 ) -> DVec3 {
     if view.emitters.is_empty() {
         return DVec3::ZERO;
     }
-    let (k, prob) = view.pick_emitter(choice, rng.gen());
+    let (k, prob) = match guide {
+        Some(g) => g.pick(view, choice, rng.gen()),
+        None => view.pick_emitter(choice, rng.gen()),
+    };
     let e = view.emitters[k];
     let pe = &view.mesh.patches[e as usize];
     let corners = pe.corner_positions(view.mesh);

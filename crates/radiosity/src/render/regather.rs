@@ -29,6 +29,15 @@
 //! point also reports whether it is enclosed (most of its rays meet back faces:
 //! inside a closed object), and the patch its exposed share.
 //!
+//! The light samples are guided (`render::guide`, [`RegatherSettings::guided`]): each patch
+//! first casts as many light samples as its points will take, learns from them which
+//! clusters of emitter patches light it, and mixes that into its points' choice of emitter at
+//! the share that wins on held-out samples (or not at all); the cosine rays' MIS weights use
+//! the same mixture. On the window office the smooth display's image mean over four seeds
+//! went from -1.6 to -2.7 % to within +-0.3 % (four times the light samples instead: -0.3
+//! to -1.9 %). The learning adds as many shadow rays as the light samples (an eighth of a
+//! pass's rays on small meshes); below `guide::MIN_RAYS` per patch it is skipped.
+//!
 //! Inputs: the patch mesh and a solution on it, the settings, the seed and the pass (each
 //! pass draws its own rays). Outputs: per patch, H and the share of its gather rays that hit
 //! nothing or a back side (what the solver reports as escaped: B A times that share).
@@ -36,6 +45,7 @@
 //! Invariants: deterministic for a seed and independent of the thread count (every patch
 //! seeds its own generator from the seed, its index and the pass).
 
+use super::guide::{learn_patch, EmitterClusters, Guide};
 use super::meter::{light_pdf, mis_light_sample};
 use super::view::SceneView;
 use crate::mesh::PatchMesh;
@@ -68,6 +78,11 @@ pub struct RegatherSettings {
     /// patches' noise (ten million triangles: 3.5 billion rays at the full count, 15 minutes
     /// of a laptop's two cores).
     pub pass_rays_max: u64,
+    /// Learned light selection (`render::guide`): each patch first casts as many light
+    /// samples as its points take and mixes what it learned into their choice of emitter,
+    /// where that wins on held-out samples. Window office, smooth display, image mean over
+    /// seeds 1-4: -1.6 / -2.7 / -2.1 / -1.6 % without, +0.1 / -0.3 / -0.3 / +0.1 % with.
+    pub guided: bool,
 }
 
 impl Default for RegatherSettings {
@@ -78,6 +93,7 @@ impl Default for RegatherSettings {
             light_samples: 8,
             pass_rays: 4_000_000,
             pass_rays_max: PASS_RAYS_MAX,
+            guided: true,
         }
     }
 }
@@ -136,17 +152,31 @@ pub struct Gathered {
 }
 
 /// One pass: what the gather found at each patch.
-fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<Gathered> {
+pub(crate) fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<Gathered> {
     let mesh = view.mesh;
     let (points, side, light_samples) = s.per_point(mesh.patches.len());
     let pside = (points as f64).sqrt().ceil() as usize;
 
+    // Learning from fewer samples than the guide's least would hurt more than help (meshes
+    // of hundreds of thousands of patches, one or two light samples per point).
+    let learn_rays = points as u32 * light_samples;
+    let clusters = (s.guided && view.emitters.len() >= 2 && learn_rays >= super::guide::MIN_RAYS)
+        .then(|| EmitterClusters::build(view));
     (0..mesh.patches.len())
         .into_par_iter()
         .map(|i| {
             let p = &mesh.patches[i];
             let mut rng = sample::rng(seed, i, pass as usize, stream::REGATHER);
             let n = p.normal;
+            // The patch's own learned light choice (`render::guide`), from as many light
+            // samples as its points take.
+            let learned = clusters
+                .as_ref()
+                .and_then(|c| learn_patch(view, c, i as u32, learn_rays, &mut rng));
+            let guide = learned
+                .as_ref()
+                .zip(clusters.as_ref())
+                .map(|(l, c)| Guide::single(l, c));
             let (mut h, mut missed, mut enclosed) = (DVec3::ZERO, 0usize, 0usize);
             for k in 0..points {
                 let (a, b) = (
@@ -165,7 +195,7 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<Gat
                 // The emitting polygon by its unoccluded irradiance here (`light_choice`).
                 let choice = view.light_choice(x, n);
                 for _ in 0..nl as u32 {
-                    direct += mis_light_sample(view, x, n, &choice, (nl, nc), &mut rng);
+                    direct += mis_light_sample(view, x, n, &choice, guide, (nl, nc), &mut rng);
                 }
                 let mut indirect = DVec3::ZERO;
                 let mut back = 0u32;
@@ -188,6 +218,7 @@ fn pass(view: &SceneView, s: &RegatherSettings, seed: u64, pass: u32) -> Vec<Gat
                                     let p_light = light_pdf(
                                         view,
                                         &choice,
+                                        guide,
                                         hit.patch,
                                         hit.t * hit.t,
                                         -pq.normal.dot(d),
