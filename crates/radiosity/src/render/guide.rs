@@ -411,30 +411,44 @@ fn learn(
     seed: u64,
 ) -> (Vec<(u32, u32, f64)>, f64) {
     let mut rng = sample::rng(seed, patch as usize, 0, STREAM);
-    let n = view.mesh.patches[patch as usize].normal;
     let mut w: rustc_hash::FxHashMap<(u32, u32), f64> = Default::default();
-    // Lit samples: (entry, luminance, probability, index).
-    let mut lit: Vec<(usize, f64, f64, u32)> = Vec::new();
-    for i in 0..rays {
-        let (tri, s, t) = super::gather::sample_patch(view, patch as usize, &mut rng);
-        let x = super::gather::node_point(view, tri, s, t);
-        let choice = view.light_choice(x, n);
-        let u = stratum(i as usize, rays as usize, &mut rng);
-        let (k, prob) = view.pick_emitter(&choice, u);
-        let e = super::gather::emitter_sample(view, x, n, k, prob, &mut rng);
-        let y = super::meter::luminance(e);
-        if y > 0.0 {
-            lit.push((k, y, prob, i));
-            let c = clusters.of[k];
-            let m2 = y * y * prob / clusters.within[k].max(1e-300);
-            for (node, b) in tri.iter().zip([1.0 - s - t, s, t]) {
-                *w.entry((*node, c)).or_insert(0.0) += m2 * b;
-            }
+    let lit = lit_samples(view, patch, rays, &mut rng, |(tri, s, t), k, y, prob| {
+        let c = clusters.of[k];
+        let m2 = y * y * prob / clusters.within[k].max(1e-300);
+        for (node, b) in tri.iter().zip([1.0 - s - t, s, t]) {
+            *w.entry((*node, c)).or_insert(0.0) += m2 * b;
         }
-    }
+    });
     let mut w: Vec<(u32, u32, f64)> = w.into_iter().map(|((n, c), x)| (n, c, x)).collect();
     w.sort_unstable_by_key(|&(n, c, _)| (n, c));
     (w, held_out_share(clusters, &lit))
+}
+
+/// `rays` stratified light samples at uniform points on patch `patch`, emitters chosen as
+/// the images choose them: the lit ones as (entry, luminance, probability, index), each also
+/// handed to `each` with its point (triangle's nodes and barycentrics s, t).
+fn lit_samples(
+    view: &SceneView,
+    patch: u32,
+    rays: u32,
+    rng: &mut impl rand::Rng,
+    mut each: impl FnMut(([u32; 3], f64, f64), usize, f64, f64),
+) -> Vec<(usize, f64, f64, u32)> {
+    let n = view.mesh.patches[patch as usize].normal;
+    let mut lit = Vec::new();
+    for i in 0..rays {
+        let (tri, s, t) = super::gather::sample_patch(view, patch as usize, rng);
+        let x = super::gather::node_point(view, tri, s, t);
+        let choice = view.light_choice(x, n);
+        let u = stratum(i as usize, rays as usize, rng);
+        let (k, prob) = view.pick_emitter(&choice, u);
+        let y = super::meter::luminance(super::gather::emitter_sample(view, x, n, k, prob, rng));
+        if y > 0.0 {
+            lit.push((k, y, prob, i));
+            each((tri, s, t), k, y, prob);
+        }
+    }
+    lit
 }
 
 /// Patch `patch`'s own learned distribution for the corrections' gather
@@ -448,19 +462,7 @@ pub(crate) fn learn_patch(
     rays: u32,
     rng: &mut impl rand::Rng,
 ) -> Option<Learned> {
-    let n = view.mesh.patches[patch as usize].normal;
-    let mut lit: Vec<(usize, f64, f64, u32)> = Vec::new();
-    for i in 0..rays {
-        let (tri, s, t) = super::gather::sample_patch(view, patch as usize, rng);
-        let x = super::gather::node_point(view, tri, s, t);
-        let choice = view.light_choice(x, n);
-        let u = stratum(i as usize, rays as usize, rng);
-        let (k, prob) = view.pick_emitter(&choice, u);
-        let y = super::meter::luminance(super::gather::emitter_sample(view, x, n, k, prob, rng));
-        if y > 0.0 {
-            lit.push((k, y, prob, i));
-        }
-    }
+    let lit = lit_samples(view, patch, rays, rng, |_, _, _, _| {});
     let share = held_out_share(clusters, &lit);
     if share >= 1.0 {
         return None;
