@@ -33,9 +33,9 @@
 //! first casts as many light samples as its points will take, learns from them which
 //! clusters of emitter patches light it, and mixes that into its points' choice of emitter at
 //! the share that wins on held-out samples (or not at all); the cosine rays' MIS weights use
-//! the same mixture. On the window office the smooth display's image mean over four seeds
-//! went from -1.6 to -2.7 % to within +-0.3 % (four times the light samples instead: -0.3
-//! to -1.9 %). The learning adds as many shadow rays as the light samples (an eighth of a
+//! the same mixture. On the window office the smooth display's image mean over six seeds
+//! went from -1.4 to -2.7 % (mean -1.9 %) to +0.1 to -1.9 % (mean -0.5 %; four times the
+//! light samples instead, seeds 1-4: -0.3 to -1.9 %). The learning adds as many shadow rays as the light samples (an eighth of a
 //! pass's rays on small meshes); below `guide::MIN_RAYS` per patch it is skipped.
 //!
 //! Inputs: the patch mesh and a solution on it, the settings, the seed and the pass (each
@@ -81,7 +81,8 @@ pub struct RegatherSettings {
     /// Learned light selection (`render::guide`): each patch first casts as many light
     /// samples as its points take and mixes what it learned into their choice of emitter,
     /// where that wins on held-out samples. Window office, smooth display, image mean over
-    /// seeds 1-4: -1.6 / -2.7 / -2.1 / -1.6 % without, +0.1 / -0.3 / -0.3 / +0.1 % with.
+    /// seeds 1-6: -1.6 / -2.7 / -2.1 / -1.6 / -1.9 / -1.4 % without, +0.1 / -0.3 / -0.3 /
+    /// +0.1 / -0.6 / -1.9 % with.
     pub guided: bool,
 }
 
