@@ -169,10 +169,7 @@ pub(crate) fn light_sample(
         return DVec3::ZERO;
     }
     let u = sample::stratum(stratum as usize, strata.max(1) as usize, rng);
-    let (k, prob) = match guide {
-        Some(g) => g.pick(view, choice, u),
-        None => view.pick_emitter(choice, u),
-    };
+    let (k, prob) = super::guide::pick_emitter(view, choice, guide, u);
     emitter_sample(view, x, n, k, prob, rng)
 }
 

@@ -138,6 +138,13 @@ impl EmitterClusters {
         }
         c
     }
+
+    /// A light sample's share of the second moment of a choice by cluster: its estimate's
+    /// luminance `y` squared, times the probability `prob` it was drawn with, over entry
+    /// `k`'s probability within its cluster.
+    fn second_moment(&self, k: usize, y: f64, prob: f64) -> f64 {
+        y * y * prob / self.within[k].max(1e-300)
+    }
 }
 
 /// The 30-bit Morton code of three 10-bit coordinates.
@@ -186,6 +193,21 @@ impl Learned {
             cdf,
             share: 1.0,
         })
+    }
+
+    /// From (cluster, second moment) pairs sorted by cluster: each cluster's pairs summed in
+    /// their order, its weight the square root of the sum (the choice that minimizes the
+    /// variance of a choice by cluster); None when none has any.
+    fn from_sorted_moments(m: impl IntoIterator<Item = (u32, f64)>) -> Option<Learned> {
+        let mut merged: Vec<(u32, f64)> = Vec::new();
+        for (c, x) in m {
+            match merged.last_mut() {
+                Some(last) if last.0 == c => last.1 += x,
+                _ => merged.push((c, x)),
+            }
+        }
+        merged.iter_mut().for_each(|(_, x)| *x = x.sqrt());
+        Learned::from_weights(merged)
     }
 
     /// The learned probability of cluster `c`.
@@ -267,6 +289,34 @@ impl<'a> Guide<'a> {
         let j = sample::cdf_pick(&self.clusters.cdf[c], t);
         let k = self.clusters.members[c][j] as usize;
         (k, self.prob(view, choice, k))
+    }
+}
+
+/// The emitter entry that `u` picks under `choice`, or under `guide`'s mixture with it, and
+/// its probability.
+pub(crate) fn pick_emitter(
+    view: &SceneView,
+    choice: &LightChoice,
+    guide: Option<Guide>,
+    u: f64,
+) -> (usize, f64) {
+    match guide {
+        Some(g) => g.pick(view, choice, u),
+        None => view.pick_emitter(choice, u),
+    }
+}
+
+/// The probability of emitter entry `k` under `choice`, or under `guide`'s mixture with it
+/// (what [`pick_emitter`] returns with it).
+pub(crate) fn emitter_prob(
+    view: &SceneView,
+    choice: &LightChoice,
+    guide: Option<Guide>,
+    k: usize,
+) -> f64 {
+    match guide {
+        Some(g) => g.prob(view, choice, k),
+        None => view.emitter_prob(choice, k),
     }
 }
 
@@ -370,17 +420,9 @@ impl LightGuide {
         let learned = raw
             .chunk_by(|a, b| a.0 == b.0)
             .filter_map(|run| {
-                let mut w: Vec<(u32, f64)> = Vec::new();
                 // A node guides as cautiously as the most cautious patch around it.
                 let share = run.iter().map(|r| r.3).fold(0.0, f64::max);
-                for &(_, c, x, _) in run {
-                    match w.last_mut() {
-                        Some(last) if last.0 == c => last.1 += x,
-                        _ => w.push((c, x)),
-                    }
-                }
-                w.iter_mut().for_each(|(_, x)| *x = x.sqrt());
-                let mut l = Learned::from_weights(w)?;
+                let mut l = Learned::from_sorted_moments(run.iter().map(|r| (r.1, r.2)))?;
                 l.share = share;
                 (share < 1.0).then_some((run[0].0, l))
             })
@@ -413,8 +455,7 @@ fn learn(
     let mut rng = sample::rng(seed, patch as usize, 0, STREAM);
     let mut w: rustc_hash::FxHashMap<(u32, u32), f64> = Default::default();
     let lit = lit_samples(view, patch, rays, &mut rng, |(tri, s, t), k, y, prob| {
-        let c = clusters.of[k];
-        let m2 = y * y * prob / clusters.within[k].max(1e-300);
+        let (c, m2) = (clusters.of[k], clusters.second_moment(k, y, prob));
         for (node, b) in tri.iter().zip([1.0 - s - t, s, t]) {
             *w.entry((*node, c)).or_insert(0.0) += m2 * b;
         }
@@ -479,18 +520,10 @@ fn cluster_moments<'a>(
     samples: impl Iterator<Item = &'a (usize, f64, f64, u32)>,
 ) -> Option<Learned> {
     let mut m: Vec<(u32, f64)> = samples
-        .map(|&(k, y, p, _)| (clusters.of[k], y * y * p / clusters.within[k].max(1e-300)))
+        .map(|&(k, y, p, _)| (clusters.of[k], clusters.second_moment(k, y, p)))
         .collect();
     m.sort_unstable_by_key(|&(c, _)| c);
-    let mut merged: Vec<(u32, f64)> = Vec::new();
-    for (c, x) in m {
-        match merged.last_mut() {
-            Some(last) if last.0 == c => last.1 += x,
-            _ => merged.push((c, x)),
-        }
-    }
-    merged.iter_mut().for_each(|(_, x)| *x = x.sqrt());
-    Learned::from_weights(merged)
+    Learned::from_sorted_moments(m)
 }
 
 /// The base share of [`SHARES`] (or 1) with the least second moment on the odd samples of

@@ -682,10 +682,7 @@ pub(crate) fn light_pdf(
     if cos_e <= 0.0 {
         return 0.0;
     }
-    let prob = match guide {
-        Some(g) => g.prob(view, choice, k),
-        None => view.emitter_prob(choice, k),
-    };
+    let prob = super::guide::emitter_prob(view, choice, guide, k);
     prob / view.mesh.patches[patch as usize].area * r2 / cos_e
 }
 
@@ -706,10 +703,7 @@ pub(crate) fn mis_light_sample(
     if view.emitters.is_empty() {
         return DVec3::ZERO;
     }
-    let (k, prob) = match guide {
-        Some(g) => g.pick(view, choice, rng.gen()),
-        None => view.pick_emitter(choice, rng.gen()),
-    };
+    let (k, prob) = super::guide::pick_emitter(view, choice, guide, rng.gen());
     let e = view.emitters[k];
     let pe = &view.mesh.patches[e as usize];
     let corners = pe.corner_positions(view.mesh);
