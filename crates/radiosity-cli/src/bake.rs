@@ -4,10 +4,12 @@
 //! the solve's report (NAME.json) and the bake's (NAME-bake.json); and the unlit fallback
 //! (NAME-unlit.glb: the light baked into `KHR_materials_unlit` base colours, tone-mapped with
 //! the viewer's starting exposure (and `--filmic`), for viewers without lightmap support; a
-//! vertex-only bake writes it with the light in COLOR_0).
+//! vertex-only bake writes it with the light in COLOR_0). A scene given without a glTF file
+//! (the built-in `cornell-box`, the default; OBJ; Mitsuba) is written as one first, as
+//! `radiosity scene --glb` writes it, and that glTF is baked.
 
 use crate::args::{settings_from, RenderArgs};
-use anyhow::{bail, Context as _, Result};
+use anyhow::{Context as _, Result};
 use radiosity::bake::LightmapSettings;
 use radiosity::export;
 use radiosity::pipeline::{Event, Source};
@@ -17,7 +19,8 @@ use std::time::Instant;
 #[derive(clap::Args)]
 pub struct BakeArgs {
     /// Scene and solver options, as for `radiosity render` (the image options are not used);
-    /// the first .gltf/.glb among the scene files is the one lightmapped.
+    /// the first .gltf/.glb among the scene files is the one lightmapped; a scene without
+    /// one (a built-in scene, OBJ, Mitsuba) is written as a glTF and that is lightmapped.
     #[command(flatten)]
     pub render: RenderArgs,
     /// World size of a lightmap texel in metres (a fixed density; the page grows to fit).
@@ -66,6 +69,24 @@ pub enum BakeKind {
     Both,
 }
 
+/// A folder of this process's own under the system's temporary folder, removed when dropped.
+struct TempDir(std::path::PathBuf);
+
+impl TempDir {
+    fn new() -> Result<TempDir> {
+        let dir = std::env::temp_dir().join(format!("radiosity-bake-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("cannot create the temporary folder {}", dir.display()))?;
+        Ok(TempDir(dir))
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 /// Runs `radiosity bake`.
 pub fn run(a: BakeArgs) -> Result<()> {
     let start = Instant::now();
@@ -83,22 +104,40 @@ pub fn run(a: BakeArgs) -> Result<()> {
     };
     lm.validate()
         .map_err(|e| anyhow::anyhow!(bake_flags(&e.to_string())))?;
-    let Some(gltf_path) = a.render.scene.iter().find(|s| {
+    crate::refuse_inputs_in_the_way(&a.render.scene, &a.render.out)?;
+    let progress = crate::progress::Progress::new();
+    // A scene that is not glTF (a built-in one, OBJ, Mitsuba) is written as a glTF first
+    // (`radiosity scene --glb`'s file) and that file is baked: NAME.glb is then the scene's
+    // glTF with TEXCOORD_1 and the lightmap.
+    let converted;
+    let (gltf_path, scene_files) = match a.render.scene.iter().find(|s| {
         let l = s.to_ascii_lowercase();
         l.ends_with(".gltf") || l.ends_with(".glb")
-    }) else {
-        bail!(
-            "radiosity bake writes lightmaps onto a glTF file: give a .gltf or .glb scene (an OBJ or Mitsuba scene can be rendered with `radiosity render`)"
-        );
+    }) {
+        Some(p) => (std::path::PathBuf::from(p), a.render.scene.clone()),
+        None => {
+            let (scene, warnings) = Source::parse_all(&a.render.scene).load()?;
+            for w in warnings {
+                progress.event(Event::Warning(w.0));
+            }
+            let (scene, warnings) = scene.validate()?;
+            for w in warnings {
+                progress.event(Event::Warning(w.0));
+            }
+            converted = TempDir::new()?;
+            let glb = converted.0.join(format!("{}.glb", scene.name));
+            for w in export::scene_gltf::write_scene_glb(&glb, &scene)? {
+                progress.event(Event::Warning(w.0));
+            }
+            let arg = glb.display().to_string();
+            (glb, vec![arg])
+        }
     };
-    let gltf_path = std::path::PathBuf::from(gltf_path);
-    let mut source = Source::parse_all(&a.render.scene);
+    let mut source = Source::parse_all(&scene_files);
     if !a.render.luminaires.is_empty() {
         source = Source::WithLuminaires(Box::new(source), a.render.luminaires.clone());
     }
-    crate::refuse_inputs_in_the_way(&a.render.scene, &a.render.out)?;
     let mut set = export::OutputSet::begin(&a.render.out)?;
-    let progress = crate::progress::Progress::new();
     let (scene, warnings) = source.load()?;
     for w in warnings {
         progress.event(Event::Warning(w.0));

@@ -1202,21 +1202,56 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
             );
         }
     }
-    // An OBJ cannot be lightmapped (there is no glTF to write back): refused, nothing written.
+    // An OBJ (here a small room) is written as a glTF and that is lightmapped: a valid
+    // NAME.glb with the lightmap, named after the OBJ.
     let obj_dir = t.path().join("obj");
     std::fs::create_dir_all(&obj_dir).unwrap();
     let obj = good_obj(&obj_dir, "0.5 0.5 0.5", "5 5 5");
-    let none = t.path().join("none");
-    assert_fails(
-        &run(&[
-            "bake",
-            obj.to_str().unwrap(),
-            "--out",
-            none.to_str().unwrap(),
-        ]),
-        "give a .gltf or .glb",
-        &none,
+    let oout = t.path().join("from-obj");
+    let o = run(&[
+        "bake",
+        obj.to_str().unwrap(),
+        "--out",
+        oout.to_str().unwrap(),
+        "--lightmap-size",
+        "32",
+        "--bake-accuracy",
+        "0.2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stem = obj.file_stem().unwrap().to_str().unwrap();
+    let baked = oout.join(format!("{stem}.glb"));
+    assert!(oout.join(format!("{stem}-lightmap.exr")).is_file());
+    let v = Command::new("node")
+        .arg(tools.join("validate-gltf.mjs"))
+        .arg(&baked)
+        .output()
+        .expect("node runs");
+    let vreport = String::from_utf8_lossy(&v.stdout);
+    assert!(v.status.success(), "validator: {vreport}");
+    assert!(vreport.contains("\"numErrors\": 0"), "{vreport}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(oout.join(format!("{stem}-bake.json"))).unwrap())
+            .unwrap();
+    assert!(
+        report["stats"]["texels"].as_u64().unwrap() > 100,
+        "{report}"
     );
+    // Without a scene, the built-in Cornell box is baked, as `radiosity render` renders it.
+    let dout = t.path().join("default");
+    let o = run(&[
+        "bake",
+        "--out",
+        dout.to_str().unwrap(),
+        "--lightmap-size",
+        "32",
+        "--bake-accuracy",
+        "0.2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(dout.join("cornell-box.glb").is_file());
+    assert!(dout.join("cornell-box-lightmap.png").is_file());
+    let none = t.path().join("none");
     // A bad setting names its flag.
     assert_fails(
         &run(&[
