@@ -201,17 +201,16 @@ pub(crate) fn emitter_sample(
     pe.emission * (cos_x * cos_y / r2 * pe.area / prob)
 }
 
-/// Direct irradiance at x (front normal n): the mean of `s.light_samples` stratified light
-/// samples, guided by the shaded patch's learned distribution when it has one.
+/// Direct irradiance at x (front normal n): the mean of `l` stratified light samples, guided
+/// by the shaded patch's learned distribution when it has one.
 fn direct_irradiance(
     view: &SceneView,
     x: DVec3,
     n: DVec3,
-    s: &Sampling,
+    l: u32,
     guide: Option<Guide>,
     rng: &mut impl Rng,
 ) -> DVec3 {
-    let l = s.light_samples;
     let mut direct = DVec3::ZERO;
     let choice = if l > 0 && !view.emitters.is_empty() {
         view.light_choice(x, n)
@@ -239,29 +238,29 @@ pub fn irradiance(
     s: &Sampling,
     rng: &mut impl Rng,
 ) -> (DVec3, DVec3) {
-    irradiance_in_pixel(view, x, n, s, None, (0, 1, &[]), rng)
+    let direct = direct_irradiance(view, x, n, s.light_samples, None, rng);
+    (direct, indirect_in_pixel(view, x, n, s, (0, 1, &[]), rng))
 }
 
 /// A camera sample's place in its pixel: (index, samples in the pixel, the pixel's permutation
 /// of the gather cells, or empty).
 pub type PixelSample<'a> = (u32, u32, &'a [u32]);
 
-/// As [`irradiance`], for camera sample `j` of the `nj` samples of one pixel: the gather
+/// The indirect part of [`irradiance`], for camera sample `j` of the `nj` samples of one
+/// pixel (drawn after the direct part, from the same generator): the gather
 /// directions of all the pixel's samples are stratified jointly on a square grid over the
 /// cosine-weighted hemisphere, the cells dealt to the samples by the pixel's random
 /// permutation `perm` (so that no sample position is tied to a direction band), which gives a
 /// pixel's estimate far less noise than independent samples. An empty `perm` stratifies each
 /// sample on its own.
-fn irradiance_in_pixel(
+fn indirect_in_pixel(
     view: &SceneView,
     x: DVec3,
     n: DVec3,
     s: &Sampling,
-    guide: Option<Guide>,
     (j, nj, perm): PixelSample,
     rng: &mut impl Rng,
-) -> (DVec3, DVec3) {
-    let direct = direct_irradiance(view, x, n, s, guide, rng);
+) -> DVec3 {
     // Indirect light by two strategies combined with the balance heuristic (Veach & Guibas
     // 1995): m cosine-distributed gather rays, and q samples of patches chosen by reflected
     // power (the bright patches of the solution act as secondary lights; without them a
@@ -341,7 +340,7 @@ fn irradiance_in_pixel(
         patch_part += refl / PI * (cos_x * cos_y / r2 * pi_.area / prob) * mis;
     }
     indirect += patch_part / qf.max(1.0);
-    (direct, indirect)
+    indirect
 }
 
 /// Final-gather radiance along a camera ray.
@@ -376,11 +375,14 @@ pub(crate) fn gather_radiance(
         (None, Some((cache, ids))) => cache.lookup_in(ids, x, p.normal),
         (None, None) => None,
     };
-    if let Some(indirect) = cached {
-        let direct = direct_irradiance(view, x, p.normal, s, learned, rng);
-        return p.emission + view.albedo(&h) / PI * (direct + indirect);
-    }
-    let (direct, indirect) = irradiance_in_pixel(view, x, p.normal, s, learned, pixel_sample, rng);
+    let l = guide.map_or(s.light_samples, |g| {
+        g.light_samples(h.patch, s.light_samples)
+    });
+    let direct = direct_irradiance(view, x, p.normal, l, learned, rng);
+    let indirect = match cached {
+        Some(indirect) => indirect,
+        None => indirect_in_pixel(view, x, p.normal, s, pixel_sample, rng),
+    };
     p.emission + view.albedo(&h) / PI * (direct + indirect)
 }
 

@@ -34,6 +34,17 @@
 //!   right for half of it and wrong for the other). A node takes the most cautious share of
 //!   the patches around it.
 //!
+//! - The learning also sets how many light samples a camera sample takes on the patch
+//!   ([`LightGuide::light_samples`]): the usual count times the nearest integer to
+//!   sqrt(CV^2 / [`LIGHT_CV2`]), 1 to [`MAX_TIMES`], with CV^2 the squared coefficient of
+//!   variation of one light sample of the estimator the held-out test chose (measured on
+//!   the odd samples); steady patches keep the usual count. A share of the shadow rays
+//!   that follows each patch's standard deviation brings the image's squared error down
+//!   most for the rays spent. Default renders, per-pixel error, the same binary with and
+//!   without: window office 10.9 -> 5.7 %, city block 8.4 -> 5.5 %, furnished room 3.1 ->
+//!   2.7 %, bright cube and the Cornell box unchanged (1.5 %, 1.34 %); the render 0.43 ->
+//!   0.72 s in the window office, the Cornell box at 512 x 512 3.8 -> 4.0 s.
+//!
 //! This is learned next-event estimation (Vorba et al. 2019, "Path guiding in production",
 //! sect. 8; Vévoda, Kondapaneni & Křivánek 2018, "Bayesian online regression for adaptive
 //! direct illumination sampling") at the granularity of the radiosity mesh, learned once
@@ -76,6 +87,11 @@ pub(crate) const PILOT_RAYS: u32 = 32;
 /// at or below it; the held-out test had guided 44 % of them, and the render's error is the
 /// same without (1.34 % per pixel); in the window office no patch lies at or below it.
 pub(crate) const PILOT_CV2: f64 = 0.2;
+/// The squared coefficient of variation of one light sample at which a patch keeps the
+/// usual light-sample count; at 4 (and 9, 16) times it, twice (three, four times) as many.
+pub(crate) const LIGHT_CV2: f64 = 0.1;
+/// Most light samples a patch takes, as a multiple of the usual count.
+pub(crate) const MAX_TIMES: u32 = 4;
 /// Fewest learning samples worth a learned distribution.
 pub(crate) const MIN_RAYS: u32 = 32;
 /// Learning samples per light sample the patch's pixels take (estimated from one ray per
@@ -339,6 +355,8 @@ pub(crate) fn emitter_prob(
 pub struct LightGuide {
     clusters: EmitterClusters,
     learned: rustc_hash::FxHashMap<u32, Learned>,
+    /// Per learned patch whose light spreads widely: its light-sample multiplier (> 1).
+    times: rustc_hash::FxHashMap<u32, u32>,
 }
 
 impl LightGuide {
@@ -418,10 +436,18 @@ impl LightGuide {
     /// around it sees, and a shading point blends its corners'.
     pub(crate) fn learn_patches(view: &SceneView, budget: &[(u32, u32)], seed: u64) -> LightGuide {
         let clusters = EmitterClusters::build(view);
-        let mut raw: Vec<(u32, u32, f64, f64)> = budget
+        let per_patch: Vec<_> = budget
             .par_iter()
-            .flat_map_iter(|&(p, rays)| {
-                let (w, share) = learn(view, &clusters, p, rays, seed);
+            .map(|&(p, rays)| (p, learn(view, &clusters, p, rays, seed)))
+            .collect();
+        let times = per_patch
+            .iter()
+            .filter(|(_, (_, _, t))| *t > 1)
+            .map(|&(p, (_, _, t))| (p, t))
+            .collect();
+        let mut raw: Vec<(u32, u32, f64, f64)> = per_patch
+            .into_iter()
+            .flat_map(|(_, (w, share, _))| {
                 w.into_iter().map(move |(node, c, x)| (node, c, x, share))
             })
             .collect();
@@ -441,7 +467,24 @@ impl LightGuide {
                 (share < 1.0).then_some((run[0].0, l))
             })
             .collect();
-        LightGuide { clusters, learned }
+        LightGuide {
+            clusters,
+            learned,
+            times,
+        }
+    }
+
+    /// The light samples a camera sample takes on patch `patch`, `base` being the usual
+    /// count: `base` times the patch's multiplier (1 to [`MAX_TIMES`]), which its learning
+    /// set from the spread it measured (the guided estimator's where the guide won the
+    /// held-out test): the nearest integer to sqrt(CV^2 / [`LIGHT_CV2`]), since to bring the
+    /// image's squared error down at a given number of shadow rays, a patch's share of them
+    /// should follow its standard deviation. Window office, default render: 10.9 % per
+    /// pixel with 4 light samples everywhere, 5.2 % with 16 everywhere, at 1.1 and 1.6 s;
+    /// on the Cornell box 16 everywhere changes nothing (1.34 / 1.33 %) at 1.2x the render
+    /// time.
+    pub(crate) fn light_samples(&self, patch: u32, base: u32) -> u32 {
+        base * self.times.get(&patch).copied().unwrap_or(1)
     }
 }
 
@@ -465,11 +508,11 @@ fn learn(
     patch: u32,
     rays: u32,
     seed: u64,
-) -> (Vec<(u32, u32, f64)>, f64) {
+) -> (Vec<(u32, u32, f64)>, f64, u32) {
     if let Some(nodes) = steady(view, patch, seed) {
         // Nothing to learn; its nodes guide no more than a patch the held-out test turned
         // down would let them (an entry without light, at share 1).
-        return (nodes.into_iter().map(|n| (n, 0, 0.0)).collect(), 1.0);
+        return (nodes.into_iter().map(|n| (n, 0, 0.0)).collect(), 1.0, 1);
     }
     let mut rng = sample::rng(seed, patch as usize, 0, STREAM);
     let mut w: rustc_hash::FxHashMap<(u32, u32), f64> = Default::default();
@@ -481,7 +524,21 @@ fn learn(
     });
     let mut w: Vec<(u32, u32, f64)> = w.into_iter().map(|((n, c), x)| (n, c, x)).collect();
     w.sort_unstable_by_key(|&(n, c, _)| (n, c));
-    (w, held_out_share(clusters, &lit))
+    let (share, squares) = held_out(clusters, &lit);
+    // The chosen estimator's squared coefficient of variation per light sample, and the
+    // light samples it earns (see `LightGuide::light_samples`).
+    let mean = lit.iter().map(|s| s.1).sum::<f64>() / rays.max(1) as f64;
+    let odd = (rays / 2).max(1) as f64;
+    let cv2 = if mean > 0.0 {
+        squares / odd / (mean * mean) - 1.0
+    } else {
+        0.0
+    };
+    let times = (cv2.max(0.0) / LIGHT_CV2)
+        .sqrt()
+        .round()
+        .clamp(1.0, MAX_TIMES as f64) as u32;
+    (w, share, times)
 }
 
 /// The pilot of patch `patch`'s learning: [`PILOT_RAYS`] stratified light samples of the
@@ -572,8 +629,15 @@ fn cluster_moments<'a>(
 /// `lit` (entry, luminance, probability, index) under its mixture with the distribution the
 /// even ones give.
 fn held_out_share(clusters: &EmitterClusters, lit: &[(usize, f64, f64, u32)]) -> f64 {
+    held_out(clusters, lit).0
+}
+
+/// [`held_out_share`] and the sum over the odd samples of the chosen estimator's squares
+/// (its second moment times the number of odd samples cast, the unlit ones adding zeros).
+fn held_out(clusters: &EmitterClusters, lit: &[(usize, f64, f64, u32)]) -> (f64, f64) {
     let Some(l) = cluster_moments(clusters, lit.iter().filter(|s| s.3 % 2 == 0)) else {
-        return 1.0;
+        let plain: f64 = lit.iter().filter(|s| s.3 % 2 == 1).map(|s| s.1 * s.1).sum();
+        return (1.0, plain);
     };
     let odd = || lit.iter().filter(|s| s.3 % 2 == 1);
     // Second moment of the usual choice, and of each mixture (importance-weighted).
@@ -590,7 +654,7 @@ fn held_out_share(clusters: &EmitterClusters, lit: &[(usize, f64, f64, u32)]) ->
             best = (m, a);
         }
     }
-    best.1
+    (best.1, best.0)
 }
 
 #[cfg(test)]
@@ -699,11 +763,12 @@ mod tests {
     }
 
     /// Where the usual choice already samples the light evenly (a small panel of tiles,
-    /// nothing in between), the pilot keeps patches from learning: no node is guided, and no
-    /// learning samples are spent; under the hole every floor patch still learns (the
-    /// test below).
+    /// nothing in between), the pilot keeps patches from learning: no node is guided, no
+    /// learning samples are spent, and the light-sample count stays the usual one; under
+    /// the hole every floor patch still learns (the test below), and takes more light
+    /// samples.
     #[test]
-    fn a_floor_under_an_open_panel_is_not_learned() {
+    fn the_pilot_skips_an_open_panel_and_light_through_a_hole_gets_more_samples() {
         // A 1 x 1 m panel of 4 x 4 tiles 3 m up, the black ceiling above it: nothing hides
         // it, and the usual choice picks the tiles by their unoccluded light.
         let solved = floor_under_a_panel(3.5, 3.0, 0.5, 4);
@@ -727,12 +792,28 @@ mod tests {
             view.emitters.len(),
             budget.len()
         );
-        // Under the hole, no floor patch is steady.
+        // And they keep the usual light-sample count.
+        for &(p, _) in &budget {
+            assert_eq!(guide.light_samples(p, 4), 4, "patch {p}");
+        }
+        // Under the hole, no floor patch is steady, and each takes more light samples: one
+        // sample in a few sees the panel through the hole, so even the guided estimator
+        // spreads widely (its CV^2 far above LIGHT_CV2).
         let solved = floor_under_a_hole(1.0, 3.0);
         let view = solved.view(&settings);
-        for (p, _) in floor_budget(&view, MAX_RAYS) {
+        let budget = floor_budget(&view, MAX_RAYS);
+        for &(p, _) in &budget {
             assert!(steady(&view, p, 1).is_none(), "patch {p} would not learn");
         }
+        let guide = LightGuide::learn_patches(&view, &budget, 1);
+        let more = budget
+            .iter()
+            .filter(|&&(p, _)| guide.light_samples(p, 4) > 4)
+            .count();
+        assert!(more * 4 >= budget.len() * 3, "{more} of {}", budget.len());
+        assert!(budget
+            .iter()
+            .all(|&(p, _)| guide.light_samples(p, 4) <= 4 * MAX_TIMES));
     }
 
     /// Guided light samples on a floor lit through a hole are unbiased (against 16x as many
@@ -858,10 +939,13 @@ mod tests {
                 .num_threads(threads)
                 .build()
                 .unwrap()
-                .install(|| LightGuide::learn_patches(&view, &budget, 3).learned)
+                .install(|| {
+                    let g = LightGuide::learn_patches(&view, &budget, 3);
+                    (g.learned, g.times)
+                })
         };
         let one = learn(1);
-        assert!(!one.is_empty());
+        assert!(!one.0.is_empty() && !one.1.is_empty());
         assert_eq!(one, learn(3));
     }
 

@@ -131,7 +131,7 @@ pub fn render_image_with_stats(
                 if let Some(c) = &cache {
                     c.pixel_candidates((x, y), eye, pixel_cone(camera, x, y), &mut candidates);
                 }
-                // The pixel's permutation of its gather cells (see gather::irradiance_in_pixel).
+                // The pixel's permutation of its gather cells (see gather::indirect_in_pixel).
                 let cells = s * s * sampling.gather_rays;
                 let perm: Vec<u32> = if display == Display::Gather && (2..=4096).contains(&cells) {
                     let mut p: Vec<u32> = (0..cells).collect();
