@@ -48,6 +48,35 @@ fn good_obj(dir: &Path, kd: &str, ke: &str) -> PathBuf {
     )
 }
 
+/// The Khronos validator's report on `path` (tools/validate-gltf.mjs), asserted to have
+/// no errors.
+fn validate_gltf(path: &Path) -> serde_json::Value {
+    let tools = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tools");
+    assert!(
+        tools.join("node_modules/gltf-validator").exists(),
+        "the glTF validator is not installed: run `npm ci --prefix tools` (scripts/test does this)"
+    );
+    let v = Command::new("node")
+        .arg(tools.join("validate-gltf.mjs"))
+        .arg(path)
+        .output()
+        .expect("node runs");
+    let report = String::from_utf8_lossy(&v.stdout);
+    assert!(
+        v.status.success(),
+        "validator on {}: {report}",
+        path.display()
+    );
+    let parsed: serde_json::Value = serde_json::from_str(&report).unwrap();
+    assert_eq!(
+        parsed["issues"]["numErrors"],
+        0,
+        "{}: {report}",
+        path.display()
+    );
+    parsed
+}
+
 /// `radiosity render SCENE --out OUT` must fail with `needle` and write nothing.
 fn render_fails(scene: &str, needle: &str, out: &Path) {
     assert_fails(
@@ -137,21 +166,8 @@ fn glb_passes_the_khronos_validator() {
     ]
     .concat());
     assert!(o.status.success(), "{}", stderr(&o));
-    let tools = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tools");
-    assert!(
-        tools.join("node_modules/gltf-validator").exists(),
-        "the glTF validator is not installed: run `npm ci --prefix tools` (scripts/test does this)"
-    );
-    let v = Command::new("node")
-        .arg(tools.join("validate-gltf.mjs"))
-        .arg(out.join("cornell-box.glb"))
-        .output()
-        .expect("node runs");
-    let report = String::from_utf8_lossy(&v.stdout);
-    assert!(v.status.success(), "validator found errors: {report}");
-    let parsed: serde_json::Value = serde_json::from_str(&report).unwrap();
-    assert_eq!(parsed["issues"]["numErrors"], 0);
-    assert_eq!(parsed["issues"]["numWarnings"], 0, "{report}");
+    let parsed = validate_gltf(&out.join("cornell-box.glb"));
+    assert_eq!(parsed["issues"]["numWarnings"], 0, "{parsed}");
 }
 
 #[test]
@@ -1124,29 +1140,10 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
         "{report}"
     );
     assert!(report["png_scale"].as_f64().unwrap() > 0.0);
-    let tools = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tools");
-    let v = Command::new("node")
-        .arg(tools.join("validate-gltf.mjs"))
-        .arg(out.join("cornell-box.glb"))
-        .output()
-        .expect("node runs");
-    assert!(
-        v.status.success(),
-        "validator: {}",
-        String::from_utf8_lossy(&v.stdout)
-    );
+    validate_gltf(&out.join("cornell-box.glb"));
     // The unlit fallback: valid, every material unlit with the baked texture on TEXCOORD_1.
     let unlit = out.join("cornell-box-unlit.glb");
-    let v = Command::new("node")
-        .arg(tools.join("validate-gltf.mjs"))
-        .arg(&unlit)
-        .output()
-        .expect("node runs");
-    assert!(
-        v.status.success(),
-        "validator: {}",
-        String::from_utf8_lossy(&v.stdout)
-    );
+    validate_gltf(&unlit);
     // The GLB's JSON chunk: 12-byte header, then the chunk's length, type and bytes.
     let bytes = std::fs::read(&unlit).unwrap();
     let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
@@ -1180,14 +1177,7 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
     // Its unlit fallback carries the light in COLOR_0.
     assert!(vout.join("cornell-box-unlit.glb").is_file());
     for f in ["cornell-box.glb", "cornell-box-unlit.glb"] {
-        let v = Command::new("node")
-            .arg(tools.join("validate-gltf.mjs"))
-            .arg(vout.join(f))
-            .output()
-            .expect("node runs");
-        let report = String::from_utf8_lossy(&v.stdout);
-        assert!(v.status.success(), "validator on {f}: {report}");
-        assert!(report.contains("\"numErrors\": 0"), "{f}: {report}");
+        validate_gltf(&vout.join(f));
     }
     let bytes = std::fs::read(vout.join("cornell-box-unlit.glb")).unwrap();
     let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
@@ -1222,14 +1212,7 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
     let stem = obj.file_stem().unwrap().to_str().unwrap();
     let baked = oout.join(format!("{stem}.glb"));
     assert!(oout.join(format!("{stem}-lightmap.exr")).is_file());
-    let v = Command::new("node")
-        .arg(tools.join("validate-gltf.mjs"))
-        .arg(&baked)
-        .output()
-        .expect("node runs");
-    let vreport = String::from_utf8_lossy(&v.stdout);
-    assert!(v.status.success(), "validator: {vreport}");
-    assert!(vreport.contains("\"numErrors\": 0"), "{vreport}");
+    validate_gltf(&baked);
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(oout.join(format!("{stem}-bake.json"))).unwrap())
             .unwrap();
