@@ -69,24 +69,6 @@ pub enum BakeKind {
     Both,
 }
 
-/// A folder of this process's own under the system's temporary folder, removed when dropped.
-struct TempDir(std::path::PathBuf);
-
-impl TempDir {
-    fn new() -> Result<TempDir> {
-        let dir = std::env::temp_dir().join(format!("radiosity-bake-{}", std::process::id()));
-        std::fs::create_dir_all(&dir)
-            .with_context(|| format!("cannot create the temporary folder {}", dir.display()))?;
-        Ok(TempDir(dir))
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 /// Runs `radiosity bake`.
 pub fn run(a: BakeArgs) -> Result<()> {
     let start = Instant::now();
@@ -124,7 +106,7 @@ pub fn run(a: BakeArgs) -> Result<()> {
             for w in warnings {
                 progress.event(Event::Warning(w.0));
             }
-            converted = TempDir::new()?;
+            converted = crate::TempDir::new("radiosity-bake")?;
             let glb = converted.0.join(format!("{}.glb", scene.name));
             for w in export::scene_gltf::write_scene_glb(&glb, &scene)? {
                 progress.event(Event::Warning(w.0));

@@ -354,11 +354,8 @@ pub fn run(a: &BakeArgs) -> Result<()> {
     if a.samples == 0 || a.reference_paths < 4 || a.paths == 0 {
         bail!("bench bake: --samples, --paths and --reference-paths must be positive");
     }
-    let tmp = std::env::temp_dir().join(format!("radiosity-bench-bake-{}", std::process::id()));
-    std::fs::create_dir_all(&tmp)?;
-    let result = run_in(a, &tmp);
-    let _ = std::fs::remove_dir_all(&tmp);
-    result
+    let tmp = crate::TempDir::new("radiosity-bench-bake")?;
+    run_in(a, &tmp.0)
 }
 
 fn run_in(a: &BakeArgs, tmp: &Path) -> Result<()> {

@@ -24,6 +24,26 @@ use radiosity::export;
 use radiosity::pipeline::{self, Source};
 use std::process::ExitCode;
 
+/// A folder of this process's own under the system's temporary folder (`PREFIX-PID`),
+/// removed when dropped.
+pub(crate) struct TempDir(pub(crate) std::path::PathBuf);
+
+impl TempDir {
+    pub(crate) fn new(prefix: &str) -> Result<TempDir> {
+        use anyhow::Context as _;
+        let dir = std::env::temp_dir().join(format!("{prefix}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("cannot create the temporary folder {}", dir.display()))?;
+        Ok(TempDir(dir))
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 /// An input scene file in the output folder with an extension this run writes (a baked
 /// `NAME.glb` rendered again into its own folder) could be replaced by the run's outputs:
 /// refused before any work, naming the file.

@@ -529,11 +529,7 @@ fn learn(
     // light samples it earns (see `LightGuide::light_samples`).
     let mean = lit.iter().map(|s| s.1).sum::<f64>() / rays.max(1) as f64;
     let odd = (rays / 2).max(1) as f64;
-    let cv2 = if mean > 0.0 {
-        squares / odd / (mean * mean) - 1.0
-    } else {
-        0.0
-    };
+    let cv2 = squared_cv(mean, squares / odd).unwrap_or(0.0);
     let times = (cv2.max(0.0) / LIGHT_CV2)
         .sqrt()
         .round()
@@ -556,12 +552,18 @@ fn steady(view: &SceneView, patch: u32, seed: u64) -> Option<Vec<u32>> {
     let n = PILOT_RAYS as f64;
     let m1 = lit.iter().map(|s| s.1).sum::<f64>() / n;
     let m2 = lit.iter().map(|s| s.1 * s.1).sum::<f64>() / n;
-    if !(m1 > 0.0) || m2 / (m1 * m1) - 1.0 > PILOT_CV2 {
+    if !squared_cv(m1, m2).is_some_and(|cv2| cv2 <= PILOT_CV2) {
         return None;
     }
     nodes.sort_unstable();
     nodes.dedup();
     Some(nodes)
+}
+
+/// The squared coefficient of variation of an estimator with this `mean` and `second`
+/// moment; None where the mean is not positive (nothing lit).
+fn squared_cv(mean: f64, second: f64) -> Option<f64> {
+    (mean > 0.0).then(|| second / (mean * mean) - 1.0)
 }
 
 /// `rays` stratified light samples at uniform points on patch `patch`, emitters chosen as
