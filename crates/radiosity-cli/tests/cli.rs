@@ -1,6 +1,9 @@
 //! End-to-end tests of the `radiosity` binary: outputs, the glTF validator, the scene export
 //! round trip, and one test per class of bad input (message, non-zero exit, no output).
 
+#[path = "../../radiosity/tests/support/khronos.rs"]
+mod khronos;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -46,35 +49,6 @@ fn good_obj(dir: &Path, kd: &str, ke: &str) -> PathBuf {
         "mtllib s.mtl\no floor\nusemtl white\nv 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nf 1 4 3 2\n\
          o lamp\nusemtl light\nv 0.3 1 0.3\nv 0.7 1 0.3\nv 0.7 1 0.7\nv 0.3 1 0.7\nf 5 6 7 8\n",
     )
-}
-
-/// The Khronos validator's report on `path` (tools/validate-gltf.mjs), asserted to have
-/// no errors.
-fn validate_gltf(path: &Path) -> serde_json::Value {
-    let tools = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tools");
-    assert!(
-        tools.join("node_modules/gltf-validator").exists(),
-        "the glTF validator is not installed: run `npm ci --prefix tools` (scripts/test does this)"
-    );
-    let v = Command::new("node")
-        .arg(tools.join("validate-gltf.mjs"))
-        .arg(path)
-        .output()
-        .expect("node runs");
-    let report = String::from_utf8_lossy(&v.stdout);
-    assert!(
-        v.status.success(),
-        "validator on {}: {report}",
-        path.display()
-    );
-    let parsed: serde_json::Value = serde_json::from_str(&report).unwrap();
-    assert_eq!(
-        parsed["issues"]["numErrors"],
-        0,
-        "{}: {report}",
-        path.display()
-    );
-    parsed
 }
 
 /// `radiosity render SCENE --out OUT` must fail with `needle` and write nothing.
@@ -166,7 +140,7 @@ fn glb_passes_the_khronos_validator() {
     ]
     .concat());
     assert!(o.status.success(), "{}", stderr(&o));
-    let parsed = validate_gltf(&out.join("cornell-box.glb"));
+    let parsed = khronos::validate(&out.join("cornell-box.glb"));
     assert_eq!(parsed["issues"]["numWarnings"], 0, "{parsed}");
 }
 
@@ -1140,10 +1114,10 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
         "{report}"
     );
     assert!(report["png_scale"].as_f64().unwrap() > 0.0);
-    validate_gltf(&out.join("cornell-box.glb"));
+    khronos::validate(&out.join("cornell-box.glb"));
     // The unlit fallback: valid, every material unlit with the baked texture on TEXCOORD_1.
     let unlit = out.join("cornell-box-unlit.glb");
-    validate_gltf(&unlit);
+    khronos::validate(&unlit);
     // The GLB's JSON chunk: 12-byte header, then the chunk's length, type and bytes.
     let bytes = std::fs::read(&unlit).unwrap();
     let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
@@ -1177,7 +1151,7 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
     // Its unlit fallback carries the light in COLOR_0.
     assert!(vout.join("cornell-box-unlit.glb").is_file());
     for f in ["cornell-box.glb", "cornell-box-unlit.glb"] {
-        validate_gltf(&vout.join(f));
+        khronos::validate(&vout.join(f));
     }
     let bytes = std::fs::read(vout.join("cornell-box-unlit.glb")).unwrap();
     let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
@@ -1212,7 +1186,7 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
     let stem = obj.file_stem().unwrap().to_str().unwrap();
     let baked = oout.join(format!("{stem}.glb"));
     assert!(oout.join(format!("{stem}-lightmap.exr")).is_file());
-    validate_gltf(&baked);
+    khronos::validate(&baked);
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(oout.join(format!("{stem}-bake.json"))).unwrap())
             .unwrap();

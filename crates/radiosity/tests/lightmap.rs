@@ -13,6 +13,9 @@
 //! - The output passes the Khronos validator, keeps the input's nodes, materials and
 //!   texture coordinates, and is deterministic.
 
+#[path = "support/khronos.rs"]
+mod khronos;
+
 use glam::{DMat4, DVec2, DVec3};
 use radiosity::bake::{Lightmap, LightmapSettings};
 use radiosity::export::lightmap::{encode_srgb8, lightmapped_glb, srgb_scale, LightmapInfo};
@@ -21,7 +24,7 @@ use radiosity::scene::gltf::load_bake_input;
 use radiosity::scene::{Material, Polygon, Scene};
 use radiosity::settings::Settings;
 use radiosity::Solved;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 fn quad(c: [f64; 3], u: [f64; 3], v: [f64; 3], material: usize, group: usize) -> Polygon {
     let (c, u, v) = (DVec3::from(c), DVec3::from(u), DVec3::from(v));
@@ -236,21 +239,6 @@ fn texel_points<'a>(tris: &'a [Tri], lm: &Lightmap) -> Vec<(usize, DVec3, &'a Tr
         }
     }
     out
-}
-
-/// Asserts that the Khronos validator (tools/validate-gltf.mjs) finds no error in `path`.
-fn validate(path: &Path) {
-    let tools = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools");
-    let r = std::process::Command::new("node")
-        .arg(tools.join("validate-gltf.mjs"))
-        .arg(path)
-        .output()
-        .expect("node runs");
-    assert!(
-        r.status.success(),
-        "validator: {}",
-        String::from_utf8_lossy(&r.stdout)
-    );
 }
 
 fn luminance(c: DVec3) -> f64 {
@@ -641,7 +629,7 @@ fn the_output_is_valid_complete_and_deterministic() {
     }
     assert!(map.stats.texels > 500);
     // The Khronos validator: 0 errors.
-    validate(&out);
+    khronos::validate(&out);
 }
 
 #[test]
@@ -1217,5 +1205,5 @@ fn sparse_accessors_bake_as_their_dense_equivalent() {
     }
     let out = d.join("sparse-out.glb");
     std::fs::write(&out, &sparse.1).unwrap();
-    validate(&out);
+    khronos::validate(&out);
 }

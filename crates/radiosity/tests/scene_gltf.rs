@@ -4,6 +4,9 @@
 //! Khronos validator; non-convex polygons keep their area; textures and their coordinates
 //! come back.
 
+#[path = "support/khronos.rs"]
+mod khronos;
+
 use glam::{DVec2, DVec3};
 use radiosity::export::scene_gltf::{scene_glb, triangulation, write_scene_glb};
 use radiosity::geom::polygon_area_vector;
@@ -13,7 +16,6 @@ use radiosity::scene::{builtin::builtin, Material, Polygon, Scene, Texture};
 use radiosity::settings::Settings;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
@@ -76,21 +78,8 @@ fn round_trip(scene: &Scene, dir: &Path, name: &str) -> (PathBuf, Scene) {
 
 /// The Khronos validator's report on `path`; asserts that it found no errors and no warnings.
 fn khronos_validate(path: &Path) {
-    let tools = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tools");
-    assert!(
-        tools.join("node_modules/gltf-validator").exists(),
-        "the glTF validator is not installed: run `npm ci --prefix tools` (scripts/test does this)"
-    );
-    let v = Command::new("node")
-        .arg(tools.join("validate-gltf.mjs"))
-        .arg(path)
-        .output()
-        .expect("node runs");
-    let report = String::from_utf8_lossy(&v.stdout);
-    assert!(v.status.success(), "validator found errors: {report}");
-    let parsed: serde_json::Value = serde_json::from_str(&report).unwrap();
-    assert_eq!(parsed["issues"]["numErrors"], 0, "{report}");
-    assert_eq!(parsed["issues"]["numWarnings"], 0, "{report}");
+    let report = khronos::validate(path);
+    assert_eq!(report["issues"]["numWarnings"], 0, "{report}");
 }
 
 /// Each polygon as the writer's triangles (`triangulation`), positions rounded to

@@ -21,6 +21,9 @@
 //! `exposure x (albedo x E_closed / pi + Le)` (exposure from the file's extras) within 1 %
 //! (the lightmap's own error, under 1 % in `tests/lightmap.rs`) plus half an 8-bit step.
 
+#[path = "support/khronos.rs"]
+mod khronos;
+
 use glam::{DMat4, DVec2, DVec3};
 use radiosity::bake::LightmapSettings;
 use radiosity::export::lightmap::{srgb_scale, viewer_exposure};
@@ -257,18 +260,6 @@ fn bake_unlit(path: &Path, lm: &LightmapSettings) -> (Vec<u8>, u32, u32) {
     (glb, page.width, page.height)
 }
 
-fn validate(path: &Path) {
-    let tools = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools");
-    let r = std::process::Command::new("node")
-        .arg(tools.join("validate-gltf.mjs"))
-        .arg(path)
-        .output()
-        .expect("node runs");
-    let report = String::from_utf8_lossy(&r.stdout);
-    assert!(r.status.success(), "validator: {report}");
-    assert!(report.contains("\"numErrors\": 0"), "{report}");
-}
-
 /// A texel of the floor: node name, texel (x, y), world point at its centre, world size of a
 /// texel there.
 struct Sample {
@@ -365,7 +356,7 @@ fn the_unlit_texture_shows_albedo_times_irradiance_plus_emission() {
         ..LightmapSettings::default()
     };
     let (glb, w, h) = bake_unlit(&path, &lm);
-    validate(&path.with_file_name("unlit.glb"));
+    khronos::validate(&path.with_file_name("unlit.glb"));
     let (doc, buffers, images) = gltf::import_slice(&glb).unwrap();
     let input: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
     let out_json: serde_json::Value = {
@@ -477,7 +468,7 @@ fn the_cornell_box_fallback_is_valid_and_deterministic() {
         ..LightmapSettings::default()
     };
     let (a, _, _) = bake_unlit(&path, &lm);
-    validate(&path.with_file_name("unlit.glb"));
+    khronos::validate(&path.with_file_name("unlit.glb"));
     let (b, _, _) = bake_unlit(&path, &lm);
     assert_eq!(a, b, "two unlit outputs of one scene differ");
     let doc = gltf::Gltf::from_slice(&a).unwrap();
@@ -512,7 +503,7 @@ fn a_vertex_bake_fallback_shows_the_light_in_vertex_colours() {
             .unwrap();
     let out = d.join("vertex-unlit.glb");
     std::fs::write(&out, &glb).unwrap();
-    validate(&out);
+    khronos::validate(&out);
     let (doc, buffers, _) = gltf::import_slice(&glb).unwrap();
     let input_json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
