@@ -19,7 +19,11 @@ For each scene of SUITE (below, each with the reason it is in the suite) this sc
    render only, after a warm-up) and measured against the same reference the same way, and the
    time Mitsuba needs for our per-pixel error (log-log interpolation; beyond the ladder,
    extrapolated with error ~ 1/sqrt(time)), as scripts/equal_error.py does;
-5. prints the table (and writes it as markdown with --markdown FILE). The renders, their
+5. with --seeds N, renders each display again with seeds 2..N (image only, `--group-points
+   0`) and reports the image mean's bias over the N seeds: its mean, its standard deviation
+   from seed to seed and the worst seed (a scene whose light comes through a gap moves by
+   several per cent from seed to seed, so one seed's mean says little there);
+6. prints the table (and writes it as markdown with --markdown FILE). The renders, their
    logs and false-colour differences against the reference (`radiosity compare --diff`: red
    brighter, blue darker, saturating at 20 %) stay in CACHE/runs/SCENE-WxH/.
 
@@ -31,7 +35,7 @@ venv made by
     apt-get install libllvm19           # for mitsuba's llvm_ad_rgb variant (Debian 12)
 
     .venv-mitsuba/bin/python scripts/generalization.py [--scenes a,b] [--quick] \
-        [--cache /tmp/radiosity-suite] [--markdown table.md] [--no-mitsuba]
+        [--cache /tmp/radiosity-suite] [--markdown table.md] [--no-mitsuba] [--seeds N]
 
 The binary is target/release/radiosity of /work/main unless the environment variable
 RADIOSITY names another. References are cached outside the repository (--cache, default
@@ -270,7 +274,10 @@ def main():
     ap.add_argument("--no-mitsuba", action="store_true", help="leave out the Mitsuba references and timings")
     ap.add_argument("--max-mitsuba-spp", type=int, default=1024, help="top of the Mitsuba ladder (%(default)s)")
     ap.add_argument("--table-only", action="store_true", help="print the tables of the last run (CACHE/results.json) again")
+    ap.add_argument("--seeds", type=int, default=1, help="also render seeds 2..N and report the image mean over the N seeds (%(default)s)")
     args = ap.parse_args()
+    if args.seeds < 1:
+        sys.exit("--seeds must be at least 1")
     if args.table_only:
         r = json.load(open(pathlib.Path(args.cache) / "results.json"))
         return write_tables(r["rows"], r["refs"], r["total_s"], r["binary"], args.markdown)
@@ -306,11 +313,17 @@ def main():
             if not np.array_equal(load_exr(exr2), img):
                 log("  note: the image differs with --group-points 0")
             blk = noisy_error(blocks(img), ba, bb)[0]
+            # The image mean over further seeds (the first is the run above, seed 1).
+            biases = [c["mean_bias"]]
+            for seed in range(2, args.seeds + 1):
+                exr_s, _, _ = render(scene, size, wd / f"{disp}-seed-{seed}", extra + ["--group-points", "0", "--seed", str(seed)], log)
+                biases.append(compare(exr_s, ref_a, ref_b)["mean_bias"])
             ours.append(dict(scene=scene["name"], display=disp, bias=c["mean_bias"], blocks=blk,
                              pixel=c["relative_rmse"], resolution=c["resolution"], wall=wall, wall_image=wall2,
-                             elements=report.get("patches")))
+                             elements=report.get("patches"), seed_biases=biases))
             log(f"  {disp}: {wall:.1f} s ({wall2:.1f} s without group means), per pixel {100 * c['relative_rmse']:.2f} % (resolution "
-                f"{100 * c['resolution']:.2f} %), 8x8 blocks {100 * blk:.2f} %, mean {100 * c['mean_bias']:+.2f} %")
+                f"{100 * c['resolution']:.2f} %), 8x8 blocks {100 * blk:.2f} %, mean {100 * c['mean_bias']:+.2f} %"
+                + (f"; over {len(biases)} seeds {seed_summary(biases)}" if len(biases) > 1 else ""))
         refrow = dict(scene=scene["name"], reason=scene["reason"], size=size, pt=ref, mts=None)
         if scene.get("mitsuba") and HAVE_LLVM:
             m = Mitsuba(scene, size)
@@ -334,15 +347,28 @@ def main():
     write_tables(rows, refs, total, exe(), args.markdown)
 
 
+def seed_summary(biases):
+    """The image mean's bias over seeds: mean, standard deviation from seed to seed, the worst."""
+    m = sum(biases) / len(biases)
+    sd = math.sqrt(sum((b - m) ** 2 for b in biases) / (len(biases) - 1))
+    worst = max(biases, key=abs)
+    return f"{100 * m:+.2f} % (sd {100 * sd:.2f} %, worst {100 * worst:+.2f} %)"
+
+
 def write_tables(rows, refs, total, binary, markdown):
     pct = lambda x: f"{100 * x:.2f} %"
+    seeds = max(len(o.get("seed_biases") or [0]) for o in rows) if rows else 1
     lines = ["| scene | display | image mean bias | 8x8-block relative error | per-pixel relative RMSE | wall s | wall s without group means | Mitsuba s to the same per-pixel error | Mitsuba / ours (whole / without group means) |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    if seeds > 1:
+        lines[0] += f" image mean bias over {seeds} seeds |"
+        lines[1] += "---:|"
     for o in rows:
         px = pct(o["pixel"]) if o["pixel"] > o["resolution"] else f"< {pct(o['resolution'])}"
         mt = f"{o['mitsuba']:.1f}{o['how']}" if o.get("mitsuba") else ""
         ratio = f"{o['mitsuba'] / o['wall']:.1f}x / {o['mitsuba'] / o['wall_image']:.1f}x" if o.get("mitsuba") else ""
-        lines.append(f"| {o['scene']} | {o['display']} | {100 * o['bias']:+.2f} % | {pct(o['blocks'])} | {px} | {o['wall']:.1f} | {o['wall_image']:.1f} | {mt} | {ratio} |")
+        lines.append(f"| {o['scene']} | {o['display']} | {100 * o['bias']:+.2f} % | {pct(o['blocks'])} | {px} | {o['wall']:.1f} | {o['wall_image']:.1f} | {mt} | {ratio} |"
+                     + (f" {seed_summary(o['seed_biases'])} |" if seeds > 1 else ""))
     lines += ["", "| scene | why it is in the suite | size | reference: path tracer spp (2 halves), s | its noise per pixel / 8x8 blocks | Mitsuba reference spp, s | its noise per pixel / 8x8 | path tracer vs Mitsuba: mean, 8x8 blocks |",
               "|---|---|---|---:|---:|---:|---:|---:|"]
     for r in refs:
