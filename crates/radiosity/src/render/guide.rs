@@ -29,7 +29,7 @@
 //!   the sky).
 //! - The base share a is held out, not guessed: each patch learns a distribution from its
 //!   even samples and measures, on its odd samples, the second moment of each mixture in
-//!   [`SHARES`] against the usual choice ([`held_out_share`]); it keeps the least, or no
+//!   [`SHARES`] against the usual choice ([`held_out`]); it keeps the least, or no
 //!   guide where none wins (a ground patch that a sun shadow crosses: the learned sun is
 //!   right for half of it and wrong for the other). A node takes the most cautious share of
 //!   the patches around it.
@@ -76,7 +76,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 /// The shares of a guided light sample's choice left to the usual choice that a patch
-/// chooses among (by held-out second moment, [`held_out_share`]).
+/// chooses among (by held-out second moment, [`held_out`]).
 pub(crate) const SHARES: [f64; 3] = [0.1, 0.25, 0.5];
 /// Most learning samples per patch.
 pub(crate) const MAX_RAYS: u32 = 1024;
@@ -605,7 +605,7 @@ pub(crate) fn learn_patch(
     rng: &mut impl rand::Rng,
 ) -> Option<Learned> {
     let lit = lit_samples(view, patch, rays, rng, |_, _, _, _| {});
-    let share = held_out_share(clusters, &lit);
+    let (share, _) = held_out(clusters, &lit);
     if share >= 1.0 {
         return None;
     }
@@ -629,13 +629,8 @@ fn cluster_moments<'a>(
 
 /// The base share of [`SHARES`] (or 1) with the least second moment on the odd samples of
 /// `lit` (entry, luminance, probability, index) under its mixture with the distribution the
-/// even ones give.
-fn held_out_share(clusters: &EmitterClusters, lit: &[(usize, f64, f64, u32)]) -> f64 {
-    held_out(clusters, lit).0
-}
-
-/// [`held_out_share`] and the sum over the odd samples of the chosen estimator's squares
-/// (its second moment times the number of odd samples cast, the unlit ones adding zeros).
+/// even ones give, and the sum over the odd samples of that estimator's squares (its second
+/// moment times the number of odd samples cast, the unlit ones adding zeros).
 fn held_out(clusters: &EmitterClusters, lit: &[(usize, f64, f64, u32)]) -> (f64, f64) {
     let Some(l) = cluster_moments(clusters, lit.iter().filter(|s| s.3 % 2 == 0)) else {
         let plain: f64 = lit.iter().filter(|s| s.3 % 2 == 1).map(|s| s.1 * s.1).sum();
