@@ -1,6 +1,8 @@
 //! `radiosity bake`: solve a glTF scene, bake a lightmap over its own meshes by final gather,
 //! and write the same glTF with TEXCOORD_1 and the lightmap (NAME.glb), the lightmap as HDR
-//! (NAME-lightmap.exr, irradiance) and 8-bit sRGB with a stated scale (NAME-lightmap.png),
+//! (NAME-lightmap.exr, irradiance) and 8-bit sRGB with a stated scale (NAME-lightmap.png;
+//! a paged lightmap, `--texel-size` with `--lightmap-size`, one of each per page:
+//! NAME-lightmap-0.exr, ...),
 //! the solve's report (NAME.json) and the bake's (NAME-bake.json); and the unlit fallback
 //! (NAME-unlit.glb: the light baked into `KHR_materials_unlit` base colours, tone-mapped with
 //! the viewer's starting exposure (and `--filmic`), for viewers without lightmap support; a
@@ -23,13 +25,15 @@ pub struct BakeArgs {
     /// one (a built-in scene, OBJ, Mitsuba) is written as a glTF and that is lightmapped.
     #[command(flatten)]
     pub render: RenderArgs,
-    /// World size of a lightmap texel in metres (a fixed density; the page grows to fit).
-    /// Without it, the highest density that fits --lightmap-size.
+    /// World size of a lightmap texel in metres (a fixed density; the page grows to fit,
+    /// or with --lightmap-size as many pages of that size as needed). Without it, the highest
+    /// density that fits --lightmap-size.
     #[arg(long, allow_negative_numbers = true)]
     pub texel_size: Option<f64>,
-    /// Lightmap page size in texels when --texel-size is not given.
-    #[arg(long, default_value_t = 1024)]
-    pub lightmap_size: u32,
+    /// Lightmap page size in texels [default: 1024]. With --texel-size: the size of every
+    /// page, as many pages as the density needs (NAME-lightmap-P.png/.exr, P = 0, 1, ...).
+    #[arg(long)]
+    pub lightmap_size: Option<u32>,
     /// Empty texels around each chart (filled by dilation after the bake).
     #[arg(long, default_value_t = 2)]
     pub padding: u32,
@@ -75,7 +79,8 @@ pub fn run(a: BakeArgs) -> Result<()> {
     let settings = settings_from(&a.render)?;
     let lm = LightmapSettings {
         texel_size: a.texel_size,
-        size: a.lightmap_size,
+        size: a.lightmap_size.unwrap_or(1024),
+        paged: a.texel_size.is_some() && a.lightmap_size.is_some(),
         padding: a.padding,
         keep_uvs: !a.unwrap,
         accuracy: a.bake_accuracy,
@@ -174,18 +179,30 @@ pub fn run(a: BakeArgs) -> Result<()> {
             export::lightmap::srgb_scale(&all, &vec![true; all.len()])
         }
     };
-    let png = match &baked {
-        Some((_, l)) => {
-            let rgb = export::lightmap::encode_srgb8(&l.irradiance, scale);
-            Some(export::image::png_rgb8(
-                &rgb, l.width, l.height, "lightmap",
-            )?)
+    // One PNG and EXR per page: NAME-lightmap.png, or NAME-lightmap-P.png when paged.
+    let pages = baked.as_ref().map_or(0, |(_, l)| l.pages);
+    let page_name = |p: u32, ext: &str| {
+        if pages > 1 {
+            format!("{name}-lightmap-{p}.{ext}")
+        } else {
+            format!("{name}-lightmap.{ext}")
         }
-        None => None,
     };
-    let exr_name = format!("{name}-lightmap.exr");
+    let mut pngs = Vec::new();
+    if let Some((_, l)) = &baked {
+        for p in 0..l.pages {
+            let rgb = export::lightmap::encode_srgb8(l.page(&l.irradiance, p), scale);
+            pngs.push(export::image::png_rgb8(
+                &rgb,
+                l.width,
+                l.page_height(),
+                "lightmap",
+            )?);
+        }
+    }
+    let exr_names: Vec<String> = (0..pages).map(|p| page_name(p, "exr")).collect();
     let info = export::lightmap::LightmapInfo {
-        png: png.clone(),
+        pngs: pngs.clone(),
         vertex_irradiance: vertex.as_ref().map(|v| {
             v.iter()
                 .map(|i| i.iter().map(|e| e.as_vec3().to_array()).collect())
@@ -193,7 +210,7 @@ pub fn run(a: BakeArgs) -> Result<()> {
         }),
         scale,
         unit: unit.into(),
-        exr_name: exr_name.clone(),
+        exr_names: exr_names.clone(),
         camera: solved
             .camera(&settings)
             .ok()
@@ -213,10 +230,22 @@ pub fn run(a: BakeArgs) -> Result<()> {
     let unlit_exposure = export::lightmap::viewer_exposure(scale);
     if let Some((layout, lightmap)) = &baked {
         let page = radiosity::bake::unlit::radiance(&input, layout, lightmap, lm.padding);
-        let rgb =
-            export::unlit::encode_srgb8(&page.radiance, unlit_exposure, settings.output.curve);
+        let mut unlit_pngs = Vec::new();
+        for p in 0..lightmap.pages {
+            let rgb = export::unlit::encode_srgb8(
+                lightmap.page(&page.radiance, p),
+                unlit_exposure,
+                settings.output.curve,
+            );
+            unlit_pngs.push(export::image::png_rgb8(
+                &rgb,
+                page.width,
+                lightmap.page_height(),
+                "unlit texture",
+            )?);
+        }
         let unlit = export::unlit::UnlitInfo {
-            png: export::image::png_rgb8(&rgb, page.width, page.height, "unlit texture")?,
+            pngs: unlit_pngs,
             exposure_scale: unlit_exposure,
             curve: settings.output.curve,
             camera: info.camera.clone(),
@@ -240,18 +269,21 @@ pub fn run(a: BakeArgs) -> Result<()> {
         )?;
         export::write_atomic(&set.stage(&format!("{name}-unlit.glb")), &glb)?;
     }
-    if let (Some((_, lightmap)), Some(png)) = (&baked, &png) {
-        export::write_atomic(&set.stage(&format!("{name}-lightmap.png")), png)?;
-        let image = radiosity::Image {
-            width: lightmap.width,
-            height: lightmap.height,
-            pixels: lightmap
-                .irradiance
-                .iter()
-                .map(|v| v.as_vec3().to_array())
-                .collect(),
-        };
-        export::image::write_exr(&set.stage(&exr_name), &image)?;
+    if let Some((_, lightmap)) = &baked {
+        for (p, png) in pngs.iter().enumerate() {
+            let p = p as u32;
+            export::write_atomic(&set.stage(&page_name(p, "png")), png)?;
+            let image = radiosity::Image {
+                width: lightmap.width,
+                height: lightmap.page_height(),
+                pixels: lightmap
+                    .page(&lightmap.irradiance, p)
+                    .iter()
+                    .map(|v| v.as_vec3().to_array())
+                    .collect(),
+            };
+            export::image::write_exr(&set.stage(&page_name(p, "exr")), &image)?;
+        }
     }
     export::report::write_report(&set.stage(&format!("{name}.json")), solved.report())?;
     let mut bake_report = serde_json::json!({
@@ -266,7 +298,8 @@ pub fn run(a: BakeArgs) -> Result<()> {
             lightmap.stats.texels as f64 / (lightmap.width as f64 * lightmap.height as f64);
         let r = &mut bake_report;
         r["width"] = serde_json::json!(lightmap.width);
-        r["height"] = serde_json::json!(lightmap.height);
+        r["height"] = serde_json::json!(lightmap.page_height());
+        r["pages"] = serde_json::json!(lightmap.pages);
         r["texels_per_metre"] = serde_json::json!(layout.texels_per_unit);
         r["charts"] = serde_json::json!(layout.charts);
         r["kept_input_uvs"] = serde_json::json!(layout.kept_input_uvs);
@@ -296,10 +329,15 @@ pub fn run(a: BakeArgs) -> Result<()> {
     let written = set.commit()?;
     if let Some((layout, lightmap)) = &baked {
         let s = &lightmap.stats;
+        let pages = if lightmap.pages > 1 {
+            format!("{} pages of ", lightmap.pages)
+        } else {
+            String::new()
+        };
         eprintln!(
-            "lightmap {} x {} ({:.0} % used by charts, {} texels baked, {} pushed out of geometry), {:.0} gather rays per texel; {} seam edges stitched (largest jump {:.2} % -> {:.2} %)",
+            "lightmap {pages}{} x {} ({:.0} % used by charts, {} texels baked, {} pushed out of geometry), {:.0} gather rays per texel; {} seam edges stitched (largest jump {:.2} % -> {:.2} %)",
             lightmap.width,
-            lightmap.height,
+            lightmap.page_height(),
             100.0 * layout.utilization,
             s.texels,
             s.pushed_out,

@@ -217,16 +217,17 @@ fn dump_row(
 ) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
     let info = radiosity::export::lightmap::LightmapInfo {
-        png: Some(radiosity::export::image::png_rgb8(
+        // (The bench's layouts are one page: no --lightmap-size with its texel sizes.)
+        pngs: vec![radiosity::export::image::png_rgb8(
             &radiosity::export::lightmap::encode_srgb8(&map.irradiance, 1.0),
             map.width,
             map.height,
             "lightmap",
-        )?),
+        )?],
         vertex_irradiance: None,
         scale: 1.0,
         unit: "W/m^2".into(),
-        exr_name: format!("{stem}-lightmap.exr"),
+        exr_names: vec![format!("{stem}-lightmap.exr")],
         camera: None,
     };
     let glb = radiosity::export::lightmap::lightmapped_glb(input, layout, &info)?;

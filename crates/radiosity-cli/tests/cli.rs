@@ -1208,6 +1208,43 @@ fn bake_writes_a_lightmapped_gltf_and_refuses_what_it_cannot_bake() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(dout.join("cornell-box.glb").is_file());
     assert!(dout.join("cornell-box-lightmap.png").is_file());
+    // A fixed density with a page size: as many pages as needed, a PNG and an EXR each.
+    let pout = t.path().join("paged");
+    let o = run(&[
+        "bake",
+        glb.to_str().unwrap(),
+        "--out",
+        pout.to_str().unwrap(),
+        "--texel-size",
+        "0.04",
+        "--lightmap-size",
+        "32",
+        "--bake-accuracy",
+        "0.2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(pout.join("cornell-box-bake.json")).unwrap())
+            .unwrap();
+    let pages = report["pages"].as_u64().unwrap();
+    assert!(pages >= 2, "{report}");
+    assert_eq!(report["height"], 32, "{report}");
+    assert!(stderr(&o).contains(&format!("lightmap {pages} pages of 32 x 32")));
+    for p in 0..pages {
+        for ext in ["png", "exr"] {
+            let f = pout.join(format!("cornell-box-lightmap-{p}.{ext}"));
+            assert!(f.is_file(), "{} missing", f.display());
+        }
+        let png = image::open(pout.join(format!("cornell-box-lightmap-{p}.png"))).unwrap();
+        assert_eq!((png.width(), png.height()), (32, 32));
+    }
+    assert!(!pout.join("cornell-box-lightmap.png").exists());
+    assert!(!pout
+        .join(format!("cornell-box-lightmap-{pages}.png"))
+        .exists());
+    for f in ["cornell-box.glb", "cornell-box-unlit.glb"] {
+        khronos::validate(&pout.join(f));
+    }
     let none = t.path().join("none");
     // A bad setting names its flag.
     assert_fails(

@@ -897,9 +897,9 @@ fn viewer_shows_a_baked_lightmap_as_the_gather_still_shows_the_scene() {
         "--spp",
         "4",
     ]);
-    let server = Server::start(&b.join("cornell-box.glb"));
-    let mut shots = Vec::new();
-    for mode in ["lightmap", "irradiance", "vertex"] {
+    // A screenshot of the viewer serving `glb` in `mode`.
+    let shoot = |glb: &Path, mode: &str| {
+        let server = Server::start(glb);
         let png = t.path().join(format!("{mode}.png"));
         let o = Command::new("node")
             .arg(tools.join("viewer-shot.mjs"))
@@ -923,8 +923,12 @@ fn viewer_shows_a_baked_lightmap_as_the_gather_still_shows_the_scene() {
         assert_eq!(result["errors"], serde_json::json!([]), "page errors");
         assert_eq!(result["apiError"], serde_json::Value::Null);
         assert_eq!(result["mode"], mode);
-        shots.push(load_png(&png));
-    }
+        load_png(&png)
+    };
+    let shots: Vec<Png> = ["lightmap", "irradiance", "vertex"]
+        .iter()
+        .map(|mode| shoot(&b.join("cornell-box.glb"), mode))
+        .collect();
     let still = load_png(&r.join("cornell-box.png"));
     let lit = &shots[0];
     let (ml, ms) = (lit.mean(), still.mean());
@@ -994,6 +998,42 @@ fn viewer_shows_a_baked_lightmap_as_the_gather_still_shows_the_scene() {
         checked += 1;
     }
     assert!(checked >= 2, "only {checked} floor points to compare");
+    // A paged lightmap (the same density in pages of 128 texels: each material reads its
+    // page's texture) looks as the one-page lightmap does.
+    let texel = 1.0
+        / serde_json::from_slice::<serde_json::Value>(
+            &std::fs::read(b.join("cornell-box-bake.json")).unwrap(),
+        )
+        .unwrap()["texels_per_metre"]
+            .as_f64()
+            .unwrap();
+    let pb = t.path().join("paged");
+    run(&[
+        "bake",
+        input.to_str().unwrap(),
+        "--out",
+        pb.to_str().unwrap(),
+        "--texel-size",
+        &texel.to_string(),
+        "--lightmap-size",
+        "128",
+        "--bake-accuracy",
+        "0.05",
+    ]);
+    assert!(
+        pb.join("cornell-box-lightmap-3.png").is_file(),
+        "fewer than 4 pages"
+    );
+    let paged = shoot(&pb.join("cornell-box.glb"), "lightmap");
+    let (mp, diff) = (paged.mean(), paged.mean_abs_diff(lit));
+    eprintln!("paged lightmap view {mp:?}, one page {ml:?}, mean abs diff {diff:.2}");
+    for k in 0..3 {
+        assert!(
+            (mp[k] - ml[k]).abs() < 2.0,
+            "mean colour: paged {mp:?} vs one page {ml:?}"
+        );
+    }
+    assert!(diff < 4.0, "mean abs difference {diff:.2} of 255");
 }
 
 /// A mesh's vertex bake as the .glb holds it: world positions (its node untransformed),

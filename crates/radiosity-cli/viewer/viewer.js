@@ -443,17 +443,25 @@ function loop(now) {
 function load() {
   new GLTFLoader().load('/scene.glb', async (gltf) => {
     info = gltf.userData?.radiosity ?? {};
-    let lightmap = null;
-    if (info.lightmap) {
-      try {
-        lightmap = await gltf.parser.getDependency('texture', info.lightmap.index);
-        lightmap.colorSpace = THREE.SRGBColorSpace;
-        lightmap.flipY = false;
-        lightmap.needsUpdate = true;
-      } catch (e) {
-        api.error = `cannot read the lightmap: ${e?.message ?? e}`;
+    // The lightmap textures by index: one, or one per page of a paged lightmap (each
+    // material's extras.radiosity_lightmap names its page's texture).
+    const lightmaps = new Map();
+    const lightmapTexture = async (index) => {
+      if (!lightmaps.has(index)) {
+        let t = null;
+        try {
+          t = await gltf.parser.getDependency('texture', index);
+          t.colorSpace = THREE.SRGBColorSpace;
+          t.flipY = false;
+          t.needsUpdate = true;
+        } catch (e) {
+          api.error = `cannot read the lightmap: ${e?.message ?? e}`;
+        }
+        lightmaps.set(index, t);
       }
-    }
+      return lightmaps.get(index);
+    };
+    if (info.lightmap) await lightmapTexture(info.lightmap.index);
     info.scene = info.scene || gltf.scene.children[0]?.name;
     const meshes = [];
     gltf.scene.traverse((o) => { if (o.isMesh) meshes.push(o); });
@@ -478,6 +486,8 @@ function load() {
       scene.add(front, back);
       vertexMeshes.push(front);
       const vertexE = g.attributes._irradiance;
+      const lmIndex = m.material?.userData?.radiosity_lightmap?.index ?? info.lightmap?.index;
+      const lightmap = info.lightmap && lmIndex !== undefined ? await lightmapTexture(lmIndex) : null;
       const lmUv = (lightmap && (g.attributes.uv1 ?? g.attributes.uv2)) || null;
       if (lmUv || vertexE) {
         const n = g.attributes.position.count;

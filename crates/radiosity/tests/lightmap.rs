@@ -137,15 +137,24 @@ fn bake(
     let (layout, lightmap, _) = solved.bake_lightmap(&input, lm, &|_, _, _| {}).unwrap();
     let scale = srgb_scale(&lightmap.irradiance, &lightmap.covered);
     let rgb = encode_srgb8(&lightmap.irradiance, scale);
+    let page_bytes = rgb.len() / lightmap.pages as usize;
     let info = LightmapInfo {
-        png: Some(
-            radiosity::export::image::png_rgb8(&rgb, lightmap.width, lightmap.height, "lightmap")
-                .unwrap(),
-        ),
+        pngs: rgb
+            .chunks(page_bytes)
+            .map(|page| {
+                radiosity::export::image::png_rgb8(
+                    page,
+                    lightmap.width,
+                    lightmap.page_height(),
+                    "lightmap",
+                )
+                .unwrap()
+            })
+            .collect(),
         vertex_irradiance: None,
         scale,
         unit: "W/m^2".into(),
-        exr_name: "x.exr".into(),
+        exr_names: (0..lightmap.pages).map(|p| format!("x-{p}.exr")).collect(),
         camera: None,
     };
     let glb = lightmapped_glb(&input, &layout, &info).unwrap();
@@ -161,10 +170,24 @@ struct Tri {
     node: String,
 }
 
-/// Every triangle of the output .glb with its TEXCOORD_1 in texel units of `lm`.
+/// Every triangle of the output .glb with its TEXCOORD_1 in texel units of `lm` (of its stack
+/// of pages, when paged: a primitive's page is its material's `radiosity_lightmap.page`).
 fn triangles(glb: &[u8], lm: &Lightmap) -> Vec<Tri> {
     let (doc, buffers, _) = gltf::import_slice(glb).unwrap();
-    let size = DVec2::new(lm.width as f64, lm.height as f64);
+    let json = split_glb(glb).0;
+    let size = DVec2::new(lm.width as f64, lm.page_height() as f64);
+    let page_of = |mesh: usize, prim: usize| -> f64 {
+        let m = &json["meshes"][mesh]["primitives"][prim]["material"];
+        let page = m.as_u64().and_then(|m| {
+            json["materials"][m as usize]["extras"]["radiosity_lightmap"]["page"].as_u64()
+        });
+        assert_eq!(
+            page.is_some(),
+            lm.pages > 1,
+            "a paged lightmap's materials name their page"
+        );
+        page.unwrap_or(0) as f64
+    };
     let mut out = Vec::new();
     fn walk(n: gltf::Node, parent: DMat4, f: &mut dyn FnMut(&gltf::Node, DMat4)) {
         let m = parent
@@ -185,11 +208,12 @@ fn triangles(glb: &[u8], lm: &Lightmap) -> Vec<Tri> {
                     .unwrap()
                     .map(|p| world.transform_point3(DVec3::from(p.map(|x| x as f64))))
                     .collect();
+                let page = page_of(mesh.index(), prim.index());
                 let uv: Vec<DVec2> = r
                     .read_tex_coords(1)
                     .expect("every primitive has TEXCOORD_1")
                     .into_f32()
-                    .map(|t| DVec2::new(t[0] as f64, t[1] as f64) * size)
+                    .map(|t| (DVec2::new(t[0] as f64, t[1] as f64 + page)) * size)
                     .collect();
                 let idx: Vec<u32> = r.read_indices().unwrap().into_u32().collect();
                 for t in idx.chunks_exact(3) {
@@ -308,6 +332,138 @@ fn a_plane_under_an_area_light_matches_the_closed_form() {
         worst < 0.01,
         "largest relative error {worst:.4} over {n} texels"
     );
+}
+
+#[test]
+fn a_paged_lightmap_matches_the_closed_form_on_every_page_and_validates() {
+    // The floor as 4 x 4 separate tiles (2 mm gaps: each its own chart) under the off-centre
+    // lamp; at 2.5 cm texels a tile is about 20 texels, and pages of 48 texels hold a few
+    // tiles each, so the floor's one primitive lies on several pages and must be split.
+    let l = 5.0;
+    let mut polys = Vec::new();
+    for i in 0..4 {
+        for j in 0..4 {
+            let (x, z) = (-1.0 + 0.5 * i as f64 + 0.001, 1.0 - 0.5 * j as f64 - 0.001);
+            polys.push(quad(
+                [x, 0.0, z],
+                [0.498, 0.0, 0.0],
+                [0.0, 0.0, -0.498],
+                0,
+                0,
+            ));
+        }
+    }
+    polys.push(quad(
+        [-0.2, 0.8, -0.3],
+        [0.6, 0.0, 0.0],
+        [0.0, 0.0, 0.4],
+        1,
+        1,
+    ));
+    let s = scene(
+        "paged",
+        polys,
+        vec![Material::diffuse("white", [0.5; 3]), lamp(l)],
+        &["floor", "lamp"],
+    );
+    let lm = LightmapSettings {
+        texel_size: Some(0.025),
+        size: 48,
+        paged: true,
+        ..LightmapSettings::default()
+    };
+    let (glb, map, out) = bake(&s, "paged", &lm, &quick_settings());
+    assert!(map.pages >= 3, "{} pages", map.pages);
+    assert_eq!(map.height, map.pages * 48);
+    // Every texel the floor's triangles cover, read through each primitive's own page.
+    let tris = triangles(&glb, &map);
+    let pts = texel_points(&tris, &map);
+    let mut worst: f64 = 0.0;
+    let mut per_page = vec![0usize; map.pages as usize];
+    for (k, p, t) in &pts {
+        if t.node != "floor" {
+            continue;
+        }
+        let want = under_rectangle(*p, [-0.2, 0.4], [-0.3, 0.1], 0.8, l);
+        let got = luminance(map.irradiance[*k]);
+        worst = worst.max((got - want).abs() / want);
+        per_page[*k / (48 * 48)] += 1;
+    }
+    let n: usize = per_page.iter().sum();
+    assert!(n > 4000, "{n} floor texels");
+    assert!(
+        per_page.iter().filter(|&&c| c > 0).count() as u32 >= map.pages - 1,
+        "floor texels per page {per_page:?}"
+    );
+    assert!(
+        worst < 0.01,
+        "largest relative error {worst:.4} over {n} texels"
+    );
+    // One texture per page, each read by a material; the floor split into primitives.
+    let (json, _) = split_glb(&glb);
+    let pages = json["extras"]["radiosity"]["pages"].as_array().unwrap();
+    assert_eq!(pages.len(), map.pages as usize);
+    for (p, page) in pages.iter().enumerate() {
+        let readers = json["materials"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|m| m["extras"]["radiosity_lightmap"]["index"] == page["index"])
+            .count();
+        assert!(readers >= 1, "page {p}'s texture is read by no material");
+    }
+    let floor_prims = json["meshes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["name"] == "floor")
+        .map(|m| m["primitives"].as_array().unwrap().len())
+        .unwrap();
+    assert!(floor_prims >= 2, "{floor_prims} floor primitives");
+    eprintln!(
+        "{} pages, floor texels per page {per_page:?}, {floor_prims} floor primitives, worst {worst:.4}",
+        map.pages
+    );
+    khronos::validate(&out);
+    // The unlit fallback: one base colour texture per page, each material its page's.
+    let input = load_bake_input(&out.with_file_name("paged.glb")).unwrap();
+    let layout = radiosity::bake::layout::layout(&input.instances, &lm, &input.file)
+        .unwrap()
+        .0;
+    let radiance = radiosity::bake::unlit::radiance(&input, &layout, &map, lm.padding);
+    let rgb = radiosity::export::unlit::encode_srgb8(
+        &radiance.radiance,
+        1.0,
+        radiosity::render::tonemap::Curve::Linear,
+    );
+    let info = radiosity::export::unlit::UnlitInfo {
+        pngs: rgb
+            .chunks(rgb.len() / map.pages as usize)
+            .map(|page| radiosity::export::image::png_rgb8(page, map.width, 48, "unlit").unwrap())
+            .collect(),
+        exposure_scale: 1.0,
+        curve: radiosity::render::tonemap::Curve::Linear,
+        camera: None,
+    };
+    let unlit = radiosity::export::unlit::unlit_glb(&input, &layout, &info).unwrap();
+    let unlit_path = out.with_file_name("paged-unlit.glb");
+    std::fs::write(&unlit_path, &unlit).unwrap();
+    let (uj, _) = split_glb(&unlit);
+    let mut textures = std::collections::BTreeSet::new();
+    for m in uj["materials"].as_array().unwrap() {
+        if let Some(d) = m["extras"].get("radiosity_unlit") {
+            let t = &m["pbrMetallicRoughness"]["baseColorTexture"]["index"];
+            assert_eq!(t, &d["index"]);
+            textures.insert(t.as_u64().unwrap());
+        }
+    }
+    assert!(
+        textures.len() as u32 >= map.pages - 1,
+        "{} unlit textures for {} pages",
+        textures.len(),
+        map.pages
+    );
+    khronos::validate(&unlit_path);
 }
 
 #[test]
@@ -672,7 +828,7 @@ fn a_vertex_bake_matches_the_closed_form_at_the_input_vertices() {
         .bake_vertices(&input, &LightmapSettings::default(), &|_| {})
         .unwrap();
     let info = LightmapInfo {
-        png: None,
+        pngs: Vec::new(),
         vertex_irradiance: Some(
             values
                 .iter()
@@ -681,7 +837,7 @@ fn a_vertex_bake_matches_the_closed_form_at_the_input_vertices() {
         ),
         scale: 1.0,
         unit: "W/m^2".into(),
-        exr_name: String::new(),
+        exr_names: Vec::new(),
         camera: None,
     };
     let layout = radiosity::bake::Layout::identity(&input.instances);
@@ -776,6 +932,10 @@ fn bad_inputs_are_refused_with_their_reason() {
             accuracy: 0.0,
             ..LightmapSettings::default()
         },
+        LightmapSettings {
+            paged: true,
+            ..LightmapSettings::default()
+        },
     ] {
         let e = bad.validate().expect_err("accepted");
         assert!(e.to_string().contains("`lightmap."), "{e}");
@@ -789,6 +949,21 @@ fn bad_inputs_are_refused_with_their_reason() {
     let e = radiosity::bake::layout::layout(&input.instances, &tiny, &input.file)
         .expect_err("a page of 10^12 texels");
     assert!(e.to_string().contains("--texel-size"), "{e}");
+    // Paged: a chart larger than a page, and pages beyond what a bake holds, are refused.
+    for (texel, size, what) in [(0.01, 16, "--lightmap-size"), (1e-4, 8192, "in memory")] {
+        let paged = LightmapSettings {
+            texel_size: Some(texel),
+            size,
+            paged: true,
+            ..LightmapSettings::default()
+        };
+        let e = radiosity::bake::layout::layout(&input.instances, &paged, &input.file)
+            .expect_err("refused");
+        assert!(
+            e.to_string().contains(what) && e.to_string().contains("--texel-size"),
+            "{e}"
+        );
+    }
 }
 
 #[test]
@@ -1172,14 +1347,14 @@ fn sparse_accessors_bake_as_their_dense_equivalent() {
         let (layout, map, _) = solved.bake_lightmap(&input, &lm, &|_, _, _| {}).unwrap();
         let rgb = encode_srgb8(&map.irradiance, 1.0);
         let info = LightmapInfo {
-            png: Some(
+            pngs: vec![
                 radiosity::export::image::png_rgb8(&rgb, map.width, map.height, "lightmap")
                     .unwrap(),
-            ),
+            ],
             vertex_irradiance: None,
             scale: 1.0,
             unit: "W/m^2".into(),
-            exr_name: "x.exr".into(),
+            exr_names: vec!["x.exr".into()],
             camera: None,
         };
         let glb = lightmapped_glb(&input, &layout, &info).unwrap();

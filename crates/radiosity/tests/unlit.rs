@@ -250,7 +250,9 @@ fn bake_unlit(path: &Path, lm: &LightmapSettings) -> (Vec<u8>, u32, u32) {
     let exposure = viewer_exposure(srgb_scale(&lightmap.irradiance, &lightmap.covered));
     let rgb = encode_srgb8(&page.radiance, exposure, Curve::Linear);
     let info = UnlitInfo {
-        png: radiosity::export::image::png_rgb8(&rgb, page.width, page.height, "unlit").unwrap(),
+        pngs: vec![
+            radiosity::export::image::png_rgb8(&rgb, page.width, page.height, "unlit").unwrap(),
+        ],
         exposure_scale: exposure,
         curve: Curve::Linear,
         camera: None,

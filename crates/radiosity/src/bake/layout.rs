@@ -1,11 +1,20 @@
 //! Lightmap UVs: the input's own TEXCOORD_1 when it is valid, else an unwrap and packing of
-//! every primitive instance into one atlas page with the `uvunwrap` crate.
+//! every primitive instance into an atlas with the `uvunwrap` crate: one page, or, with
+//! `LightmapSettings::paged`, as many pages of `size` x `size` texels as the fixed texel
+//! density needs (how engines lay out lightmaps: Unity's "max lightmap size", Godot's slices).
 //!
 //! Input: the glTF's primitive instances in world space (a mesh drawn by two nodes is two
 //! instances: each needs its own texels) and [`LightmapSettings`]. Output: a [`Layout`]: the
-//! page size and, per instance, its vertices (each an input vertex `xref` with a lightmap
-//! `uv` in [0, 1] page coordinates, v down as in glTF: (0, 0) is the top-left corner of
-//! texel row 0) and triangles (the input's, in order, indexing the new vertices).
+//! atlas size and, per instance, its vertices (each an input vertex `xref` with a lightmap
+//! `uv`, v down as in glTF: (0, 0) is the top-left corner of texel row 0) and triangles (the
+//! input's, in order, indexing the new vertices).
+//!
+//! Pages are stacked: the bake sees one image of `width` x `height` texels holding the
+//! `pages` pages one below the other (page p's rows are `p * height / pages` onwards), and
+//! every `uv` is in [0, 1] over that stack, so rasterizing, dilation and seam stitching need
+//! no notion of pages (a chart lies on one page; charts keep `padding` texels from the page
+//! edges, so dilation never crosses into the next page). The exporters split the stack back
+//! into pages ([`Layout::page_of`], [`page_uv`]). A triangle lies on one page.
 //!
 //! Validity of an input TEXCOORD_1 (every instance must have one, and each mesh may be drawn
 //! once only, since instances need distinct texels): finite, within [0, 1], and no texel
@@ -28,17 +37,19 @@ pub const MAX_SIDE: u32 = 8192;
 /// The lightmap UVs of every instance.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Layout {
-    /// Page width in texels.
+    /// Width in texels (of every page).
     pub width: u32,
-    /// Page height in texels.
+    /// Height in texels of the stack of all pages (`pages` times a page's height).
     pub height: u32,
+    /// Pages in the stack (1 unless the layout is paged).
+    pub pages: u32,
     /// Per instance, in the input's order.
     pub meshes: Vec<LaidOut>,
-    /// Share of the page's texels covered by charts (0..1).
+    /// Share of the atlas' texels covered by charts (0..1).
     pub utilization: f64,
     /// Texels per metre.
     pub texels_per_unit: f64,
-    /// Charts in the page (0 when the input's UVs were kept).
+    /// Charts in the atlas (0 when the input's UVs were kept).
     pub charts: u32,
     /// The input's TEXCOORD_1 was kept (vertices and triangles unchanged).
     pub kept_input_uvs: bool,
@@ -51,6 +62,7 @@ impl Layout {
         Layout {
             width: 0,
             height: 0,
+            pages: 1,
             meshes: instances
                 .iter()
                 .map(|i| LaidOut {
@@ -65,6 +77,26 @@ impl Layout {
             kept_input_uvs: true,
         }
     }
+
+    /// Height of one page in texels.
+    pub fn page_height(&self) -> u32 {
+        self.height / self.pages.max(1)
+    }
+
+    /// The page of triangle `t` of `mesh` (the page its UV centroid lies on).
+    pub fn page_of(&self, mesh: &LaidOut, t: usize) -> u32 {
+        let v: f64 = (0..3)
+            .map(|k| mesh.uv[mesh.indices[3 * t + k] as usize][1] as f64)
+            .sum::<f64>()
+            / 3.0;
+        ((v * self.pages as f64).floor().max(0.0) as u32).min(self.pages.saturating_sub(1))
+    }
+}
+
+/// A stacked `uv` (see the module doc) in [0, 1] coordinates of its `page` of `pages`.
+pub fn page_uv(uv: [f32; 2], page: u32, pages: u32) -> [f32; 2] {
+    let v = uv[1] as f64 * pages as f64 - page as f64;
+    [uv[0], v.clamp(0.0, 1.0) as f32]
 }
 
 /// One instance's vertices and triangles with lightmap UVs.
@@ -206,6 +238,7 @@ fn kept(
     Ok(Layout {
         width,
         height,
+        pages: 1,
         meshes: instances
             .iter()
             .map(|i| LaidOut {
@@ -241,7 +274,8 @@ fn areas(instances: &[PrimitiveInstance]) -> (f64, f64) {
     (a, b)
 }
 
-/// Unwraps and packs every instance into one page.
+/// Unwraps and packs every instance into one page, or into pages of `settings.size` when
+/// `settings.paged` (stacked: see the module doc).
 fn unwrap(
     instances: &[PrimitiveInstance],
     settings: &LightmapSettings,
@@ -256,10 +290,11 @@ fn unwrap(
         .zip(&positions)
         .map(|(i, p)| uvunwrap::MeshInput::new(p, &i.indices))
         .collect();
+    let paged = settings.paged && settings.texel_size.is_some();
     let density = match settings.texel_size {
         Some(ts) => uvunwrap::Density::Fixed {
             texels_per_unit: (1.0 / ts) as f32,
-            page_size: None,
+            page_size: paged.then_some(settings.size),
         },
         None => uvunwrap::Density::Auto {
             page_size: settings.size,
@@ -271,16 +306,21 @@ fn unwrap(
         ..uvunwrap::Options::default()
     };
     let atlas = uvunwrap::generate(&inputs, &options).map_err(|e| {
+        let hint = if paged {
+            "a chart does not fit one page: give a larger --lightmap-size or --texel-size"
+        } else {
+            "try another --texel-size or --lightmap-size"
+        };
         Error::input(
             file,
-            format!("the lightmap UVs could not be made: {e}; try another --texel-size or --lightmap-size"),
+            format!("the lightmap UVs could not be made: {e}; {hint}"),
         )
     })?;
-    if atlas.page_count > 1 {
+    if atlas.page_count > 1 && !paged {
         return Err(Error::input(
             file,
             format!(
-                "the lightmap charts need {} pages of {} x {} texels; give a larger --lightmap-size or --texel-size",
+                "the lightmap charts need {} pages of {} x {} texels; give a larger --lightmap-size, or --texel-size with --lightmap-size for pages",
                 atlas.page_count, atlas.width, atlas.height
             ),
         ));
@@ -289,20 +329,43 @@ fn unwrap(
         return Err(Error::input(
             file,
             format!(
-                "the lightmap would be {} x {} texels; give a larger --texel-size",
+                "the lightmap would be {} x {} texels; give a larger --texel-size, or --lightmap-size with it for pages",
                 atlas.width, atlas.height
             ),
         ));
     }
+    let pages = atlas.page_count.max(1);
+    let texels = atlas.width as u64 * atlas.height as u64 * pages as u64;
+    if texels > MAX_SIDE as u64 * MAX_SIDE as u64 {
+        return Err(Error::input(
+            file,
+            format!(
+                "the lightmap would be {pages} pages of {} x {} texels ({texels} texels, more than the {} a bake can hold in memory); give a larger --texel-size",
+                atlas.width,
+                atlas.height,
+                MAX_SIDE as u64 * MAX_SIDE as u64
+            ),
+        ));
+    }
+    // Page-local v -> the stack's v (exact for one page).
+    let stacked = |uv: [f32; 2], page: Option<u32>| -> [f32; 2] {
+        if pages == 1 {
+            uv
+        } else {
+            let p = page.unwrap_or(0).min(pages - 1) as f64;
+            [uv[0], ((p + uv[1] as f64) / pages as f64) as f32]
+        }
+    };
     Ok(Layout {
         width: atlas.width,
-        height: atlas.height,
+        height: atlas.height * pages,
+        pages,
         meshes: atlas
             .meshes
             .iter()
             .map(|m| LaidOut {
                 xref: m.vertices.iter().map(|v| v.xref).collect(),
-                uv: m.vertices.iter().map(|v| v.uv).collect(),
+                uv: m.vertices.iter().map(|v| stacked(v.uv, v.page)).collect(),
                 indices: m.indices.clone(),
             })
             .collect(),

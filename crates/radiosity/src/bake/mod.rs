@@ -60,8 +60,14 @@ pub struct LightmapSettings {
     /// World size of a texel (metres): a fixed density, the page grows to fit. None: the
     /// highest density that fits `size`.
     pub texel_size: Option<f64>,
-    /// Page size in texels when `texel_size` is None (the page is cropped to the rows used).
+    /// Page size in texels when `texel_size` is None (the page is cropped to the rows used),
+    /// or, with `texel_size` and `paged`, the side of every page.
     pub size: u32,
+    /// With `texel_size`: as many pages of `size` x `size` texels as the density needs (as
+    /// engines keep lightmaps: several textures of a size every device loads), instead of one
+    /// page that grows to fit. Primitives whose charts lie on several pages are split by page
+    /// in the glTF.
+    pub paged: bool,
     /// Empty texels around each chart (dilated into after the bake).
     pub padding: u32,
     /// Keep valid TEXCOORD_1 sets of the input instead of unwrapping.
@@ -88,6 +94,7 @@ impl Default for LightmapSettings {
         LightmapSettings {
             texel_size: None,
             size: 1024,
+            paged: false,
             padding: 2,
             keep_uvs: true,
             accuracy: 0.02,
@@ -131,6 +138,11 @@ impl LightmapSettings {
                 layout::MAX_SIDE
             ));
         }
+        if self.paged && self.texel_size.is_none() {
+            return bad(
+                "`lightmap.paged` needs `lightmap.texel_size` (pages hold a fixed density)".into(),
+            );
+        }
         if self.padding > 64 || 2 * self.padding >= self.size {
             return bad(format!(
                 "`lightmap.padding` is {}; it must be 0 to 64 and under half the page",
@@ -172,13 +184,16 @@ impl LightmapSettings {
     }
 }
 
-/// A baked lightmap page.
+/// A baked lightmap: one page, or the stack of all pages of a paged layout (see
+/// [`layout`]'s module doc; [`Lightmap::page`] gives one).
 #[derive(Clone, Debug)]
 pub struct Lightmap {
     /// Width in texels.
     pub width: u32,
-    /// Height in texels.
+    /// Height in texels (of the stack: `pages` times a page's height).
     pub height: u32,
+    /// Pages in the stack.
+    pub pages: u32,
     /// Irradiance per texel, row 0 first (the glTF v = 0 edge), W/m^2 or lux; padding texels
     /// hold dilated values, texels beyond them 0.
     pub irradiance: Vec<DVec3>,
@@ -192,8 +207,20 @@ pub struct Lightmap {
 }
 
 impl Lightmap {
-    /// The page's irradiance where an engine reads it at `uv` (TEXCOORD_1, [0, 1] over the
-    /// page, v down): bilinear between the four nearest texel centres, edges clamped.
+    /// Height of one page in texels.
+    pub fn page_height(&self) -> u32 {
+        self.height / self.pages.max(1)
+    }
+
+    /// The texels of page `p` (rows of the stack), row 0 first.
+    pub fn page<'a, T>(&self, values: &'a [T], p: u32) -> &'a [T] {
+        let n = self.width as usize * self.page_height() as usize;
+        &values[p as usize * n..(p as usize + 1) * n]
+    }
+
+    /// The irradiance where an engine reads it at `uv` (TEXCOORD_1 of a one-page layout, or
+    /// the stack's uv of a paged one; v down): bilinear between the four nearest texel
+    /// centres, edges clamped.
     pub fn lookup(&self, uv: glam::DVec2) -> DVec3 {
         let p = uv * glam::DVec2::new(self.width as f64, self.height as f64);
         filter::bilinear(p, self.width, self.height)
@@ -396,7 +423,7 @@ pub fn bake(
             progress("bake", d, n)
         });
     progress("stitch", 0, 0);
-    let (w, h) = (layout.width, layout.height);
+    let (w, h, lm_pages) = (layout.width, layout.height, layout.pages);
     let mut irradiance = vec![DVec3::ZERO; w as usize * h as usize];
     let mut covered = vec![false; irradiance.len()];
     for (t, v) in texels.iter().zip(values) {
@@ -419,6 +446,7 @@ pub fn bake(
         Lightmap {
             width: w,
             height: h,
+            pages: lm_pages,
             irradiance,
             covered: baked,
             gathered,

@@ -17,6 +17,13 @@
 //!   primitive, described by the root's `extras.radiosity.vertex_irradiance`.
 //! - A mesh drawn by several nodes gets one copy per further node (each needs its own
 //!   texels); the further nodes point to their copies.
+//! - A paged lightmap (`Layout::pages` > 1): one PNG image and texture per page; a primitive
+//!   whose triangles lie on several pages becomes one primitive per page (the first in its
+//!   place, the others appended to its mesh, each with the vertices its triangles use and
+//!   page-local TEXCOORD_1), and a material lit on several pages gets a copy per further
+//!   page, named "NAME (lightmap page P)", whose `radiosity_lightmap` names that page's
+//!   texture and `"page": P`. The root's `extras.radiosity.pages` lists `{"index", "hdr"}`
+//!   per page.
 //! - The lightmap: an sRGB PNG image, a sampler (linear, clamp to edge) and a texture. Every
 //!   material of a lightmapped primitive gets `extras.radiosity_lightmap` = `{ "index":
 //!   TEXTURE, "texCoord": 1, "encoding": "srgb", "scale": S, "quantity": "irradiance",
@@ -35,6 +42,7 @@
 //! accessor, a missing external image). Sparse accessors of remapped primitives are written
 //! dense (their substitutions applied).
 
+use crate::bake::layout::LaidOut;
 use crate::bake::Layout;
 use crate::error::{Error, Result};
 use crate::scene::gltf::BakeInput;
@@ -77,9 +85,9 @@ pub fn srgb_scale(irradiance: &[glam::DVec3], covered: &[bool]) -> f64 {
 /// What the glTF says about the lightmap.
 #[derive(Clone, Debug)]
 pub struct LightmapInfo {
-    /// The 8-bit PNG; None: no lightmap (a vertex bake only; the layout must then be
-    /// [`Layout::identity`]).
-    pub png: Option<Vec<u8>>,
+    /// The 8-bit PNG of every page, in order; none: no lightmap (a vertex bake only; the
+    /// layout must then be [`Layout::identity`]).
+    pub pngs: Vec<Vec<u8>>,
     /// Irradiance per input vertex of every instance (`--bake vertex`), written as the
     /// float VEC3 attribute `_IRRADIANCE`.
     pub vertex_irradiance: Option<Vec<Vec<[f32; 3]>>>,
@@ -87,8 +95,8 @@ pub struct LightmapInfo {
     pub scale: f64,
     /// "W/m^2" or "lx".
     pub unit: String,
-    /// The HDR file's name next to the .glb.
-    pub exr_name: String,
+    /// The HDR file of every page, by name next to the .glb.
+    pub exr_names: Vec<String>,
     /// The run's camera JSON (what `radiosity render` would render from), for viewers.
     pub camera: Option<Value>,
 }
@@ -430,149 +438,141 @@ pub(crate) fn lightmapped_document(
         };
         mesh_of_node.insert(inst.node, m);
     }
-    // The lightmap texture.
-    let description = match &lm.png {
-        Some(png) => {
-            let png_view = w.view(png, None, None);
-            let image = w.push(
-                "images",
-                json!({"bufferView": png_view, "mimeType": "image/png", "name": "radiosity lightmap"}),
-            );
-            let sampler = w.push(
-                "samplers",
-                json!({"magFilter": 9729, "minFilter": 9729, "wrapS": 33071, "wrapT": 33071}),
-            );
-            let texture = w.push(
-                "textures",
-                json!({"sampler": sampler, "source": image, "name": "radiosity lightmap"}),
-            );
-            Some(json!({
-                "index": texture, "texCoord": 1, "encoding": "srgb", "scale": lm.scale,
-                "quantity": "irradiance", "unit": lm.unit,
-            }))
+    // The lightmap textures, one per page.
+    let pages = layout.pages.max(1) as usize;
+    let mut descriptions: Vec<Value> = Vec::new();
+    for (p, png) in lm.pngs.iter().enumerate() {
+        let name = if lm.pngs.len() > 1 {
+            format!("radiosity lightmap {p}")
+        } else {
+            "radiosity lightmap".to_string()
+        };
+        let png_view = w.view(png, None, None);
+        let image = w.push(
+            "images",
+            json!({"bufferView": png_view, "mimeType": "image/png", "name": name}),
+        );
+        let sampler = w.push(
+            "samplers",
+            json!({"magFilter": 9729, "minFilter": 9729, "wrapS": 33071, "wrapT": 33071}),
+        );
+        let texture = w.push(
+            "textures",
+            json!({"sampler": sampler, "source": image, "name": name}),
+        );
+        let mut d = json!({
+            "index": texture, "texCoord": 1, "encoding": "srgb", "scale": lm.scale,
+            "quantity": "irradiance", "unit": lm.unit,
+        });
+        if lm.pngs.len() > 1 {
+            d["page"] = json!(p);
         }
-        None => None,
-    };
-    let remap = description.is_some() && !layout.kept_input_uvs;
-    // Primitives.
-    let mut lit_materials = std::collections::BTreeSet::new();
-    let mut default_material: Option<usize> = None;
+        descriptions.push(d);
+    }
+    let lit = !descriptions.is_empty();
+    if lit && descriptions.len() != pages {
+        return Err(w.bad(format!(
+            "internal error: {} lightmap images for {pages} pages",
+            descriptions.len()
+        )));
+    }
+    let remap = lit && !layout.kept_input_uvs;
+    // Primitives; a material lit on several pages gets a copy per further page (a material
+    // reads one lightmap), as does the default material.
+    let mut lit_materials: std::collections::BTreeMap<usize, usize> = Default::default();
+    let mut material_on_page: std::collections::HashMap<(Option<usize>, usize), usize> =
+        Default::default();
     for (ii, (inst, lo)) in input.instances.iter().zip(&layout.meshes).enumerate() {
         let m = mesh_of_node[&inst.node];
-        let prim = w.doc["meshes"][m]["primitives"][inst.primitive].clone();
-        let mut prim = prim;
-        if remap {
-            let at = inst.name.clone();
-            let mut attrs = serde_json::Map::new();
-            if let Some(a) = prim["attributes"].as_object() {
-                for (name, acc) in a.clone() {
-                    if name == "TEXCOORD_1" {
-                        continue;
-                    }
-                    let acc = acc.as_u64().ok_or_else(|| {
-                        w.bad(format!("{at}: attribute {name} is not an accessor index"))
-                    })?;
-                    attrs.insert(name, json!(w.gather(acc as usize, &lo.xref, &at)?));
-                }
-            }
-            let uv: Vec<u8> = lo
-                .uv
-                .iter()
-                .flatten()
-                .flat_map(|x| x.to_le_bytes())
-                .collect();
-            let (mut ulo, mut uhi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
-            for p in &lo.uv {
-                for c in 0..2 {
-                    ulo[c] = ulo[c].min(p[c]);
-                    uhi[c] = uhi[c].max(p[c]);
-                }
-            }
-            let view = w.view(&uv, Some(8), Some(34962));
-            let mut acc = json!({"bufferView": view, "componentType": 5126, "count": lo.uv.len(), "type": "VEC2"});
-            if !lo.uv.is_empty() {
-                acc["min"] = json!(ulo);
-                acc["max"] = json!(uhi);
-            }
-            let uv1 = w.push("accessors", acc);
-            attrs.insert("TEXCOORD_1".into(), json!(uv1));
-            // TEXCOORD sets must be numbered from 0 without gaps: a primitive without
-            // TEXCOORD_0 gets the lightmap UVs there too (its material reads no texture).
-            attrs.entry("TEXCOORD_0").or_insert(json!(uv1));
-            prim["attributes"] = Value::Object(attrs);
-            if let Some(targets) = prim.get("targets").and_then(Value::as_array).cloned() {
-                let mut new_targets = Vec::new();
-                for t in targets {
-                    let mut nt = serde_json::Map::new();
-                    if let Some(t) = t.as_object() {
-                        for (name, acc) in t {
-                            let acc = acc.as_u64().unwrap_or(u64::MAX) as usize;
-                            nt.insert(name.clone(), json!(w.gather(acc, &lo.xref, &at)?));
-                        }
-                    }
-                    new_targets.push(Value::Object(nt));
-                }
-                prim["targets"] = json!(new_targets);
-            }
-            let wide = lo.xref.len() >= 65535;
-            let bytes: Vec<u8> = if wide {
-                lo.indices.iter().flat_map(|i| i.to_le_bytes()).collect()
-            } else {
-                lo.indices
-                    .iter()
-                    .flat_map(|&i| (i as u16).to_le_bytes())
+        let original = w.doc["meshes"][m]["primitives"][inst.primitive].clone();
+        // The instance's triangles by page (one part unless paged), page-local UVs.
+        let parts: Vec<(usize, std::borrow::Cow<crate::bake::layout::LaidOut>)> =
+            if remap && pages > 1 {
+                split_by_page(layout, lo)
+                    .into_iter()
+                    .map(|(p, l)| (p, std::borrow::Cow::Owned(l)))
                     .collect()
+            } else {
+                vec![(0, std::borrow::Cow::Borrowed(lo))]
             };
-            let view = w.view(&bytes, None, Some(34963));
-            let acc = json!({"bufferView": view, "componentType": if wide { 5125 } else { 5123 }, "count": lo.indices.len(), "type": "SCALAR"});
-            prim["indices"] = json!(w.push("accessors", acc));
-        }
-        if let Some(values) = lm.vertex_irradiance.as_ref().and_then(|v| v.get(ii)) {
-            // Per new vertex: its input vertex's value.
-            let bytes: Vec<u8> = lo
-                .xref
-                .iter()
-                .flat_map(|&x| values.get(x as usize).copied().unwrap_or([0.0; 3]))
-                .flat_map(|x| x.to_le_bytes())
-                .collect();
-            let view = w.view(&bytes, Some(12), Some(34962));
-            let acc = json!({"bufferView": view, "componentType": 5126, "count": lo.xref.len(), "type": "VEC3"});
-            let k = w.push("accessors", acc);
-            if !prim["attributes"].is_object() {
-                prim["attributes"] = json!({});
+        for (k, (page, lo)) in parts.iter().enumerate() {
+            let mut prim = original.clone();
+            if remap {
+                remap_primitive(&mut w, &mut prim, lo, &inst.name)?;
             }
-            prim["attributes"]["_IRRADIANCE"] = json!(k);
-        }
-        if description.is_none() {
-            w.doc["meshes"][m]["primitives"][inst.primitive] = prim;
-            continue;
-        }
-        match prim.get("material").and_then(Value::as_u64) {
-            Some(mat) => {
-                lit_materials.insert(mat as usize);
+            if let Some(values) = lm.vertex_irradiance.as_ref().and_then(|v| v.get(ii)) {
+                // Per new vertex: its input vertex's value.
+                let bytes: Vec<u8> = lo
+                    .xref
+                    .iter()
+                    .flat_map(|&x| values.get(x as usize).copied().unwrap_or([0.0; 3]))
+                    .flat_map(|x| x.to_le_bytes())
+                    .collect();
+                let view = w.view(&bytes, Some(12), Some(34962));
+                let acc = json!({"bufferView": view, "componentType": 5126, "count": lo.xref.len(), "type": "VEC3"});
+                let a = w.push("accessors", acc);
+                if !prim["attributes"].is_object() {
+                    prim["attributes"] = json!({});
+                }
+                prim["attributes"]["_IRRADIANCE"] = json!(a);
             }
-            None => {
-                let d = match default_material {
-                    Some(d) => d,
+            if lit {
+                let own = prim
+                    .get("material")
+                    .and_then(Value::as_u64)
+                    .map(|m| m as usize);
+                let mat = match material_on_page.get(&(own, *page)) {
+                    Some(&mat) => mat,
                     None => {
-                        // glTF's default material, made explicit to carry the lightmap.
-                        let k = w.push("materials", json!({"name": "radiosity default material"}));
-                        default_material = Some(k);
-                        k
+                        // The material itself on the first page it is lit on, a copy on
+                        // further pages; glTF's default material made explicit to carry
+                        // the lightmap.
+                        let taken = material_on_page.keys().any(|&(o, _)| o == own);
+                        let mat = match own {
+                            Some(o) if !taken => o,
+                            Some(o) => {
+                                let mut copy = w.doc["materials"][o].clone();
+                                let name = copy
+                                    .get("name")
+                                    .and_then(Value::as_str)
+                                    .unwrap_or("material")
+                                    .to_string();
+                                copy["name"] = json!(format!("{name} (lightmap page {page})"));
+                                w.push("materials", copy)
+                            }
+                            None => w.push(
+                                "materials",
+                                json!({"name": if pages > 1 {
+                                    format!("radiosity default material (lightmap page {page})")
+                                } else {
+                                    "radiosity default material".to_string()
+                                }}),
+                            ),
+                        };
+                        material_on_page.insert((own, *page), mat);
+                        lit_materials.insert(mat, *page);
+                        mat
                     }
                 };
-                prim["material"] = json!(d);
-                lit_materials.insert(d);
+                prim["material"] = json!(mat);
+            }
+            if k == 0 {
+                w.doc["meshes"][m]["primitives"][inst.primitive] = prim;
+            } else {
+                let bad = w.bad(format!("{}: mesh {m} has no primitives", inst.name));
+                w.doc["meshes"][m]["primitives"]
+                    .as_array_mut()
+                    .ok_or(bad)?
+                    .push(prim);
             }
         }
-        w.doc["meshes"][m]["primitives"][inst.primitive] = prim;
     }
-    for m in lit_materials {
+    for (m, page) in lit_materials {
         let mat = &mut w.doc["materials"][m];
         if !mat.get("extras").is_some_and(Value::is_object) {
             mat["extras"] = json!({});
         }
-        mat["extras"]["radiosity_lightmap"] = description.clone().unwrap_or_default();
+        mat["extras"]["radiosity_lightmap"] = descriptions[page].clone();
     }
     if !w.doc.get("extras").is_some_and(Value::is_object) {
         w.doc["extras"] = json!({});
@@ -580,13 +580,20 @@ pub(crate) fn lightmapped_document(
     w.doc["extras"]["radiosity"] = json!({
         "exposure_scale": viewer_exposure(lm.scale),
     });
-    if let Some(d) = &description {
+    if let Some(d) = descriptions.first() {
         let r = &mut w.doc["extras"]["radiosity"];
         r["lightmap"] = d.clone();
         r["width"] = json!(layout.width);
-        r["height"] = json!(layout.height);
-        r["hdr"] = json!(lm.exr_name);
+        r["height"] = json!(layout.page_height());
+        r["hdr"] = json!(lm.exr_names.first().cloned().unwrap_or_default());
         r["kept_input_uvs"] = json!(layout.kept_input_uvs);
+        if pages > 1 {
+            r["pages"] = json!(descriptions
+                .iter()
+                .zip(&lm.exr_names)
+                .map(|(d, hdr)| json!({"index": d["index"], "hdr": hdr}))
+                .collect::<Vec<_>>());
+        }
     }
     if lm.vertex_irradiance.is_some() {
         w.doc["extras"]["radiosity"]["vertex_irradiance"] = json!({
@@ -598,6 +605,114 @@ pub(crate) fn lightmapped_document(
     }
     collect_garbage(&mut w);
     Ok((w.doc, w.bin))
+}
+
+/// `lo`'s triangles grouped by the page they lie on (pages in order, those with triangles
+/// only), each group with its own vertices (input vertex `xref`s) and page-local UVs.
+fn split_by_page(layout: &Layout, lo: &LaidOut) -> Vec<(usize, LaidOut)> {
+    let pages = layout.pages.max(1) as usize;
+    let mut parts: Vec<Option<(LaidOut, Vec<u32>)>> = (0..pages).map(|_| None).collect();
+    for t in 0..lo.indices.len() / 3 {
+        let p = layout.page_of(lo, t) as usize;
+        let (part, new_of) = parts[p].get_or_insert_with(|| {
+            (
+                LaidOut {
+                    xref: Vec::new(),
+                    uv: Vec::new(),
+                    indices: Vec::new(),
+                },
+                vec![u32::MAX; lo.xref.len()],
+            )
+        });
+        for k in 0..3 {
+            let v = lo.indices[3 * t + k] as usize;
+            if new_of[v] == u32::MAX {
+                new_of[v] = part.xref.len() as u32;
+                part.xref.push(lo.xref[v]);
+                part.uv.push(crate::bake::layout::page_uv(
+                    lo.uv[v],
+                    p as u32,
+                    pages as u32,
+                ));
+            }
+            part.indices.push(new_of[v]);
+        }
+    }
+    parts
+        .into_iter()
+        .enumerate()
+        .filter_map(|(p, part)| part.map(|(l, _)| (p, l)))
+        .collect()
+}
+
+/// Rewrites `prim` over `lo`'s vertices: every attribute (and morph target attribute) gathered
+/// per new vertex from its input vertex, TEXCOORD_1 from `lo.uv`, the indices `lo`'s.
+fn remap_primitive(w: &mut Writer, prim: &mut Value, lo: &LaidOut, at: &str) -> Result<()> {
+    let mut attrs = serde_json::Map::new();
+    if let Some(a) = prim["attributes"].as_object() {
+        for (name, acc) in a.clone() {
+            if name == "TEXCOORD_1" {
+                continue;
+            }
+            let acc = acc
+                .as_u64()
+                .ok_or_else(|| w.bad(format!("{at}: attribute {name} is not an accessor index")))?;
+            attrs.insert(name, json!(w.gather(acc as usize, &lo.xref, at)?));
+        }
+    }
+    let uv: Vec<u8> = lo
+        .uv
+        .iter()
+        .flatten()
+        .flat_map(|x| x.to_le_bytes())
+        .collect();
+    let (mut ulo, mut uhi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    for p in &lo.uv {
+        for c in 0..2 {
+            ulo[c] = ulo[c].min(p[c]);
+            uhi[c] = uhi[c].max(p[c]);
+        }
+    }
+    let view = w.view(&uv, Some(8), Some(34962));
+    let mut acc =
+        json!({"bufferView": view, "componentType": 5126, "count": lo.uv.len(), "type": "VEC2"});
+    if !lo.uv.is_empty() {
+        acc["min"] = json!(ulo);
+        acc["max"] = json!(uhi);
+    }
+    let uv1 = w.push("accessors", acc);
+    attrs.insert("TEXCOORD_1".into(), json!(uv1));
+    // TEXCOORD sets must be numbered from 0 without gaps: a primitive without TEXCOORD_0
+    // gets the lightmap UVs there too (its material reads no texture).
+    attrs.entry("TEXCOORD_0").or_insert(json!(uv1));
+    prim["attributes"] = Value::Object(attrs);
+    if let Some(targets) = prim.get("targets").and_then(Value::as_array).cloned() {
+        let mut new_targets = Vec::new();
+        for t in targets {
+            let mut nt = serde_json::Map::new();
+            if let Some(t) = t.as_object() {
+                for (name, acc) in t {
+                    let acc = acc.as_u64().unwrap_or(u64::MAX) as usize;
+                    nt.insert(name.clone(), json!(w.gather(acc, &lo.xref, at)?));
+                }
+            }
+            new_targets.push(Value::Object(nt));
+        }
+        prim["targets"] = json!(new_targets);
+    }
+    let wide = lo.xref.len() >= 65535;
+    let bytes: Vec<u8> = if wide {
+        lo.indices.iter().flat_map(|i| i.to_le_bytes()).collect()
+    } else {
+        lo.indices
+            .iter()
+            .flat_map(|&i| (i as u16).to_le_bytes())
+            .collect()
+    };
+    let view = w.view(&bytes, None, Some(34963));
+    let acc = json!({"bufferView": view, "componentType": if wide { 5125 } else { 5123 }, "count": lo.indices.len(), "type": "SCALAR"});
+    prim["indices"] = json!(w.push("accessors", acc));
+    Ok(())
 }
 
 /// A document and its one binary chunk as GLB bytes (`file` names the input in errors).

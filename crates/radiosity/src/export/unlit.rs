@@ -18,6 +18,10 @@
 //! - Materials already unlit, and those of primitives the bake did not light, stay as they
 //!   are; a primitive without `TEXCOORD_1` (points, lines, a mesh no node draws) that shared
 //!   a replaced material gets a copy of the original.
+//! - A paged lightmap: one such texture per page (`radiosity unlit P`), each material's base
+//!   colour its page's (the lightmapped document's per-page materials), its
+//!   `radiosity_unlit` with `"page": P`, and the root's `extras.radiosity.pages` listing
+//!   `{"index"}` per page.
 //! - No `_IRRADIANCE` (a vertex bake is not part of the fallback) and no lightmap extras; the
 //!   root's `extras.radiosity` holds `unlit` (as above) and the run's camera.
 //!
@@ -34,8 +38,8 @@ use serde_json::{json, Value};
 /// What the unlit glTF needs besides the bake.
 #[derive(Clone, Debug)]
 pub struct UnlitInfo {
-    /// The picture as an sRGB PNG over the lightmap page ([`encode_srgb8`]).
-    pub png: Vec<u8>,
+    /// The picture as an sRGB PNG over each lightmap page, in order ([`encode_srgb8`]).
+    pub pngs: Vec<Vec<u8>>,
     /// Exposure scale it was tone-mapped with (radiance times this).
     pub exposure_scale: f64,
     /// Tone curve it was tone-mapped with.
@@ -57,44 +61,76 @@ pub fn encode_srgb8(radiance: &[glam::DVec3], exposure: f64, curve: Curve) -> Ve
 /// The unlit fallback glTF of `input` over `layout` (see the module doc), as GLB bytes.
 pub fn unlit_glb(input: &BakeInput, layout: &Layout, info: &UnlitInfo) -> Result<Vec<u8>> {
     let lm = LightmapInfo {
-        png: Some(info.png.clone()),
+        pngs: info.pngs.clone(),
         vertex_irradiance: None,
         scale: 1.0,
         unit: String::new(),
-        exr_name: String::new(),
+        exr_names: vec![String::new(); info.pngs.len()],
         camera: info.camera.clone(),
     };
     let (mut doc, bin) = lightmapped_document(input, layout, &lm)?;
-    let texture = doc["extras"]["radiosity"]["lightmap"]["index"]
-        .as_u64()
-        .unwrap_or(0) as usize;
-    if let Some(t) = doc["textures"].get_mut(texture) {
-        t["name"] = json!("radiosity unlit");
-    }
-    if let Some(i) = doc["textures"][texture]["source"].as_u64() {
-        if let Some(img) = doc["images"].get_mut(i as usize) {
-            img["name"] = json!("radiosity unlit");
+    // The page textures (one unless paged), renamed.
+    let paged = info.pngs.len() > 1;
+    let textures: Vec<usize> = match doc["extras"]["radiosity"].get("pages") {
+        Some(pages) => pages
+            .as_array()
+            .into_iter()
+            .flatten()
+            .map(|p| p["index"].as_u64().unwrap_or(0) as usize)
+            .collect(),
+        None => vec![doc["extras"]["radiosity"]["lightmap"]["index"]
+            .as_u64()
+            .unwrap_or(0) as usize],
+    };
+    for (p, &texture) in textures.iter().enumerate() {
+        let name = if paged {
+            format!("radiosity unlit {p}")
+        } else {
+            "radiosity unlit".to_string()
+        };
+        if let Some(t) = doc["textures"].get_mut(texture) {
+            t["name"] = json!(name);
+        }
+        if let Some(i) = doc["textures"][texture]["source"].as_u64() {
+            if let Some(img) = doc["images"].get_mut(i as usize) {
+                img["name"] = json!(name);
+            }
         }
     }
     let curve = match info.curve {
         Curve::Linear => "linear",
         Curve::Filmic => "filmic",
     };
-    let description = json!({
-        "index": texture, "texCoord": 1, "encoding": "srgb",
-        "quantity": "tonemap(exposure_scale x (albedo x E / pi + Le))",
-        "exposure_scale": info.exposure_scale, "tone_curve": curve,
-    });
+    let describe = |texture: usize, page: Option<u64>| {
+        let mut d = json!({
+            "index": texture, "texCoord": 1, "encoding": "srgb",
+            "quantity": "tonemap(exposure_scale x (albedo x E / pi + Le))",
+            "exposure_scale": info.exposure_scale, "tone_curve": curve,
+        });
+        if let Some(p) = page {
+            d["page"] = json!(p);
+        }
+        d
+    };
+    let description = describe(textures.first().copied().unwrap_or(0), None);
     // The lit materials: those the lightmapped document marked.
+    // (Per material: the texture and page of its lightmap.)
     let n = doc["materials"].as_array().map_or(0, Vec::len);
     let mut lit = vec![false; n];
+    let mut read = vec![(0usize, None); n];
     for (m, lit) in lit.iter_mut().enumerate() {
         let mat = &mut doc["materials"][m];
-        *lit = mat
+        let d = mat
             .get_mut("extras")
             .and_then(Value::as_object_mut)
-            .and_then(|e| e.remove("radiosity_lightmap"))
-            .is_some();
+            .and_then(|e| e.remove("radiosity_lightmap"));
+        if let Some(d) = &d {
+            read[m] = (
+                d["index"].as_u64().unwrap_or(0) as usize,
+                d.get("page").and_then(Value::as_u64),
+            );
+        }
+        *lit = d.is_some();
         if mat["extras"].as_object().is_some_and(|e| e.is_empty()) {
             mat.as_object_mut().unwrap().remove("extras");
         }
@@ -102,18 +138,24 @@ pub fn unlit_glb(input: &BakeInput, layout: &Layout, info: &UnlitInfo) -> Result
     replace_materials(
         &mut doc,
         &lit,
-        |_| {
+        |m, _| {
             json!({
-                "baseColorTexture": {"index": texture, "texCoord": 1},
+                "baseColorTexture": {"index": read[m].0, "texCoord": 1},
                 "metallicFactor": 0.0, "roughnessFactor": 1.0,
             })
         },
         &["name", "doubleSided"],
-        &description,
+        |m| describe(read[m].0, read[m].1),
         // Primitives that cannot read the new texture keep the original material.
         |p| p["attributes"].get("TEXCOORD_1").is_some(),
     );
     let mut root = json!({ "unlit": description });
+    if paged {
+        root["pages"] = json!(textures
+            .iter()
+            .map(|&t| json!({ "index": t }))
+            .collect::<Vec<_>>());
+    }
     if let Some(c) = &info.camera {
         root["camera"] = c.clone();
     }
@@ -124,16 +166,17 @@ pub fn unlit_glb(input: &BakeInput, layout: &Layout, info: &UnlitInfo) -> Result
 }
 
 /// Makes every material `lit[m]` that is not unlit already `KHR_materials_unlit` with the
-/// base colour `pbr(original)` (the `pbrMetallicRoughness` object), keeping its fields named
-/// in `keep` and its `extras` (plus `radiosity_unlit` = `description`); primitives that do not `read` the new material (`read(primitive)` false)
+/// base colour `pbr(m, original)` (the `pbrMetallicRoughness` object), keeping its fields
+/// named in `keep` and its `extras` (plus `radiosity_unlit` = `description(m)`); primitives
+/// that do not `read` the new material (`read(primitive)` false)
 /// but used a replaced one get a copy of the original. Declares the extension where any was
 /// replaced; returns which were.
 fn replace_materials(
     doc: &mut Value,
     lit: &[bool],
-    pbr: impl Fn(&Value) -> Value,
+    pbr: impl Fn(usize, &Value) -> Value,
     keep: &[&str],
-    description: &Value,
+    description: impl Fn(usize) -> Value,
     read: impl Fn(&Value) -> bool,
 ) -> Vec<bool> {
     let n = doc["materials"].as_array().map_or(0, Vec::len);
@@ -146,9 +189,9 @@ fn replace_materials(
         }
         originals[m] = mat.clone();
         let mut extras = mat.get("extras").cloned().unwrap_or_else(|| json!({}));
-        extras["radiosity_unlit"] = description.clone();
+        extras["radiosity_unlit"] = description(m);
         let mut new = json!({
-            "pbrMetallicRoughness": pbr(mat),
+            "pbrMetallicRoughness": pbr(m, mat),
             "extensions": {"KHR_materials_unlit": {}},
             "extras": extras,
         });
@@ -216,11 +259,11 @@ pub fn vertex_unlit_glb(
 ) -> Result<Vec<u8>> {
     let layout = Layout::identity(&input.instances);
     let lm = LightmapInfo {
-        png: None,
+        pngs: Vec::new(),
         vertex_irradiance: Some(colours),
         scale: 1.0,
         unit: String::new(),
-        exr_name: String::new(),
+        exr_names: Vec::new(),
         camera: camera.clone(),
     };
     let (mut doc, bin) = lightmapped_document(input, &layout, &lm)?;
@@ -289,7 +332,7 @@ pub fn vertex_unlit_glb(
     replace_materials(
         &mut doc,
         &lit,
-        |mat| {
+        |_, mat| {
             let alpha = mat
                 .pointer("/pbrMetallicRoughness/baseColorFactor/3")
                 .and_then(Value::as_f64)
@@ -305,7 +348,7 @@ pub fn vertex_unlit_glb(
         },
         // The base colour texture stays, and with it its alpha.
         &["name", "doubleSided", "alphaMode", "alphaCutoff"],
-        &description,
+        |_| description.clone(),
         |p| p["attributes"].get("COLOR_0").is_some(),
     );
     let mut root = json!({ "unlit": description });
