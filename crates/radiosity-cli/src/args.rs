@@ -146,6 +146,12 @@ pub struct RenderArgs {
     /// a few per cent too dark among occluders)
     #[arg(long, default_value_t = 2)]
     pub gather_corrections: usize,
+    /// Hierarchical solver: the least share of the tolerance at receivers darker than the
+    /// scene's mean (the bound scales with their reflected B down to this; 1, the default:
+    /// the same bound everywhere; 0.001 helps rooms lit only through a door ajar, see
+    /// docs/comparison.md)
+    #[arg(long, default_value_t = radiosity::solve::hierarchical::DARK_FLOOR)]
+    pub dark_floor: f64,
     /// Do not add progressive refinement's ambient term to the displayed result.
     #[arg(long)]
     pub no_ambient: bool,
@@ -379,6 +385,7 @@ pub fn settings_from(a: &RenderArgs) -> Result<Settings> {
                     d.max_sweeps
                 },
                 gather_corrections: a.gather_corrections,
+                dark_floor: a.dark_floor,
                 ..d
             })
         }
@@ -461,6 +468,7 @@ pub fn flag_for(field: &str) -> Option<&'static str> {
         "solver.min_area" => "--min-element-area",
         "solver.max_sweeps" => "--max-iterations",
         "solver.gather_corrections" => "--gather-corrections",
+        "solver.dark_floor" => "--dark-floor",
         "render.display" => "--display",
         "render.spp" => "--spp",
         "render.sampling.light_samples" => "--light-samples",

@@ -249,6 +249,7 @@ pub const FIELDS: &[&str] = &[
     "solver.max_sweeps",
     "solver.passes",
     "solver.gather_corrections",
+    "solver.dark_floor",
     "render.display",
     "render.spp",
     "render.sampling.light_samples",
@@ -332,6 +333,12 @@ impl Settings {
             }
             if h.passes == 0 {
                 return Err(setting("`solver.passes` must be at least 1".into()));
+            }
+            if !(h.dark_floor > 0.0 && h.dark_floor <= 1.0) {
+                return Err(setting(format!(
+                    "`solver.dark_floor` {} must be in (0, 1] (1: the same bound everywhere)",
+                    h.dark_floor
+                )));
             }
         }
         let r = &self.render;

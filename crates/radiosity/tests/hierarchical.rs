@@ -386,3 +386,64 @@ fn the_solution_converges_with_the_tolerance_through_a_slot() {
         "not converging: {bias:?}"
     );
 }
+
+/// The Veach door (`../shared/scenes/veach-door`, Mitsuba XML) seen from the suite's camera:
+/// a room lit only by the light that comes round a door ajar from the next room. None (with
+/// a note) where the data set is not there.
+fn veach_door() -> Option<(radiosity::scene::Scene, Settings)> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let xml = root.join("../shared/scenes/veach-door/scene.xml");
+    if !xml.is_file() {
+        eprintln!("skipped: the Veach door is not at {}", xml.display());
+        return None;
+    }
+    let (scene, _) = radiosity::load(&[xml.to_str().unwrap()]).unwrap();
+    let camera = std::fs::read_to_string(root.join("scenes/suite/veach-door.camera.json")).unwrap();
+    let mut settings = Settings::default();
+    settings.render.camera =
+        Some(radiosity::scene::Camera::from_json(&camera, "veach-door.camera.json").unwrap());
+    (settings.render.width, settings.render.height) = (Some(64), Some(36));
+    settings.render.display = radiosity::render::Display::Smooth;
+    Some((scene, settings))
+}
+
+#[test]
+fn a_bound_relative_to_dark_receivers_lights_a_room_behind_a_door_ajar_about_right() {
+    // The links' bound on the power each carries is absolute (a share of the emitted power),
+    // so in a room that receives a small share of it, lit only round a door, the links' errors
+    // are large against the room's own light and add up in one direction: the links alone
+    // show it 46 % brighter than the ray-cast corrections do. With the bound scaled by the
+    // receiver's reflected light (`HierarchySettings::dark_floor` 0.001; off by default, see
+    // its doc) they come within 13 % (smooth display, green mean, 64 x 36); the reference is
+    // four corrections (each contracts the links' error, measured about 0.35x a pass; seed to
+    // seed they move the mean by about 2 %).
+    let Some((scene, base)) = veach_door() else {
+        return;
+    };
+    let mean = |dark_floor: f64, gather_corrections: usize| {
+        let s = Settings {
+            solver: Solver::Hierarchical(HierarchySettings {
+                dark_floor,
+                gather_corrections,
+                ..HierarchySettings::default()
+            }),
+            ..base.clone()
+        };
+        green_mean(&scene, &s)
+    };
+    let floor = 0.001;
+    let reference = mean(floor, 4);
+    let links = mean(floor, 0) / reference - 1.0;
+    let absolute = mean(1.0, 0) / reference - 1.0;
+    eprintln!(
+        "Veach door, links alone against four corrections: {:+.1} % (dark floor {floor}), {:+.1} % (absolute bound)",
+        100.0 * links,
+        100.0 * absolute
+    );
+    assert!(links.abs() < 0.2, "links alone {:+.1} %", 100.0 * links);
+    assert!(
+        absolute > 0.35,
+        "the test must tell the absolute bound apart: {:+.1} %",
+        100.0 * absolute
+    );
+}

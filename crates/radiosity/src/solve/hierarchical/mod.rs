@@ -99,6 +99,19 @@ use refine::Limits;
 use serde::{Deserialize, Serialize};
 use tree::{memory, Tree, CLUSTER, NONE};
 
+/// Default of [`HierarchySettings::dark_floor`]: 1, off. Measured with it at 0.01 and 0.001
+/// (`docs/comparison.md`, "The Veach door's links and dark receivers"): on the Veach door
+/// (seed 2, the links alone, no corrections: the image mean against the path tracer) 1
+/// +28.6 %, 0.01 +9.4 %, 0.001 +4.5 %, for 32,202, 32,964 and 34,023 leaves; with the two
+/// corrections, seeds 1-8, -2.62 % (sd 1.0 %) at 1 and -0.47 % (sd 1.6 %) at 0.001, at 1.1x
+/// the time; the rest of the generalization suite unchanged (no receiver there reflects under
+/// a hundredth of the mean). But on the slot rooms of `tests/hierarchical.rs` (lit directly
+/// through a slot) the default render went +1.0 -> +3.6 % and the smooth display +4.8 ->
+/// +9.6 % against the path tracer at 0.01 (and at every tolerance), which the corrections do
+/// not remove (four: +3.5 %): refining the dark room's receivers alone shifts the fixed point
+/// the corrections converge to. Not the default until that is understood.
+pub const DARK_FLOOR: f64 = 1.0;
+
 /// Settings of the hierarchical solver.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -116,6 +129,14 @@ pub struct HierarchySettings {
     /// Ray-cast corrections after the passes (`HierarchySolution::into_mesh`): each gathers
     /// the leaves' irradiance by ray casting and solves the defect on the links (0: off).
     pub gather_corrections: usize,
+    /// Dark receivers' share of the tolerance: from the second pass on, a link into a node
+    /// whose reflected radiosity B - E is below the scene's mean (B - E)_mean may carry at
+    /// most `tolerance` x emitted power x (B_r - E_r) / (B - E)_mean, but not less than this
+    /// share of it (1: the same absolute bound everywhere). The bound on a link's power is a bound on its receiver's absolute error;
+    /// a room lit only indirectly (through a door ajar) receives a small share of the power,
+    /// so there the absolute bound allows relative errors many times those of the lit rooms,
+    /// and they add up in one direction. See `refine::Limits::eps_at`.
+    pub dark_floor: f64,
 }
 
 impl Default for HierarchySettings {
@@ -127,6 +148,7 @@ impl Default for HierarchySettings {
             max_sweeps: 200,
             passes: 6,
             gather_corrections: 2,
+            dark_floor: DARK_FLOOR,
         }
     }
 }
@@ -594,18 +616,36 @@ fn attempt(
         tolerance,
         ..HierarchyStats::default()
     };
-    let limits = Limits {
+    let mut limits = Limits {
         bvh,
         scale,
         seed,
         eps,
         min_area,
+        b_mean: 0.0,
+        dark_floor: settings.dark_floor,
     };
     let mut peak = 0u64;
     let mut residual = 0.0;
     let mut h_leaf = Vec::new();
     for pass in 1..=settings.passes.max(1) {
         let t = std::time::Instant::now();
+        // The scene's mean reflected radiosity B - E (area-weighted over everything), once
+        // there is a solved B to read it from.
+        limits.b_mean = if pass > 1 && tree.root_cluster != NONE {
+            // Reflected: the root cluster's mean B less the mean emission.
+            let (mut ea, mut a) = (DVec3::ZERO, 0.0);
+            for &i in &tree.order {
+                let area = tree.elements[i as usize].area;
+                ea += tree.emission(i as usize) * area;
+                a += area;
+            }
+            (state.b(tree.root_cluster) - ea / a.max(1e-300))
+                .max_element()
+                .max(0.0)
+        } else {
+            0.0
+        };
         let pending = match refine::candidates(&tree, &mut state, pass, &limits, &budget) {
             Ok(p) => p,
             Err(_) => return Err(Failed::Coarsen(splits.coarsen_factor())),

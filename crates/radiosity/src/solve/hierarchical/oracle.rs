@@ -2,7 +2,8 @@
 //! to keep, drop or refine it.
 //!
 //! Role: `Oracle::decide` is a pure function of a node pair (receiver r, source s), the
-//! source's current radiosity and its range over the source's leaves, and the seed; it runs in
+//! source's current radiosity and its range over the source's leaves, the power bound eps
+//! at the receiver (`refine::Limits::eps_at`), and the seed; it runs in
 //! parallel over a refinement level. The tests, in order: a node's link to itself (split a
 //! cluster, drop an element), one end behind the other's plane (drop), the BF error bound
 //! `A_r (B_s (F_max - F_min) + F_max dB_s) > eps` (split the end it blames, or drop an element
@@ -71,7 +72,6 @@ pub(super) struct Oracle<'a> {
     pub(super) bvh: &'a Bvh,
     pub(super) scale: f64,
     pub(super) seed: u64,
-    pub(super) eps: f64,
     pub(super) min_area: f64,
 }
 
@@ -319,6 +319,7 @@ impl Oracle<'_> {
         s: u32,
         b_src: f64,
         db_src: f64,
+        eps: f64,
         clip: &mut Vec<DVec3>,
     ) -> (Decision, u32) {
         if r == s {
@@ -349,7 +350,7 @@ impl Oracle<'_> {
         let err_src = a_r * f_hi * db_src;
         let (can_r, can_s) = (self.splittable(r), self.splittable(s));
         let split = |prefer_recv: bool, err: f64| {
-            let ratio = (err / self.eps) as f32;
+            let ratio = (err / eps) as f32;
             let recv = if both_elements {
                 can_r && (prefer_recv || !can_s)
             } else {
@@ -362,7 +363,7 @@ impl Oracle<'_> {
             }
         };
         let err = err_recv + err_src;
-        if err > self.eps && (can_r || can_s) {
+        if err > eps && (can_r || can_s) {
             if both_elements {
                 // Fully hidden pairs carry nothing: no need to refine them.
                 let (f, rays, agreed) = self.ee_factor(r, s, clip);
@@ -389,7 +390,7 @@ impl Oracle<'_> {
         let direct = s & CLUSTER == 0 && t.emission(s as usize).max_element() > 0.0;
         let err_vis = 8.0 * a_r * b_src * f_hi * if direct { DIRECT_SHADOW_WEIGHT } else { 1.0 };
         let (mut agreed, mut rays) = (agreed, rays);
-        if agreed && both_elements && err_vis > self.eps && (can_r || can_s) {
+        if agreed && both_elements && err_vis > eps && (can_r || can_s) {
             // The factor's 2 x 2 rays all agreed (all seen, or all blocked: a link about to be
             // dropped); a 4 x 4 grid looks again for a shadow boundary inside the receiver
             // (a sun's shadow across part of a large roof).
@@ -397,7 +398,7 @@ impl Oracle<'_> {
             rays += more;
             agreed = !mixed;
         }
-        if !agreed && err_vis > self.eps && (can_r || can_s) {
+        if !agreed && err_vis > eps && (can_r || can_s) {
             // The hidden part of a source is usually its dark part (under a box, behind an
             // edge): split the larger end, so that the source's mean B is of what is seen.
             return (split(self.size(r) >= self.size(s), err_vis), rays);
@@ -414,8 +415,8 @@ impl Oracle<'_> {
                 pts.iter().any(|p| d(p) > eps) && pts.iter().any(|p| d(p) < -eps)
             };
             let (sr, ss) = (straddles(re, se), straddles(se, re));
-            if (sr || ss) && err_vis > self.eps {
-                let ratio = (err_vis / self.eps) as f32;
+            if (sr || ss) && err_vis > eps {
+                let ratio = (err_vis / eps) as f32;
                 if ss && can_s {
                     return (Decision::SplitSrc(ratio), rays);
                 }

@@ -1,6 +1,12 @@
 //! Link refinement passes of the hierarchical solver: which pairs a pass decides, and the
 //! level-by-level refinement that turns them into links.
 //!
+//! The power a link may carry is `eps` (tolerance x emitted power); with
+//! `HierarchySettings::dark_floor` below 1, from the second pass on, scaled down at receivers
+//! darker than the scene's mean ([`Limits::eps_at`]): the absolute bound lets a room lit only
+//! through a door ajar take its light through links each carrying errors of a per cent of the
+//! room's own power (the Veach door's links alone are +28.6 %, +4.5 % at a floor of 0.001).
+//!
 //! Role: a pass starts from candidate node pairs (receiver, source): in the first pass the
 //! root cluster's link to itself (so linking never starts from n^2 pairs), in later passes the
 //! links that, with the solved B, carry more than the oracle allows while their source's B
@@ -47,6 +53,39 @@ pub(super) struct Limits<'a> {
     pub(super) eps: f64,
     /// Smallest element area; elements below 4 x this are not split.
     pub(super) min_area: f64,
+    /// The scene's area-weighted mean reflected radiosity B - E (largest channel) from the
+    /// last sweeps; 0 before the first (then `eps` holds everywhere).
+    pub(super) b_mean: f64,
+    /// `HierarchySettings::dark_floor`.
+    pub(super) dark_floor: f64,
+}
+
+impl Limits<'_> {
+    /// The largest power a link into receiver `r` of radiosity `b_r` may carry: `eps` where
+    /// the receiver reflects at least the scene's mean reflected radiosity, `eps` x
+    /// `(b_r - E_r) / b_mean` where it reflects less (an element's emission E_r taken off; a
+    /// cluster's B as it is), down to `eps` x `dark_floor`. A link's error changes its
+    /// receiver's B by about rho x error / A_r, so the bound relative to the receiver's own
+    /// light is then the same in a dark room as in a room of mean brightness. A black element
+    /// (rho = 0) reflects nothing: `eps`. Direct light (an emitting source element `s`) keeps
+    /// `eps` (the ray-cast corrections' light samples measure it where the links' errors in
+    /// it matter).
+    pub(super) fn eps_at(&self, tree: &Tree, r: u32, s: u32, b_r: glam::DVec3) -> f64 {
+        let direct = s & CLUSTER == 0 && tree.emission(s as usize).max_element() > 0.0;
+        if self.b_mean <= 0.0 || self.dark_floor >= 1.0 || direct {
+            return self.eps;
+        }
+        let reflected = if r & CLUSTER == 0 {
+            let e = &tree.elements[r as usize];
+            if e.rho.max_element() <= 0.0 {
+                return self.eps;
+            }
+            b_r - tree.emission(r as usize)
+        } else {
+            b_r
+        };
+        self.eps * (reflected.max_element() / self.b_mean).clamp(self.dark_floor, 1.0)
+    }
 }
 
 /// The pairs pass `pass` (1-based) decides: the root cluster's self-link in the first pass;
@@ -75,7 +114,7 @@ pub(super) fn candidates(
         let needs_split = |r: u32, s: u32, f: f32, st: &State| {
             let a_r = tree.area(r);
             let p = (f as f64 * a_r * st.db(s)).max(st.b(s).max_element() * f as f64 * a_r / 8.0);
-            p > limits.eps
+            p > limits.eps_at(tree, r, s, st.b(r))
                 && (tree.splittable(r, limits.min_area) || tree.splittable(s, limits.min_area))
         };
         let (mut links_e, mut links_c) = (
@@ -161,7 +200,6 @@ pub(super) fn refine(
                     bvh: limits.bvh,
                     scale: limits.scale,
                     seed: limits.seed,
-                    eps: limits.eps,
                     min_area: limits.min_area,
                 };
                 let st: &State = state;
@@ -170,7 +208,8 @@ pub(super) fn refine(
                 chunk
                     .par_iter()
                     .map_init(Vec::new, |clip, &(r, s)| {
-                        oracle.decide(r, s, st.b(s).max_element(), st.db(s), clip)
+                        let eps = limits.eps_at(oracle.tree, r, s, st.b(r));
+                        oracle.decide(r, s, st.b(s).max_element(), st.db(s), eps, clip)
                     })
                     .collect_into_vec(&mut decisions);
             }
