@@ -108,8 +108,10 @@ use tree::{memory, Tree, CLUSTER, NONE};
 /// a hundredth of the mean). But on the slot rooms of `tests/hierarchical.rs` (lit directly
 /// through a slot) the default render went +1.0 -> +3.6 % and the smooth display +4.8 ->
 /// +9.6 % against the path tracer at 0.01 (and at every tolerance), which the corrections do
-/// not remove (four: +3.5 %): refining the dark room's receivers alone shifts the fixed point
-/// the corrections converge to. Not the default until that is understood.
+/// not remove (four: +3.5 %), while its flat display (the leaves' B) stays within 0.5 %: the
+/// smooth node values (which the default render's gather reads too) are not mean-preserving,
+/// and refining the dark room's receivers alone makes that show. Not the default until the
+/// reconstruction preserves each leaf's mean.
 pub const DARK_FLOOR: f64 = 1.0;
 
 /// Settings of the hierarchical solver.
