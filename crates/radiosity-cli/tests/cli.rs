@@ -140,8 +140,7 @@ fn glb_passes_the_khronos_validator() {
     ]
     .concat());
     assert!(o.status.success(), "{}", stderr(&o));
-    let parsed = khronos::validate(&out.join("cornell-box.glb"));
-    assert_eq!(parsed["issues"]["numWarnings"], 0, "{parsed}");
+    khronos::validate_clean(&out.join("cornell-box.glb"));
 }
 
 #[test]

@@ -76,12 +76,6 @@ fn round_trip(scene: &Scene, dir: &Path, name: &str) -> (PathBuf, Scene) {
     (path, loaded)
 }
 
-/// The Khronos validator's report on `path`; asserts that it found no errors and no warnings.
-fn khronos_validate(path: &Path) {
-    let report = khronos::validate(path);
-    assert_eq!(report["issues"]["numWarnings"], 0, "{report}");
-}
-
 /// Each polygon as the writer's triangles (`triangulation`), positions rounded to
 /// f32 when `rounded`, in the writer's order: by group, then material, then polygon.
 fn triangulated(scene: &Scene, rounded: bool) -> Scene {
@@ -136,7 +130,7 @@ fn the_cornell_box_round_trips() {
     let dir = tempfile::tempdir().unwrap();
     let scene = cornell_with_luminaires();
     let (path, loaded) = round_trip(&scene, dir.path(), "cornell-box");
-    khronos_validate(&path);
+    khronos::validate_clean(&path);
     let (scene, _) = scene.validate().unwrap();
 
     // Geometry: the same triangles, area-wise per material (exactly those of the f32 corners;
@@ -359,7 +353,7 @@ fn a_non_convex_polygon_keeps_its_area() {
     let tilted = l_shape(DVec3::new(0.1, 0.2, 3.0), u * 0.7, v * 0.7);
     let scene = one_group_scene(vec![flat.clone(), tilted.clone()]);
     let (path, loaded) = round_trip(&scene, dir.path(), "l-shapes");
-    khronos_validate(&path);
+    khronos::validate_clean(&path);
     let area = |m: usize| -> f64 {
         loaded
             .polygons
@@ -440,7 +434,7 @@ fn textures_and_their_coordinates_come_back() {
         DVec2::new(0.0, 0.5),
     ]);
     let (path, loaded) = round_trip(&scene, dir.path(), "textured");
-    khronos_validate(&path);
+    khronos::validate_clean(&path);
     let textured: Vec<&Polygon> = loaded.polygons.iter().filter(|p| p.uvs.is_some()).collect();
     assert_eq!(textured.len(), 2);
     let m = &loaded.materials[textured[0].material];
@@ -495,7 +489,7 @@ fn what_gltf_cannot_hold_is_warned_and_an_empty_scene_is_a_valid_file() {
         outer_deg: 25.0,
     };
     let (path, loaded) = round_trip(&hard, dir.path(), "hard");
-    khronos_validate(&path);
+    khronos::validate_clean(&path);
     assert!(matches!(
         loaded.luminaires[1].distribution,
         Distribution::Spot { inner_deg, outer_deg } if (inner_deg - 25.0).abs() < 1e-5 && (outer_deg - 25.0).abs() < 1e-5
@@ -507,7 +501,7 @@ fn what_gltf_cannot_hold_is_warned_and_an_empty_scene_is_a_valid_file() {
     };
     let path = dir.path().join("empty.glb");
     assert!(write_scene_glb(&path, &empty).unwrap().is_empty());
-    khronos_validate(&path);
+    khronos::validate_clean(&path);
     let (loaded, _) = load_gltf(&path).unwrap();
     assert!(loaded.polygons.is_empty());
     assert!(loaded.validate().is_err());

@@ -33,3 +33,17 @@ pub fn validate(path: &Path) -> serde_json::Value {
     );
     parsed
 }
+
+/// [`validate`], asserting no warnings either (the files whose every part we write
+/// ourselves).
+#[allow(dead_code)] // not every test crate that includes this file needs it
+pub fn validate_clean(path: &Path) -> serde_json::Value {
+    let report = validate(path);
+    assert_eq!(
+        report["issues"]["numWarnings"],
+        0,
+        "{}: {report}",
+        path.display()
+    );
+    report
+}
