@@ -188,18 +188,14 @@ pub fn run(a: BakeArgs) -> Result<()> {
             format!("{name}-lightmap.{ext}")
         }
     };
-    let mut pngs = Vec::new();
-    if let Some((_, l)) = &baked {
-        for p in 0..l.pages {
-            let rgb = export::lightmap::encode_srgb8(l.page(&l.irradiance, p), scale);
-            pngs.push(export::image::png_rgb8(
-                &rgb,
-                l.width,
-                l.page_height(),
-                "lightmap",
-            )?);
-        }
-    }
+    let pngs = match &baked {
+        Some((_, l)) => export::lightmap::page_pngs(
+            l,
+            &export::lightmap::encode_srgb8(&l.irradiance, scale),
+            "lightmap",
+        )?,
+        None => Vec::new(),
+    };
     let exr_names: Vec<String> = (0..pages).map(|p| page_name(p, "exr")).collect();
     let info = export::lightmap::LightmapInfo {
         pngs: pngs.clone(),
@@ -230,22 +226,10 @@ pub fn run(a: BakeArgs) -> Result<()> {
     let unlit_exposure = export::lightmap::viewer_exposure(scale);
     if let Some((layout, lightmap)) = &baked {
         let page = radiosity::bake::unlit::radiance(&input, layout, lightmap, lm.padding);
-        let mut unlit_pngs = Vec::new();
-        for p in 0..lightmap.pages {
-            let rgb = export::unlit::encode_srgb8(
-                lightmap.page(&page.radiance, p),
-                unlit_exposure,
-                settings.output.curve,
-            );
-            unlit_pngs.push(export::image::png_rgb8(
-                &rgb,
-                page.width,
-                lightmap.page_height(),
-                "unlit texture",
-            )?);
-        }
+        let rgb =
+            export::unlit::encode_srgb8(&page.radiance, unlit_exposure, settings.output.curve);
         let unlit = export::unlit::UnlitInfo {
-            pngs: unlit_pngs,
+            pngs: export::lightmap::page_pngs(lightmap, &rgb, "unlit texture")?,
             exposure_scale: unlit_exposure,
             curve: settings.output.curve,
             camera: info.camera.clone(),
@@ -329,13 +313,13 @@ pub fn run(a: BakeArgs) -> Result<()> {
     let written = set.commit()?;
     if let Some((layout, lightmap)) = &baked {
         let s = &lightmap.stats;
-        let pages = if lightmap.pages > 1 {
+        let paged = if lightmap.pages > 1 {
             format!("{} pages of ", lightmap.pages)
         } else {
             String::new()
         };
         eprintln!(
-            "lightmap {pages}{} x {} ({:.0} % used by charts, {} texels baked, {} pushed out of geometry), {:.0} gather rays per texel; {} seam edges stitched (largest jump {:.2} % -> {:.2} %)",
+            "lightmap {paged}{} x {} ({:.0} % used by charts, {} texels baked, {} pushed out of geometry), {:.0} gather rays per texel; {} seam edges stitched (largest jump {:.2} % -> {:.2} %)",
             lightmap.width,
             lightmap.page_height(),
             100.0 * layout.utilization,

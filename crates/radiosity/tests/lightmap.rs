@@ -137,20 +137,8 @@ fn bake(
     let (layout, lightmap, _) = solved.bake_lightmap(&input, lm, &|_, _, _| {}).unwrap();
     let scale = srgb_scale(&lightmap.irradiance, &lightmap.covered);
     let rgb = encode_srgb8(&lightmap.irradiance, scale);
-    let page_bytes = rgb.len() / lightmap.pages as usize;
     let info = LightmapInfo {
-        pngs: rgb
-            .chunks(page_bytes)
-            .map(|page| {
-                radiosity::export::image::png_rgb8(
-                    page,
-                    lightmap.width,
-                    lightmap.page_height(),
-                    "lightmap",
-                )
-                .unwrap()
-            })
-            .collect(),
+        pngs: radiosity::export::lightmap::page_pngs(&lightmap, &rgb, "lightmap").unwrap(),
         vertex_irradiance: None,
         scale,
         unit: "W/m^2".into(),
@@ -340,32 +328,14 @@ fn a_paged_lightmap_matches_the_closed_form_on_every_page_and_validates() {
     // lamp; at 2.5 cm texels a tile is about 20 texels, and pages of 48 texels hold a few
     // tiles each, so the floor's one primitive lies on several pages and must be split.
     let l = 5.0;
-    let mut polys = Vec::new();
-    for i in 0..4 {
-        for j in 0..4 {
-            let (x, z) = (-1.0 + 0.5 * i as f64 + 0.001, 1.0 - 0.5 * j as f64 - 0.001);
-            polys.push(quad(
-                [x, 0.0, z],
-                [0.498, 0.0, 0.0],
-                [0.0, 0.0, -0.498],
-                0,
-                0,
-            ));
-        }
-    }
-    polys.push(quad(
-        [-0.2, 0.8, -0.3],
-        [0.6, 0.0, 0.0],
-        [0.0, 0.0, 0.4],
-        1,
-        1,
-    ));
-    let s = scene(
-        "paged",
-        polys,
-        vec![Material::diffuse("white", [0.5; 3]), lamp(l)],
-        &["floor", "lamp"],
-    );
+    let mut s = floor_and_lamp("paged", l);
+    let tiles = (0..16).map(|k| {
+        let (i, j) = (k / 4, k % 4);
+        let (x, z) = (-1.0 + 0.5 * i as f64 + 0.001, 1.0 - 0.5 * j as f64 - 0.001);
+        quad([x, 0.0, z], [0.498, 0.0, 0.0], [0.0, 0.0, -0.498], 0, 0)
+    });
+    // The one floor quad (the first polygon) replaced by the tiles, in the same order.
+    s.polygons.splice(0..1, tiles);
     let lm = LightmapSettings {
         texel_size: Some(0.025),
         size: 48,
@@ -437,10 +407,7 @@ fn a_paged_lightmap_matches_the_closed_form_on_every_page_and_validates() {
         radiosity::render::tonemap::Curve::Linear,
     );
     let info = radiosity::export::unlit::UnlitInfo {
-        pngs: rgb
-            .chunks(rgb.len() / map.pages as usize)
-            .map(|page| radiosity::export::image::png_rgb8(page, map.width, 48, "unlit").unwrap())
-            .collect(),
+        pngs: radiosity::export::lightmap::page_pngs(&map, &rgb, "unlit").unwrap(),
         exposure_scale: 1.0,
         curve: radiosity::render::tonemap::Curve::Linear,
         camera: None,

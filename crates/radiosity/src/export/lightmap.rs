@@ -82,6 +82,15 @@ pub fn srgb_scale(irradiance: &[glam::DVec3], covered: &[bool]) -> f64 {
     v[k].max(1e-12)
 }
 
+/// `rgb` (8-bit RGB over the whole stack of `map`'s pages, as [`encode_srgb8`] gives) as one
+/// PNG per page, in order; `what` names the image in errors.
+pub fn page_pngs(map: &crate::bake::Lightmap, rgb: &[u8], what: &str) -> Result<Vec<Vec<u8>>> {
+    let page = 3 * map.width as usize * map.page_height() as usize;
+    rgb.chunks(page.max(1))
+        .map(|p| super::image::png_rgb8(p, map.width, map.page_height(), what))
+        .collect()
+}
+
 /// What the glTF says about the lightmap.
 #[derive(Clone, Debug)]
 pub struct LightmapInfo {
@@ -478,23 +487,22 @@ pub(crate) fn lightmapped_document(
     }
     let remap = lit && !layout.kept_input_uvs;
     // Primitives; a material lit on several pages gets a copy per further page (a material
-    // reads one lightmap), as does the default material.
-    let mut lit_materials: std::collections::BTreeMap<usize, usize> = Default::default();
+    // reads one lightmap), as does the default material. (material or default, page) -> the
+    // material that carries that page.
     let mut material_on_page: std::collections::HashMap<(Option<usize>, usize), usize> =
         Default::default();
     for (ii, (inst, lo)) in input.instances.iter().zip(&layout.meshes).enumerate() {
         let m = mesh_of_node[&inst.node];
         let original = w.doc["meshes"][m]["primitives"][inst.primitive].clone();
         // The instance's triangles by page (one part unless paged), page-local UVs.
-        let parts: Vec<(usize, std::borrow::Cow<crate::bake::layout::LaidOut>)> =
-            if remap && pages > 1 {
-                split_by_page(layout, lo)
-                    .into_iter()
-                    .map(|(p, l)| (p, std::borrow::Cow::Owned(l)))
-                    .collect()
-            } else {
-                vec![(0, std::borrow::Cow::Borrowed(lo))]
-            };
+        let parts: Vec<(usize, std::borrow::Cow<LaidOut>)> = if remap && pages > 1 {
+            split_by_page(layout, lo)
+                .into_iter()
+                .map(|(p, l)| (p, std::borrow::Cow::Owned(l)))
+                .collect()
+        } else {
+            vec![(0, std::borrow::Cow::Borrowed(lo))]
+        };
         for (k, (page, lo)) in parts.iter().enumerate() {
             let mut prim = original.clone();
             if remap {
@@ -550,7 +558,6 @@ pub(crate) fn lightmapped_document(
                             ),
                         };
                         material_on_page.insert((own, *page), mat);
-                        lit_materials.insert(mat, *page);
                         mat
                     }
                 };
@@ -567,7 +574,7 @@ pub(crate) fn lightmapped_document(
             }
         }
     }
-    for (m, page) in lit_materials {
+    for (&(_, page), &m) in &material_on_page {
         let mat = &mut w.doc["materials"][m];
         if !mat.get("extras").is_some_and(Value::is_object) {
             mat["extras"] = json!({});

@@ -134,10 +134,11 @@ pub struct HierarchySettings {
     /// Dark receivers' share of the tolerance: from the second pass on, a link into a node
     /// whose reflected radiosity B - E is below the scene's mean (B - E)_mean may carry at
     /// most `tolerance` x emitted power x (B_r - E_r) / (B - E)_mean, but not less than this
-    /// share of it (1: the same absolute bound everywhere). The bound on a link's power is a bound on its receiver's absolute error;
-    /// a room lit only indirectly (through a door ajar) receives a small share of the power,
-    /// so there the absolute bound allows relative errors many times those of the lit rooms,
-    /// and they add up in one direction. See `refine::Limits::eps_at`.
+    /// share of it (1: the same absolute bound everywhere). The bound on a link's power is a
+    /// bound on its receiver's absolute error; a room lit only indirectly (through a door
+    /// ajar) receives a small share of the power, so there the absolute bound allows relative
+    /// errors many times those of the lit rooms, and they add up in one direction. See
+    /// `refine::Limits::eps_at`.
     pub dark_floor: f64,
 }
 
@@ -630,23 +631,26 @@ fn attempt(
     let mut peak = 0u64;
     let mut residual = 0.0;
     let mut h_leaf = Vec::new();
+    // The area-weighted mean emission over the roots (what the dark receivers' bound takes
+    // off the root cluster's mean B; the same every pass).
+    let e_mean = if settings.dark_floor < 1.0 && tree.root_cluster != NONE {
+        let (mut ea, mut a) = (DVec3::ZERO, 0.0);
+        for &i in &tree.order {
+            let area = tree.elements[i as usize].area;
+            ea += tree.emission(i as usize) * area;
+            a += area;
+        }
+        Some(ea / a.max(1e-300))
+    } else {
+        None
+    };
     for pass in 1..=settings.passes.max(1) {
         let t = std::time::Instant::now();
         // The scene's mean reflected radiosity B - E (area-weighted over everything), once
         // there is a solved B to read it from.
-        limits.b_mean = if pass > 1 && tree.root_cluster != NONE {
-            // Reflected: the root cluster's mean B less the mean emission.
-            let (mut ea, mut a) = (DVec3::ZERO, 0.0);
-            for &i in &tree.order {
-                let area = tree.elements[i as usize].area;
-                ea += tree.emission(i as usize) * area;
-                a += area;
-            }
-            (state.b(tree.root_cluster) - ea / a.max(1e-300))
-                .max_element()
-                .max(0.0)
-        } else {
-            0.0
+        limits.b_mean = match e_mean {
+            Some(e) if pass > 1 => (state.b(tree.root_cluster) - e).max_element().max(0.0),
+            _ => 0.0,
         };
         let pending = match refine::candidates(&tree, &mut state, pass, &limits, &budget) {
             Ok(p) => p,
