@@ -399,9 +399,10 @@ impl Solved {
     /// Irradiance E (W/m^2) at every vertex of the scene's polygons, in polygon order and
     /// each polygon's vertex order (the validated scene's: [`Solved::scene`]).
     ///
-    /// Each value is the smooth solution's node value at that corner (what the smooth
-    /// display and the glTF show there): the area-weighted mean of the patches that share the
-    /// node, T-junctions anchored. The node is found among the corners of the polygon's own
+    /// Each value is the solution's node value at that corner: the area-weighted mean of the
+    /// patches that share the node, T-junctions anchored (one value per vertex, as vertex
+    /// lighting wants; the smooth display and the glTF shift each patch's interpolant of these
+    /// so that the patch keeps its mean, `mesh::SmoothField`, which a shared vertex cannot). The node is found among the corners of the polygon's own
     /// front patches, so a vertex on the polygon's boundary, where a ray-cast probe could slip
     /// to a neighbouring face or miss, gets its own face's value. Only where no patch corner
     /// lies at the vertex (none is expected) is the vertex probed with the polygon's normal,

@@ -288,17 +288,18 @@ fn node_gather_is_close_to_per_pixel_gather() {
 fn secondary_light_sampling_is_unbiased_and_less_noisy() {
     // Sampling bright patches as secondary lights (MIS with the gather rays) must converge to
     // the same image (Mitsuba) and, at equal camera samples, have less noise than gather rays
-    // alone: the block median error is mostly noise at 4 spp.
+    // alone. The noise it removes is the rare gather ray that finds the bright ceiling round
+    // the lamp: it moves the whole image's mean from seed to seed. (An earlier form of this
+    // test compared the block median error against Mitsuba at one seed; seed to seed the block
+    // medians of the two agree within 0.05 %, 1.43 % both at seeds 11 and 12, and which one won
+    // at a given seed was chance: 1.67 / 1.22 % at the default seed, 1.10 / 1.50 % at seed 11.)
     let (_, reference) = reference();
     let plain = cornell_with(Display::Gather, 4, PER_SAMPLE);
-    let mis = cornell_with(
-        Display::Gather,
-        4,
-        Sampling {
-            secondary_samples: 4,
-            ..PER_SAMPLE
-        },
-    );
+    let mis_sampling = Sampling {
+        secondary_samples: 4,
+        ..PER_SAMPLE
+    };
+    let mis = cornell_with(Display::Gather, 4, mis_sampling);
     let (m1, med1, _) = errors(&plain, &reference);
     let (m2, med2, _) = errors(&mis, &reference);
     eprintln!(
@@ -313,7 +314,28 @@ fn secondary_light_sampling_is_unbiased_and_less_noisy() {
     eprintln!("image mean difference {:.3} %", 100.0 * bias);
     assert!(bias < 0.005, "secondary light sampling is biased: {bias}");
     assert!((m2 - m1).abs() < 0.005, "{m1} {m2}");
-    assert!(med2 < 0.85 * med1, "no noise reduction: {med2} vs {med1}");
+    // The image mean over three seeds: its spread from seed to seed.
+    let spread = |sampling: Sampling| {
+        let means: Vec<f64> = [11, 12, 13]
+            .iter()
+            .map(|&seed| {
+                let im = cornell_seeded(Display::Gather, 4, sampling, seed);
+                im.pixels
+                    .iter()
+                    .map(|p| p.iter().map(|&c| c as f64).sum::<f64>())
+                    .sum::<f64>()
+            })
+            .collect();
+        let avg = means.iter().sum::<f64>() / 3.0;
+        (means.iter().map(|m| (m - avg).powi(2)).sum::<f64>() / 2.0).sqrt() / avg
+    };
+    let (s1, s2) = (spread(PER_SAMPLE), spread(mis_sampling));
+    eprintln!(
+        "image mean from seed to seed (sd over 3): gather rays alone {:.2} %, with secondary lights {:.2} %",
+        100.0 * s1,
+        100.0 * s2
+    );
+    assert!(s2 < 0.5 * s1, "no noise reduction: {s2} vs {s1}");
 }
 
 #[test]

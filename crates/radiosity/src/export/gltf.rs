@@ -3,14 +3,17 @@
 //!
 //! Layout: one triangle primitive; every patch has its own vertices (so that a viewer can show
 //! one flat value per patch and find patch outlines: an edge used by one triangle of its patch
-//! is on the patch boundary). Vertices of neighbouring patches at the same node carry the same
-//! node values, so the smooth display has no seams, and a triangle with T-junction nodes on
-//! its edges is a fan around its centroid through them, so the mesh has no cracks either.
+//! is on the patch boundary). Each vertex carries its patch's smooth reconstruction there
+//! (`mesh::SmoothField`: the node value, shifted so that the patch keeps its mean; neighbours
+//! agree where the light is smooth and step where it changes sharply), and a triangle with
+//! T-junction nodes on its edges is a fan around its centroid through them, so the mesh has
+//! no cracks.
 //!
 //! - `COLOR_0` (float RGB, linear): the displayed radiance `exposure_scale * B / pi` (the same
 //!   exposure as the PNG), clipped to [0, 1] as glTF requires, so that any unlit viewer shows
 //!   the solution as the PNG does.
-//! - `_RADIOSITY` (float RGB, application-specific): the node radiosity B in W/m^2, unscaled.
+//! - `_RADIOSITY` (float RGB, application-specific): the smooth radiosity B at the vertex (its
+//!   patch's reconstruction there) in W/m^2, unscaled.
 //! - `_RADIOSITY_FLAT` (float RGB): the radiosity B of the patch the vertex belongs to.
 //! - The material uses `KHR_materials_unlit`: what a viewer shows is the baked light.
 //! - A perspective camera node: the camera of the run's image.
@@ -33,7 +36,7 @@ pub fn glb_bytes(
     patch_b: &[DVec3],
     report: &Report,
 ) -> std::result::Result<Vec<u8>, String> {
-    let node_b = mesh.node_values(patch_b);
+    let smooth = crate::mesh::SmoothField::new(mesh, patch_b);
     let exposure_scale = report.exposure_scale;
     // Vertices: (position, normal, smooth B, patch). Every patch gets its own.
     let mut verts: Vec<(DVec3, DVec3, DVec3, u32)> = Vec::new();
@@ -52,7 +55,7 @@ pub fn glb_bytes(
             (
                 nd.position,
                 nd.normal.try_normalize().unwrap_or(DVec3::Y),
-                node_b[node as usize],
+                smooth.corner(pi as u32, node),
                 pi as u32,
             )
         };
@@ -70,7 +73,10 @@ pub fn glb_bytes(
             // This patch's own field along its edge (the node may be another material's).
             let (a, b) = (cs[k as usize], cs[(k as usize + 1) % cs.len()]);
             let mut v = vert_of(node);
-            v.2 = node_b[a as usize] * (1.0 - t) + node_b[b as usize] * t;
+            v.2 = smooth.apply(
+                pi as u32,
+                smooth.nodes[a as usize] * (1.0 - t) + smooth.nodes[b as usize] * t,
+            );
             verts.push(v);
             tv_at += 1;
         }
@@ -311,12 +317,20 @@ mod tests {
         let smooth = vec3s(&doc, bin, at_attr("_RADIOSITY"));
         let flat = vec3s(&doc, bin, at_attr("_RADIOSITY_FLAT"));
         let color = vec3s(&doc, bin, at_attr("COLOR_0"));
-        let node_b = o.mesh.node_values(&o.solution.radiosity);
+        let field = crate::mesh::SmoothField::new(&o.mesh, &o.solution.radiosity);
         let scale = o.report.exposure_scale / std::f64::consts::PI;
         let close = |a: DVec3, b: DVec3| {
             (a - b).abs().max_element() <= 1e-5 * b.abs().max_element().max(1.0)
         };
-        // Flat values are patch values; smooth values at nodes are the node values.
+        // Flat values are patch values; smooth values at nodes are the patch's reconstruction
+        // there (`SmoothField::corner`). Patches by their flat value as the file stores it.
+        let mut by_flat: std::collections::HashMap<[u32; 3], Vec<u32>> = Default::default();
+        for (i, b) in o.solution.radiosity.iter().enumerate() {
+            by_flat
+                .entry(b.as_vec3().to_array().map(f32::to_bits))
+                .or_default()
+                .push(i as u32);
+        }
         let mut by_pos: std::collections::HashMap<[i32; 3], Vec<usize>> = Default::default();
         for (i, n) in o.mesh.nodes.iter().enumerate() {
             by_pos
@@ -333,7 +347,11 @@ mod tests {
                 Some(ids) => {
                     // At a node: its value, unless it closes a T-junction of another
                     // material's edge (then it carries that edge's interpolation).
-                    if ids.iter().any(|&i| close(smooth[v], node_b[i])) {
+                    let patches = &by_flat[&flat[v].as_vec3().to_array().map(f32::to_bits)];
+                    if patches.iter().any(|&p| {
+                        ids.iter()
+                            .any(|&i| close(smooth[v], field.corner(p, i as u32)))
+                    }) {
                         at_nodes += 1;
                     }
                 }

@@ -13,6 +13,7 @@
 //! analytically determined form factors", section on T-vertices).
 
 mod nodes;
+mod smooth;
 
 use crate::error::{Error, Result};
 use crate::geom::{bilerp, ear_clip, polygon_area_vector};
@@ -22,6 +23,7 @@ use rayon::prelude::*;
 
 pub(crate) use nodes::t_vertices;
 pub use nodes::Anchor;
+pub use smooth::SmoothField;
 
 /// How finely to subdivide.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -408,6 +410,13 @@ impl PatchMesh {
             .zip(&w)
             .map(|(s, w)| if *w > 0.0 { *s / *w } else { DVec3::ZERO })
             .collect();
+        self.apply_anchors(&mut out);
+        out
+    }
+
+    /// Sets every T-junction node of `out` (one value per node) to the interpolation of its
+    /// coarse edge's ends.
+    pub(crate) fn apply_anchors(&self, out: &mut [DVec3]) {
         // Where two grids meet, each side's nodes may lie inside the other side's edges, so
         // the anchor constraints depend on one another; sweep them in place until they hold
         // (the shared edge then interpolates linearly between its free nodes on both sides).
@@ -427,6 +436,5 @@ impl PatchMesh {
                 break;
             }
         }
-        out
     }
 }

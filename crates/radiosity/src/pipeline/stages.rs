@@ -674,15 +674,15 @@ pub fn render(
 /// even when no image is rendered, since the probes and the .glb still read the nodes.
 pub(crate) fn check_nodes(view: &SceneView) -> Result<()> {
     let bad = |k: &usize| {
-        !(view.node_b[*k].is_finite()
-            && view.node_e[*k].is_finite()
-            && view.node_reflected[*k].is_finite()
+        !(view.smooth_b.nodes[*k].is_finite()
+            && view.smooth_e.nodes[*k].is_finite()
+            && view.smooth_reflected.nodes[*k].is_finite()
             && view
                 .node_indirect
                 .as_ref()
                 .is_none_or(|v| v[*k].is_finite()))
     };
-    let n = view.node_b.len();
+    let n = view.smooth_b.nodes.len();
     match first_bad(n, bad) {
         Some((k, count)) => Err(Error::internal(
             "render",
@@ -691,7 +691,21 @@ pub(crate) fn check_nodes(view: &SceneView) -> Result<()> {
                 view.mesh.nodes[k].position
             ),
         )),
-        None => Ok(()),
+        None => {
+            for field in [&view.smooth_b, &view.smooth_e, &view.smooth_reflected] {
+                if let Some((i, count)) = field.non_finite_patches() {
+                    return Err(Error::internal(
+                        "render",
+                        format!(
+                            "the smooth reconstruction is not finite on {count} of {} patches (first: patch {i} at {})",
+                            view.mesh.patches.len(),
+                            view.mesh.patches[i].centroid
+                        ),
+                    ));
+                }
+            }
+            Ok(())
+        }
     }
 }
 

@@ -19,7 +19,7 @@
 use super::cache::{IrradianceCache, PixelCandidates};
 use super::guide::{Guide, LightGuide};
 use super::view::{LightChoice, SceneView, SurfaceHit};
-use crate::geom::{barycentric, lerp_triangle};
+use crate::geom::lerp_triangle;
 use crate::sample::{self, cosine_dir, stratum, stream};
 use glam::DVec3;
 use rand::Rng;
@@ -144,10 +144,9 @@ pub(crate) fn point_on_patch(view: &SceneView, i: usize, rng: &mut impl Rng) -> 
 /// gather ray that hits the point would look it up.
 fn point_on_patch_reflected(view: &SceneView, i: usize, rng: &mut impl Rng) -> (DVec3, DVec3) {
     let (tri, s, t) = sample_patch(view, i, rng);
-    let r = |k: usize| view.node_reflected[tri[k] as usize];
     (
         node_point(view, tri, s, t),
-        barycentric(&[r(0), r(1), r(2)], s, t),
+        view.smooth_reflected.at(i as u32, tri, s, t),
     )
 }
 

@@ -4,7 +4,7 @@
 use super::Display;
 use crate::accel::Bvh;
 use crate::geom::barycentric;
-use crate::mesh::PatchMesh;
+use crate::mesh::{PatchMesh, SmoothField};
 use crate::solve::Solution;
 use glam::DVec3;
 use std::f64::consts::PI;
@@ -24,12 +24,12 @@ pub struct SceneView<'a> {
     tris: Vec<(u32, [u32; 3])>,
     /// Radiosity per patch.
     pub patch_b: Vec<DVec3>,
-    /// Radiosity per node.
-    pub node_b: Vec<DVec3>,
-    /// Irradiance per node.
-    pub node_e: Vec<DVec3>,
-    /// Reflected radiosity B - pi Ke per node (what gathering looks up).
-    pub node_reflected: Vec<DVec3>,
+    /// Radiosity, reconstructed over the mesh (`mesh::SmoothField`: mean-preserving).
+    pub smooth_b: SmoothField,
+    /// Irradiance, reconstructed.
+    pub smooth_e: SmoothField,
+    /// Reflected radiosity B - pi Ke, reconstructed (what gathering looks up).
+    pub smooth_reflected: SmoothField,
     /// Irradiance per patch.
     pub patch_e: Vec<DVec3>,
     two_sided: bool,
@@ -169,6 +169,11 @@ impl SurfaceHit {
     pub(crate) fn at_nodes(&self, values: &[DVec3]) -> DVec3 {
         barycentric(&self.corners.map(|k| values[k as usize]), self.u, self.v)
     }
+
+    /// A reconstructed field at the hit.
+    pub(crate) fn on(&self, field: &SmoothField) -> DVec3 {
+        field.at(self.patch, self.corners, self.u, self.v)
+    }
 }
 
 /// The solution at a surface point.
@@ -275,9 +280,10 @@ impl<'a> SceneView<'a> {
             bvh: Bvh::build(&geo),
             tris,
             patch_b: solution.radiosity.clone(),
-            node_b: mesh.node_values(&solution.radiosity),
-            node_e: mesh.node_values(&solution.irradiance),
-            node_reflected: mesh.node_values(
+            smooth_b: SmoothField::new(mesh, &solution.radiosity),
+            smooth_e: SmoothField::new(mesh, &solution.irradiance),
+            smooth_reflected: SmoothField::new(
+                mesh,
                 &solution
                     .radiosity
                     .iter()
@@ -582,7 +588,7 @@ impl<'a> SceneView<'a> {
 
     /// Smooth reflected radiosity (B - pi Ke) at a hit.
     pub(crate) fn smooth_reflected(&self, h: &SurfaceHit) -> DVec3 {
-        h.at_nodes(&self.node_reflected)
+        h.on(&self.smooth_reflected)
     }
 
     /// Radiance seen along the ray `o + t d` in one of the direct display modes (flat,
@@ -597,7 +603,7 @@ impl<'a> SceneView<'a> {
         match hit {
             Some(h) if h.front => match display {
                 Display::Flat => self.patch_b[h.patch as usize] / PI,
-                _ => h.at_nodes(&self.node_b) / PI,
+                _ => h.on(&self.smooth_b) / PI,
             },
             _ => DVec3::ZERO,
         }
@@ -625,12 +631,10 @@ impl<'a> SceneView<'a> {
         })?;
         let (patch, c) = self.tris[h.triangle as usize];
         let (u, v) = (h.u as f64, h.v as f64);
-        let w = [1.0 - u - v, u, v];
-        let interp = |vals: &[DVec3]| (0..3).map(|k| vals[c[k] as usize] * w[k]).sum::<DVec3>();
         Some(SurfaceValue {
             patch,
-            radiosity: interp(&self.node_b),
-            irradiance: interp(&self.node_e),
+            radiosity: self.smooth_b.at(patch, c, u, v),
+            irradiance: self.smooth_e.at(patch, c, u, v),
         })
     }
 }
