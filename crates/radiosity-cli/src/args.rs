@@ -147,9 +147,9 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 2)]
     pub gather_corrections: usize,
     /// Hierarchical solver: the least share of the tolerance at receivers darker than the
-    /// scene's mean (the bound scales with their reflected B down to this; 1, the default:
-    /// the same bound everywhere; 0.001 helps rooms lit only through a door ajar, see
-    /// docs/comparison.md)
+    /// scene's mean (the bound scales with their reflected B down to this; 1: the same bound
+    /// everywhere; the default 0.001 keeps rooms lit only through a door ajar from reading
+    /// several per cent bright, see docs/comparison.md)
     #[arg(long, default_value_t = radiosity::solve::hierarchical::DARK_FLOOR)]
     pub dark_floor: f64,
     /// Do not add progressive refinement's ambient term to the displayed result.

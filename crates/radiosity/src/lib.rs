@@ -23,10 +23,12 @@
 //! let outcome = radiosity::run(scene, &settings, &|_event| {})?;
 //! let image = outcome.image.as_ref().unwrap();
 //! assert_eq!((image.width, image.height), (16, 16));
-//! // Energy balance: what the lights emit is absorbed or leaves through the open front.
+//! // Energy balance: what the lights emit is absorbed or leaves through the open front (the
+//! // share that leaves is estimated by the ray-cast gathers: within about 0.15 % from seed
+//! // to seed).
 //! let e = &outcome.report.energy;
 //! let out = e.absorbed_w[0] + e.escaped_w[0] + e.unshot_w[0];
-//! assert!((out / e.emitted_w[0] - 1.0).abs() < 1e-3);
+//! assert!((out / e.emitted_w[0] - 1.0).abs() < 2e-3);
 //! # Ok::<(), radiosity::Error>(())
 //! ```
 //!

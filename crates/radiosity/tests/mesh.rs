@@ -5,7 +5,6 @@ mod common;
 use common::*;
 use glam::DVec3;
 use radiosity::mesh::{self, Subdivision};
-use radiosity::render::SceneView;
 use radiosity::solve::Solution;
 
 fn fake_solution(n: usize) -> Solution {
@@ -33,19 +32,16 @@ fn no_cracks_across_t_junctions() {
     let p = prepare(scene_of(vec![a, b], 0.5, 1.0), Subdivision::PatchSize(0.3));
     assert!(!p.mesh.anchors.is_empty(), "the grids meet at T-junctions");
     let sol = fake_solution(p.mesh.patches.len());
-    let view = SceneView::new(&p.mesh, &sol, false, p.scale);
+    // The node interpolation is what the anchors keep continuous (the smooth display then
+    // shifts each patch to keep its mean, which steps where the field jumps as this one does).
+    let nodes = &p.mesh.node_values(&sol.radiosity);
     let mut worst: f64 = 0.0;
     for k in 1..70 {
         let y = k as f64 * 0.01;
-        let left = view
-            .probe(DVec3::new(1.0 - 1e-7, y, 0.0), DVec3::Z)
-            .unwrap();
-        let right = view
-            .probe(DVec3::new(1.0 + 1e-7, y, 0.0), DVec3::Z)
-            .unwrap();
-        assert_ne!(left.patch, right.patch);
-        worst =
-            worst.max((left.radiosity - right.radiosity).abs().max_element() / left.radiosity.x);
+        let at = |x: f64| node_interpolation_at(&p.mesh, nodes, DVec3::new(x, y, 0.0), DVec3::Z);
+        let (left, right) = (at(1.0 - 1e-7).unwrap(), at(1.0 + 1e-7).unwrap());
+        assert_ne!(left.0, right.0);
+        worst = worst.max((left.1 - right.1).abs().max_element() / left.1.x);
     }
     eprintln!("largest jump across the shared edge: {worst:.2e}");
     assert!(worst < 1e-4, "crack across the T-junction edge: {worst}");

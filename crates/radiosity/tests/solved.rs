@@ -224,14 +224,20 @@ fn vertex_irradiance_matches_the_point_to_rectangle_form_factor() {
             (got.x / point - 1.0).abs() < tol,
             "vertex {k} at {v}: {got} vs {point}"
         );
-        // The probe at the vertex with the floor's normal (inside the floor it sees the same
-        // node value).
+        // The probe at the vertex with the floor's normal reads the smooth display's field
+        // there (its patch's interpolant, shifted to keep the patch's mean: measured 0.97538
+        // against the node value 0.96937 and the point's 0.97791), within the centre's
+        // tolerance of the point and no further from it than the node value.
         if k == 4 {
             let p = solved.probe(*v, DVec3::Z).unwrap();
-            assert!(
-                (p.irradiance.x - got.x).abs() <= 1e-9 * got.x,
-                "{p:?} vs {got}"
+            let off = (p.irradiance.x / point - 1.0).abs();
+            eprintln!(
+                "probe at vertex 4: {:.5} ({:+.2} %)",
+                p.irradiance.x,
+                100.0 * (p.irradiance.x / point - 1.0)
             );
+            assert!(off < CENTRE_TOL, "{p:?} vs {point}");
+            assert!(off <= (got.x / point - 1.0).abs() + 1e-9, "{p:?} vs {got}");
         }
     }
     // The emitter's own vertices receive nothing (the floor is black).

@@ -4,19 +4,23 @@
 //!
 //! Method: a limited linear reconstruction, as finite-volume schemes reconstruct cell means
 //! (van Leer 1979, MUSCL; Barth and Jespersen 1989, "The design and application of upwind
-//! schemes on unstructured meshes", for the limiter). The node values start as the
-//! area-weighted means of the patches around each node ([`PatchMesh::node_values`]); then
+//! schemes on unstructured meshes", for the limiter, here relaxed by the threshold). The node
+//! values start as the area-weighted means of the patches around each node
+//! ([`PatchMesh::node_values`]); then
 //!
 //! 1. a few Jacobi sweeps of the least-squares fit of the nodes to the patch means move each
 //!    node by the weighted mean of its patches' residuals (patch value less the mean of its
 //!    interpolant), kept at or above 0, T-junctions re-anchored: continuous, and it
 //!    extrapolates to a surface's boundary (where one-sided node averages are first order);
 //! 2. each patch's interpolant is shifted by what is left of its residual and, where the
-//!    shift would take a corner below 0 (a dark patch next to a small bright one, as at the
-//!    edge of the light through a slot), its slope is scaled down toward the flat value, per
-//!    colour channel: the patch keeps its mean, and no value is negative.
+//!    shift would take a corner outside the range of the values around it (a dark patch next
+//!    to a small bright one, as at the edge of the light through a slot, would otherwise
+//!    fall below its neighbours or below 0), its slope is scaled down toward the flat value,
+//!    per colour channel: the patch keeps its mean, and no value is negative;
+//! 3. each polygon's reconstruction (each side's) is scaled so that its total is its
+//!    patches' total.
 //!
-//! Both see only the part of a residual beyond [`NOISE`] (10 %) of the patch's value: within
+//! Steps 1 and 2 see only the part of a residual beyond [`NOISE`] (10 %) of the patch's value: within
 //! it, a residual is the gathers' per-leaf noise, which the node averages are there to
 //! filter; beyond it, a sharp change that the averages would smear into a bias.
 //!
@@ -24,15 +28,16 @@
 //! barycentric interpolation of the node values over the patch's triangle (quads as two
 //! triangles, `Patch::triangles`), `m_i` its mean over the patch, `t_i` the patch's value (its
 //! mean over its exposed part, see [`PatchMesh::exposure`]), `o_i = t'_i - s_i m_i` with
-//! `t'_i` within 10 % of `t_i`, and `s_i` in [0, 1] the largest that keeps every corner at or
-//! above 0.
+//! `t'_i` within 10 % of `t_i`, and `s_i` in [0, 1] the largest that keeps every corner within
+//! the range of the patch's neighbours' values and its own corner nodes, widened by 10 % of
+//! `t_i` and never below 0; then both scaled by the polygon's factor.
 //!
 //! Why: plain node averages are not mean-preserving where the field changes sharply between
 //! patches of different sizes (and T-junction nodes take their coarse edge's values). A patch
 //! of slot light refined into small leaves in a dark field spreads its light over the large
 //! dark leaves around it: on the slot rooms of `tests/hierarchical.rs` the smooth display read
 //! +5.5 % (+10.2 % with a bound relative to dark receivers) while the leaves' own values read
-//! within 0.3 % of the path tracer; with this reconstruction -0.5 % (-0.8 %).
+//! within 0.3 % of the path tracer; with this reconstruction -0.09 % (-0.33 %).
 //!
 //! Where the field is smooth the shift is zero or second order in the patch size, so
 //! neighbouring patches meet without a visible step; at a sharp change they meet with one, as
@@ -157,6 +162,21 @@ impl SmoothField {
         }
         // Exact part, per patch: the remaining residual's excess as an offset, the slope
         // scaled down where the offset would take a corner below 0.
+        // The range each patch's corners may take: the values of the patches around it
+        // (sharing a node) and its own corner nodes (which the sweeps may have extrapolated
+        // past them at a boundary), widened by the threshold (so that a smooth peak is not
+        // clipped), never below 0 (Barth and Jespersen's limiter, relaxed). A positivity
+        // limit alone let a dark patch next to a bright one fall to 0 at its far corners: a
+        // lightmap texel at the foot of a thin slab gathered 0.04 % of the lit floor's light
+        // there instead of about 2 % (`tests/lightmap.rs`).
+        let mut node_lo = vec![DVec3::splat(f64::INFINITY); nodes.len()];
+        let mut node_hi = vec![DVec3::ZERO; nodes.len()];
+        for (p, x) in mesh.patches.iter().zip(&prep) {
+            for &c in &p.corners[..p.n as usize] {
+                node_lo[c as usize] = node_lo[c as usize].min(x.0);
+                node_hi[c as usize] = node_hi[c as usize].max(x.0);
+            }
+        }
         let shaped: Vec<(DVec3, DVec3, DVec3)> = (0..mesh.patches.len())
             .into_par_iter()
             .map(|i| {
@@ -166,12 +186,24 @@ impl SmoothField {
                     return (DVec3::ZERO, prep[i].0, prep[i].0);
                 }
                 let target = mean + excess(prep[i].0, mean);
+                let corners = &p.corners[..p.n as usize];
+                let margin = prep[i].0 * NOISE;
+                let lo = corners.iter().fold(prep[i].0, |m, &c| {
+                    m.min(node_lo[c as usize]).min(nodes[c as usize])
+                }) - margin;
+                let hi = corners.iter().fold(prep[i].0, |m, &c| {
+                    m.max(node_hi[c as usize]).max(nodes[c as usize])
+                }) + margin;
+                let lo = lo.max(DVec3::ZERO);
                 let mut s = DVec3::ONE;
-                for &c in &p.corners[..p.n as usize] {
+                for &c in corners {
                     let d = nodes[c as usize] - mean;
                     for k in 0..3 {
-                        if target[k] + s[k] * d[k] < 0.0 {
-                            s[k] = (target[k] / -d[k]).clamp(0.0, 1.0);
+                        let v = target[k] + s[k] * d[k];
+                        if v < lo[k] && d[k] < 0.0 {
+                            s[k] = ((lo[k] - target[k]) / d[k]).clamp(0.0, 1.0);
+                        } else if v > hi[k] && d[k] > 0.0 {
+                            s[k] = ((hi[k] - target[k]) / d[k]).clamp(0.0, 1.0);
                         }
                     }
                 }

@@ -223,3 +223,36 @@ pub fn grey_room(name: &str, boxes: &[(DVec3, DVec3, bool)]) -> Scene {
         luminaires: Vec::new(),
     }
 }
+
+/// The node interpolation of `nodes` (one value per mesh node) at point `x` of the surface
+/// whose front normal is `normal`: the patch whose triangle holds x (searched among the
+/// patches facing `normal` in x's plane) and the barycentric mix of its corners' values.
+/// This is the field T-junction anchors keep continuous (the smooth display then shifts each
+/// patch to keep its mean, `radiosity::mesh::SmoothField`).
+#[allow(dead_code)]
+pub fn node_interpolation_at(
+    mesh: &radiosity::mesh::PatchMesh,
+    nodes: &[glam::DVec3],
+    x: glam::DVec3,
+    normal: glam::DVec3,
+) -> Option<(u32, glam::DVec3)> {
+    let pos = |c: u32| mesh.nodes[c as usize].position;
+    mesh.patches.iter().enumerate().find_map(|(i, p)| {
+        if p.normal.dot(normal) < 0.999 || (p.centroid - x).dot(normal).abs() > 1e-6 {
+            return None;
+        }
+        p.triangles().find_map(|t| {
+            let (a, b, c) = (pos(t[0]), pos(t[1]), pos(t[2]));
+            let area = (b - a).cross(c - a).dot(normal);
+            let u = (c - b).cross(x - b).dot(normal) / area;
+            let v = (a - c).cross(x - c).dot(normal) / area;
+            let w = 1.0 - u - v;
+            (u >= -1e-9 && v >= -1e-9 && w >= -1e-9).then(|| {
+                (
+                    i as u32,
+                    nodes[t[0] as usize] * u + nodes[t[1] as usize] * v + nodes[t[2] as usize] * w,
+                )
+            })
+        })
+    })
+}

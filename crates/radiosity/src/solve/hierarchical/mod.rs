@@ -99,20 +99,17 @@ use refine::Limits;
 use serde::{Deserialize, Serialize};
 use tree::{memory, Tree, CLUSTER, NONE};
 
-/// Default of [`HierarchySettings::dark_floor`]: 1, off. Measured with it at 0.01 and 0.001
-/// (`docs/comparison.md`, "The Veach door's links and dark receivers"): on the Veach door
-/// (seed 2, the links alone, no corrections: the image mean against the path tracer) 1
-/// +28.6 %, 0.01 +9.4 %, 0.001 +4.5 %, for 32,202, 32,964 and 34,023 leaves; with the two
-/// corrections, seeds 1-8, -2.62 % (sd 1.0 %) at 1 and -0.47 % (sd 1.6 %) at 0.001, at 1.1x
-/// the time; the rest of the generalization suite unchanged (no receiver there reflects under
-/// a hundredth of the mean). But on the slot rooms of `tests/hierarchical.rs` (lit directly
-/// through a slot) the default render went +1.0 -> +3.6 % and the smooth display +4.8 ->
-/// +9.6 % against the path tracer at 0.01 (and at every tolerance), which the corrections do
-/// not remove (four: +3.5 %), while its flat display (the leaves' B) stays within 0.5 %: the
-/// smooth node values (which the default render's gather reads too) are not mean-preserving,
-/// and refining the dark room's receivers alone makes that show. Not the default until the
-/// reconstruction preserves each leaf's mean.
-pub const DARK_FLOOR: f64 = 1.0;
+/// Default of [`HierarchySettings::dark_floor`]: 0.001 (1 turns it off). Measured
+/// (`docs/comparison.md`, "The Veach door's links and dark receivers" and "A mean-preserving
+/// smooth reconstruction"): on the Veach door (seed 2, the links alone, no corrections: the
+/// image mean against the path tracer) 1 +28.6 %, 0.01 +9.4 %, 0.001 +4.5 %, for 32,202,
+/// 32,964 and 34,023 leaves; the default render with its two corrections, seeds 1-8, -2.63 %
+/// (sd 1.0 %) at 1 and -0.81 % (sd 1.6 %) at 0.001, at 1.1x the time. On the slot rooms of
+/// `tests/hierarchical.rs` it once made the smooth display +4.8 -> +9.6 % and the default
+/// render +1.0 -> +3.6 %, while the leaves' own values stayed within 0.5 %: the node
+/// averages were not mean-preserving; with `mesh::SmoothField` the smooth display reads
+/// -0.33 % and the default render +0.09 % there at 0.001.
+pub const DARK_FLOOR: f64 = 0.001;
 
 /// Settings of the hierarchical solver.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
