@@ -104,10 +104,14 @@ def test_probe_against_the_closed_form_and_vertex_irradiance():
     assert np.isnan(solved.probe([[0, 0, 0.25]], [[0, 0, 1]])).all()
     b = solved.probe([[0, 0, 0.0]], [[0, 0, 1]], quantity="radiosity")
     assert b[0, 0] == 0.0, "a black floor reflects nothing"
-    # Per input vertex: 13 vertices, the middle one equal to the probe there.
+    # Per input vertex: 13 vertices. The middle one is the node value there; the probe reads
+    # the smooth display's field (its patch's interpolant shifted to keep the patch's mean),
+    # which is closer to the point value (measured 0.9754 against the node's 0.9694 and the
+    # point's 0.9779).
     v = solved.vertex_irradiance()
     assert v.shape == (13, 3)
-    assert v[4, 0] == pytest.approx(e[0, 0], rel=1e-9)
+    assert abs(v[4, 0] / exact - 1) < 0.015, (v[4], exact)
+    assert abs(e[0, 0] / exact - 1) <= abs(v[4, 0] / exact - 1) + 1e-9, (e, v[4], exact)
     assert (v[9:] == 0).all(), "the emitter receives nothing"
     assert solved.corner_irradiance().shape == (30, 3)
 
