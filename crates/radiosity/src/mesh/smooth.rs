@@ -161,8 +161,7 @@ impl SmoothField {
             mesh.apply_anchors(&mut nodes);
         }
         // Exact part, per patch: the remaining residual's excess as an offset, the slope
-        // scaled down where the offset would take a corner below 0.
-        // The range each patch's corners may take: the values of the patches around it
+        // scaled down where the offset would take a corner out of its range. The range: the values of the patches around it
         // (sharing a node) and its own corner nodes (which the sweeps may have extrapolated
         // past them at a boundary), widened by the threshold (so that a smooth peak is not
         // clipped), never below 0 (Barth and Jespersen's limiter, relaxed). A positivity
@@ -251,8 +250,8 @@ impl SmoothField {
         self.apply(patch, barycentric(&c, u, v))
     }
 
-    /// The field at node `node`, a corner of `patch` (or a point on its edge carrying the
-    /// node value `node_value` interpolated from its corners).
+    /// The field on `patch` where the node interpolation is `node_value` (at a corner, or a
+    /// point on an edge interpolated from its corners).
     #[inline]
     pub fn apply(&self, patch: u32, node_value: DVec3) -> DVec3 {
         let (s, o) = self.limit[patch as usize];
@@ -350,10 +349,11 @@ mod tests {
         );
         // The plain node averages are not mean-preserving there: the bright patch's light
         // goes to its neighbours, the black one is lit.
+        let node = mesh.node_values(&values);
         let plain = |i: usize| {
             mesh.patches[i].corners[..4]
                 .iter()
-                .map(|&c| mesh.node_values(&values)[c as usize].x)
+                .map(|&c| node[c as usize].x)
                 .sum::<f64>()
                 / 4.0
         };

@@ -673,16 +673,19 @@ pub fn render(
 /// anchor once did that, on Sibenik), so this is checked apart from the solve's guard; it runs
 /// even when no image is rendered, since the probes and the .glb still read the nodes.
 pub(crate) fn check_nodes(view: &SceneView) -> Result<()> {
+    let fields = [
+        view.radiosity_field(),
+        view.irradiance_field(),
+        view.reflected_field(),
+    ];
     let bad = |k: &usize| {
-        !(view.smooth_b.nodes[*k].is_finite()
-            && view.smooth_e.nodes[*k].is_finite()
-            && view.smooth_reflected.nodes[*k].is_finite()
+        !(fields.iter().all(|f| f.nodes[*k].is_finite())
             && view
                 .node_indirect
                 .as_ref()
                 .is_none_or(|v| v[*k].is_finite()))
     };
-    let n = view.smooth_b.nodes.len();
+    let n = fields[0].nodes.len();
     match first_bad(n, bad) {
         Some((k, count)) => Err(Error::internal(
             "render",
@@ -692,7 +695,7 @@ pub(crate) fn check_nodes(view: &SceneView) -> Result<()> {
             ),
         )),
         None => {
-            for field in [&view.smooth_b, &view.smooth_e, &view.smooth_reflected] {
+            for field in fields {
                 if let Some((i, count)) = field.non_finite_patches() {
                     return Err(Error::internal(
                         "render",

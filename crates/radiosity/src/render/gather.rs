@@ -146,7 +146,7 @@ fn point_on_patch_reflected(view: &SceneView, i: usize, rng: &mut impl Rng) -> (
     let (tri, s, t) = sample_patch(view, i, rng);
     (
         node_point(view, tri, s, t),
-        view.smooth_reflected.at(i as u32, tri, s, t),
+        view.reflected_field().at(i as u32, tri, s, t),
     )
 }
 

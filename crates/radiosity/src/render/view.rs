@@ -24,12 +24,10 @@ pub struct SceneView<'a> {
     tris: Vec<(u32, [u32; 3])>,
     /// Radiosity per patch.
     pub patch_b: Vec<DVec3>,
-    /// Radiosity, reconstructed over the mesh (`mesh::SmoothField`: mean-preserving).
-    pub smooth_b: SmoothField,
-    /// Irradiance, reconstructed.
-    pub smooth_e: SmoothField,
-    /// Reflected radiosity B - pi Ke, reconstructed (what gathering looks up).
-    pub smooth_reflected: SmoothField,
+    /// Radiosity, irradiance and reflected radiosity B - pi Ke reconstructed over the mesh
+    /// (`mesh::SmoothField`), each on first use: the ray-cast corrections build a view per
+    /// pass and read only the patch values.
+    smooth: [std::sync::OnceLock<SmoothField>; 3],
     /// Irradiance per patch.
     pub patch_e: Vec<DVec3>,
     two_sided: bool,
@@ -280,17 +278,7 @@ impl<'a> SceneView<'a> {
             bvh: Bvh::build(&geo),
             tris,
             patch_b: solution.radiosity.clone(),
-            smooth_b: SmoothField::new(mesh, &solution.radiosity),
-            smooth_e: SmoothField::new(mesh, &solution.irradiance),
-            smooth_reflected: SmoothField::new(
-                mesh,
-                &solution
-                    .radiosity
-                    .iter()
-                    .zip(&mesh.patches)
-                    .map(|(b, p)| (*b - p.emission * PI).max(DVec3::ZERO))
-                    .collect::<Vec<_>>(),
-            ),
+            smooth: Default::default(),
             patch_e: solution.irradiance.clone(),
             two_sided,
             scale,
@@ -586,9 +574,33 @@ impl<'a> SceneView<'a> {
         1e-5 * self.scale
     }
 
+    /// The radiosity B reconstructed over the mesh (computed on first use).
+    pub fn radiosity_field(&self) -> &SmoothField {
+        self.smooth[0].get_or_init(|| SmoothField::new(self.mesh, &self.patch_b))
+    }
+
+    /// The irradiance reconstructed over the mesh (computed on first use).
+    pub fn irradiance_field(&self) -> &SmoothField {
+        self.smooth[1].get_or_init(|| SmoothField::new(self.mesh, &self.patch_e))
+    }
+
+    /// The reflected radiosity B - pi Ke reconstructed over the mesh, what gathering looks up
+    /// (computed on first use).
+    pub fn reflected_field(&self) -> &SmoothField {
+        self.smooth[2].get_or_init(|| {
+            let reflected: Vec<DVec3> = self
+                .patch_b
+                .iter()
+                .zip(&self.mesh.patches)
+                .map(|(b, p)| (*b - p.emission * PI).max(DVec3::ZERO))
+                .collect();
+            SmoothField::new(self.mesh, &reflected)
+        })
+    }
+
     /// Smooth reflected radiosity (B - pi Ke) at a hit.
     pub(crate) fn smooth_reflected(&self, h: &SurfaceHit) -> DVec3 {
-        h.on(&self.smooth_reflected)
+        h.on(self.reflected_field())
     }
 
     /// Radiance seen along the ray `o + t d` in one of the direct display modes (flat,
@@ -603,7 +615,7 @@ impl<'a> SceneView<'a> {
         match hit {
             Some(h) if h.front => match display {
                 Display::Flat => self.patch_b[h.patch as usize] / PI,
-                _ => h.on(&self.smooth_b) / PI,
+                _ => h.on(self.radiosity_field()) / PI,
             },
             _ => DVec3::ZERO,
         }
@@ -633,8 +645,8 @@ impl<'a> SceneView<'a> {
         let (u, v) = (h.u as f64, h.v as f64);
         Some(SurfaceValue {
             patch,
-            radiosity: self.smooth_b.at(patch, c, u, v),
-            irradiance: self.smooth_e.at(patch, c, u, v),
+            radiosity: self.radiosity_field().at(patch, c, u, v),
+            irradiance: self.irradiance_field().at(patch, c, u, v),
         })
     }
 }
