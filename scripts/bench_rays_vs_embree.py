@@ -8,6 +8,9 @@ For each scene: `radiosity scene` exports its triangles as OBJ, `radiosity bench
 --generate` writes 1M random patch-to-patch occlusion segments, Embree answers
 `occluded` for every ray (one thread, and two threads on halves of the rays), and
 `radiosity bench rays` casts the same file. It also checks that both agree ray by ray.
+With BATCH=1 ours casts through `--batch` (the batch traversal the solver's refinement
+uses: several rays in flight at once, answers bit-identical to one ray at a time); Embree is
+called one ray at a time either way (embreex exposes `rtcOccluded1` only).
 """
 import json, os, re, subprocess, sys, tempfile, time, pathlib
 from concurrent.futures import ThreadPoolExecutor
@@ -20,6 +23,7 @@ scenes = sys.argv[1:] or ["cornell-quads", "cornell-quads-split", "boxes-540", "
 n_rays = int(os.environ.get("RAYS", "1000000"))
 # The machines are shared and noisy: every rate is the best of REPEAT runs, for both casters.
 repeat = int(os.environ.get("REPEAT", "3"))
+batch = ("--batch",) if os.environ.get("BATCH") else ()
 tmp = pathlib.Path(tempfile.mkdtemp())
 
 def load_obj(path):
@@ -66,9 +70,9 @@ for scene in scenes:
             t = time.perf_counter()
             list(ex.map(lambda s: es.run(o[s], d[s], dists=tmax[s].copy(), query="OCCLUDED"), [slice(0, half), slice(half, None)]))
             e2 = max(e2, len(r) / (time.perf_counter() - t))
-    rates, hits, build = ours(scene, rays_path, 2)
+    rates, hits, build = ours(scene, rays_path, 2, batch)
     for _ in range(repeat - 1):
-        more, _, b2 = ours(scene, rays_path, 2)
+        more, _, b2 = ours(scene, rays_path, 2, batch)
         rates = {k: max(v, more.get(k, 0.0)) for k, v in rates.items()}
         build = min(build, b2)
     mine = np.fromfile(str(rays_path) + ".hits", dtype=np.uint8).astype(bool)
@@ -76,6 +80,7 @@ for scene in scenes:
     differ = int(np.count_nonzero(mine != theirs))
     rows.append((scene, len(tris), e1, rates[1], e2, rates.get(2, float("nan")), differ, hits, e_build, build))
 
+print(f"radiosity casting {'in batches (--batch)' if batch else 'one ray at a time'}; Embree one ray at a time (rtcOccluded1)\n")
 print(f"| scene | triangles | Embree 1 thread | radiosity 1 thread | ratio | Embree 2 threads | radiosity 2 threads | ratio | rays answered differently | build ms Embree / radiosity |")
 print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 for s, n, e1, r1, e2, r2, eh, h, eb, b in rows:

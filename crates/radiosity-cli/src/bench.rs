@@ -231,11 +231,15 @@ pub struct RaysArgs {
     /// Write one byte per ray (1 = hit) to this file, for ray-by-ray comparisons.
     #[arg(long)]
     pub hits_out: Option<std::path::PathBuf>,
+    /// Occlusion queries through the batch traversal (`Bvh::occluded_batch`: several rays in
+    /// flight at once, as the solver's refinement casts them) instead of one ray at a time.
+    #[arg(long, conflicts_with = "closest")]
+    pub batch: bool,
 }
 
 /// Any-hit occlusion queries for `rays` in parallel, in chunks: how many are occluded (what
-/// `bench rays` times, and `bench scale` for the caster alone).
-pub(crate) fn cast_occluded(bvh: &Bvh, rays: &[radiosity::accel::rays::Ray]) -> usize {
+/// `bench rays` times).
+fn cast_occluded(bvh: &Bvh, rays: &[radiosity::accel::rays::Ray]) -> usize {
     rays.par_chunks(4096)
         .map(|c| {
             c.iter()
@@ -243,6 +247,30 @@ pub(crate) fn cast_occluded(bvh: &Bvh, rays: &[radiosity::accel::rays::Ray]) -> 
                 .count()
         })
         .sum()
+}
+
+/// As [`cast_occluded`], through the batch traversal, one batch per chunk; also returns the
+/// answers.
+pub(crate) fn cast_occluded_batch(
+    bvh: &Bvh,
+    rays: &[radiosity::accel::rays::Ray],
+) -> (usize, Vec<bool>) {
+    let mut out = vec![false; rays.len()];
+    rays.par_chunks(4096)
+        .zip(out.par_chunks_mut(4096))
+        .for_each(|(c, o)| {
+            let segments: Vec<radiosity::accel::Segment> = c
+                .iter()
+                .map(|r| radiosity::accel::Segment {
+                    o: r.o,
+                    d: r.d,
+                    t_min: 0.0,
+                    t_max: r.t_max,
+                })
+                .collect();
+            bvh.occluded_batch(&segments, o);
+        });
+    (out.iter().filter(|&&h| h).count(), out)
 }
 
 fn run_rays(a: &RaysArgs) -> Result<()> {
@@ -290,17 +318,24 @@ fn run_rays(a: &RaysArgs) -> Result<()> {
         tris.len()
     );
     if let Some(path) = &a.hits_out {
-        let flags: Vec<u8> = r
-            .par_iter()
-            .map(|ray| {
-                let hit = if a.closest {
-                    bvh.closest(ray.o, ray.d, 0.0, ray.t_max, false).is_some()
-                } else {
-                    bvh.occluded(ray.o, ray.d, 0.0, ray.t_max)
-                };
-                hit as u8
-            })
-            .collect();
+        let flags: Vec<u8> = if a.batch {
+            cast_occluded_batch(&bvh, &r)
+                .1
+                .iter()
+                .map(|&h| h as u8)
+                .collect()
+        } else {
+            r.par_iter()
+                .map(|ray| {
+                    let hit = if a.closest {
+                        bvh.closest(ray.o, ray.d, 0.0, ray.t_max, false).is_some()
+                    } else {
+                        bvh.occluded(ray.o, ray.d, 0.0, ray.t_max)
+                    };
+                    hit as u8
+                })
+                .collect()
+        };
         radiosity::export::write_atomic(path, &flags)?;
     }
     println!(
@@ -322,6 +357,8 @@ fn run_rays(a: &RaysArgs) -> Result<()> {
                             .count()
                     })
                     .sum::<usize>()
+            } else if a.batch {
+                cast_occluded_batch(&bvh, &r).0
             } else {
                 cast_occluded(&bvh, &r)
             };

@@ -7,7 +7,8 @@
 //! Printed per size: each stage's seconds (load with validation, mesh, link refinement, sweeps,
 //! the corrections' gathers, the image, the rest), the peak resident memory, elements, leaves,
 //! links, shadow rays and refinement's ray rate, beside the caster's alone on the same scene
-//! (what `bench rays` measures: random patch-to-patch segments, not timed in the row); then
+//! (what `bench rays --batch` measures: random patch-to-patch segments through the batch
+//! traversal refinement uses, not timed in the row); then
 //! the fitted exponents of total time against triangles and against elements (least squares
 //! in log-log). Speed is reported, never asserted; compare rows of one run only (shared
 //! machines are noisy).
@@ -271,9 +272,10 @@ fn run_size(n: usize, a: &ScaleArgs, budget: u64, dir: &std::path::Path) -> Resu
     })
 }
 
-/// What `radiosity bench rays` measures on `scene` (not timed in the row): a BVH over its
-/// triangles and a million random patch-to-patch occlusion segments, cast on all threads;
-/// rays per second, the better of two runs.
+/// What `radiosity bench rays --batch` measures on `scene` (not timed in the row): a BVH over
+/// its triangles and a million random patch-to-patch occlusion segments, cast on all threads
+/// through the batch traversal (as refinement casts its rays, so the row's ratio compares
+/// like with like); rays per second, the better of two runs.
 fn caster_rate(scene: &radiosity::scene::Scene) -> f64 {
     let tris = radiosity::mesh::triangulate(scene);
     let bvh = radiosity::accel::Bvh::build(&tris);
@@ -281,7 +283,7 @@ fn caster_rate(scene: &radiosity::scene::Scene) -> f64 {
     let mut best = f64::INFINITY;
     for _ in 0..2 {
         let t = Instant::now();
-        std::hint::black_box(super::cast_occluded(&bvh, &rays));
+        std::hint::black_box(super::cast_occluded_batch(&bvh, &rays));
         best = best.min(t.elapsed().as_secs_f64());
     }
     rays.len() as f64 / best.max(1e-9)

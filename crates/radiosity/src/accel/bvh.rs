@@ -47,6 +47,54 @@ struct TriPack {
     id: [u32; 4],
 }
 
+/// One query of [`Bvh::occluded_batch`]: is anything hit along `o + t d` for t in
+/// (`t_min`, `t_max`)?
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// Origin.
+    pub o: Vec3,
+    /// Direction (any length: t is in its units).
+    pub d: Vec3,
+    /// Near end of the segment.
+    pub t_min: f32,
+    /// Far end of the segment.
+    pub t_max: f32,
+}
+
+/// Rays [`Bvh::occluded_batch`] traverses at once: enough steps of the others to cover a
+/// cache miss (about 8 node steps), few enough that their stacks stay in the L1 cache.
+pub const IN_FLIGHT: usize = 8;
+
+/// Hierarchies smaller than this are traversed one ray at a time by [`Bvh::occluded_batch`]:
+/// they stay in a last-level cache (32 MiB on the machine measured, shared by the cores), where
+/// the interleaved steps cost more than they hide (`radiosity bench rays --batch` against
+/// one ray at a time, one thread, best of 7: 0.82-0.93x at 30k triangles, 1.4 MiB; 0.98x
+/// at 194k, 11 MiB; 1.49x at 1M triangles, 57 MiB).
+const INTERLEAVE_BYTES: usize = 16 << 20;
+
+/// Stack entries of a batch traversal: 0 .. 2^32 an inner node; with this bit the leaves of
+/// the node in the low 32 bits that the ray's segment crosses (their lanes' mask in bits 32..).
+const LEAF_ENTRY: u64 = 1 << 63;
+
+/// Depth of a batch traversal's stack: the single-ray stack's, plus a node's leaf entry.
+const BATCH_STACK: usize = 96 + 1;
+
+/// Hints the CPU to fetch a triangle pack (160 bytes over at most four cache lines).
+#[inline(always)]
+fn prefetch_pack(p: &TriPack) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: prefetching is a hint; it never faults, and the pointer is valid anyway.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let p = p as *const TriPack as *const i8;
+        for off in [0, 64, 128, std::mem::size_of::<TriPack>() - 1] {
+            _mm_prefetch(p.add(off), _MM_HINT_T0);
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}
+
 /// A bounding volume hierarchy over triangles with 8-wide nodes.
 #[derive(Clone, Debug)]
 pub struct Bvh {
@@ -213,6 +261,12 @@ impl Bvh {
         }
     }
 
+    /// Bytes of the nodes and triangle packs (what traversal reads).
+    pub fn bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<Node8>()
+            + self.packs.len() * std::mem::size_of::<TriPack>()
+    }
+
     /// Number of triangles.
     pub fn len(&self) -> usize {
         self.triangles
@@ -288,6 +342,152 @@ impl Bvh {
             }
             sp -= 1;
             node = stack[sp];
+        }
+    }
+
+    /// Answers [`Bvh::occluded`] for every segment of `segments` into `out` (same length):
+    /// the same answers, faster on big scenes. Traversal is bound by memory latency (a node
+    /// or a triangle pack missed in the cache costs as much as dozens of box tests), so
+    /// [`IN_FLIGHT`] rays are traversed at once, one node or leaf step each in turn: the
+    /// children a step pushes are hinted ([`prefetch`]) and reached only after the other rays'
+    /// steps, by when their loads have arrived. A node's leaves that the ray crosses are pushed
+    /// too, as one entry (tested on the ray's next step, before its inner children, as the
+    /// single-ray traversal tests them first), their packs hinted. A ray that
+    /// finishes hands its slot to the next segment. An any-hit answer does not depend on the
+    /// order in which a ray's nodes are visited, so it is bit-identical to
+    /// [`Bvh::occluded`]'s.
+    ///
+    /// # Panics
+    /// If `out` and `segments` differ in length.
+    pub fn occluded_batch(&self, segments: &[Segment], out: &mut [bool]) {
+        assert_eq!(segments.len(), out.len(), "one answer per segment");
+        let interleave = self.bytes() >= INTERLEAVE_BYTES;
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            // SAFETY: the CPU has the features the function is compiled for (checked above).
+            return unsafe { self.occluded_batch_avx2(segments, out, interleave) };
+        }
+        self.occluded_batch_any_cpu(segments, out, interleave)
+    }
+
+    /// [`Bvh::occluded_batch`] compiled for AVX2/FMA/BMI, as [`Bvh::occluded_avx2`].
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
+    unsafe fn occluded_batch_avx2(&self, segments: &[Segment], out: &mut [bool], interleave: bool) {
+        self.occluded_batch_any_cpu(segments, out, interleave)
+    }
+
+    /// [`Bvh::occluded_batch`], interleaved or one ray at a time.
+    #[inline(always)]
+    fn occluded_batch_any_cpu(&self, segments: &[Segment], out: &mut [bool], interleave: bool) {
+        if self.is_empty() {
+            out.fill(false);
+            return;
+        }
+        if !interleave {
+            // A hierarchy that stays in the cache gains nothing from overlapping misses, and
+            // the interleaved steps cost more than the single ray's loop.
+            for (s, o) in segments.iter().zip(out.iter_mut()) {
+                *o = self.occluded_any_cpu(s.o, s.d, s.t_min, s.t_max);
+            }
+            return;
+        }
+        let k = IN_FLIGHT.min(segments.len());
+        let scale = self.scale;
+        // Per slot: the ray, its segment (scaled in), the entry it visits next, its stack.
+        let start = |s: &Segment| {
+            let ray = Ray4::new(Vec3A::from(s.o * scale), Vec3A::from(s.d));
+            (ray, s.t_min * scale, s.t_max * scale)
+        };
+        let mut rays: [Ray4; IN_FLIGHT] = std::array::from_fn(|_| Ray4::new(Vec3A::ZERO, Vec3A::X));
+        let mut span = [(0f32, 0f32); IN_FLIGHT];
+        let mut index = [usize::MAX; IN_FLIGHT];
+        let mut cur = [0u64; IN_FLIGHT];
+        let mut sp = [0usize; IN_FLIGHT];
+        let mut stacks = [[0u64; BATCH_STACK]; IN_FLIGHT];
+        for slot in 0..k {
+            let (ray, t0, t1) = start(&segments[slot]);
+            rays[slot] = ray;
+            span[slot] = (t0, t1);
+            index[slot] = slot;
+        }
+        let mut next = k;
+        let mut live = k;
+        while live > 0 {
+            for slot in 0..k {
+                if index[slot] == usize::MAX {
+                    continue;
+                }
+                let ray = &rays[slot];
+                let (t_min, t_max) = span[slot];
+                let stack = &mut stacks[slot];
+                let e = cur[slot];
+                let mut hit = false;
+                if e & LEAF_ENTRY != 0 {
+                    // The leaves of node `e` whose boxes the ray crosses (lane mask above bit
+                    // 32), their packs hinted when the node was tested.
+                    let n = &self.nodes[(e & 0xffff_ffff) as usize];
+                    let mut leaves = ((e & !LEAF_ENTRY) >> 32) as u32;
+                    while leaves != 0 && !hit {
+                        let c = leaves.trailing_zeros() as usize;
+                        leaves &= leaves - 1;
+                        let first = n.child[c] as usize;
+                        hit = self.packs[first..first + n.count[c] as usize]
+                            .iter()
+                            .any(|pack| pack.intersect(ray, t_min, t_max).0 != 0);
+                    }
+                } else {
+                    let n = &self.nodes[e as usize];
+                    let (_, mask) = ray.test(n, t_min, t_max);
+                    // Inner children first, then the leaves on top (visited first).
+                    let mut inner = mask;
+                    while inner != 0 {
+                        let c = inner.trailing_zeros() as usize;
+                        inner &= inner - 1;
+                        if n.count[c] == 0 {
+                            stack[sp[slot]] = n.child[c] as u64;
+                            sp[slot] += 1;
+                            prefetch(&self.nodes[n.child[c] as usize]);
+                        }
+                    }
+                    let mut leaves = 0u32;
+                    let mut m = mask;
+                    while m != 0 {
+                        let c = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        if n.count[c] > 0 {
+                            leaves |= 1 << c;
+                            let first = n.child[c] as usize;
+                            for pack in &self.packs[first..first + n.count[c] as usize] {
+                                prefetch_pack(pack);
+                            }
+                        }
+                    }
+                    if leaves != 0 {
+                        stack[sp[slot]] = LEAF_ENTRY | (leaves as u64) << 32 | e;
+                        sp[slot] += 1;
+                    }
+                }
+                if !hit && sp[slot] > 0 {
+                    sp[slot] -= 1;
+                    cur[slot] = stack[sp[slot]];
+                    continue;
+                }
+                // Done: the answer, and the slot to the next segment.
+                out[index[slot]] = hit;
+                if next < segments.len() {
+                    let (ray, t0, t1) = start(&segments[next]);
+                    rays[slot] = ray;
+                    span[slot] = (t0, t1);
+                    index[slot] = next;
+                    cur[slot] = 0;
+                    sp[slot] = 0;
+                    next += 1;
+                } else {
+                    index[slot] = usize::MAX;
+                    live -= 1;
+                }
+            }
         }
     }
 
@@ -609,6 +809,72 @@ mod tests {
             hits += hit.is_some() as u32;
         }
         assert!(hits > 1000, "the test must exercise hits: {hits}");
+    }
+
+    /// A batch gives every segment the single-ray answer, for batches shorter and longer
+    /// than the rays in flight, with t_min > 0, on a scene with hits and misses (and on an
+    /// empty one); interleaved or not (the scene is small: `occluded_batch` alone would not
+    /// interleave), the AVX2 build and the build for any CPU alike.
+    #[test]
+    fn batches_answer_as_single_rays() {
+        let mut rng = rand_pcg::Pcg32::seed_from_u64(9);
+        let tris: Vec<[Vec3; 3]> = (0..3000)
+            .map(|_| {
+                let c = Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 10.0;
+                [0, 1, 2].map(|_| {
+                    c + Vec3::new(rng.gen::<f32>(), rng.gen::<f32>(), rng.gen::<f32>()) - 0.5
+                })
+            })
+            .collect();
+        for bvh in [Bvh::build(&tris), Bvh::build(&[])] {
+            let segments: Vec<Segment> = (0..5000)
+                .map(|_| Segment {
+                    o: Vec3::new(rng.gen(), rng.gen(), rng.gen()) * 12.0 - Vec3::splat(1.0),
+                    d: (Vec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5) * 4.0,
+                    t_min: rng.gen::<f32>() * 0.2,
+                    t_max: rng.gen::<f32>() * 4.0,
+                })
+                .collect();
+            let single: Vec<bool> = segments
+                .iter()
+                .map(|s| bvh.occluded(s.o, s.d, s.t_min, s.t_max))
+                .collect();
+            let hits = single.iter().filter(|&&h| h).count();
+            assert!(bvh.is_empty() || (hits > 500 && hits < 4500), "{hits} hits");
+            let mut start = 0;
+            for len in [0usize, 1, 3, 8, 9, 17, 1000].iter().cycle() {
+                if start >= segments.len() {
+                    break;
+                }
+                let end = (start + len).min(segments.len());
+                let mut out = vec![!single[start]; end - start];
+                bvh.occluded_batch(&segments[start..end], &mut out);
+                assert_eq!(out, single[start..end], "batch {start}..{end}");
+                for interleave in [false, true] {
+                    let mut any = vec![!single[start]; end - start];
+                    bvh.occluded_batch_any_cpu(&segments[start..end], &mut any, interleave);
+                    assert_eq!(
+                        any,
+                        single[start..end],
+                        "{start}..{end}, any CPU, {interleave}"
+                    );
+                    #[cfg(target_arch = "x86_64")]
+                    if avx2() {
+                        let mut avx = vec![!single[start]; end - start];
+                        // SAFETY: avx2() said the CPU has the features.
+                        unsafe {
+                            bvh.occluded_batch_avx2(&segments[start..end], &mut avx, interleave)
+                        };
+                        assert_eq!(
+                            avx,
+                            single[start..end],
+                            "{start}..{end}, AVX2, {interleave}"
+                        );
+                    }
+                }
+                start = end;
+            }
+        }
     }
 
     #[test]

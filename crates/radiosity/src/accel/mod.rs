@@ -19,5 +19,5 @@ pub mod rays;
 mod triangle;
 
 pub use binary::BinaryBvh;
-pub use bvh::Bvh;
+pub use bvh::{Bvh, Segment, IN_FLIGHT};
 pub use triangle::Hit;

@@ -20,6 +20,15 @@
 //! disk form per sample. The generators are `sample::rng` on the streams `LINK_FACTOR`,
 //! `LINK_HIDDEN` and `CLUSTER_FACTOR` of `sample::stream`.
 //!
+//! Shadow rays: each estimate's segments (the factor's up to 16, a 4 x 4 grid's 16, a
+//! cluster factor's 4) are generated first, in the order one ray after another drew its
+//! points, and cast as one batch (`Bvh::occluded_batch`: on hierarchies bigger than the
+//! cache, several rays in flight, their cache misses overlapping); the answers are the same as
+//! one ray at a time, and the sums are taken in the same order, so every decision and factor
+//! is too. The grids' early stops are applied to the batch's answers in order; the rays after
+//! a stop are cast all the same (a stop is rare: 16 hidden or 16 seen rays is the usual end)
+//! and counted.
+//!
 //! Inputs: the tree, the occluder BVH, the scene scale, the seed, eps and the smallest element
 //! area. Outputs: a `Decision` and the shadow rays it cast.
 //!
@@ -31,7 +40,7 @@
 //! 1989 (the point-to-polygon kernel); Smits, Arvo & Greenberg 1994 (links with clusters).
 
 use super::tree::{Element, Tree, CLUSTER};
-use crate::accel::Bvh;
+use crate::accel::{Bvh, Segment};
 use crate::formfactor::analytic::point_to_polygon;
 use crate::geom::clip_to_plane;
 use crate::sample::{self, point_in_polygon, stratum, stream};
@@ -49,6 +58,14 @@ use std::f64::consts::PI;
 /// 20,022 leaves; applied to every link instead of direct light only, 4 gave -1.2 % for
 /// 20,568.
 const DIRECT_SHADOW_WEIGHT: f64 = 4.0;
+
+/// A placeholder in the oracle's fixed-size segment arrays (never cast).
+const EMPTY_SEGMENT: Segment = Segment {
+    o: glam::Vec3::ZERO,
+    d: glam::Vec3::ZERO,
+    t_min: 0.0,
+    t_max: 0.0,
+};
 
 /// What refinement decided for a pair.
 #[derive(Clone, Copy)]
@@ -91,13 +108,27 @@ impl Oracle<'_> {
         }
     }
 
-    fn visible(&self, x: DVec3, nx: DVec3, y: DVec3, ny: DVec3) -> bool {
+    /// The shadow segment from x to y, both lifted off their surfaces (normals nx, ny) by
+    /// 1e-5 of the scene's size, its ends trimmed by 1e-4 of its length.
+    fn segment(&self, x: DVec3, nx: DVec3, y: DVec3, ny: DVec3) -> Segment {
         let delta = 1e-5 * self.scale;
         let o = x + nx * delta;
         let t = y + ny * delta;
-        !self
-            .bvh
-            .occluded(o.as_vec3(), (t - o).as_vec3(), 1e-4, 1.0 - 1e-4)
+        Segment {
+            o: o.as_vec3(),
+            d: (t - o).as_vec3(),
+            t_min: 1e-4,
+            t_max: 1.0 - 1e-4,
+        }
+    }
+
+    /// Whether each of `segments` is unblocked, into `seen`: one batch
+    /// ([`Bvh::occluded_batch`]: the rays' cache misses overlap).
+    fn visible_batch(&self, segments: &[Segment], seen: &mut [bool]) {
+        self.bvh.occluded_batch(segments, seen);
+        for v in seen.iter_mut() {
+            *v = !*v;
+        }
     }
 
     /// Range of the unoccluded point-to-polygon factor over r's centroid and four points
@@ -132,11 +163,17 @@ impl Oracle<'_> {
             return (0.0, 0, true);
         }
         let mut rng = sample::rng(self.seed, ri as usize, si as usize, stream::LINK_FACTOR);
-        let (mut f, mut rays, mut seen, mut blocked) = (0.0, 0, 0, 0);
-        for k in 0..4 {
+        // All 16 segments first (the points in the generator's order), cast as one batch,
+        // then the sums in the order one ray after another took them.
+        let mut fxs = [0.0f64; 4];
+        let mut segments = [EMPTY_SEGMENT; 16];
+        let mut of = [(0usize, 0.0f64); 16];
+        let mut n = 0;
+        for (k, fk) in fxs.iter_mut().enumerate() {
             let (a, b) = (0.25 + 0.5 * (k % 2) as f64, 0.25 + 0.5 * (k / 2) as f64);
             let x = self.tree.element_point(r, a, b);
             let fx = point_to_polygon(x, r.normal, clip);
+            *fk = fx;
             if fx <= 0.0 {
                 continue;
             }
@@ -144,7 +181,6 @@ impl Oracle<'_> {
             // (points behind r's plane cannot be seen and would count as blocked), weighted
             // by the kernel cos cos / r^2, so that a near visible part and a far hidden part
             // of a large source count as much as they contribute to F.
-            let (mut w_all, mut w_seen) = (0.0, 0.0);
             for j in 0..4 {
                 let (u, v) = (stratum(j % 2, 2, &mut rng), stratum(j / 2, 2, &mut rng));
                 let y = point_in_polygon(clip, u, v);
@@ -154,20 +190,33 @@ impl Oracle<'_> {
                 if w <= 0.0 {
                     continue;
                 }
-                rays += 1;
+                segments[n] = self.segment(x, r.normal, y, s.normal);
+                of[n] = (k, w);
+                n += 1;
+            }
+        }
+        let mut vis = [false; 16];
+        self.visible_batch(&segments[..n], &mut vis[..n]);
+        let (mut f, mut seen, mut blocked) = (0.0, 0, 0);
+        let mut i = 0;
+        for (k, &fx) in fxs.iter().enumerate() {
+            let (mut w_all, mut w_seen) = (0.0, 0.0);
+            while i < n && of[i].0 == k {
+                let w = of[i].1;
                 w_all += w;
-                if self.visible(x, r.normal, y, s.normal) {
+                if vis[i] {
                     w_seen += w;
                     seen += 1;
                 } else {
                     blocked += 1;
                 }
+                i += 1;
             }
             if w_all > 0.0 {
                 f += 0.25 * fx * (w_seen / w_all);
             }
         }
-        (f, rays, seen == 0 || blocked == 0)
+        (f, n as u32, seen == 0 || blocked == 0)
     }
 
     /// Shadow rays from a 4 x 4 grid of r's points to stratified points of s, in grid order,
@@ -186,7 +235,11 @@ impl Oracle<'_> {
             &self.tree.elements[ri as usize],
             &self.tree.elements[si as usize],
         );
-        let (mut rays, mut seen, mut blocked) = (0, 0, 0);
+        // All segments first (the generator's numbers in grid order, as one ray after
+        // another drew them), cast as one batch: the stop usually comes late or not at all
+        // (16 hidden rays, or 16 seen), so the rays it would have saved are few.
+        let mut segments = [EMPTY_SEGMENT; 16];
+        let mut n = 0;
         for k in 0..16 {
             let (a, b) = ((k % 4) as f64 * 0.25 + 0.125, (k / 4) as f64 * 0.25 + 0.125);
             let x = self.tree.element_point(r, a, b);
@@ -195,8 +248,14 @@ impl Oracle<'_> {
             if (x - y).dot(s.normal) <= 0.0 || (front && (y - x).dot(r.normal) <= 0.0) {
                 continue;
             }
-            rays += 1;
-            if self.visible(x, r.normal, y, s.normal) {
+            segments[n] = self.segment(x, r.normal, y, s.normal);
+            n += 1;
+        }
+        let mut vis = [false; 16];
+        self.visible_batch(&segments[..n], &mut vis[..n]);
+        let (mut seen, mut blocked) = (0, 0);
+        for &v in &vis[..n] {
+            if v {
                 seen += 1;
             } else {
                 blocked += 1;
@@ -205,7 +264,7 @@ impl Oracle<'_> {
                 break;
             }
         }
-        (rays, seen, blocked)
+        (n as u32, seen, blocked)
     }
 
     /// Whether 16 rays from a 4 x 4 grid of r's points to stratified points of s are all
@@ -247,7 +306,10 @@ impl Oracle<'_> {
             std::array::from_fn(|j| if j % 2 == 0 { r } else { s }),
             &mut rng,
         );
-        let (mut f, mut rays, mut seen, mut blocked) = (0.0, 0, 0, 0);
+        // The segments first, cast as one batch, then the sum in sample order.
+        let mut segments = [EMPTY_SEGMENT; K];
+        let mut term = [0.0f64; K];
+        let mut n = 0;
         for k in 0..K {
             let (x, nx) = t.draw_point(draws[2 * k]);
             let (y, ny) = t.draw_point(draws[2 * k + 1]);
@@ -261,18 +323,25 @@ impl Oracle<'_> {
             if cx <= 0.0 || cy <= 0.0 {
                 continue;
             }
-            rays += 1;
-            if self.visible(x, nx, y, ny) {
-                // Each sample stands for a_s / K of the source: the disk form of that share
-                // keeps a close pair bounded (F <= 1) instead of 1 / r^2.
-                let share = a_s / K as f64;
-                f += K as f64 * share * cx * cy / (PI * r2 + share);
+            // Each sample stands for a_s / K of the source: the disk form of that share
+            // keeps a close pair bounded (F <= 1) instead of 1 / r^2.
+            let share = a_s / K as f64;
+            term[n] = K as f64 * share * cx * cy / (PI * r2 + share);
+            segments[n] = self.segment(x, nx, y, ny);
+            n += 1;
+        }
+        let mut vis = [false; K];
+        self.visible_batch(&segments[..n], &mut vis[..n]);
+        let (mut f, mut seen, mut blocked) = (0.0, 0, 0);
+        for (&v, &w) in vis[..n].iter().zip(&term[..n]) {
+            if v {
+                f += w;
                 seen += 1;
             } else {
                 blocked += 1;
             }
         }
-        ((f / K as f64).min(1.0), rays, seen == 0 || blocked == 0)
+        ((f / K as f64).min(1.0), n as u32, seen == 0 || blocked == 0)
     }
 
     /// Upper bound of F for a link with a cluster: source area over pi d^2 at the closest
