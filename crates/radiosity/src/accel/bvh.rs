@@ -68,8 +68,9 @@ pub const IN_FLIGHT: usize = 8;
 /// Hierarchies smaller than this are traversed one ray at a time by [`Bvh::occluded_batch`]:
 /// they stay in a last-level cache (32 MiB on the machine measured, shared by the cores), where
 /// the interleaved steps cost more than they hide (`radiosity bench rays --batch` against
-/// one ray at a time, one thread, best of 7: 0.82-0.93x at 30k triangles, 1.4 MiB; 0.98x
-/// at 194k, 11 MiB; 1.49x at 1M triangles, 57 MiB).
+/// one ray at a time, one thread: 0.82-0.93x at 30k triangles, 1.4 MiB, best of 7 under
+/// load; best of 3 on a quieter machine 1.00x at 194k, 11 MiB; 1.13x at terrain-1080's 1M
+/// triangles and 1.24x at hall-1m's, about 57 MiB).
 const INTERLEAVE_BYTES: usize = 16 << 20;
 
 /// Stack entries of a batch traversal: 0 .. 2^32 an inner node; with this bit the leaves of
