@@ -3,8 +3,9 @@
 //! Role: the small formulas that several stages need, kept in one place so that no stage
 //! imports another only for a helper (`scene` and `mesh` both split quads, `mesh`,
 //! `formfactor` and `solve::hierarchical` all interpolate over quads and clip to planes), and
-//! the polygon triangulations (`ear_clip` for the mesh stage, `ear_clip_robust` for the
-//! written glTF scene).
+//! the polygon triangulations (`triangulate` for the mesh stage: `ear_clip`, or
+//! `balanced_convex` for large convex polygons; `ear_clip_robust` for the written glTF
+//! scene, also with `balanced_convex` for large convex polygons).
 //! Random points and directions are in `sample` (crate-private); this module does not know them.
 //!
 //! Inputs and outputs are plain `glam` values and slices: polygon corners counter-clockwise
@@ -120,6 +121,79 @@ pub fn ear_clip(v: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
     ear_clip_with(v, convex, inside)
 }
 
+/// Polygons with more corners than this are triangulated by [`balanced_convex`] when they are
+/// convex (ear clipping costs O(n^2) there and leaves a fan of slivers from one corner).
+pub const LARGE_POLYGON: usize = 32;
+
+/// Triangulation of the polygon `v` (as [`ear_clip`]): a strictly convex polygon of more than
+/// [`LARGE_POLYGON`] corners by [`balanced_convex`], in O(n), any other by [`ear_clip`] (so
+/// that small polygons keep their triangles). A disc or a cylinder's cap of thousands of
+/// corners, one OBJ face, took minutes as a fan: clipping each ear scanned all corners, and
+/// the fan's thousands of edges through one corner, each as long as the polygon, fell into the
+/// same cells of the mesh's edge grid, which then tested every node against all of them.
+pub fn triangulate(v: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
+    large_convex(v, normal).unwrap_or_else(|| ear_clip(v, normal))
+}
+
+/// The [`balanced_convex`] triangles of `v` when it has more than [`LARGE_POLYGON`] corners
+/// and is convex up to rounding ([`convex_within`] [`CONVEX_TOLERANCE`]); None otherwise.
+/// Corners within the tolerance of their neighbours' line (a circle's, read from a file in
+/// single precision) can leave a leaf triangle of no or negative area: left out (its area
+/// is within rounding of 0).
+pub fn large_convex(v: &[DVec3], normal: DVec3) -> Option<Vec<[usize; 3]>> {
+    (v.len() > LARGE_POLYGON && convex_within(v, normal, CONVEX_TOLERANCE)).then(|| {
+        balanced_convex(v.len())
+            .into_iter()
+            .filter(|t| (v[t[1]] - v[t[0]]).cross(v[t[2]] - v[t[1]]).dot(normal) > 0.0)
+            .collect()
+    })
+}
+
+/// A corner may lie this share of the polygon's size inside its neighbours' line and the
+/// polygon still count as convex for [`triangulate`] (single-precision coordinates are off
+/// by about 6e-8 of their magnitude).
+const CONVEX_TOLERANCE: f64 = 1e-6;
+
+/// Whether no corner of `v` lies more than `tolerance` x the polygon's size inside the line
+/// through its two neighbours (seen from `normal`'s side): convex up to rounding.
+pub fn convex_within(v: &[DVec3], normal: DVec3, tolerance: f64) -> bool {
+    let (lo, hi) = bounds(v.iter().copied());
+    let eps = tolerance * (hi - lo).length();
+    let n = v.len();
+    (0..n).all(|k| {
+        let (a, b, c) = (v[k], v[(k + 1) % n], v[(k + 2) % n]);
+        let ac = c - a;
+        let len = ac.length();
+        // b's distance to the left of a -> c: inside the polygon, a reflex corner.
+        len <= 0.0 || ac.cross(b - a).dot(normal) / len <= eps
+    })
+}
+
+/// Triangles of a convex polygon of `n` corners (counter-clockwise), by halving: the triangle
+/// (0, n/2, n-1) and the same split of the two chains it leaves, recursively. The edges at
+/// depth d of the recursion are about 2^-d of the polygon's size and 2^d in number, so no
+/// corner meets more than about 2 log2(n) of them and every triangle but the smallest spans
+/// about as much along the boundary as across (a fan's triangles all reach across the whole
+/// polygon). Each triangle is counter-clockwise (its corners in the polygon's order).
+pub fn balanced_convex(n: usize) -> Vec<[usize; 3]> {
+    let mut tris = Vec::with_capacity(n.saturating_sub(2));
+    if n < 3 {
+        return tris;
+    }
+    // Chains (lo, hi) whose chord lo -> hi closes them; explicit stack (depth ~ log2 n).
+    let mut stack = vec![(0usize, n - 1)];
+    while let Some((lo, hi)) = stack.pop() {
+        if hi - lo < 2 {
+            continue;
+        }
+        let mid = lo + (hi - lo) / 2;
+        tris.push([lo, mid, hi]);
+        stack.push((mid, hi));
+        stack.push((lo, mid));
+    }
+    tris
+}
+
 /// The ear-clipping loop of [`ear_clip`] and [`ear_clip_robust`]: `convex(a, b, c)` says
 /// whether b is a convex corner (an ear tip candidate), `inside(p, a, b, c)` whether corner p
 /// blocks the ear (a, b, c).
@@ -185,6 +259,57 @@ pub fn ear_clip_robust(v: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A large convex polygon is tiled by its balanced triangulation: n - 2 triangles, all
+    /// counter-clockwise, areas adding up to the polygon's, and no corner in more than
+    /// 2 log2(n) + 2 of them (a fan puts one corner in all n - 2); small and non-convex
+    /// polygons are ear-clipped as before.
+    #[test]
+    fn large_convex_polygons_are_triangulated_in_balance() {
+        for n in [33usize, 34, 100, 1000, 4097] {
+            let v: Vec<DVec3> = (0..n)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / n as f64;
+                    DVec3::new(2.0 * a.cos(), 0.5 * a.sin(), 0.0)
+                })
+                .collect();
+            let tris = triangulate(&v, DVec3::Z);
+            assert_eq!(tris.len(), n - 2);
+            let mut uses = vec![0usize; n];
+            let mut area = 0.0;
+            for t in &tris {
+                let a = polygon_area_vector(&[v[t[0]], v[t[1]], v[t[2]]]);
+                assert!(a.z > 0.0, "clockwise triangle {t:?}");
+                area += a.z;
+                for &i in t {
+                    uses[i] += 1;
+                }
+            }
+            let total = polygon_area_vector(&v).z;
+            assert!((area - total).abs() < 1e-9 * total, "{area} vs {total}");
+            let most = *uses.iter().max().unwrap();
+            let bound = 2 * (n as f64).log2().ceil() as usize + 2;
+            assert!(
+                most <= bound,
+                "n = {n}: a corner in {most} triangles (bound {bound})"
+            );
+        }
+        // Up to LARGE_POLYGON corners, and a non-convex polygon of any size: ear clipping.
+        let small: Vec<DVec3> = (0..LARGE_POLYGON)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / LARGE_POLYGON as f64;
+                DVec3::new(a.cos(), a.sin(), 0.0)
+            })
+            .collect();
+        assert_eq!(triangulate(&small, DVec3::Z), ear_clip(&small, DVec3::Z));
+        let mut star = Vec::new();
+        for k in 0..40 {
+            let a = std::f64::consts::TAU * k as f64 / 40.0;
+            let r = if k % 2 == 0 { 1.0 } else { 0.5 };
+            star.push(DVec3::new(r * a.cos(), r * a.sin(), 0.0));
+        }
+        assert_eq!(triangulate(&star, DVec3::Z), ear_clip(&star, DVec3::Z));
+    }
 
     #[test]
     fn clipping_keeps_the_front_part() {

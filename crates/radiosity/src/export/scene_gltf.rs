@@ -73,7 +73,7 @@
 
 use super::write_atomic;
 use crate::error::{Error, Result};
-use crate::geom::{ear_clip_robust, polygon_area_vector};
+use crate::geom::{ear_clip_robust, large_convex, polygon_area_vector};
 use crate::scene::gltf::MAX_REFLECTANCE;
 use crate::scene::luminaire::Distribution;
 use crate::scene::{Polygon, Scene, Texture, Warning};
@@ -94,7 +94,9 @@ const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 /// The triangles the writer makes of a polygon (corner indices, counter-clockwise about its
 /// front normal) and that normal; None for a polygon with fewer than three corners or no
 /// area. Triangles are themselves; larger polygons are ear-clipped in their plane
-/// ([`crate::geom::ear_clip_robust`]: no sliver triangles where a corner lies on a diagonal).
+/// ([`crate::geom::ear_clip_robust`]: no sliver triangles where a corner lies on a diagonal),
+/// convex ones of more than [`crate::geom::LARGE_POLYGON`] corners split in balance
+/// ([`crate::geom::large_convex`]).
 pub fn triangulation(vertices: &[DVec3]) -> Option<(Vec<[usize; 3]>, DVec3)> {
     if vertices.len() < 3 {
         return None;
@@ -103,7 +105,8 @@ pub fn triangulation(vertices: &[DVec3]) -> Option<(Vec<[usize; 3]>, DVec3)> {
     let tris = if vertices.len() == 3 {
         vec![[0, 1, 2]]
     } else {
-        ear_clip_robust(vertices, normal)
+        // Large convex polygons in O(n), where ear clipping is O(n^2) (`geom::triangulate`).
+        large_convex(vertices, normal).unwrap_or_else(|| ear_clip_robust(vertices, normal))
     };
     Some((tris, normal))
 }

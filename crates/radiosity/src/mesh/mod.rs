@@ -16,7 +16,7 @@ mod nodes;
 mod smooth;
 
 use crate::error::{Error, Result};
-use crate::geom::{bilerp, ear_clip, polygon_area_vector};
+use crate::geom::{bilerp, polygon_area_vector};
 use crate::scene::Scene;
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
@@ -161,7 +161,10 @@ pub(crate) fn primitives(poly: &crate::scene::Polygon) -> Vec<Prim> {
             return vec![sub(&[0, 1, 2, 3])];
         }
     }
-    ear_clip(v, normal).into_iter().map(|t| sub(&t)).collect()
+    crate::geom::triangulate(v, normal)
+        .into_iter()
+        .map(|t| sub(&t))
+        .collect()
 }
 
 /// Grid resolution of a primitive for patch size `h`: (nu, nv) for quads, (m, 0) for triangles.
