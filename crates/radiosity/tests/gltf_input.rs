@@ -807,3 +807,87 @@ fn punctual_lights_become_luminaires() {
         );
     }
 }
+
+/// Accessors whose type or stride the `gltf` crate's readers do not expect (they would panic
+/// on them): each is an error naming the file, node, mesh and accessor and what the type
+/// must be, for render loading and bake loading alike.
+#[test]
+fn accessors_of_a_wrong_type_or_stride_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = quad_prim(quad(1.0, 0.0, true), 0);
+    p.uvs = Some(vec![[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]]);
+    // Accessors: 0 POSITION, 1 TEXCOORD_0, 2 indices; views likewise.
+    let (doc, bin) = build(
+        &[("floor", vec![p])],
+        json!({"scenes": [{"nodes": [0]}], "nodes": [{"name": "N", "mesh": 0}], "materials": [{}]}),
+    );
+    type Edit = fn(&mut Value);
+    let cases: [(&str, Edit, &[&str]); 6] = [
+        (
+            "stride",
+            |d| d["bufferViews"][0]["byteStride"] = json!(4),
+            &["accessor 0", "byteStride 4", "12-byte"],
+        ),
+        (
+            "float-indices",
+            |d| d["accessors"][2]["componentType"] = json!(5126),
+            &["accessor 2 (indices)", "FLOAT", "UNSIGNED_INT SCALAR"],
+        ),
+        (
+            "u32-texcoord",
+            |d| d["accessors"][1]["componentType"] = json!(5125),
+            &["accessor 1 (TEXCOORD_0)", "UNSIGNED_INT", "VEC2"],
+        ),
+        (
+            "u32-texcoord1",
+            |d| {
+                d["accessors"][1]["componentType"] = json!(5125);
+                let a = d["meshes"][0]["primitives"][0]["attributes"]
+                    .as_object_mut()
+                    .unwrap();
+                a.remove("TEXCOORD_0");
+                a.insert("TEXCOORD_1".into(), json!(1));
+            },
+            &["accessor 1 (TEXCOORD_1)", "UNSIGNED_INT"],
+        ),
+        (
+            "vec2-position",
+            |d| d["accessors"][0]["type"] = json!("VEC2"),
+            &["accessor 0 (POSITION)", "FLOAT VEC3"],
+        ),
+        (
+            "no-accessors",
+            |d| {
+                d.as_object_mut().unwrap().remove("accessors");
+            },
+            &[
+                "mesh 'floor' primitive 0",
+                "names accessor",
+                "0 accessor(s)",
+            ],
+        ),
+    ];
+    for (name, edit, expected) in cases {
+        let mut d = doc.clone();
+        edit(&mut d);
+        let path = write_embedded(dir.path(), &format!("{name}.gltf"), (d, bin.clone()));
+        let render = load(&path).map(|_| ()).unwrap_err().to_string();
+        let bake = radiosity::scene::gltf::load_bake_input(&path)
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        for e in [render, bake] {
+            assert!(e.contains(&format!("{name}.gltf")), "{name}: {e}");
+            assert!(!e.contains("reader failed"), "{name}: a caught panic: {e}");
+            for x in expected {
+                assert!(e.contains(x), "{name}: no '{x}' in: {e}");
+            }
+            if name != "no-accessors" {
+                assert!(
+                    e.contains("node 'N' mesh 'floor' primitive 0"),
+                    "{name}: {e}"
+                );
+            }
+        }
+    }
+}

@@ -5,8 +5,11 @@
 //! [`Scene::validate`]), with [`Warning`]s for everything of the file that diffuse transport
 //! cannot represent. Inputs: a path. Outputs: the scene and its warnings. Errors
 //! ([`crate::error::Error::Input`]) name the file and, where there is one, the node, mesh,
-//! buffer or image, and say what to do. The loader never panics: the `gltf` crate's reading
-//! is run under `catch_unwind`, and a panic there is reported as a malformed file.
+//! buffer or image, and say what to do. The loader never panics: what the `gltf` crate would
+//! panic on is checked first (accessor indices before its validation; each accessor's extent,
+//! byte stride and, per attribute read, element type before its readers), and its reading
+//! still runs under `catch_unwind` (silently: the panic hook is swapped meanwhile), a panic
+//! there being reported as a malformed file.
 //!
 //! Mappings (units: metres, as glTF's):
 //! - Geometry: the default scene (else the first; else every root node) is walked from its
@@ -56,8 +59,10 @@
 //!
 //! Invariants: every vertex is finite (NaN or infinite positions, after the transform, are an
 //! error naming the node and mesh); every polygon's material and group index exist; a
-//! primitive without positions, indices out of range, and missing buffer or image files are
-//! errors.
+//! primitive without positions, indices out of range, accessors of a type glTF does not allow
+//! for their attribute (POSITION: FLOAT VEC3; TEXCOORD_n: FLOAT or normalized UNSIGNED_BYTE
+//! or UNSIGNED_SHORT VEC2; indices: UNSIGNED_BYTE, SHORT or INT SCALAR), and missing buffer or
+//! image files are errors.
 
 use super::image::srgb_to_linear;
 use super::{Camera, Material, Polygon, Scene, Texture, Warning};
@@ -90,7 +95,7 @@ fn read_guarded<T>(path: &Path, f: impl FnOnce(&[u8], &Path, &str) -> Result<T>)
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(&bytes, &base, &file))) {
+    match quietly(|| f(&bytes, &base, &file)) {
         Ok(r) => r,
         Err(_) => Err(Error::input(
             &file,
@@ -98,6 +103,39 @@ fn read_guarded<T>(path: &Path, f: impl FnOnce(&[u8], &Path, &str) -> Result<T>)
              image outside its buffer?); check it with the Khronos glTF validator",
         )),
     }
+}
+
+/// Serializes [`quietly`]'s swaps of the process-wide panic hook.
+static HOOK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// A panic hook as `std::panic::take_hook` returns it.
+type Hook = Box<dyn Fn(&std::panic::PanicHookInfo<'_>) + Sync + Send + 'static>;
+
+/// Runs `f` under `catch_unwind` with the panic hook swapped for one that stays silent on
+/// this thread (and passes other threads' panics to the previous hook), then restores the
+/// previous hook. A panic caught here is reported as an error of its own; without the swap
+/// the default hook would also print "thread panicked at ..." (and a backtrace) to stderr,
+/// which reads as a crash. The mutex keeps two threads loading at once from restoring each
+/// other's swapped hook (the last restore would then leave a silent hook in place).
+fn quietly<T>(f: impl FnOnce() -> T) -> std::thread::Result<T> {
+    let _lock = HOOK.lock().unwrap_or_else(|e| e.into_inner());
+    let previous: std::sync::Arc<Hook> = std::sync::Arc::new(std::panic::take_hook());
+    let others = previous.clone();
+    let here = std::thread::current().id();
+    std::panic::set_hook(Box::new(move |info| {
+        if std::thread::current().id() != here {
+            others(info);
+        }
+    }));
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    // Dropping the swapped hook drops its clone of `previous`, so the original comes back
+    // whole (a hook is not Clone); failing that, a forwarding hook keeps its behaviour.
+    drop(std::panic::take_hook());
+    match std::sync::Arc::try_unwrap(previous) {
+        Ok(hook) => std::panic::set_hook(hook),
+        Err(shared) => std::panic::set_hook(Box::new(move |info| shared(info))),
+    }
+    r
 }
 
 /// A glTF material's index (None: the default material).
@@ -177,6 +215,7 @@ fn open(bytes: &[u8], base: &Path, file: &str) -> Result<Opened> {
             .retain(|e| known.contains(&e.as_str()));
     }
     let original_json = json.clone();
+    check_accessor_indices(&root, file)?;
     let doc = gltf::Document::from_json(root).map_err(|e| malformed("validation", &e))?;
     let mut buffers = Vec::new();
     for b in doc.buffers() {
@@ -212,6 +251,40 @@ fn open(bytes: &[u8], base: &Path, file: &str) -> Result<Opened> {
         buffers.push(data);
     }
     Ok((doc, buffers, warnings, original_json))
+}
+
+/// Refuses a primitive naming an accessor the file does not have (no `accessors` array, or
+/// an index past its end): gltf-json's validation indexes the accessors with POSITION's index
+/// unchecked and would panic.
+fn check_accessor_indices(root: &gltf::json::Root, file: &str) -> Result<()> {
+    let count = root.accessors.len();
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            let named = prim
+                .attributes
+                .iter()
+                .map(|(sem, i)| (sem.to_string(), i.value()))
+                .chain(
+                    prim.indices
+                        .iter()
+                        .map(|i| ("indices".to_string(), i.value())),
+                );
+            for (what, i) in named {
+                if i >= count {
+                    return Err(Error::input(
+                        format!(
+                            "{file}: mesh '{}' primitive {p}",
+                            mesh.name.clone().unwrap_or_else(|| m.to_string())
+                        ),
+                        format!(
+                            "{what} names accessor {i}, but the file has {count} accessor(s); the file is malformed: re-export it or check it with the Khronos glTF validator"
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 fn load_bytes(
@@ -821,11 +894,23 @@ fn world_triangles(
     world: DMat4,
     at: &str,
 ) -> Result<(Vec<DVec3>, Vec<u32>)> {
-    for (_, acc) in prim.attributes() {
+    for (semantic, acc) in prim.attributes() {
         check_accessor(buffers, &acc, at)?;
+        check_semantic(&acc, &semantic, at)?;
     }
     if let Some(acc) = prim.indices() {
         check_accessor(buffers, &acc, at)?;
+        use gltf::accessor::{DataType as D, Dimensions};
+        if !matches!(acc.data_type(), D::U8 | D::U16 | D::U32)
+            || acc.dimensions() != Dimensions::Scalar
+        {
+            return Err(wrong_type(
+                &acc,
+                "indices",
+                "UNSIGNED_BYTE, UNSIGNED_SHORT or UNSIGNED_INT SCALAR",
+                at,
+            ));
+        }
     }
     let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
     let positions: Vec<DVec3> = match reader.read_positions() {
@@ -871,8 +956,70 @@ fn world_triangles(
     Ok((positions, indices))
 }
 
-/// Refuses an accessor whose elements lie outside its buffer view, or a view outside its
-/// buffer (the crate would panic on them).
+/// Refuses an attribute accessor whose element type is not one glTF allows for the attributes
+/// this loader reads (POSITION: FLOAT VEC3; TEXCOORD_n: FLOAT, or normalized UNSIGNED_BYTE
+/// or UNSIGNED_SHORT, VEC2): the crate's readers assume them and panic (`unreachable!`, a
+/// slice assertion) on others. Attributes the loader does not read are left alone.
+fn check_semantic(acc: &gltf::Accessor, semantic: &gltf::Semantic, at: &str) -> Result<()> {
+    use gltf::accessor::{DataType as D, Dimensions};
+    let (ok, name, expected) = match semantic {
+        gltf::Semantic::Positions => (
+            acc.data_type() == D::F32 && acc.dimensions() == Dimensions::Vec3,
+            semantic.to_string(),
+            "FLOAT VEC3",
+        ),
+        gltf::Semantic::TexCoords(_) => (
+            acc.dimensions() == Dimensions::Vec2
+                && match acc.data_type() {
+                    D::F32 => true,
+                    D::U8 | D::U16 => acc.normalized(),
+                    _ => false,
+                },
+            semantic.to_string(),
+            "FLOAT, or normalized UNSIGNED_BYTE or UNSIGNED_SHORT, VEC2",
+        ),
+        _ => return Ok(()),
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(wrong_type(acc, &name, expected, at))
+    }
+}
+
+/// The error for accessor `acc` (used as `what`) whose element type is not `expected`.
+fn wrong_type(acc: &gltf::Accessor, what: &str, expected: &str, at: &str) -> Error {
+    use gltf::accessor::DataType as D;
+    let component = match acc.data_type() {
+        D::I8 => "BYTE",
+        D::U8 => "UNSIGNED_BYTE",
+        D::I16 => "SHORT",
+        D::U16 => "UNSIGNED_SHORT",
+        D::U32 => "UNSIGNED_INT",
+        D::F32 => "FLOAT",
+    };
+    use gltf::accessor::Dimensions as T;
+    let kind = match acc.dimensions() {
+        T::Scalar => "SCALAR",
+        T::Vec2 => "VEC2",
+        T::Vec3 => "VEC3",
+        T::Vec4 => "VEC4",
+        T::Mat2 => "MAT2",
+        T::Mat3 => "MAT3",
+        T::Mat4 => "MAT4",
+    };
+    Error::input(
+        at,
+        format!(
+            "accessor {} ({what}) holds {}{component} {kind} elements; {what} must be {expected} (glTF 2.0 spec, meshes); the file is malformed: re-export it or check it with the Khronos glTF validator",
+            acc.index(),
+            if acc.normalized() { "normalized " } else { "" },
+        ),
+    )
+}
+
+/// Refuses an accessor whose elements lie outside its buffer view, a view outside its
+/// buffer, or a byte stride smaller than an element (the crate would panic on them).
 fn check_accessor(buffers: &[gltf::buffer::Data], acc: &gltf::Accessor, at: &str) -> Result<()> {
     let bad = |what: String| {
         Err(Error::input(
@@ -883,6 +1030,27 @@ fn check_accessor(buffers: &[gltf::buffer::Data], acc: &gltf::Accessor, at: &str
             ),
         ))
     };
+    if let Some(sparse) = acc.sparse() {
+        // The crate bounds-checks the sparse slices, but steps through them by the views'
+        // strides: one smaller than an element panics as the dense case does.
+        let (indices, values) = (sparse.indices(), sparse.values());
+        for (what, view, size) in [
+            (
+                "sparse indices",
+                indices.view(),
+                indices.index_type().size(),
+            ),
+            ("sparse values", values.view(), acc.size()),
+        ] {
+            if view.stride().is_some_and(|s| s < size) {
+                return bad(format!(
+                    "has {size}-byte {what} but their buffer view {} has byteStride {}; sparse views take no stride",
+                    view.index(),
+                    view.stride().unwrap_or(0)
+                ));
+            }
+        }
+    }
     let Some(view) = acc.view() else {
         return Ok(());
     };
@@ -897,6 +1065,12 @@ fn check_accessor(buffers: &[gltf::buffer::Data], acc: &gltf::Accessor, at: &str
     }
     let size = acc.size();
     let stride = view.stride().unwrap_or(size);
+    if stride < size {
+        return bad(format!(
+            "has {size}-byte elements but its buffer view {} has byteStride {stride}; the stride must be at least the element size",
+            view.index()
+        ));
+    }
     if acc.count() > 0 {
         let end = (acc.count() - 1)
             .checked_mul(stride)
@@ -1248,4 +1422,43 @@ fn bake_input_from_bytes(bytes: &[u8], base: &Path, file: &str) -> Result<BakeIn
         warnings,
         surfaces,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// A panic caught by `read_guarded` reaches no panic hook (nothing is printed), becomes
+    /// the malformed-file error, and the hook in place before is back afterwards.
+    #[test]
+    fn a_caught_panic_is_silent_and_the_hook_is_restored() {
+        static CALLS: AtomicUsize = AtomicUsize::new(0);
+        let me = std::thread::current().id();
+        let default = std::sync::Arc::new(std::panic::take_hook());
+        let forward = default.clone();
+        std::panic::set_hook(Box::new(move |info| {
+            if std::thread::current().id() == me {
+                CALLS.fetch_add(1, Ordering::SeqCst);
+            } else {
+                forward(info);
+            }
+        }));
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.gltf");
+        std::fs::write(&path, b"{}").unwrap();
+        let r: Result<()> = read_guarded(&path, |_, _, _| panic!("inside the reader"));
+        let e = r.unwrap_err().to_string();
+        assert!(e.contains("p.gltf") && e.contains("malformed"), "{e}");
+        assert_eq!(
+            CALLS.load(Ordering::SeqCst),
+            0,
+            "the hook saw the caught panic"
+        );
+        // The counting hook is in place again.
+        let _ = std::panic::catch_unwind(|| panic!("after"));
+        assert_eq!(CALLS.load(Ordering::SeqCst), 1);
+        drop(std::panic::take_hook());
+        std::panic::set_hook(Box::new(move |info| default(info)));
+    }
 }
