@@ -292,6 +292,13 @@ fn broken_variants_are_refused_at_the_line() {
     let good = text("downlight-2002.ies");
     let header = "1 -1 2.0 19 5 1 2 0.15 0.15 0.08";
     assert_eq!(line_of(&good, header), 12);
+    // A finite but absurd candela value: refused here, not an internal error in the solve.
+    let row = "500.0 498.6 494.5";
+    refused_at(
+        &edit(&good, row, "500.0 1e31 494.5"),
+        line_of(&good, row),
+        "above the 1e30",
+    );
     // Header values.
     refused_at(
         &edit(&good, header, "1 -1 2.0 0 5 1 2 0.15 0.15 0.08"),

@@ -511,3 +511,45 @@ fn obj_loader_gives_the_files_polygons_in_order_on_any_thread_count() {
         serde_json::to_string(&one.polygons).unwrap()
     );
 }
+
+/// Finite but absurd emission (a radiance of 1e100, an MTL Ke of 1e35) is refused at input,
+/// naming the emitter's line or the material and file, instead of overflowing in the solve
+/// ("internal error"); 1e30 and below load.
+#[test]
+fn absurd_emission_is_refused_naming_the_emitter() {
+    let e = mitsuba_err(
+        "",
+        r#"<emitter type="area"><rgb name="radiance" value="1e100"/></emitter>"#,
+    );
+    names_line(&e, 4);
+    assert!(
+        e.contains("radiance 1e100") && e.contains("above the 1e30"),
+        "{e}"
+    );
+    let (scene, _) = mitsuba_ok(
+        "",
+        r#"<emitter type="area"><rgb name="radiance" value="1e30"/></emitter>"#,
+    );
+    assert!(scene.validate().is_ok());
+    let t = tempfile::tempdir().unwrap();
+    write(
+        t.path(),
+        "lamp.mtl",
+        "newmtl lamp\nKd 0 0 0\nKe 1e35 1e35 1e35\n",
+    );
+    let obj = write(
+        t.path(),
+        "lamp.obj",
+        &format!("mtllib lamp.mtl\nusemtl lamp\n{QUAD}"),
+    );
+    let e = load_obj(&obj).map(|_| ()).unwrap_err().to_string();
+    assert!(
+        e.contains("lamp.obj") && e.contains("material 'lamp'") && e.contains("Ke 1e35"),
+        "{e}"
+    );
+    // The validator holds the same bound for scenes built in code.
+    let (mut scene, _) = mitsuba_ok("", "");
+    scene.materials[0].emission = glam::DVec3::splat(1e200);
+    let e = scene.validate().map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("above the 1e30"), "{e}");
+}

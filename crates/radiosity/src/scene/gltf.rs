@@ -701,6 +701,16 @@ impl Loader<'_> {
         }
         let strength = m.emissive_strength().unwrap_or(1.0) as f64;
         let emission = DVec3::from(m.emissive_factor().map(|x| x as f64)) * strength;
+        if emission.max_element() > super::MAX_EMISSION {
+            return Err(Error::input(
+                format!("{}: material '{name}'", self.file),
+                format!(
+                    "emissiveFactor x emissiveStrength is {:e} W/(sr m^2), above the {:e} this program accepts; check the strength's unit and exponent",
+                    emission.max_element(),
+                    super::MAX_EMISSION
+                ),
+            ));
+        }
         let mut ignored = Vec::new();
         let texture = match pbr.base_color_texture() {
             Some(info) => {

@@ -780,6 +780,15 @@ impl<'a> Parser<'a> {
                         format!("candela value {x} times the multipliers ({factor}) overflows"),
                     ));
                 }
+                if scaled > crate::scene::MAX_EMISSION {
+                    return Err(Error::input(
+                        tok.at(line),
+                        format!(
+                            "candela value {x:e} times the multipliers ({factor}) is {scaled:e} cd, above the {:e} this program accepts; check the value and the multiplier",
+                            crate::scene::MAX_EMISSION
+                        ),
+                    ));
+                }
                 row.push(scaled);
             }
             candela.push(row);

@@ -260,6 +260,26 @@ impl Luminaire {
                 self.color
             ));
         }
+        // The peak intensity: the scale times the table's largest value (1 for the analytic
+        // distributions) times the brightest channel.
+        let table = match &self.distribution {
+            Distribution::Ies(p) => p.max_candela(),
+            _ => 1.0,
+        };
+        let peak = self.scale * table * self.color.max_element();
+        if !(peak <= super::MAX_EMISSION) {
+            let of = match &self.distribution {
+                Distribution::Ies(_) => format!(
+                    " (scale {:e} x the table's largest value {table:e} cd)",
+                    self.scale
+                ),
+                _ => String::new(),
+            };
+            return bad(format!(
+                "peak intensity {peak:e} cd{of} is above the {:e} this program accepts; check the intensity, lumens or candela values and their units",
+                super::MAX_EMISSION
+            ));
+        }
         if let Distribution::Spot {
             inner_deg,
             outer_deg,
@@ -770,6 +790,14 @@ mod tests {
         for (text, needle) in [
             (r#"[{"position": [0, 3, 0]}]"#, "exactly one of"),
             (r#"[{"position": [0, 3, 0], "intensity": -1}]"#, "intensity"),
+            (
+                r#"[{"position": [0, 3, 0], "intensity": 1e300}]"#,
+                "peak intensity 1e300 cd is above",
+            ),
+            (
+                r#"[{"name": "p", "position": [0, 3, 0], "lumens": 1e100}]"#,
+                "luminaire 'p' (entry 1): peak intensity",
+            ),
             (
                 r#"[{"position": [0, 3, 0], "intensity": 1, "intensty": 2}]"#,
                 "unknown field",

@@ -664,6 +664,16 @@ pub fn load_mitsuba(path: &Path) -> Result<(Scene, Vec<Warning>)> {
                         "emitter radiance must be finite and non-negative",
                     ));
                 }
+                if c.max_element() > super::MAX_EMISSION {
+                    return Err(Error::input(
+                        d.at(e),
+                        format!(
+                            "emitter radiance {:e} W/(sr m^2) is above the {:e} this program accepts; check its unit and exponent",
+                            c.max_element(),
+                            super::MAX_EMISSION
+                        ),
+                    ));
+                }
                 mat.emission = c;
             }
         }

@@ -20,6 +20,15 @@ pub mod solved_file;
 mod source;
 pub mod surface;
 
+/// The largest emission an input may give: emitted radiance (W/(sr m^2), per channel) or a
+/// luminaire's peak intensity (cd, its scale times its table). Real sources are below 1e10
+/// (the sun's disc is about 2e7 W/(sr m^2)); values near f32's 3.4e38 or beyond overflow the
+/// images and the glTF output (f32), and the solve's sums of power over areas and bounces
+/// overflow with less. 1e30 leaves that headroom, so a larger value is an input error (a
+/// unit or exponent slip) refused where it is read, naming it, and not an internal error
+/// at the end of the run.
+pub const MAX_EMISSION: f64 = 1e30;
+
 pub use camera::Camera;
 pub use source::{load, Source};
 
@@ -259,6 +268,12 @@ impl Scene {
                     return Err(Error::input(
                         format!("material '{}'", m.name),
                         format!("emission Ke {c} channel is {v}; it must be finite and non-negative (W/(sr m^2))"),
+                    ));
+                }
+                if v > MAX_EMISSION {
+                    return Err(Error::input(
+                        format!("material '{}'", m.name),
+                        format!("emission Ke {c} channel is {v:e} W/(sr m^2), above the {MAX_EMISSION:e} this program accepts; check its unit and exponent"),
                     ));
                 }
             }

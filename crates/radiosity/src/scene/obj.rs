@@ -48,6 +48,17 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
             .emissive
             .map(|d| DVec3::new(d[0] as f64, d[1] as f64, d[2] as f64))
             .unwrap_or(DVec3::ZERO);
+        if emission.max_element() > super::MAX_EMISSION {
+            return Err(Error::input(
+                format!("{}: material '{}'", path.display(), m.name),
+                format!(
+                    "Ke {:e} W/(sr m^2) is above the {:e} this program accepts; check its unit and exponent",
+                    // As the file has it (tobj reads f32).
+                    emission.max_element() as f32,
+                    super::MAX_EMISSION
+                ),
+            ));
+        }
         let texture = match &m.diffuse_texture {
             Some(t) if !t.trim().is_empty() => match load_texture(&dir.join(t.trim())) {
                 Ok(tex) => Some(tex),
