@@ -133,15 +133,31 @@ fn scene_cmd(scene: &str, out: &std::path::Path, glb: bool) -> Result<()> {
     for w in warnings {
         eprintln!("warning: {}", w.0);
     }
-    export::create_dir(out)?;
-    let mut written = export::scene_obj::write_scene(out, &scene, scene.camera.as_ref())?;
+    // Every file's bytes first (the glb can fail on a scene the OBJ writer took), then all
+    // staged and renamed together, as render and bake publish: a failure leaves no partial
+    // set (nor a previous run's files replaced by some of this one's).
+    let mut files = export::scene_obj::scene_files(&scene, scene.camera.as_ref());
     if glb {
-        let path = out.join(format!("{}.glb", scene.name));
-        for w in export::scene_gltf::write_scene_glb(&path, &scene)? {
+        let (bytes, warnings) = export::scene_gltf::scene_glb(&scene).map_err(|e| match e {
+            radiosity::Error::Output { message, .. } => radiosity::Error::Output {
+                path: out
+                    .join(format!("{}.glb", scene.name))
+                    .display()
+                    .to_string(),
+                message,
+            },
+            e => e,
+        })?;
+        for w in warnings {
             eprintln!("warning: {}", w.0);
         }
-        written.push(path);
+        files.push((format!("{}.glb", scene.name), bytes));
     }
+    let mut set = export::OutputSet::begin(out)?;
+    for (name, bytes) in &files {
+        export::write_atomic(&set.stage(name), bytes)?;
+    }
+    let written = set.commit()?;
     eprintln!("wrote:");
     for p in written {
         say!("  {}", p.display());
@@ -189,7 +205,14 @@ fn main() -> ExitCode {
             });
             bake::run(*a)
         }
-        Command::Scene { scene, out, glb } => scene_cmd(&scene, &out, glb),
+        Command::Scene { scene, out, glb } => {
+            let o = out.clone();
+            let _ = ctrlc::set_handler(move || {
+                export::remove_partial_outputs(&o);
+                std::process::exit(130);
+            });
+            scene_cmd(&scene, &out, glb)
+        }
         Command::Bench(b) => bench::run(b),
         Command::View { glb, port } => view::serve(&glb, port),
         Command::Compare {

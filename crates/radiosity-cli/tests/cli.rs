@@ -143,6 +143,47 @@ fn glb_passes_the_khronos_validator() {
     khronos::validate_clean(&out.join("cornell-box.glb"));
 }
 
+/// `scene --glb` publishes its files together: when the .glb cannot be written (a folder is
+/// in its way) nothing is, where the OBJ, MTL and camera were left behind before; without
+/// the obstacle all four appear.
+#[test]
+fn scene_export_writes_all_its_files_or_none() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("scene");
+    std::fs::create_dir_all(dir.join("cornell-box.glb")).unwrap();
+    let o = run(&[
+        "scene",
+        "cornell-box",
+        "--glb",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let e = stderr(&o);
+    assert!(!o.status.success(), "{e}");
+    assert!(e.contains("cornell-box.glb") && e.contains("folder"), "{e}");
+    let left: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|f| f.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    assert_eq!(
+        left,
+        ["cornell-box.glb"],
+        "a partial set was left: {left:?}"
+    );
+    std::fs::remove_dir(dir.join("cornell-box.glb")).unwrap();
+    let o = run(&[
+        "scene",
+        "cornell-box",
+        "--glb",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for ext in ["obj", "mtl", "camera.json", "glb"] {
+        assert!(dir.join(format!("cornell-box.{ext}")).is_file(), "{ext}");
+    }
+}
+
 #[test]
 fn scene_export_round_trips() {
     let t = tempfile::tempdir().unwrap();

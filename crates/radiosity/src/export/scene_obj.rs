@@ -11,12 +11,25 @@ use std::fmt::Write;
 use std::path::Path;
 
 /// Writes `dir/NAME.obj`, `dir/NAME.mtl`, (when there is a camera) `dir/NAME.camera.json` and
-/// (when there are luminaires) `dir/NAME.luminaires.json`.
+/// (when there are luminaires) `dir/NAME.luminaires.json`: [`scene_files`], each file
+/// written atomically.
 pub fn write_scene(
     dir: &Path,
     scene: &Scene,
     camera: Option<&Camera>,
 ) -> Result<Vec<std::path::PathBuf>> {
+    let mut written = Vec::new();
+    for (file, bytes) in scene_files(scene, camera) {
+        let path = dir.join(file);
+        write_atomic(&path, &bytes)?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// The files [`write_scene`] writes, as (file name, bytes), built in memory so that a caller
+/// can publish them together with other outputs (all or none).
+pub fn scene_files(scene: &Scene, camera: Option<&Camera>) -> Vec<(String, Vec<u8>)> {
     let name = &scene.name;
     let mut mtl = String::from("# written by radiosity: Kd = diffuse reflectance (linear RGB), Ke = emitted radiance W/(sr m^2)\n");
     let mut names: Vec<String> = Vec::new();
@@ -70,30 +83,23 @@ pub fn write_scene(
         let _ = writeln!(obj, "f {}", idx.join(" "));
         next += p.vertices.len();
     }
-    let mut written = Vec::new();
-    let obj_path = dir.join(format!("{name}.obj"));
-    write_atomic(&obj_path, obj.as_bytes())?;
-    written.push(obj_path);
-    let mtl_path = dir.join(format!("{name}.mtl"));
-    write_atomic(&mtl_path, mtl.as_bytes())?;
-    written.push(mtl_path);
+    let mut files = vec![
+        (format!("{name}.obj"), obj.into_bytes()),
+        (format!("{name}.mtl"), mtl.into_bytes()),
+    ];
     if let Some(c) = camera {
-        let p = dir.join(format!("{name}.camera.json"));
-        write_atomic(
-            &p,
+        files.push((
+            format!("{name}.camera.json"),
             serde_json::to_string_pretty(c)
                 .expect("plain data")
-                .as_bytes(),
-        )?;
-        written.push(p);
+                .into_bytes(),
+        ));
     }
     if !scene.luminaires.is_empty() {
-        let p = dir.join(format!("{name}.luminaires.json"));
-        write_atomic(
-            &p,
-            crate::scene::luminaire::to_json(&scene.luminaires).as_bytes(),
-        )?;
-        written.push(p);
+        files.push((
+            format!("{name}.luminaires.json"),
+            crate::scene::luminaire::to_json(&scene.luminaires).into_bytes(),
+        ));
     }
-    Ok(written)
+    files
 }
