@@ -553,3 +553,25 @@ fn absurd_emission_is_refused_naming_the_emitter() {
     let e = scene.validate().map(|_| ()).unwrap_err().to_string();
     assert!(e.contains("above the 1e30"), "{e}");
 }
+
+/// A scene whose every face is dropped says why: the file and face of the first, its reason,
+/// and how many faces went (it said only "the scene has no usable polygons").
+#[test]
+fn no_usable_polygons_names_the_first_dropped_face() {
+    let t = tempfile::tempdir().unwrap();
+    let p = write(
+        t.path(),
+        "collinear.obj",
+        "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 2 3 1\n",
+    );
+    let (scene, _) = load_obj(&p).unwrap();
+    let e = scene.validate().map(|_| ()).unwrap_err().to_string();
+    assert!(
+        e.contains("no usable polygons")
+            && e.contains("all 2 face(s) were dropped")
+            && e.contains("collinear.obj")
+            && e.contains("face 1")
+            && e.contains("zero area"),
+        "{e}"
+    );
+}

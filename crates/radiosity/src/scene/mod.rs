@@ -280,6 +280,10 @@ impl Scene {
         }
         let mut kept: Vec<Polygon> = Vec::with_capacity(self.polygons.len());
         let mut degenerate = 0usize;
+        // Faces dropped with fewer than three vertices, and the first dropped face with its
+        // reason: when nothing is left, the error says why (the warnings are lost with it).
+        let (mut too_few, mut first_dropped) = (0usize, None::<String>);
+        let total = self.polygons.len();
         // Face hash -> index in `kept`; faces whose hash an earlier, different face already
         // has (a collision) are listed in `collided`.
         let mut seen: FxHashMap<u64, usize> = FxHashMap::default();
@@ -296,6 +300,9 @@ impl Scene {
                 ));
             }
             if p.vertices.len() < 3 {
+                too_few += 1;
+                first_dropped
+                    .get_or_insert_with(|| format!("{}: {} vertices", p.origin, p.vertices.len()));
                 warnings.push(Warning(format!(
                     "{}: polygon with {} vertices dropped",
                     p.origin,
@@ -337,6 +344,12 @@ impl Scene {
             // none (1e-12: a sliver whose width is 1e-12 of its length).
             if !(area > 1e-12 * extent * extent) || area == 0.0 {
                 degenerate += 1;
+                first_dropped.get_or_insert_with(|| {
+                    format!(
+                        "{}: zero area (corners collinear or coincident, spanning {lo} to {hi})",
+                        p.origin
+                    )
+                });
                 if degenerate <= 5 {
                     warnings.push(Warning(format!(
                         "{}: zero-area (degenerate) polygon dropped",
@@ -404,7 +417,16 @@ impl Scene {
         }
         self.polygons = kept;
         if self.polygons.is_empty() {
-            return Err(Error::input(&self.name, "the scene has no usable polygons"));
+            return Err(Error::input(
+                &self.name,
+                match first_dropped {
+                    None => "the scene has no polygons (no faces in the file, or none the loader could read)".to_string(),
+                    Some(first) => format!(
+                        "the scene has no usable polygons: all {total} face(s) were dropped ({degenerate} of zero area, {too_few} with fewer than 3 vertices); the first: {first}. \
+                         Faces collapse when their corners are collinear or coincide, also when coordinates far from the origin (1e9 and beyond) round together in a file's 32-bit floats: move the scene near the origin"
+                    ),
+                },
+            ));
         }
         if orient_faces {
             for (g, n) in self.orient_faces() {
