@@ -63,3 +63,21 @@ fn too_many_threads_are_refused_at_once() {
     let o = run(&["bench", "--threads", "100000"]);
     assert!(!o.status.success() && stderr(&o).contains("from 1 to"));
 }
+
+/// `--exposure` beyond 100 stops either way made a scale of infinity or 0 and exited 0 (a
+/// white or black PNG, a null `exposure_scale`): refused at once, naming the flag and range.
+#[test]
+fn an_exposure_whose_scale_overflows_is_refused() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("out");
+    for ev in ["1e30", "-1e30", "101"] {
+        let o = run(&["render", "--exposure", ev, "--out", out.to_str().unwrap()]);
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{ev}: {e}");
+        assert!(
+            e.contains("--exposure") && e.contains("from -100 to 100"),
+            "{ev}: {e}"
+        );
+        assert!(!out.exists(), "{ev}: an output folder was made");
+    }
+}

@@ -370,10 +370,13 @@ impl Settings {
             }
         }
         let o = &self.output;
-        if !o.exposure_ev.is_finite() {
-            return Err(setting(
-                "`output.exposure_ev` must be a finite number of stops".into(),
-            ));
+        // 2^100 is 1e30: any real adjustment is a few stops; beyond 100 the scale overflows
+        // to infinity (a white image) or to 0 (black) long before it means anything.
+        if !(o.exposure_ev.is_finite() && o.exposure_ev.abs() <= MAX_EXPOSURE_EV) {
+            return Err(setting(format!(
+                "`output.exposure_ev` is {} stops; it must be a number from -{MAX_EXPOSURE_EV} to {MAX_EXPOSURE_EV} (0 keeps the automatic exposure)",
+                o.exposure_ev
+            )));
         }
         if let Some(s) = o.exposure_scale {
             if !(s > 0.0 && s.is_finite()) {
@@ -384,12 +387,10 @@ impl Settings {
             return Err(setting("`memory_budget_bytes` must be positive".into()));
         }
         for p in &self.probes {
-            if p.p.iter().chain(&p.n).any(|v| !v.is_finite())
-                || glam::DVec3::from(p.n).length() == 0.0
-            {
+            if p.p.iter().any(|v| !v.is_finite()) || unit(p.n).is_none() {
                 return Err(setting(format!(
-                    "probe '{}' needs a finite point and a non-zero normal",
-                    p.name
+                    "probe '{}' needs a finite point and a non-zero normal whose length is a finite number (got {:?}; give it as a unit vector)",
+                    p.name, p.n
                 )));
             }
         }
@@ -443,7 +444,9 @@ impl Settings {
                         .chain(&r.u)
                         .chain(&r.v)
                         .all(|x| x.is_finite());
-                    if !finite || u.cross(v).length() <= 0.0 {
+                    // The cross product must normalize: finite edges can still give one
+                    // that overflows (edges of 1e200) or vanishes (parallel edges).
+                    if !finite || u.cross(v).normalize_or_zero() == glam::DVec3::ZERO {
                         return Err(bad(
                             "the rectangle needs a finite corner and two non-parallel edges `u` and `v`",
                         ));
@@ -456,9 +459,10 @@ impl Settings {
                         )));
                     }
                     if let Some(n) = g.normal {
-                        if n.iter().any(|x| !x.is_finite()) || glam::DVec3::from(n).length() == 0.0
-                        {
-                            return Err(bad("`normal` must be finite and non-zero"));
+                        if unit(n).is_none() {
+                            return Err(bad(&format!(
+                                "`normal` {n:?} must be non-zero with a finite length (give it as a unit vector)"
+                            )));
                         }
                     }
                 }
@@ -472,6 +476,21 @@ impl Settings {
         }
         Ok(())
     }
+}
+
+/// The largest exposure adjustment, in stops, either way (2^100 = 1.3e30).
+pub const MAX_EXPOSURE_EV: f64 = 100.0;
+
+/// `n` normalized, or None when that is not a finite unit vector: a zero or non-finite
+/// component, or components whose length under- or overflows f64 (1e308, 1e308, 0 would
+/// otherwise normalize to (0, 0, 0) and be measured with no normal at all).
+fn unit(n: [f64; 3]) -> Option<glam::DVec3> {
+    let n = glam::DVec3::from(n);
+    if !n.is_finite() {
+        return None;
+    }
+    let u = n.normalize_or_zero();
+    (u != glam::DVec3::ZERO && u.is_finite()).then_some(u)
 }
 
 #[cfg(test)]
@@ -526,6 +545,70 @@ mod tests {
             assert!(!m.contains("--"), "{m}");
             let field = m.split('`').nth(1).unwrap_or_default();
             assert!(FIELDS.contains(&field), "{m}: `{field}` is not in FIELDS");
+        }
+    }
+
+    /// Normals whose components are finite but whose length overflows (they normalized to
+    /// (0, 0, 0) and were measured with no normal), a grid whose edges' cross product
+    /// overflows, and exposures whose scale 2^EV overflows or vanishes are refused, naming
+    /// the probe, grid or field; their unit-length or moderate equivalents pass.
+    #[test]
+    fn normals_and_exposures_that_overflow_are_refused() {
+        let probe = |n: [f64; 3]| Settings {
+            probes: vec![ProbeSpec {
+                name: "desk".into(),
+                p: [0.0, 1.0, 0.0],
+                n,
+                surface: None,
+            }],
+            ..Default::default()
+        };
+        let grid = |u: f64, normal: Option<[f64; 3]>| Settings {
+            measure: MeasureSettings {
+                grids: vec![GridSpec {
+                    name: "plane".into(),
+                    rectangle: Some(GridRectangle {
+                        corner: [0.0; 3],
+                        u: [u, 0.0, 0.0],
+                        v: [0.0, 0.0, u],
+                    }),
+                    group: None,
+                    spacing: 1e300,
+                    normal,
+                }],
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let exposure = |ev: f64| Settings {
+            output: OutputSettings {
+                exposure_ev: ev,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let huge = [1e308, 1e308, 0.0];
+        for (s, needle) in [
+            (probe(huge), "probe 'desk'"),
+            (grid(1.0, Some(huge)), "grid 'plane': `normal`"),
+            (grid(1e200, None), "grid 'plane': the rectangle"),
+            (
+                exposure(1e30),
+                "`output.exposure_ev` is 1000000000000000000000000000000",
+            ),
+            (exposure(-101.0), "from -100 to 100"),
+        ] {
+            let e = s.validate().unwrap_err().to_string();
+            assert!(e.contains(needle), "{needle}: {e}");
+        }
+        for s in [
+            probe([0.0, 1e150, 0.0]),
+            grid(1.0, Some([0.0, 1.0, 0.0])),
+            grid(1e70, None),
+            exposure(-100.0),
+            exposure(100.0),
+        ] {
+            s.validate().unwrap();
         }
     }
 
