@@ -856,6 +856,64 @@ fn a_vertex_bake_matches_the_closed_form_at_the_input_vertices() {
     );
 }
 
+/// A TEXCOORD_1 whose triangles have area in the scene but none in UV (all (0, 0) here) is
+/// not kept: it baked no texel (an all-black map, exit 0), and with --texel-size sized the
+/// page from a UV area of 0 to the 8192 clamp. The warning says why; the mesh is unwrapped.
+#[test]
+fn a_texcoord_1_of_zero_area_is_unwrapped_with_a_warning() {
+    let quad = radiosity::scene::gltf::PrimitiveInstance {
+        node: 0,
+        mesh: 0,
+        primitive: 0,
+        name: "f.gltf: node 'floor' mesh 'floor' primitive 0".into(),
+        positions: vec![
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(0.0, 0.0, 1.0),
+            DVec3::new(1.0, 0.0, 1.0),
+            DVec3::new(1.0, 0.0, 0.0),
+        ],
+        indices: vec![0, 1, 2, 0, 2, 3],
+        mirrored: false,
+        lightmap_uvs: Some(vec![[0.0, 0.0]; 4]),
+        material: None,
+        tex_coords: Vec::new(),
+    };
+    for texel_size in [None, Some(0.1)] {
+        let lm = LightmapSettings {
+            size: 64,
+            texel_size,
+            ..LightmapSettings::default()
+        };
+        let (layout, w) =
+            radiosity::bake::layout::layout(std::slice::from_ref(&quad), &lm, "f.gltf").unwrap();
+        assert!(
+            !layout.kept_input_uvs,
+            "{texel_size:?}: the degenerate UVs were kept"
+        );
+        assert!(
+            layout.width < 1024,
+            "{texel_size:?}: a {} page",
+            layout.width
+        );
+        assert!(
+            w.iter()
+                .any(|w| w.0.contains("cannot serve as lightmap UVs")
+                    && w.0
+                        .contains("triangle 0 has area in the scene but none in TEXCOORD_1")),
+            "{texel_size:?}: {w:?}"
+        );
+    }
+    // The same quad with a proper TEXCOORD_1 keeps it.
+    let mut good = quad;
+    good.lightmap_uvs = Some(vec![[0.1, 0.1], [0.1, 0.9], [0.9, 0.9], [0.9, 0.1]]);
+    let lm = LightmapSettings {
+        size: 64,
+        ..LightmapSettings::default()
+    };
+    let (layout, w) = radiosity::bake::layout::layout(&[good], &lm, "f.gltf").unwrap();
+    assert!(layout.kept_input_uvs, "{w:?}");
+}
+
 #[test]
 fn bad_inputs_are_refused_with_their_reason() {
     let d = dir("bad");

@@ -17,9 +17,9 @@
 //! into pages ([`Layout::page_of`], [`page_uv`]). A triangle lies on one page.
 //!
 //! Validity of an input TEXCOORD_1 (every instance must have one, and each mesh may be drawn
-//! once only, since instances need distinct texels): finite, within [0, 1], and no texel
-//! centre inside two triangles at the chosen page size. Otherwise the warning says why and the
-//! meshes are unwrapped.
+//! once only, since instances need distinct texels): finite, within [0, 1], no triangle with
+//! area in the scene but none in UV, some texel centre inside a triangle and none inside two
+//! at the chosen page size. Otherwise the warning says why and the meshes are unwrapped.
 //!
 //! Unwrapping runs on world positions, so the texel density is the same everywhere (a scaled
 //! node gets texels by its world size); `uvunwrap` is built without its `faer` solver, so the
@@ -188,6 +188,33 @@ fn kept(
             }
         }
     }
+    // A triangle with area in the scene but none in TEXCOORD_1 (its UVs collinear or
+    // coincident) would get no texel: it would bake black, and an all-degenerate set sizes a
+    // --texel-size page from a UV area of 0. Relative tests, as the scene validator's.
+    for i in instances {
+        let uv = i.lightmap_uvs.as_ref().unwrap();
+        for t in 0..i.triangle_count() {
+            let [p, q, r] = i.triangle(t);
+            let area = 0.5 * (q - p).cross(r - p).length();
+            let extent = (q - p).length().max((r - p).length());
+            if !(area > 1e-12 * extent * extent) {
+                continue; // Degenerate in the scene too: no texels needed.
+            }
+            let c = [0, 1, 2].map(|k| uv[i.indices[3 * t + k] as usize].map(f64::from));
+            let (e1, e2) = (
+                [c[1][0] - c[0][0], c[1][1] - c[0][1]],
+                [c[2][0] - c[0][0], c[2][1] - c[0][1]],
+            );
+            let uv_area = 0.5 * (e1[0] * e2[1] - e2[0] * e1[1]).abs();
+            let uv_extent = (e1[0].hypot(e1[1])).max(e2[0].hypot(e2[1]));
+            if !(uv_area > 1e-12 * uv_extent * uv_extent) || uv_area == 0.0 {
+                return Err(Some(format!(
+                    "{}: triangle {t} has area in the scene but none in TEXCOORD_1 (its UVs are collinear or coincide)",
+                    i.name
+                )));
+            }
+        }
+    }
     // The page: the set size, or the texel size's density over the UV area used.
     let (width, height, texels_per_unit) = match settings.texel_size {
         None => {
@@ -234,6 +261,11 @@ fn kept(
                 )));
             }
         }
+    }
+    if covered == 0 {
+        return Err(Some(format!(
+            "no texel centre of the {width} x {height} page falls inside any of its triangles"
+        )));
     }
     Ok(Layout {
         width,
