@@ -20,6 +20,15 @@ pub mod solved_file;
 mod source;
 pub mod surface;
 
+/// The largest emission an input may give: emitted radiance (W/(sr m^2), per channel) or a
+/// luminaire's peak intensity (cd, its scale times its table). Real sources are below 1e10
+/// (the sun's disc is about 2e7 W/(sr m^2)); values near f32's 3.4e38 or beyond overflow the
+/// images and the glTF output (f32), and the solve's sums of power over areas and bounces
+/// overflow with less. 1e30 leaves that headroom, so a larger value is an input error (a
+/// unit or exponent slip) refused where it is read, naming it, and not an internal error
+/// at the end of the run.
+pub const MAX_EMISSION: f64 = 1e30;
+
 pub use camera::Camera;
 pub use source::{load, Source};
 
@@ -261,10 +270,20 @@ impl Scene {
                         format!("emission Ke {c} channel is {v}; it must be finite and non-negative (W/(sr m^2))"),
                     ));
                 }
+                if v > MAX_EMISSION {
+                    return Err(Error::input(
+                        format!("material '{}'", m.name),
+                        format!("emission Ke {c} channel is {v:e} W/(sr m^2), above the {MAX_EMISSION:e} this program accepts; check its unit and exponent"),
+                    ));
+                }
             }
         }
         let mut kept: Vec<Polygon> = Vec::with_capacity(self.polygons.len());
         let mut degenerate = 0usize;
+        // Faces dropped with fewer than three vertices, and the first dropped face with its
+        // reason: when nothing is left, the error says why (the warnings are lost with it).
+        let (mut too_few, mut first_dropped) = (0usize, None::<String>);
+        let total = self.polygons.len();
         // Face hash -> index in `kept`; faces whose hash an earlier, different face already
         // has (a collision) are listed in `collided`.
         let mut seen: FxHashMap<u64, usize> = FxHashMap::default();
@@ -281,6 +300,9 @@ impl Scene {
                 ));
             }
             if p.vertices.len() < 3 {
+                too_few += 1;
+                first_dropped
+                    .get_or_insert_with(|| format!("{}: {} vertices", p.origin, p.vertices.len()));
                 warnings.push(Warning(format!(
                     "{}: polygon with {} vertices dropped",
                     p.origin,
@@ -322,6 +344,12 @@ impl Scene {
             // none (1e-12: a sliver whose width is 1e-12 of its length).
             if !(area > 1e-12 * extent * extent) || area == 0.0 {
                 degenerate += 1;
+                first_dropped.get_or_insert_with(|| {
+                    format!(
+                        "{}: zero area (corners collinear or coincident, spanning {lo} to {hi})",
+                        p.origin
+                    )
+                });
                 if degenerate <= 5 {
                     warnings.push(Warning(format!(
                         "{}: zero-area (degenerate) polygon dropped",
@@ -389,7 +417,16 @@ impl Scene {
         }
         self.polygons = kept;
         if self.polygons.is_empty() {
-            return Err(Error::input(&self.name, "the scene has no usable polygons"));
+            return Err(Error::input(
+                &self.name,
+                match first_dropped {
+                    None => "the scene has no polygons (no faces in the file, or none the loader could read)".to_string(),
+                    Some(first) => format!(
+                        "the scene has no usable polygons: all {total} face(s) were dropped ({degenerate} of zero area, {too_few} with fewer than 3 vertices); the first: {first}. \
+                         Faces collapse when their corners are collinear or coincide, also when coordinates far from the origin (1e9 and beyond) round together in a file's 32-bit floats: move the scene near the origin"
+                    ),
+                },
+            ));
         }
         if orient_faces {
             for (g, n) in self.orient_faces() {
