@@ -334,6 +334,12 @@ impl Settings {
             if h.passes == 0 {
                 return Err(setting("`solver.passes` must be at least 1".into()));
             }
+            if h.gather_corrections > MAX_GATHER_CORRECTIONS {
+                return Err(setting(format!(
+                    "`solver.gather_corrections` {} is above {MAX_GATHER_CORRECTIONS}: each correction gathers at every patch again (the default 2 is enough; more bring their own noise)",
+                    h.gather_corrections
+                )));
+            }
             if !(h.dark_floor > 0.0 && h.dark_floor <= 1.0) {
                 return Err(setting(format!(
                     "`solver.dark_floor` {} must be in (0, 1] (1: the same bound everywhere)",
@@ -478,6 +484,9 @@ impl Settings {
     }
 }
 
+/// The most ray-cast corrections (`solver.gather_corrections`) a run may ask for.
+pub const MAX_GATHER_CORRECTIONS: usize = 64;
+
 /// The largest exposure adjustment, in stops, either way (2^100 = 1.3e30).
 pub const MAX_EXPOSURE_EV: f64 = 100.0;
 
@@ -497,6 +506,22 @@ fn unit(n: [f64; 3]) -> Option<glam::DVec3> {
 mod tests {
     use super::*;
     use crate::solve::Iterative;
+
+    /// More ray-cast corrections than [`MAX_GATHER_CORRECTIONS`] are refused (4294967295
+    /// ran until killed), naming the field; the bound itself passes.
+    #[test]
+    fn gather_corrections_are_bounded() {
+        let with = |n: usize| {
+            let mut s = Settings::default();
+            if let Solver::Hierarchical(h) = &mut s.solver {
+                h.gather_corrections = n;
+            }
+            s.validate()
+        };
+        assert!(with(MAX_GATHER_CORRECTIONS).is_ok());
+        let e = with(u32::MAX as usize).unwrap_err().to_string();
+        assert!(e.contains("solver.gather_corrections"), "{e}");
+    }
 
     #[test]
     fn the_default_is_the_hierarchical_solver() {

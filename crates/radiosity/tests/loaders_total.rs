@@ -575,3 +575,45 @@ fn no_usable_polygons_names_the_first_dropped_face() {
         "{e}"
     );
 }
+
+/// A missing MTL file's warning names the path it was looked for at (tobj's error does not),
+/// and every face gets the grey default.
+#[test]
+fn a_missing_mtl_is_named_in_the_warning() {
+    let t = tempfile::tempdir().unwrap();
+    let p = write(
+        t.path(),
+        "m.obj",
+        &format!("mtllib nowhere.mtl\nusemtl white\n{QUAD}"),
+    );
+    let (_, w) = load_obj(&p).unwrap();
+    let expected = t.path().join("nowhere.mtl").display().to_string();
+    assert!(
+        w.iter().any(|w| w.0.contains(&expected)),
+        "no warning names {expected}: {w:?}"
+    );
+}
+
+/// Vertex lines the OBJ parser refuses without a line number (5 or 7 numbers; a colour on
+/// some vertices only) are refused naming the line; x y z w and colours on every vertex load.
+#[test]
+fn vertex_lines_of_a_wrong_length_name_the_line() {
+    let t = tempfile::tempdir().unwrap();
+    let rest = "v 1 0 0\nv 1 0 1\nv 0 0 1\nf 1 4 3 2\n";
+    for (first, line) in [
+        ("v 0 0 0 1 1", 1),
+        ("v 0 0 0 1 1 1 1", 1),
+        ("v 0 0 0 1 1 1", 2),
+    ] {
+        let p = write(t.path(), "v.obj", &format!("{first}\n{rest}"));
+        let e = load_obj(&p).unwrap_err().to_string();
+        assert!(e.contains(&format!("v.obj:{line}:")), "{first}: {e}");
+    }
+    for first in ["v 0 0 0 1"] {
+        let p = write(t.path(), "v.obj", &format!("{first}\n{rest}"));
+        assert!(load_obj(&p).is_ok(), "{first}");
+    }
+    let coloured = "v 0 0 0 1 0 0\nv 1 0 0 1 0 0\nv 1 0 1 1 0 0\nv 0 0 1 1 0 0\nf 1 4 3 2\n";
+    let p = write(t.path(), "c.obj", coloured);
+    assert!(load_obj(&p).is_ok());
+}

@@ -31,8 +31,19 @@ pub fn load_obj(path: &Path) -> Result<(Scene, Vec<Warning>)> {
     let tobj_materials = match materials {
         Ok(m) => m,
         Err(e) => {
+            // tobj's error does not say which file it tried: the `mtllib` lines do.
+            let tried: Vec<String> = text
+                .lines()
+                .filter_map(|l| l.trim_start().strip_prefix("mtllib "))
+                .map(|name| dir.join(name.trim()).display().to_string())
+                .collect();
+            let tried = if tried.is_empty() {
+                String::new()
+            } else {
+                format!(" {}", tried.join(", "))
+            };
             warnings.push(Warning(format!(
-                "{}: could not load its MTL file ({e}); every face gets grey reflectance 0.5",
+                "{}: could not load its MTL file{tried} ({e}); every face gets grey reflectance 0.5",
                 path.display()
             )));
             Vec::new()
@@ -441,6 +452,8 @@ fn line_chunks(text: &str, size: usize) -> Vec<&str> {
 /// `vertices_before` vertices defined before them.
 fn prescan_lines(text: &str, file: &str, line0: usize, vertices_before: usize) -> Result<()> {
     let mut vertices = vertices_before;
+    // Whether the first vertex line (of this piece) has a colour, and its line.
+    let mut colours: Option<(bool, usize)> = None;
     for (n, line) in text.lines().enumerate() {
         let at = || format!("{file}:{}", line0 + n + 1);
         let mut words = line.split_whitespace();
@@ -472,6 +485,33 @@ fn prescan_lines(text: &str, file: &str, line0: usize, vertices_before: usize) -
                             ))
                         }
                     }
+                }
+                // What the OBJ parser takes after x y z: nothing, a weight w, or a colour
+                // r g b on every vertex line or on none (it refuses the rest without a line).
+                let extra = words.count();
+                if !matches!(extra, 0 | 1 | 3) {
+                    return Err(Error::input(
+                        at(),
+                        format!(
+                            "vertex line has {} numbers: write 'v x y z', 'v x y z w' or 'v x y z r g b'",
+                            3 + extra
+                        ),
+                    ));
+                }
+                let coloured = extra == 3;
+                match colours {
+                    None => colours = Some((coloured, line0 + n + 1)),
+                    Some((first, first_line)) if first != coloured => {
+                        return Err(Error::input(
+                            at(),
+                            format!(
+                                "this vertex line {} a colour (r g b) but line {first_line} {}: give every 'v' line a colour or none",
+                                if coloured { "has" } else { "has no" },
+                                if first { "has" } else { "has none" }
+                            ),
+                        ));
+                    }
+                    Some(_) => {}
                 }
                 vertices += 1;
             }
