@@ -609,10 +609,8 @@ fn vertex_lines_of_a_wrong_length_name_the_line() {
         let e = load_obj(&p).unwrap_err().to_string();
         assert!(e.contains(&format!("v.obj:{line}:")), "{first}: {e}");
     }
-    for first in ["v 0 0 0 1"] {
-        let p = write(t.path(), "v.obj", &format!("{first}\n{rest}"));
-        assert!(load_obj(&p).is_ok(), "{first}");
-    }
+    let p = write(t.path(), "w.obj", &format!("v 0 0 0 1\n{rest}"));
+    assert!(load_obj(&p).is_ok(), "x y z w");
     let coloured = "v 0 0 0 1 0 0\nv 1 0 0 1 0 0\nv 1 0 1 1 0 0\nv 0 0 1 1 0 0\nf 1 4 3 2\n";
     let p = write(t.path(), "c.obj", coloured);
     assert!(load_obj(&p).is_ok());
