@@ -136,7 +136,7 @@ pub fn triangulate(v: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
 }
 
 /// The [`balanced_convex`] triangles of `v` when it has more than [`LARGE_POLYGON`] corners
-/// and is convex up to rounding ([`convex_within`] [`CONVEX_TOLERANCE`]); None otherwise.
+/// and is convex up to rounding ([`convex_within`] within 1e-6 of its size); None otherwise.
 /// Corners within the tolerance of their neighbours' line (a circle's, read from a file in
 /// single precision) can leave a leaf triangle of no or negative area: left out (its area
 /// is within rounding of 0).

@@ -350,7 +350,7 @@ impl Bvh {
     /// the same answers, faster on big scenes. Traversal is bound by memory latency (a node
     /// or a triangle pack missed in the cache costs as much as dozens of box tests), so
     /// [`IN_FLIGHT`] rays are traversed at once, one node or leaf step each in turn: the
-    /// children a step pushes are hinted ([`prefetch`]) and reached only after the other rays'
+    /// children a step pushes are hinted (prefetch) and reached only after the other rays'
     /// steps, by when their loads have arrived. A node's leaves that the ray crosses are pushed
     /// too, as one entry (tested on the ray's next step, before its inner children, as the
     /// single-ray traversal tests them first), their packs hinted. A ray that
