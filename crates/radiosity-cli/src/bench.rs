@@ -249,27 +249,30 @@ fn cast_occluded(bvh: &Bvh, rays: &[radiosity::accel::rays::Ray]) -> usize {
         .sum()
 }
 
+/// The segments of `rays` (from 0 to t_max), for [`cast_occluded_batch`]: converted before
+/// any timing, so the batch rate is of the casts alone, as the one-ray rate is.
+pub(crate) fn segments(rays: &[radiosity::accel::rays::Ray]) -> Vec<radiosity::accel::Segment> {
+    rays.iter()
+        .map(|r| radiosity::accel::Segment {
+            o: r.o,
+            d: r.d,
+            t_min: 0.0,
+            t_max: r.t_max,
+        })
+        .collect()
+}
+
 /// As [`cast_occluded`], through the batch traversal, one batch per chunk; also returns the
 /// answers.
 pub(crate) fn cast_occluded_batch(
     bvh: &Bvh,
-    rays: &[radiosity::accel::rays::Ray],
+    segments: &[radiosity::accel::Segment],
 ) -> (usize, Vec<bool>) {
-    let mut out = vec![false; rays.len()];
-    rays.par_chunks(4096)
+    let mut out = vec![false; segments.len()];
+    segments
+        .par_chunks(4096)
         .zip(out.par_chunks_mut(4096))
-        .for_each(|(c, o)| {
-            let segments: Vec<radiosity::accel::Segment> = c
-                .iter()
-                .map(|r| radiosity::accel::Segment {
-                    o: r.o,
-                    d: r.d,
-                    t_min: 0.0,
-                    t_max: r.t_max,
-                })
-                .collect();
-            bvh.occluded_batch(&segments, o);
-        });
+        .for_each(|(c, o)| bvh.occluded_batch(c, o));
     (out.iter().filter(|&&h| h).count(), out)
 }
 
@@ -317,9 +320,10 @@ fn run_rays(a: &RaysArgs) -> Result<()> {
         scene.name,
         tris.len()
     );
+    let segs = if a.batch { segments(&r) } else { Vec::new() };
     if let Some(path) = &a.hits_out {
         let flags: Vec<u8> = if a.batch {
-            cast_occluded_batch(&bvh, &r)
+            cast_occluded_batch(&bvh, &segs)
                 .1
                 .iter()
                 .map(|&h| h as u8)
@@ -358,7 +362,7 @@ fn run_rays(a: &RaysArgs) -> Result<()> {
                     })
                     .sum::<usize>()
             } else if a.batch {
-                cast_occluded_batch(&bvh, &r).0
+                cast_occluded_batch(&bvh, &segs).0
             } else {
                 cast_occluded(&bvh, &r)
             };

@@ -138,16 +138,8 @@ fn scene_cmd(scene: &str, out: &std::path::Path, glb: bool) -> Result<()> {
     // set (nor a previous run's files replaced by some of this one's).
     let mut files = export::scene_obj::scene_files(&scene, scene.camera.as_ref());
     if glb {
-        let (bytes, warnings) = export::scene_gltf::scene_glb(&scene).map_err(|e| match e {
-            radiosity::Error::Output { message, .. } => radiosity::Error::Output {
-                path: out
-                    .join(format!("{}.glb", scene.name))
-                    .display()
-                    .to_string(),
-                message,
-            },
-            e => e,
-        })?;
+        let (bytes, warnings) =
+            export::scene_gltf::scene_glb_for(&out.join(format!("{}.glb", scene.name)), &scene)?;
         for w in warnings {
             eprintln!("warning: {}", w.0);
         }

@@ -151,13 +151,14 @@ fn scene_export_writes_all_its_files_or_none() {
     let t = tempfile::tempdir().unwrap();
     let dir = t.path().join("scene");
     std::fs::create_dir_all(dir.join("cornell-box.glb")).unwrap();
-    let o = run(&[
+    let args = [
         "scene",
         "cornell-box",
         "--glb",
         "--out",
         dir.to_str().unwrap(),
-    ]);
+    ];
+    let o = run(&args);
     let e = stderr(&o);
     assert!(!o.status.success(), "{e}");
     assert!(e.contains("cornell-box.glb") && e.contains("folder"), "{e}");
@@ -171,13 +172,7 @@ fn scene_export_writes_all_its_files_or_none() {
         "a partial set was left: {left:?}"
     );
     std::fs::remove_dir(dir.join("cornell-box.glb")).unwrap();
-    let o = run(&[
-        "scene",
-        "cornell-box",
-        "--glb",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let o = run(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     for ext in ["obj", "mtl", "camera.json", "glb"] {
         assert!(dir.join(format!("cornell-box.{ext}")).is_file(), "{ext}");

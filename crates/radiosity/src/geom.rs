@@ -125,8 +125,9 @@ pub fn ear_clip(v: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
 /// convex (ear clipping costs O(n^2) there and leaves a fan of slivers from one corner).
 pub const LARGE_POLYGON: usize = 32;
 
-/// Triangulation of the polygon `v` (as [`ear_clip`]): a strictly convex polygon of more than
-/// [`LARGE_POLYGON`] corners by [`balanced_convex`], in O(n), any other by [`ear_clip`] (so
+/// Triangulation of the polygon `v` (as [`ear_clip`]): a polygon of more than
+/// [`LARGE_POLYGON`] corners that is convex up to rounding by [`large_convex`], in O(n), any
+/// other by [`ear_clip`] (so
 /// that small polygons keep their triangles). A disc or a cylinder's cap of thousands of
 /// corners, one OBJ face, took minutes as a fan: clipping each ear scanned all corners, and
 /// the fan's thousands of edges through one corner, each as long as the polygon, fell into the

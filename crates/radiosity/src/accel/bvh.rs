@@ -80,6 +80,40 @@ const LEAF_ENTRY: u64 = 1 << 63;
 /// Depth of a batch traversal's stack: the single-ray stack's, plus a node's leaf entry.
 const BATCH_STACK: usize = 96 + 1;
 
+/// One ray of a batch traversal in flight: the ray (its segment scaled in), the segment's
+/// index (`usize::MAX`: the slot is idle), the entry it visits next and its stack.
+struct Flight {
+    ray: Ray4,
+    span: (f32, f32),
+    index: usize,
+    cur: u64,
+    sp: usize,
+    stack: [u64; BATCH_STACK],
+}
+
+impl Flight {
+    fn idle() -> Flight {
+        Flight {
+            ray: Ray4::new(Vec3A::ZERO, Vec3A::X),
+            span: (0.0, 0.0),
+            index: usize::MAX,
+            cur: 0,
+            sp: 0,
+            stack: [0; BATCH_STACK],
+        }
+    }
+
+    /// Starts segment `s`, number `index`, at the root, in a hierarchy scaled by `scale`.
+    #[inline(always)]
+    fn begin(&mut self, s: &Segment, index: usize, scale: f32) {
+        self.ray = Ray4::new(Vec3A::from(s.o * scale), Vec3A::from(s.d));
+        self.span = (s.t_min * scale, s.t_max * scale);
+        self.index = index;
+        self.cur = 0;
+        self.sp = 0;
+    }
+}
+
 /// Hints the CPU to fetch a triangle pack (160 bytes over at most four cache lines).
 #[inline(always)]
 fn prefetch_pack(p: &TriPack) {
@@ -394,35 +428,19 @@ impl Bvh {
             return;
         }
         let k = IN_FLIGHT.min(segments.len());
-        let scale = self.scale;
-        // Per slot: the ray, its segment (scaled in), the entry it visits next, its stack.
-        let start = |s: &Segment| {
-            let ray = Ray4::new(Vec3A::from(s.o * scale), Vec3A::from(s.d));
-            (ray, s.t_min * scale, s.t_max * scale)
-        };
-        let mut rays: [Ray4; IN_FLIGHT] = std::array::from_fn(|_| Ray4::new(Vec3A::ZERO, Vec3A::X));
-        let mut span = [(0f32, 0f32); IN_FLIGHT];
-        let mut index = [usize::MAX; IN_FLIGHT];
-        let mut cur = [0u64; IN_FLIGHT];
-        let mut sp = [0usize; IN_FLIGHT];
-        let mut stacks = [[0u64; BATCH_STACK]; IN_FLIGHT];
-        for slot in 0..k {
-            let (ray, t0, t1) = start(&segments[slot]);
-            rays[slot] = ray;
-            span[slot] = (t0, t1);
-            index[slot] = slot;
+        let mut flights: [Flight; IN_FLIGHT] = std::array::from_fn(|_| Flight::idle());
+        for (slot, f) in flights.iter_mut().take(k).enumerate() {
+            f.begin(&segments[slot], slot, self.scale);
         }
         let mut next = k;
         let mut live = k;
         while live > 0 {
-            for slot in 0..k {
-                if index[slot] == usize::MAX {
+            for f in flights.iter_mut().take(k) {
+                if f.index == usize::MAX {
                     continue;
                 }
-                let ray = &rays[slot];
-                let (t_min, t_max) = span[slot];
-                let stack = &mut stacks[slot];
-                let e = cur[slot];
+                let (ray, (t_min, t_max)) = (&f.ray, f.span);
+                let e = f.cur;
                 let mut hit = false;
                 if e & LEAF_ENTRY != 0 {
                     // The leaves of node `e` whose boxes the ray crosses (lane mask above bit
@@ -446,8 +464,8 @@ impl Bvh {
                         let c = inner.trailing_zeros() as usize;
                         inner &= inner - 1;
                         if n.count[c] == 0 {
-                            stack[sp[slot]] = n.child[c] as u64;
-                            sp[slot] += 1;
+                            f.stack[f.sp] = n.child[c] as u64;
+                            f.sp += 1;
                             prefetch(&self.nodes[n.child[c] as usize]);
                         }
                     }
@@ -465,27 +483,22 @@ impl Bvh {
                         }
                     }
                     if leaves != 0 {
-                        stack[sp[slot]] = LEAF_ENTRY | (leaves as u64) << 32 | e;
-                        sp[slot] += 1;
+                        f.stack[f.sp] = LEAF_ENTRY | (leaves as u64) << 32 | e;
+                        f.sp += 1;
                     }
                 }
-                if !hit && sp[slot] > 0 {
-                    sp[slot] -= 1;
-                    cur[slot] = stack[sp[slot]];
+                if !hit && f.sp > 0 {
+                    f.sp -= 1;
+                    f.cur = f.stack[f.sp];
                     continue;
                 }
                 // Done: the answer, and the slot to the next segment.
-                out[index[slot]] = hit;
+                out[f.index] = hit;
                 if next < segments.len() {
-                    let (ray, t0, t1) = start(&segments[next]);
-                    rays[slot] = ray;
-                    span[slot] = (t0, t1);
-                    index[slot] = next;
-                    cur[slot] = 0;
-                    sp[slot] = 0;
+                    f.begin(&segments[next], next, self.scale);
                     next += 1;
                 } else {
-                    index[slot] = usize::MAX;
+                    f.index = usize::MAX;
                     live -= 1;
                 }
             }

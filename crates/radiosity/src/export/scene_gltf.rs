@@ -609,13 +609,18 @@ pub fn scene_glb(scene: &Scene) -> Result<(Vec<u8>, Vec<Warning>)> {
 
 /// Writes [`scene_glb`]'s bytes to `path` (atomically); returns its warnings.
 pub fn write_scene_glb(path: &Path, scene: &Scene) -> Result<Vec<Warning>> {
-    let (bytes, warnings) = scene_glb(scene).map_err(|e| match e {
+    let (bytes, warnings) = scene_glb_for(path, scene)?;
+    write_atomic(path, &bytes)?;
+    Ok(warnings)
+}
+
+/// [`scene_glb`] for a file to be written at `path`: an output error names that path.
+pub fn scene_glb_for(path: &Path, scene: &Scene) -> Result<(Vec<u8>, Vec<Warning>)> {
+    scene_glb(scene).map_err(|e| match e {
         Error::Output { message, .. } => Error::Output {
             path: path.display().to_string(),
             message,
         },
         e => e,
-    })?;
-    write_atomic(path, &bytes)?;
-    Ok(warnings)
+    })
 }
